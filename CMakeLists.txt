@@ -1,0 +1,42 @@
+cmake_minimum_required(VERSION 3.25)
+project(safetune VERSION 0.1.0 LANGUAGES CXX)
+
+# safetune: a REST service for probabilistically-safe meta-active learning.
+# One library per top-level folder (engine -> models -> server), plus the `safetune` executable.
+# Every dependency is a Debian 12 package listed in docker/install-deps.sh; no network at configure.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(SAFETUNE_BUILD_TESTS "Build the unit and integration tests" ON)
+option(SAFETUNE_BUILD_BENCHMARKS "Build the Google Benchmark programs under tests/bench" ON)
+option(SAFETUNE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+option(SAFETUNE_TSAN "Build with ThreadSanitizer" OFF)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Ceres 2.1 REQUIRED)
+find_package(Boost 1.74 REQUIRED)
+find_package(nlohmann_json 3.11 REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CBC REQUIRED IMPORTED_TARGET cbc)
+
+include(cmake/warnings.cmake)
+
+add_subdirectory(engine)
+add_subdirectory(models)
+add_subdirectory(server)
+
+if(SAFETUNE_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest 1.12 REQUIRED)
+  include(GoogleTest)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# The one list of Debian 12 packages safetune needs to build, test and benchmark.
+# Used by the README, .ci/run and docker/Dockerfile. Run as root (or through sudo).
+#   docker/install-deps.sh          build + test + benchmark packages
+#   docker/install-deps.sh --runtime   only what the safetune binary needs at run time
+set -euo pipefail
+
+runtime_packages=(
+  libceres3 libsqlite3-0 libssl3 coinor-libcbc3 ca-certificates curl
+)
+build_packages=(
+  build-essential cmake ninja-build pkg-config git
+  libeigen3-dev libceres-dev libboost-dev nlohmann-json3-dev libsqlite3-dev libssl-dev
+  coinor-libcbc-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  curl jq sqlite3 glpk-utils wrk
+)
+
+if [[ "${1:-}" == "--runtime" ]]; then
+  packages=("${runtime_packages[@]}")
+else
+  packages=("${build_packages[@]}")
+fi
+
+SUDO=""
+if [[ $(id -u) -ne 0 ]]; then SUDO="sudo"; fi
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if (( ${#missing[@]} == 0 )); then
+  echo "install-deps: all ${#packages[@]} packages already installed"
+  exit 0
+fi
+echo "install-deps: installing ${missing[*]}"
+$SUDO apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"

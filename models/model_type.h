@@ -1,0 +1,95 @@
+// ModelType: what the service needs to know about one kind of system it can tune.
+//
+// A model type (ADMETS, aircraft) owns the schema of its parameter space, settings and outcomes,
+// and its safety-spec defaults. The server validates every request body against it before
+// anything is stored, and lists the registered types at GET /v1/model-types.
+//
+// Validation never asserts: a bad request yields a FieldError naming the JSON path
+// ("space.amplitude.max", "safety.epsilon", "setting.amplitude") and saying what is wrong.
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace safetune {
+
+struct FieldError {
+  std::string field;    // dotted JSON path of the offending value
+  std::string message;  // what is wrong, for a person
+};
+
+// The safety specification of a session, common to every model type.
+struct SafetySpec {
+  double threshold = 0.0;  // the outcome must stay >= threshold ...
+  double epsilon = 0.05;   // ... with probability >= 1 - epsilon, epsilon in (0, 0.5]
+  double hard_max = 0.0;   // no setting above this (model type's units)
+  double max_step = 0.0;   // no setting farther than this from the last safe setting
+
+  nlohmann::json ToJson() const;
+};
+
+// A session's validated, normalized configuration (defaults filled in).
+struct SessionConfig {
+  nlohmann::json space;  // the model type's parameter space, normalized
+  SafetySpec safety;
+  double lambda = 1.0;  // trade-off between information (Q) and probability of safety
+};
+
+class ModelType {
+ public:
+  virtual ~ModelType() = default;
+
+  virtual std::string_view name() const = 0;
+  // GET /v1/model-types entry: name, description, parameter schema and defaults.
+  virtual nlohmann::json Describe() const = 0;
+
+  // Validates the optional `space`, `safety` and `lambda` members of a session-create body and
+  // fills in defaults. `space` / `safety` may be null (absent): defaults apply.
+  virtual std::optional<SessionConfig> ValidateSessionConfig(const nlohmann::json& space,
+                                                             const nlohmann::json& safety,
+                                                             const nlohmann::json& lambda,
+                                                             FieldError* error) const = 0;
+
+  // Validates new limits for an existing session (PATCH); `patch` holds any of threshold,
+  // epsilon, hard_max, max_step. Returns the merged spec.
+  virtual std::optional<SafetySpec> ValidateSafetyPatch(const SessionConfig& current,
+                                                        const nlohmann::json& patch,
+                                                        FieldError* error) const = 0;
+
+  // A setting actually applied to the subject, e.g. {"amplitude": 1.5}; must lie in the space.
+  virtual bool ValidateSetting(const SessionConfig& config, const nlohmann::json& setting,
+                               FieldError* error) const = 0;
+  // A measured outcome, e.g. {"ds": 0.3}.
+  virtual bool ValidateOutcome(const nlohmann::json& outcome, FieldError* error) const = 0;
+};
+
+// The model types this build can run, by name. The registry owns them; it is immutable after
+// construction and safe to share between threads.
+class ModelTypeRegistry {
+ public:
+  // Every model type compiled into this binary.
+  static ModelTypeRegistry BuiltIn();
+
+  void Add(std::unique_ptr<ModelType> type);
+  const ModelType* Find(std::string_view name) const;  // nullptr when unknown
+  std::vector<const ModelType*> All() const;
+
+ private:
+  std::vector<std::shared_ptr<const ModelType>> types_;
+};
+
+// Shared validation helpers for model types: read an optional finite number at `field`.
+// Returns false and sets *error when present but not a finite number, or outside [lo, hi].
+bool ReadOptionalNumber(const nlohmann::json& object, const std::string& key,
+                        const std::string& path, double lo, double hi, double* out,
+                        FieldError* error);
+// Rejects members of `object` not in `allowed` (unknown fields are errors, not ignored).
+bool RejectUnknownMembers(const nlohmann::json& object, const std::vector<std::string>& allowed,
+                          const std::string& path, FieldError* error);
+
+}  // namespace safetune

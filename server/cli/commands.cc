@@ -1,0 +1,58 @@
+#include "server/cli/commands.h"
+
+#include <iostream>
+
+namespace safetune::cli {
+
+const std::vector<Command>& AllCommands() {
+  static const std::vector<Command> kCommands = {
+      {{"serve"}, "run the HTTP service", &RunServe},
+      {{"migrate"}, "apply the database migrations and exit", &RunMigrate},
+      {{"token", "create"}, "create a principal's bearer token (printed once)", &RunTokenCreate},
+  };
+  return kCommands;
+}
+
+namespace {
+
+void PrintUsage(std::ostream& os) {
+  os << "safetune " << SAFETUNE_VERSION
+     << " - probabilistically-safe meta-active learning as a REST service\n\n"
+        "usage: safetune COMMAND [FLAGS]   (safetune COMMAND --help for its flags)\n\ncommands:\n";
+  for (const Command& c : AllCommands()) {
+    std::string name;
+    for (std::string_view p : c.path) name += (name.empty() ? "" : " ") + std::string(p);
+    if (name.size() < 24) name.resize(24, ' ');
+    os << "  " << name << " " << c.summary << "\n";
+  }
+  os << "\n  --help                   this text\n  --version                the version\n";
+}
+
+}  // namespace
+
+int RunCli(int argc, char** argv) {
+  std::vector<std::string> args(argv + 1, argv + argc);
+  if (args.empty() || args[0] == "--help" || args[0] == "-h" || args[0] == "help") {
+    PrintUsage(args.empty() ? std::cerr : std::cout);
+    return args.empty() ? 2 : 0;
+  }
+  if (args[0] == "--version") {
+    std::cout << "safetune " << SAFETUNE_VERSION << "\n";
+    return 0;
+  }
+  const Command* best = nullptr;
+  for (const Command& c : AllCommands()) {
+    if (c.path.size() > args.size()) continue;
+    bool match = true;
+    for (std::size_t i = 0; i < c.path.size(); ++i) match = match && args[i] == c.path[i];
+    if (match && (best == nullptr || c.path.size() > best->path.size())) best = &c;
+  }
+  if (best == nullptr) {
+    std::cerr << "safetune: unknown command '" << args[0] << "'\n\n";
+    PrintUsage(std::cerr);
+    return 2;
+  }
+  return best->run(std::vector<std::string>(args.begin() + best->path.size(), args.end()));
+}
+
+}  // namespace safetune::cli

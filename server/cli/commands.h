@@ -1,0 +1,30 @@
+// The `safetune` command line: a table of subcommands, each implemented in its own file under
+// server/cli/ as `int RunXxx(const std::vector<std::string>& args)` (args after the command path).
+// A command returns the process exit code: 0 success, 1 failure while running, 2 bad usage.
+#pragma once
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace safetune::cli {
+
+using CommandFn = int (*)(const std::vector<std::string>& args);
+
+struct Command {
+  std::vector<std::string_view> path;  // e.g. {"token", "create"}
+  std::string_view summary;
+  CommandFn run;
+};
+
+const std::vector<Command>& AllCommands();
+
+// Dispatches argv to the longest matching command path; handles --help and --version.
+int RunCli(int argc, char** argv);
+
+// ---- commands (one file each) ----
+int RunServe(const std::vector<std::string>& args);        // serve_command.cc
+int RunMigrate(const std::vector<std::string>& args);      // migrate_command.cc
+int RunTokenCreate(const std::vector<std::string>& args);  // token_command.cc
+
+}  // namespace safetune::cli

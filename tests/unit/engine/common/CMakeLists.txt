@@ -1,0 +1,3 @@
+safetune_add_gtest(engine_common_test
+  SOURCES json_double_test.cc
+  LIBS safetune_engine)
