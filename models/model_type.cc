@@ -51,7 +51,7 @@ bool ReadOptionalNumber(const nlohmann::json& object, const std::string& key,
   const nlohmann::json& v = object.at(key);
   const std::string field = path.empty() ? key : path + "." + key;
   if (!v.is_number()) {
-    *error = {field, "must be a number"};
+    *error = {field, "must be a number", FieldError::Kind::kMalformed};
     return false;
   }
   const double x = v.get<double>();
@@ -73,7 +73,8 @@ bool RejectUnknownMembers(const nlohmann::json& object, const std::vector<std::s
   if (!object.is_object()) return true;
   for (auto it = object.begin(); it != object.end(); ++it) {
     if (std::find(allowed.begin(), allowed.end(), it.key()) == allowed.end()) {
-      *error = {path.empty() ? it.key() : path + "." + it.key(), "unknown field"};
+      *error = {path.empty() ? it.key() : path + "." + it.key(), "unknown field",
+                FieldError::Kind::kMalformed};
       return false;
     }
   }

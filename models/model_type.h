@@ -19,8 +19,12 @@
 namespace safetune {
 
 struct FieldError {
+  // kMalformed: wrong JSON type, missing or unknown member (HTTP 400);
+  // kInvalidValue: well-formed but outside what the model type accepts (HTTP 422).
+  enum class Kind { kMalformed, kInvalidValue };
   std::string field;    // dotted JSON path of the offending value
   std::string message;  // what is wrong, for a person
+  Kind kind = Kind::kInvalidValue;
 };
 
 // The safety specification of a session, common to every model type.

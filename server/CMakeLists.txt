@@ -4,14 +4,34 @@ add_library(safetune_server STATIC)
 target_include_directories(safetune_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(safetune_server PRIVATE
   SAFETUNE_VERSION="${PROJECT_VERSION}"
-  SAFETUNE_MIGRATIONS_DIR="${PROJECT_SOURCE_DIR}/migrations")
+  BOOST_BEAST_USE_STD_STRING_VIEW)
 target_link_libraries(safetune_server
   PUBLIC safetune_models Boost::headers SQLite::SQLite3 OpenSSL::Crypto Threads::Threads
   PRIVATE safetune_warnings safetune_sanitizers)
 
+include(${PROJECT_SOURCE_DIR}/cmake/embed_migrations.cmake)
+safetune_embed_migrations(${CMAKE_CURRENT_BINARY_DIR}/generated/migrations_embedded.cc)
+
 target_sources(safetune_server PRIVATE
+  ${CMAKE_CURRENT_BINARY_DIR}/generated/migrations_embedded.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/api.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/api_types.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/json_input.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/metrics.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/router.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/args.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/commands.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/migrate_command.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/serve_command.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/token_command.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/token_issuer.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/http/server.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/log.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/service/crypto.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/database.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/migrations.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/repository.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/sqlite.cc
 )
 # Each command of the CLI lives in its own file; areas append theirs here (one line each).
 target_sources(safetune_server PRIVATE

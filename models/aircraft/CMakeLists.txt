@@ -1,0 +1,7 @@
+target_sources(safetune_models PRIVATE
+  ${CMAKE_CURRENT_SOURCE_DIR}/damage.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/gtm_aero.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/gtm_data.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/gtm_simulator.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/modes.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/trim.cc)

@@ -1,0 +1,154 @@
+// `safetune serve`: the HTTP service on an embedded SQLite file.
+#include <iostream>
+
+#include "server/api/api.h"
+#include "server/cli/args.h"
+#include "server/cli/commands.h"
+#include "server/cli/token_issuer.h"
+#include "server/http/server.h"
+#include "server/log.h"
+#include "server/store/database.h"
+
+namespace safetune::cli {
+
+namespace {
+
+const std::vector<FlagSpec> kServeFlags = {
+    {"db", "PATH", "./safetune.db", "SQLite database file (created and migrated if needed)"},
+    {"listen", "HOST:PORT", "127.0.0.1:8080", "address to listen on ([::1]:8080 for IPv6)"},
+    {"io-threads", "N", "1", "network threads"},
+    {"workers", "N", "2", "worker threads for database and numerical work"},
+    {"queue-limit", "N", "64", "requests waiting or running on the workers before 503"},
+    {"max-body", "BYTES", "1048576", "request body limit (413 beyond it)"},
+    {"read-timeout-ms", "MS", "30000", "per-request read timeout and keep-alive idle limit"},
+    {"auth", "token|none", "token", "bearer tokens, or none (local development only)"},
+    {"quiet", "", "", "no access log lines (warnings and errors are still logged)"},
+};
+
+bool ParseListen(const std::string& s, std::string* host, unsigned short* port, std::string* why) {
+  std::string h;
+  std::string p;
+  if (!s.empty() && s[0] == '[') {
+    const auto close = s.find(']');
+    if (close == std::string::npos || close + 1 >= s.size() || s[close + 1] != ':') {
+      *why = "--listen must look like HOST:PORT or [IPv6]:PORT, got '" + s + "'";
+      return false;
+    }
+    h = s.substr(1, close - 1);
+    p = s.substr(close + 2);
+  } else {
+    const auto colon = s.rfind(':');
+    if (colon == std::string::npos) {
+      *why = "--listen must look like HOST:PORT, got '" + s + "'";
+      return false;
+    }
+    h = s.substr(0, colon);
+    p = s.substr(colon + 1);
+  }
+  if (h == "localhost") h = "127.0.0.1";
+  char* end = nullptr;
+  const long v = std::strtol(p.c_str(), &end, 10);
+  if (p.empty() || *end != '\0' || v < 0 || v > 65535) {
+    *why = "--listen port must be in [0, 65535], got '" + p + "'";
+    return false;
+  }
+  *host = h;
+  *port = static_cast<unsigned short>(v);
+  return true;
+}
+
+}  // namespace
+
+int RunServe(const std::vector<std::string>& argv) {
+  std::string why;
+  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kServeFlags, &why);
+  if (!args) {
+    std::cerr << "safetune serve: " << why << "\n";
+    return 2;
+  }
+  if (args->help_requested()) {
+    std::cout << "usage: safetune serve [FLAGS]\n\n" << FlagHelp(kServeFlags);
+    return 0;
+  }
+  http::ServerOptions server_options;
+  if (!ParseListen(args->Get("listen"), &server_options.address, &server_options.port, &why)) {
+    std::cerr << "safetune serve: " << why << "\n";
+    return 2;
+  }
+  auto io_threads = args->GetInt("io-threads", &why);
+  auto workers = io_threads ? args->GetInt("workers", &why) : std::nullopt;
+  auto queue_limit = workers ? args->GetInt("queue-limit", &why) : std::nullopt;
+  auto max_body = queue_limit ? args->GetInt("max-body", &why) : std::nullopt;
+  auto read_timeout = max_body ? args->GetInt("read-timeout-ms", &why) : std::nullopt;
+  if (!read_timeout) {
+    std::cerr << "safetune serve: " << why << "\n";
+    return 2;
+  }
+  const std::string auth = args->Get("auth");
+  if (auth != "token" && auth != "none") {
+    std::cerr << "safetune serve: --auth must be 'token' or 'none', got '" << auth << "'\n";
+    return 2;
+  }
+  server_options.io_threads = static_cast<int>(*io_threads);
+  server_options.max_body_bytes = static_cast<std::size_t>(std::max<long long>(0, *max_body));
+  server_options.read_timeout = std::chrono::milliseconds(*read_timeout);
+  server_options.access_log = !args->Has("quiet");
+  http::WorkerPool::Options pool_options{static_cast<int>(*workers),
+                                         static_cast<int>(*queue_limit)};
+  if (!server_options.IsValid(&why) || !pool_options.IsValid(&why)) {
+    std::cerr << "safetune serve: " << why << "\n";
+    return 2;
+  }
+
+  store::Database::Options db_options;
+  db_options.path = args->Get("db");
+  db_options.connections = pool_options.threads + 1;
+  store::MigrationSummary migrations;
+  std::unique_ptr<store::Database> db = store::Database::Open(db_options, &why, &migrations);
+  if (!db) {
+    LogError("cannot open the database", {{"db", db_options.path}, {"error", why}});
+    std::cerr << "safetune serve: " << why << "\n";
+    return 1;
+  }
+  LogInfo("database ready", {{"db", db_options.path}, {"schema", migrations.BriefReport()}});
+
+  if (auth == "token") {
+    std::optional<std::string> first = IssueFirstTokenIfNone(*db, "admin", &why);
+    if (!why.empty()) {
+      std::cerr << "safetune serve: " << why << "\n";
+      return 1;
+    }
+    if (first) {
+      std::cout << "First access token for principal 'admin' (shown once, store it now):\n"
+                << *first << "\n"
+                << std::flush;
+    }
+  } else {
+    LogWarn("AUTHENTICATION IS DISABLED (--auth none): every request acts as principal "
+            "'local-dev'. Use this only for local development, never with real patients.");
+  }
+
+  const ModelTypeRegistry registry = ModelTypeRegistry::BuiltIn();
+  api::Metrics metrics;
+  api::ApiOptions api_options;
+  api_options.auth = auth == "none" ? api::AuthMode::kNone : api::AuthMode::kToken;
+  api::Api api(*db, registry, metrics, api_options);
+  http::WorkerPool pool(pool_options);
+  http::HttpServer server(server_options, api, pool, metrics);
+  if (!server.Listen(&why)) {
+    LogError("cannot listen", {{"error", why}});
+    std::cerr << "safetune serve: " << why << "\n";
+    return 1;
+  }
+  LogInfo("listening", {{"address", server_options.address},
+                        {"port", server.port()},
+                        {"workers", pool_options.threads},
+                        {"io_threads", server_options.io_threads},
+                        {"auth", auth}});
+  server.Run();
+  db.reset();  // closes every SQLite connection (checkpointing the WAL)
+  LogInfo("stopped cleanly");
+  return 0;
+}
+
+}  // namespace safetune::cli

@@ -1,0 +1,64 @@
+// Database: the service's SQLite file, migrated, with a small pool of connections (one per
+// concurrently running handler; SQLite connections must not be shared between threads).
+//
+//   std::string why;
+//   auto db = Database::Open({.path = "safetune.db", .connections = 4}, &why);
+//   if (!db) { fatal(why); }
+//   Database::Lease conn = db->Acquire();   // blocks until a connection is free
+//   Transaction tx(*conn, TxMode::kImmediate); ...
+#pragma once
+
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "server/store/migrations.h"
+#include "server/store/sqlite.h"
+
+namespace safetune::store {
+
+class Database {
+ public:
+  struct Options {
+    std::string path = "safetune.db";  // ":memory:" for tests (forces one connection)
+    int connections = 4;
+    int busy_timeout_ms = 5000;
+    bool IsValid(std::string* why) const;
+  };
+
+  // Opens, applies migrations, and opens the pool. std::nullopt-like: nullptr and *why set when
+  // the file cannot be opened, a migration fails, or the database is newer than the binary.
+  static std::unique_ptr<Database> Open(const Options& options, std::string* why,
+                                        MigrationSummary* migrations = nullptr);
+
+  class Lease {
+   public:
+    Lease(Database* db, std::unique_ptr<Connection> conn) : db_(db), conn_(std::move(conn)) {}
+    Lease(Lease&&) = default;
+    Lease& operator=(Lease&&) = delete;
+    Lease(const Lease&) = delete;
+    ~Lease();
+    Connection& operator*() { return *conn_; }
+    Connection* operator->() { return conn_.get(); }
+
+   private:
+    Database* db_;
+    std::unique_ptr<Connection> conn_;
+  };
+
+  Lease Acquire();
+  const std::string& path() const { return options_.path; }
+
+ private:
+  explicit Database(Options options) : options_(std::move(options)) {}
+  void Release(std::unique_ptr<Connection> conn);
+
+  Options options_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::vector<std::unique_ptr<Connection>> idle_;
+};
+
+}  // namespace safetune::store

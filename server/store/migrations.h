@@ -1,0 +1,45 @@
+// Schema migrations: migrations/NNNN_name.sql, embedded into the binary at build time.
+//
+// ApplyMigrations() brings a database to the newest version this binary knows. Each migration
+// runs in its own BEGIN IMMEDIATE transaction together with its `PRAGMA user_version` bump, so a
+// crash leaves the database at a whole version. A database whose user_version is newer than the
+// binary is refused (status kDatabaseNewer) and left untouched.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "server/store/sqlite.h"
+
+namespace safetune::store {
+
+struct Migration {
+  int version;       // NNNN; versions are 1, 2, 3, ... without gaps
+  const char* name;  // file name without extension
+  const char* sql;
+};
+
+// The migrations compiled into this binary, in version order.
+const std::vector<Migration>& EmbeddedMigrations();
+
+enum class MigrationStatus { kUpToDate, kApplied, kDatabaseNewer, kFailed };
+const char* ToString(MigrationStatus s);
+
+struct MigrationSummary {
+  MigrationStatus status = MigrationStatus::kFailed;
+  int from_version = 0;
+  int to_version = 0;
+  std::vector<std::string> applied;  // names, in order
+  std::string message;
+  bool IsUsable() const {
+    return status == MigrationStatus::kUpToDate || status == MigrationStatus::kApplied;
+  }
+  std::string BriefReport() const;
+};
+
+MigrationSummary ApplyMigrations(Connection& db, const std::vector<Migration>& migrations);
+inline MigrationSummary ApplyMigrations(Connection& db) {
+  return ApplyMigrations(db, EmbeddedMigrations());
+}
+
+}  // namespace safetune::store

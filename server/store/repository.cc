@@ -1,0 +1,239 @@
+#include "server/store/repository.h"
+
+namespace safetune::store {
+
+PrincipalRow UpsertPrincipal(Connection& db, const std::string& name, const std::string& now) {
+  db.Prepare("INSERT INTO principals(name, created_at) VALUES (?1, ?2) "
+             "ON CONFLICT(name) DO NOTHING")
+      .Bind(1, name)
+      .Bind(2, now)
+      .Run();
+  Statement st = db.Prepare("SELECT id, name, created_at FROM principals WHERE name = ?1");
+  st.Bind(1, name);
+  st.Step();
+  return {st.Int(0), st.Text(1), st.Text(2)};
+}
+
+void InsertToken(Connection& db, const std::string& token_id, std::int64_t principal_id,
+                 const Blob& secret_sha256, const std::string& now) {
+  db.Prepare("INSERT INTO tokens(token_id, principal_id, secret_sha256, created_at) "
+             "VALUES (?1, ?2, ?3, ?4)")
+      .Bind(1, token_id)
+      .Bind(2, principal_id)
+      .BindBlob(3, secret_sha256)
+      .Bind(4, now)
+      .Run();
+}
+
+std::optional<TokenRow> FindToken(Connection& db, const std::string& token_id) {
+  Statement st = db.Prepare(
+      "SELECT t.token_id, t.principal_id, p.name, t.secret_sha256, t.revoked_at IS NOT NULL "
+      "FROM tokens t JOIN principals p ON p.id = t.principal_id WHERE t.token_id = ?1");
+  st.Bind(1, token_id);
+  if (!st.Step()) return std::nullopt;
+  return TokenRow{st.Text(0), st.Int(1), st.Text(2), st.Blob(3), st.Int(4) != 0};
+}
+
+namespace {
+constexpr const char* kSessionColumns =
+    "id, principal_id, model_type, subject_id, name, space, safety, lambda, seed, state, "
+    "create_sha256, observation_count, created_at, updated_at, rowid";
+
+SessionRow ReadSession(const Statement& st) {
+  SessionRow r;
+  r.id = st.Text(0);
+  r.principal_id = st.Int(1);
+  r.model_type = st.Text(2);
+  r.subject_id = st.Text(3);
+  r.name = st.OptionalText(4);
+  r.space_json = st.Text(5);
+  r.safety_json = st.Text(6);
+  r.lambda = st.Double(7);
+  r.seed = st.Int(8);
+  r.state = st.Text(9);
+  r.create_sha256 = st.Blob(10);
+  r.observation_count = st.Int(11);
+  r.created_at = st.Text(12);
+  r.updated_at = st.Text(13);
+  r.rowid = st.Int(14);
+  return r;
+}
+
+constexpr const char* kObservationColumns =
+    "id, session_id, seq, setting, outcome, status, suggestion_id, idempotency_key, "
+    "request_sha256, created_at";
+
+ObservationRow ReadObservation(const Statement& st) {
+  ObservationRow r;
+  r.id = st.Text(0);
+  r.session_id = st.Text(1);
+  r.seq = st.Int(2);
+  r.setting_json = st.Text(3);
+  r.outcome_json = st.OptionalText(4);
+  r.status = st.Text(5);
+  r.suggestion_id = st.OptionalText(6);
+  r.idempotency_key = st.OptionalText(7);
+  r.request_sha256 = st.Blob(8);
+  r.created_at = st.Text(9);
+  return r;
+}
+}  // namespace
+
+void InsertSession(Connection& db, const SessionRow& r) {
+  db.Prepare("INSERT INTO sessions(id, principal_id, model_type, subject_id, name, space, safety, "
+             "lambda, seed, state, create_sha256, observation_count, created_at, updated_at) "
+             "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, 0, ?12, ?12)")
+      .Bind(1, r.id)
+      .Bind(2, r.principal_id)
+      .Bind(3, r.model_type)
+      .Bind(4, r.subject_id)
+      .Bind(5, r.name)
+      .Bind(6, r.space_json)
+      .Bind(7, r.safety_json)
+      .Bind(8, r.lambda)
+      .Bind(9, r.seed)
+      .Bind(10, r.state)
+      .BindBlob(11, r.create_sha256)
+      .Bind(12, r.created_at)
+      .Run();
+}
+
+std::optional<SessionRow> FindSession(Connection& db, std::int64_t principal_id,
+                                      const std::string& id) {
+  Statement st = db.Prepare(std::string("SELECT ") + kSessionColumns +
+                            " FROM sessions WHERE id = ?1 AND principal_id = ?2");
+  st.Bind(1, id).Bind(2, principal_id);
+  if (!st.Step()) return std::nullopt;
+  return ReadSession(st);
+}
+
+std::optional<SessionRow> FindSessionByName(Connection& db, std::int64_t principal_id,
+                                            const std::string& name) {
+  Statement st = db.Prepare(std::string("SELECT ") + kSessionColumns +
+                            " FROM sessions WHERE name = ?1 AND principal_id = ?2");
+  st.Bind(1, name).Bind(2, principal_id);
+  if (!st.Step()) return std::nullopt;
+  return ReadSession(st);
+}
+
+std::vector<SessionRow> ListSessions(Connection& db, std::int64_t principal_id,
+                                     const std::optional<std::string>& subject_id,
+                                     std::int64_t after_rowid, int limit) {
+  Statement st = db.Prepare(std::string("SELECT ") + kSessionColumns +
+                            " FROM sessions WHERE principal_id = ?1 AND rowid > ?2 "
+                            "AND (?3 IS NULL OR subject_id = ?3) ORDER BY rowid LIMIT ?4");
+  st.Bind(1, principal_id).Bind(2, after_rowid).Bind(3, subject_id).Bind(4, limit);
+  std::vector<SessionRow> out;
+  while (st.Step()) out.push_back(ReadSession(st));
+  return out;
+}
+
+void UpdateSessionSafety(Connection& db, const std::string& id, const std::string& safety_json,
+                         const std::string& now) {
+  db.Prepare("UPDATE sessions SET safety = ?2, updated_at = ?3 WHERE id = ?1")
+      .Bind(1, id)
+      .Bind(2, safety_json)
+      .Bind(3, now)
+      .Run();
+}
+
+void ArchiveSession(Connection& db, const std::string& id, const std::string& now) {
+  db.Prepare("UPDATE sessions SET state = 'archived', updated_at = ?2 WHERE id = ?1")
+      .Bind(1, id)
+      .Bind(2, now)
+      .Run();
+}
+
+std::int64_t CountActiveSessions(Connection& db) {
+  Statement st = db.Prepare("SELECT count(*) FROM sessions WHERE state = 'active'");
+  st.Step();
+  return st.Int(0);
+}
+
+ObservationRow InsertObservation(Connection& db, ObservationRow row, const std::string& now) {
+  Statement next = db.Prepare(
+      "UPDATE sessions SET observation_count = observation_count + 1, updated_at = ?2 "
+      "WHERE id = ?1 RETURNING observation_count");
+  next.Bind(1, row.session_id).Bind(2, now);
+  if (!next.Step()) throw StoreError(0, "session " + row.session_id + " vanished");
+  row.seq = next.Int(0);
+  next.Run();
+  row.created_at = now;
+  db.Prepare("INSERT INTO observations(id, session_id, seq, setting, outcome, status, "
+             "suggestion_id, idempotency_key, request_sha256, created_at) "
+             "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)")
+      .Bind(1, row.id)
+      .Bind(2, row.session_id)
+      .Bind(3, row.seq)
+      .Bind(4, row.setting_json)
+      .Bind(5, row.outcome_json)
+      .Bind(6, row.status)
+      .Bind(7, row.suggestion_id)
+      .Bind(8, row.idempotency_key)
+      .BindBlob(9, row.request_sha256)
+      .Bind(10, row.created_at)
+      .Run();
+  return row;
+}
+
+std::optional<ObservationRow> FindObservationByKey(Connection& db, const std::string& session_id,
+                                                   const std::string& idempotency_key) {
+  Statement st = db.Prepare(std::string("SELECT ") + kObservationColumns +
+                            " FROM observations WHERE session_id = ?1 AND idempotency_key = ?2");
+  st.Bind(1, session_id).Bind(2, idempotency_key);
+  if (!st.Step()) return std::nullopt;
+  return ReadObservation(st);
+}
+
+std::vector<ObservationRow> ListObservations(Connection& db, const std::string& session_id,
+                                             std::int64_t after_seq, int limit) {
+  Statement st = db.Prepare(std::string("SELECT ") + kObservationColumns +
+                            " FROM observations WHERE session_id = ?1 AND seq > ?2 "
+                            "ORDER BY seq LIMIT ?3");
+  st.Bind(1, session_id).Bind(2, after_seq).Bind(3, limit);
+  std::vector<ObservationRow> out;
+  while (st.Step()) out.push_back(ReadObservation(st));
+  return out;
+}
+
+bool SuggestionExists(Connection& db, const std::string& session_id,
+                      const std::string& suggestion_id) {
+  Statement st = db.Prepare("SELECT 1 FROM suggestions WHERE id = ?1 AND session_id = ?2");
+  st.Bind(1, suggestion_id).Bind(2, session_id);
+  return st.Step();
+}
+
+void AppendAudit(Connection& db, const AuditEntry& e, const std::string& now) {
+  Statement st = db.Prepare(
+      "INSERT INTO audit_log(at, principal_id, action, resource, request_id, detail) "
+      "VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
+  st.Bind(1, now);
+  if (e.principal_id) {
+    st.Bind(2, *e.principal_id);
+  } else {
+    st.BindNull(2);
+  }
+  st.Bind(3, e.action).Bind(4, e.resource).Bind(5, e.request_id).Bind(6, e.detail_json);
+  st.Run();
+}
+
+std::vector<AuditRow> ListAudit(Connection& db, int limit) {
+  Statement st = db.Prepare(
+      "SELECT id, at, principal_id, action, resource, request_id FROM audit_log "
+      "ORDER BY id LIMIT ?1");
+  st.Bind(1, limit);
+  std::vector<AuditRow> out;
+  while (st.Step()) {
+    AuditRow r;
+    r.id = st.Int(0);
+    r.at = st.Text(1);
+    if (!st.IsNull(2)) r.principal_id = st.Int(2);
+    r.action = st.Text(3);
+    r.resource = st.OptionalText(4);
+    r.request_id = st.OptionalText(5);
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+}  // namespace safetune::store

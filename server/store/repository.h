@@ -1,0 +1,114 @@
+// Repositories: SQL only. Rows in, rows out; no validation, no HTTP. Callers own transactions.
+//
+// JSON columns (space, safety, setting, outcome, provenance) are stored as the compact text the
+// API layer produced, so a stored resource renders byte-for-byte the same after a restart.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "server/store/sqlite.h"
+
+namespace safetune::store {
+
+using Blob = std::vector<unsigned char>;
+
+// ---- principals and tokens ----
+struct PrincipalRow {
+  std::int64_t id = 0;
+  std::string name;
+  std::string created_at;
+};
+// Inserts a principal, or returns the existing one of that name.
+PrincipalRow UpsertPrincipal(Connection& db, const std::string& name, const std::string& now);
+void InsertToken(Connection& db, const std::string& token_id, std::int64_t principal_id,
+                 const Blob& secret_sha256, const std::string& now);
+struct TokenRow {
+  std::string token_id;
+  std::int64_t principal_id = 0;
+  std::string principal_name;
+  Blob secret_sha256;
+  bool revoked = false;
+};
+std::optional<TokenRow> FindToken(Connection& db, const std::string& token_id);
+
+// ---- sessions ----
+struct SessionRow {
+  std::string id;
+  std::int64_t principal_id = 0;
+  std::string model_type;
+  std::string subject_id;
+  std::optional<std::string> name;
+  std::string space_json;
+  std::string safety_json;
+  double lambda = 1.0;
+  std::int64_t seed = 0;
+  std::string state;  // active | archived
+  Blob create_sha256;
+  std::int64_t observation_count = 0;
+  std::string created_at;
+  std::string updated_at;
+  std::int64_t rowid = 0;  // for keyset pagination
+};
+void InsertSession(Connection& db, const SessionRow& row);
+// Only the principal's own sessions are visible.
+std::optional<SessionRow> FindSession(Connection& db, std::int64_t principal_id,
+                                      const std::string& id);
+std::optional<SessionRow> FindSessionByName(Connection& db, std::int64_t principal_id,
+                                            const std::string& name);
+// Sessions with rowid > after_rowid, oldest first, at most `limit`.
+std::vector<SessionRow> ListSessions(Connection& db, std::int64_t principal_id,
+                                     const std::optional<std::string>& subject_id,
+                                     std::int64_t after_rowid, int limit);
+void UpdateSessionSafety(Connection& db, const std::string& id, const std::string& safety_json,
+                         const std::string& now);
+void ArchiveSession(Connection& db, const std::string& id, const std::string& now);
+std::int64_t CountActiveSessions(Connection& db);
+
+// ---- observations ----
+struct ObservationRow {
+  std::string id;
+  std::string session_id;
+  std::int64_t seq = 0;
+  std::string setting_json;
+  std::optional<std::string> outcome_json;
+  std::string status;
+  std::optional<std::string> suggestion_id;
+  std::optional<std::string> idempotency_key;
+  Blob request_sha256;
+  std::string created_at;
+};
+// Assigns seq = observation_count + 1 and bumps the session's count; returns the stored row.
+ObservationRow InsertObservation(Connection& db, ObservationRow row, const std::string& now);
+std::optional<ObservationRow> FindObservationByKey(Connection& db, const std::string& session_id,
+                                                   const std::string& idempotency_key);
+// Observations with seq > after_seq, in order, at most `limit`.
+std::vector<ObservationRow> ListObservations(Connection& db, const std::string& session_id,
+                                             std::int64_t after_seq, int limit);
+
+// ---- suggestions ----
+bool SuggestionExists(Connection& db, const std::string& session_id,
+                      const std::string& suggestion_id);
+
+// ---- audit ----
+struct AuditEntry {
+  std::optional<std::int64_t> principal_id;
+  std::string action;  // e.g. "session.create"
+  std::optional<std::string> resource;
+  std::optional<std::string> request_id;
+  std::optional<std::string> detail_json;
+};
+void AppendAudit(Connection& db, const AuditEntry& entry, const std::string& now);
+struct AuditRow {
+  std::int64_t id = 0;
+  std::string at;
+  std::optional<std::int64_t> principal_id;
+  std::string action;
+  std::optional<std::string> resource;
+  std::optional<std::string> request_id;
+};
+std::vector<AuditRow> ListAudit(Connection& db, int limit);
+
+}  // namespace safetune::store
