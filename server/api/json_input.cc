@@ -37,6 +37,14 @@ Decoded<nlohmann::json> ParseBody(const std::string& body) {
     if (const auto pos = what.find("parse error"); pos != std::string::npos) what = what.substr(pos);
     out.error = ApiError::BadRequest("invalid_json", "the request body is not valid JSON: " + what);
     return out;
+  } catch (const nlohmann::json::out_of_range&) {
+    // 1e999 and friends: the parser refuses numbers that overflow a double.
+    out.error = ApiError::BadRequest("non_finite_number",
+                                     "numbers must be finite; a literal overflows a double");
+    return out;
+  } catch (const nlohmann::json::exception&) {
+    out.error = ApiError::BadRequest("invalid_json", "the request body is not valid JSON");
+    return out;
   }
   if (!j.is_object()) {
     out.error = ApiError::BadRequest("invalid_argument", "the request body must be a JSON object");

@@ -1,5 +1,6 @@
 #include "server/api/router.h"
 
+#include <algorithm>
 #include <sstream>
 
 namespace safetune::api {
@@ -92,7 +93,7 @@ RouteMatch Router::Match(const std::string& method, const std::string& target) c
     }
   }
   const std::vector<std::string> parts = SplitPath(path);
-  std::string allow;
+  std::vector<std::string> allowed;
   for (const Route& r : routes_) {
     std::map<std::string, std::string> params;
     if (!MatchPattern(r.pattern, parts, &params)) continue;
@@ -102,10 +103,11 @@ RouteMatch Router::Match(const std::string& method, const std::string& target) c
       m.status = 200;
       return m;
     }
-    allow += (allow.empty() ? "" : ", ") + r.method;
+    allowed.push_back(r.method);
   }
-  m.status = allow.empty() ? 404 : 405;
-  m.allow = allow;
+  std::sort(allowed.begin(), allowed.end());
+  for (const std::string& a : allowed) m.allow += (m.allow.empty() ? "" : ", ") + a;
+  m.status = allowed.empty() ? 404 : 405;
   return m;
 }
 

@@ -1,0 +1,3 @@
+safetune_add_gtest(models_admets_test
+  SOURCES admets_model_type_test.cc
+  LIBS safetune_models)

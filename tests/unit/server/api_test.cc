@@ -1,0 +1,381 @@
+// The v1 handlers, driven through Api::Handle without sockets.
+#include "server/api/api.h"
+
+#include <gtest/gtest.h>
+
+#include "server/cli/token_issuer.h"
+#include "server/store/repository.h"
+
+namespace safetune::api {
+namespace {
+
+using nlohmann::json;
+
+class ApiTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string why;
+    db_ = store::Database::Open({.path = ":memory:"}, &why);
+    ASSERT_TRUE(db_) << why;
+    api_ = std::make_unique<Api>(*db_, registry_, metrics_, ApiOptions{});
+    alice_ = cli::IssueToken(*db_, "alice", &why).value();
+    bob_ = cli::IssueToken(*db_, "bob", &why).value();
+  }
+
+  ApiResponse Call(const std::string& method, const std::string& target, const std::string& body = "",
+                   const std::string& token = "", std::map<std::string, std::string> headers = {}) {
+    ApiRequest r;
+    r.method = method;
+    r.target = target;
+    r.body = body;
+    r.request_id = "req-test";
+    r.headers = std::move(headers);
+    if (!body.empty() && !r.headers.count("content-type")) r.headers["content-type"] = "application/json";
+    r.headers["authorization"] = "Bearer " + (token.empty() ? alice_ : token);
+    return api_->Handle(r);
+  }
+  static json Body(const ApiResponse& r) { return json::parse(r.body); }
+  static std::string Code(const ApiResponse& r) { return Body(r).at("error").at("code"); }
+  static std::string Field(const ApiResponse& r) { return Body(r).at("error").value("field", ""); }
+
+  std::string CreateSession(const std::string& extra = "") {
+    ApiResponse r = Call("POST", "/v1/sessions",
+                         R"({"model_type": "admets", "subject_id": "rat1")" + extra + "}");
+    EXPECT_EQ(r.status, 201) << r.body;
+    return Body(r).at("id");
+  }
+  std::int64_t Count(const std::string& table) {
+    store::Database::Lease c = db_->Acquire();
+    store::Statement st = c->Prepare("SELECT count(*) FROM " + table);
+    st.Step();
+    return st.Int(0);
+  }
+
+  ModelTypeRegistry registry_ = ModelTypeRegistry::BuiltIn();
+  Metrics metrics_;
+  std::unique_ptr<store::Database> db_;
+  std::unique_ptr<Api> api_;
+  std::string alice_;
+  std::string bob_;
+};
+
+TEST_F(ApiTest, ModelTypesListAdmetsWithSchemaAndDefaults) {
+  ApiResponse r = Call("GET", "/v1/model-types");
+  ASSERT_EQ(r.status, 200);
+  const json items = Body(r).at("items");
+  ASSERT_EQ(items.size(), 1u);
+  EXPECT_EQ(items[0].at("name"), "admets");
+  EXPECT_EQ(items[0].at("space").at("amplitude").at("max").at("default"), 4.0);
+}
+
+TEST_F(ApiTest, CreateFillsDefaultsAndGetReturnsTheSameResource) {
+  ApiResponse r = Call("POST", "/v1/sessions",
+                       R"({"model_type": "admets", "subject_id": "rat1", "seed": 7,
+                           "safety": {"epsilon": 0.1, "hard_max": 3.0}})");
+  ASSERT_EQ(r.status, 201) << r.body;
+  const json s = Body(r);
+  EXPECT_EQ(s.at("safety").at("epsilon"), 0.1);
+  EXPECT_EQ(s.at("safety").at("hard_max"), 3.0);
+  EXPECT_EQ(s.at("safety").at("max_step"), 1.0);
+  EXPECT_EQ(s.at("safety").at("threshold"), 0.0);
+  EXPECT_EQ(s.at("seed"), 7);
+  EXPECT_EQ(s.at("state"), "active");
+  ApiResponse g = Call("GET", "/v1/sessions/" + s.at("id").get<std::string>());
+  ASSERT_EQ(g.status, 200);
+  EXPECT_EQ(Body(g), s);
+  EXPECT_EQ(Count("audit_log"), 3) << "two token.create entries and one session.create";
+}
+
+TEST_F(ApiTest, GetOrCreateByName) {
+  const std::string body = R"({"model_type": "admets", "subject_id": "rat1", "name": "r1-a"})";
+  ApiResponse first = Call("POST", "/v1/sessions", body);
+  ASSERT_EQ(first.status, 201);
+  ApiResponse again = Call("POST", "/v1/sessions", body);
+  EXPECT_EQ(again.status, 200);
+  EXPECT_EQ(Body(again).at("id"), Body(first).at("id"));
+  ApiResponse different =
+      Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "rat2", "name": "r1-a"})");
+  EXPECT_EQ(different.status, 409);
+  EXPECT_EQ(Code(different), "name_conflict");
+  ApiResponse other_principal = Call("POST", "/v1/sessions", body, bob_);
+  EXPECT_EQ(other_principal.status, 201) << "names are per principal";
+  EXPECT_EQ(Count("sessions"), 2);
+}
+
+TEST_F(ApiTest, CreateValidatesEveryFieldAndWritesNothingOnFailure) {
+  struct Case {
+    std::string body;
+    int status;
+    std::string field;
+  };
+  const std::vector<Case> cases = {
+      {R"({"subject_id": "r"})", 400, "model_type"},
+      {R"({"model_type": "admets"})", 400, "subject_id"},
+      {R"({"model_type": 5, "subject_id": "r"})", 400, "model_type"},
+      {R"({"model_type": "admets", "subject_id": "r", "colour": 1})", 400, "colour"},
+      {R"({"model_type": "nope", "subject_id": "r"})", 422, "model_type"},
+      {R"({"model_type": "admets", "subject_id": "r", "seed": 1.5})", 400, "seed"},
+      {R"({"model_type": "admets", "subject_id": "r", "seed": -1})", 422, "seed"},
+      {R"({"model_type": "admets", "subject_id": "r", "safety": {"epsilon": 0.7}})", 422,
+       "safety.epsilon"},
+      {R"({"model_type": "admets", "subject_id": "r", "safety": {"epsilon": 0}})", 422,
+       "safety.epsilon"},
+      {R"({"model_type": "admets", "subject_id": "r", "safety": {"epsilon": "0.1"}})", 400,
+       "safety.epsilon"},
+      {R"({"model_type": "admets", "subject_id": "r", "safety": {"hard_max": 9}})", 422,
+       "safety.hard_max"},
+      {R"({"model_type": "admets", "subject_id": "r", "safety": {"max_step": 0}})", 422,
+       "safety.max_step"},
+      {R"({"model_type": "admets", "subject_id": "r", "safety": {"eps": 0.1}})", 400, "safety.eps"},
+      {R"({"model_type": "admets", "subject_id": "r", "space": {"amplitude": {"min": 3, "max": 2}}})",
+       422, "space.amplitude.max"},
+      {R"({"model_type": "admets", "subject_id": "r", "space": {"amplitude": {"step": 0.00001}}})",
+       422, "space.amplitude.step"},
+      {R"({"model_type": "admets", "subject_id": "r", "lambda": -1})", 422, "lambda"},
+      {R"({"model_type": "admets", "subject_id": "r", "lambda": 1e999})", 400, ""},
+      {R"({"model_type": "admets", "subject_id": "r", "lambda": -1e999})", 400, ""},
+      {R"({"model_type": "admets", "subject_id": ""})", 422, "subject_id"},
+  };
+  for (const Case& c : cases) {
+    ApiResponse r = Call("POST", "/v1/sessions", c.body);
+    EXPECT_EQ(r.status, c.status) << c.body << " -> " << r.body;
+    if (!c.field.empty()) {
+      EXPECT_EQ(Field(r), c.field) << c.body;
+    }
+    EXPECT_TRUE(Body(r).at("error").contains("message"));
+  }
+  EXPECT_EQ(Count("sessions"), 0);
+  EXPECT_EQ(Count("audit_log"), 2) << "only the two token.create entries";
+}
+
+TEST_F(ApiTest, ListFiltersBySubjectAndPaginates) {
+  for (int i = 0; i < 5; ++i) CreateSession();
+  CreateSession();
+  Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "rat9"})");
+  std::vector<std::string> ids;
+  std::string token;
+  for (int page = 0; page < 10; ++page) {
+    std::string target = "/v1/sessions?subject=rat1&page_size=4";
+    if (!token.empty()) target += "&page_token=" + token;
+    ApiResponse r = Call("GET", target);
+    ASSERT_EQ(r.status, 200) << r.body;
+    const json b = Body(r);
+    for (const json& s : b.at("items")) {
+      EXPECT_EQ(s.at("subject_id"), "rat1");
+      ids.push_back(s.at("id"));
+    }
+    if (b.at("next_page_token").is_null()) break;
+    token = b.at("next_page_token");
+  }
+  EXPECT_EQ(ids.size(), 6u);
+  EXPECT_EQ(Call("GET", "/v1/sessions?page_size=0").status, 400);
+  EXPECT_EQ(Call("GET", "/v1/sessions?page_size=500").status, 400);
+  EXPECT_EQ(Call("GET", "/v1/sessions?page_token=zz").status, 400);
+  EXPECT_EQ(Call("GET", "/v1/sessions?colour=red").status, 400);
+  EXPECT_EQ(Body(Call("GET", "/v1/sessions", "", bob_)).at("items").size(), 0u);
+}
+
+TEST_F(ApiTest, AuthenticationAndOwnership) {
+  const std::string id = CreateSession();
+  ApiRequest r;
+  r.method = "GET";
+  r.target = "/v1/sessions/" + id;
+  EXPECT_EQ(api_->Handle(r).status, 401);
+  r.headers["authorization"] = "Bearer st_0000000000000000_" + std::string(64, '0');
+  ApiResponse wrong = api_->Handle(r);
+  EXPECT_EQ(wrong.status, 401);
+  EXPECT_EQ(Code(wrong), "unauthenticated");
+  r.headers["authorization"] = "Basic dXNlcjpwYXNz";
+  EXPECT_EQ(api_->Handle(r).status, 401);
+  // Right id, wrong secret.
+  std::string forged = alice_;
+  forged.back() = forged.back() == '0' ? '1' : '0';
+  EXPECT_EQ(Call("GET", "/v1/sessions/" + id, "", forged).status, 401);
+  EXPECT_EQ(Call("GET", "/v1/sessions/" + id, "", bob_).status, 404);
+  EXPECT_EQ(Call("POST", "/v1/sessions/" + id + "/observations",
+                 R"({"setting": {"amplitude": 1}, "outcome": {"ds": 0.1}, "status": "completed"})",
+                 bob_)
+                .status,
+            404);
+  EXPECT_EQ(Count("observations"), 0);
+  r.target = "/healthz";
+  r.headers.clear();
+  EXPECT_EQ(api_->Handle(r).status, 200) << "health needs no token";
+}
+
+TEST_F(ApiTest, ObservationsAreIdempotentByKey) {
+  const std::string id = CreateSession();
+  const std::string obs = R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "completed"})";
+  const std::string target = "/v1/sessions/" + id + "/observations";
+  ApiResponse first = Call("POST", target, obs, "", {{"idempotency-key", "k-1"}});
+  ASSERT_EQ(first.status, 201) << first.body;
+  ApiResponse repeat = Call("POST", target, obs, "", {{"idempotency-key", "k-1"}});
+  EXPECT_EQ(repeat.status, 200);
+  EXPECT_EQ(Body(repeat), Body(first));
+  ApiResponse conflict = Call("POST", target,
+                              R"({"setting": {"amplitude": 0.6}, "outcome": {"ds": 0.3}, "status": "completed"})",
+                              "", {{"idempotency-key", "k-1"}});
+  EXPECT_EQ(conflict.status, 409);
+  EXPECT_EQ(Code(conflict), "idempotency_conflict");
+  EXPECT_EQ(Call("POST", target, obs, "", {{"idempotency-key", std::string(200, 'k')}}).status, 400);
+  ApiResponse second = Call("POST", target, obs);
+  EXPECT_EQ(second.status, 201);
+  EXPECT_EQ(Body(second).at("seq"), 2);
+  EXPECT_EQ(Count("observations"), 2);
+  EXPECT_EQ(Body(Call("GET", "/v1/sessions/" + id)).at("observation_count"), 2);
+}
+
+TEST_F(ApiTest, ObservationValidation) {
+  const std::string id = CreateSession(R"(, "space": {"amplitude": {"max": 3}})");
+  const std::string target = "/v1/sessions/" + id + "/observations";
+  struct Case {
+    std::string body;
+    int status;
+    std::string field;
+  };
+  const std::vector<Case> cases = {
+      {R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}})", 400, "status"},
+      {R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "done"})", 422, "status"},
+      {R"({"outcome": {"ds": 0.3}, "status": "completed"})", 400, "setting"},
+      {R"({"setting": {"amplitude": 0.5}, "status": "completed"})", 400, "outcome"},
+      {R"({"setting": {"amplitude": 0.5}, "status": "adverse"})", 400, "outcome"},
+      {R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "failed"})", 422, "outcome"},
+      {R"({"setting": {"amplitude": 3.5}, "outcome": {"ds": 0.3}, "status": "completed"})", 422,
+       "setting.amplitude"},
+      {R"({"setting": {"amplitude": "1"}, "outcome": {"ds": 0.3}, "status": "completed"})", 400,
+       "setting.amplitude"},
+      {R"({"setting": {"volts": 1}, "outcome": {"ds": 0.3}, "status": "completed"})", 400,
+       "setting.volts"},
+      {R"({"setting": {"amplitude": 1}, "outcome": {"ds": 1.5}, "status": "completed"})", 422,
+       "outcome.ds"},
+      {R"({"setting": {"amplitude": 1}, "outcome": {"ds": 0.1}, "status": "completed", "suggestion_id": "sug_x"})",
+       422, "suggestion_id"},
+      {R"({"setting": {"amplitude": 1}, "outcome": {"ds": 0.1}, "status": "completed", "note": 1})", 400,
+       "note"},
+  };
+  for (const Case& c : cases) {
+    ApiResponse r = Call("POST", target, c.body);
+    EXPECT_EQ(r.status, c.status) << c.body << " -> " << r.body;
+    EXPECT_EQ(Field(r), c.field) << c.body;
+  }
+  EXPECT_EQ(Count("observations"), 0);
+  EXPECT_EQ(Call("POST", target, R"({"setting": {"amplitude": 1}, "status": "aborted"})").status, 201);
+  EXPECT_EQ(Call("POST", target, R"({"setting": {"amplitude": 1}, "outcome": null, "status": "failed"})").status,
+            201);
+  EXPECT_EQ(Call("POST", target, R"({"setting": {"amplitude": 2.9}, "outcome": {"ds": -0.4}, "status": "adverse"})")
+                .status,
+            201);
+}
+
+TEST_F(ApiTest, ObservationListPaginatesInOrder) {
+  const std::string id = CreateSession();
+  const std::string target = "/v1/sessions/" + id + "/observations";
+  for (int i = 0; i < 7; ++i) {
+    ASSERT_EQ(Call("POST", target,
+                   R"({"setting": {"amplitude": )" + std::to_string(0.1 * i) +
+                       R"(}, "outcome": {"ds": 0.1}, "status": "completed"})")
+                  .status,
+              201);
+  }
+  std::vector<int> seqs;
+  std::string token;
+  do {
+    ApiResponse r = Call("GET", target + "?page_size=3" + (token.empty() ? "" : "&page_token=" + token));
+    ASSERT_EQ(r.status, 200);
+    const json page = Body(r);
+    for (const json& o : page.at("items")) seqs.push_back(o.at("seq"));
+    const json next = page.at("next_page_token");
+    token = next.is_null() ? "" : next.get<std::string>();
+  } while (!token.empty());
+  EXPECT_EQ(seqs, (std::vector<int>{1, 2, 3, 4, 5, 6, 7}));
+  // A session page token is not an observation page token.
+  for (int i = 0; i < 3; ++i) CreateSession();
+  const json sessions = Body(Call("GET", "/v1/sessions?page_size=1"));
+  EXPECT_EQ(Call("GET", target + "?page_token=" + sessions.at("next_page_token").get<std::string>()).status,
+            400);
+}
+
+TEST_F(ApiTest, PatchChangesLimitsWithAnAuditEntryAndArchiveFreezesTheSession) {
+  const std::string id = CreateSession();
+  ApiResponse p = Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"epsilon": 0.2, "max_step": 0.5}})");
+  ASSERT_EQ(p.status, 200) << p.body;
+  EXPECT_EQ(Body(p).at("safety").at("epsilon"), 0.2);
+  EXPECT_EQ(Body(p).at("safety").at("max_step"), 0.5);
+  EXPECT_EQ(Body(Call("GET", "/v1/sessions/" + id)).at("safety").at("epsilon"), 0.2);
+  const std::int64_t audits = Count("audit_log");
+  ApiResponse bad = Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"epsilon": 0.9}})");
+  EXPECT_EQ(bad.status, 422);
+  EXPECT_EQ(Field(bad), "safety.epsilon");
+  EXPECT_EQ(Call("PATCH", "/v1/sessions/" + id, R"({"lambda": 2})").status, 400);
+  EXPECT_EQ(Call("PATCH", "/v1/sessions/" + id, R"({})").status, 400);
+  EXPECT_EQ(Body(Call("GET", "/v1/sessions/" + id)).at("safety").at("epsilon"), 0.2);
+  EXPECT_EQ(Count("audit_log"), audits);
+
+  ApiResponse a = Call("POST", "/v1/sessions/" + id + "/archive");
+  ASSERT_EQ(a.status, 200) << a.body;
+  EXPECT_EQ(Body(a).at("state"), "archived");
+  EXPECT_EQ(Call("POST", "/v1/sessions/" + id + "/archive").status, 200) << "archiving is idempotent";
+  EXPECT_EQ(Code(Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"epsilon": 0.1}})")), "session_archived");
+  ApiResponse obs = Call("POST", "/v1/sessions/" + id + "/observations",
+                         R"({"setting": {"amplitude": 1}, "outcome": {"ds": 0.1}, "status": "completed"})");
+  EXPECT_EQ(obs.status, 409);
+  EXPECT_EQ(Code(obs), "session_archived");
+}
+
+TEST_F(ApiTest, TransportLevelErrors) {
+  EXPECT_EQ(Call("GET", "/v1/nothing").status, 404);
+  ApiResponse m = Call("DELETE", "/v1/sessions");
+  EXPECT_EQ(m.status, 405);
+  bool has_allow = false;
+  for (const auto& [k, v] : m.headers) has_allow |= k == "Allow" && v == "GET, POST";
+  EXPECT_TRUE(has_allow);
+  ApiResponse media = Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "r"})", "",
+                           {{"content-type", "text/plain"}});
+  EXPECT_EQ(media.status, 415);
+  EXPECT_EQ(Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "r"})", "",
+                 {{"content-type", "Application/JSON; charset=utf-8"}})
+                .status,
+            201);
+  ApiResponse malformed = Call("POST", "/v1/sessions", "{not json");
+  EXPECT_EQ(malformed.status, 400);
+  EXPECT_EQ(Code(malformed), "invalid_json");
+  EXPECT_EQ(Body(malformed).at("error").at("request_id"), "req-test");
+  bool echoed = false;
+  for (const auto& [k, v] : malformed.headers) echoed |= k == "X-Request-Id" && v == "req-test";
+  EXPECT_TRUE(echoed);
+}
+
+TEST_F(ApiTest, MetricsCountRequestsByRouteAndReportOpenSessions) {
+  CreateSession();
+  CreateSession();
+  Call("GET", "/v1/nothing");
+  ApiRequest r;
+  r.method = "GET";
+  r.target = "/metrics";
+  ApiResponse m = api_->Handle(r);
+  ASSERT_EQ(m.status, 200);
+  EXPECT_NE(m.content_type.find("text/plain"), std::string::npos);
+  EXPECT_NE(m.body.find("safetune_http_requests_total{method=\"POST\",route=\"/v1/sessions\",status=\"201\"} 2"),
+            std::string::npos)
+      << m.body;
+  EXPECT_NE(m.body.find("safetune_open_sessions 2"), std::string::npos);
+  EXPECT_NE(m.body.find("safetune_http_request_duration_seconds_bucket"), std::string::npos);
+}
+
+TEST(ApiNoAuth, DevModeActsAsOnePrincipal) {
+  std::string why;
+  auto db = store::Database::Open({.path = ":memory:"}, &why);
+  ASSERT_TRUE(db);
+  ModelTypeRegistry registry = ModelTypeRegistry::BuiltIn();
+  Metrics metrics;
+  Api api(*db, registry, metrics, {.auth = AuthMode::kNone});
+  ApiRequest r;
+  r.method = "POST";
+  r.target = "/v1/sessions";
+  r.headers["content-type"] = "application/json";
+  r.body = R"({"model_type": "admets", "subject_id": "r"})";
+  EXPECT_EQ(api.Handle(r).status, 201);
+}
+
+}  // namespace
+}  // namespace safetune::api

@@ -1,0 +1,193 @@
+#include <gtest/gtest.h>
+
+#include "server/store/database.h"
+#include "server/store/migrations.h"
+#include "server/store/repository.h"
+#include "server/store/sqlite.h"
+
+namespace safetune::store {
+namespace {
+
+Connection MigratedMemory() {
+  Connection db = Connection::Open(":memory:");
+  MigrationSummary s = ApplyMigrations(db);
+  EXPECT_TRUE(s.IsUsable()) << s.BriefReport();
+  return db;
+}
+
+TEST(Migrations, AllApplyInOrderToAnEmptyDatabase) {
+  Connection db = Connection::Open(":memory:");
+  const MigrationSummary s = ApplyMigrations(db);
+  ASSERT_EQ(s.status, MigrationStatus::kApplied) << s.BriefReport();
+  EXPECT_EQ(s.from_version, 0);
+  EXPECT_EQ(s.to_version, EmbeddedMigrations().back().version);
+  EXPECT_EQ(db.UserVersion(), EmbeddedMigrations().back().version);
+  for (const char* table : {"principals", "tokens", "sessions", "observations", "suggestions",
+                            "audit_log"}) {
+    Statement st = db.Prepare("SELECT count(*) FROM sqlite_schema WHERE type='table' AND name=?1");
+    st.Bind(1, table);
+    ASSERT_TRUE(st.Step());
+    EXPECT_EQ(st.Int(0), 1) << table;
+  }
+  const MigrationSummary again = ApplyMigrations(db);
+  EXPECT_EQ(again.status, MigrationStatus::kUpToDate);
+}
+
+TEST(Migrations, VersionsAreContiguousFromOne) {
+  int expected = 1;
+  for (const Migration& m : EmbeddedMigrations()) EXPECT_EQ(m.version, expected++) << m.name;
+}
+
+TEST(Migrations, RefusesADatabaseNewerThanTheBinary) {
+  Connection db = Connection::Open(":memory:");
+  db.Exec("PRAGMA user_version = 999");
+  const MigrationSummary s = ApplyMigrations(db);
+  EXPECT_EQ(s.status, MigrationStatus::kDatabaseNewer);
+  EXPECT_FALSE(s.IsUsable());
+  EXPECT_NE(s.message.find("newer"), std::string::npos);
+  EXPECT_EQ(db.UserVersion(), 999);
+}
+
+TEST(Migrations, AFailingMigrationRollsBackWithItsVersionBump) {
+  Connection db = Connection::Open(":memory:");
+  const std::vector<Migration> migrations = {
+      {1, "0001_ok", "CREATE TABLE a(x INTEGER) STRICT;"},
+      {2, "0002_broken", "CREATE TABLE b(x INTEGER) STRICT; INSERT INTO nowhere VALUES (1);"}};
+  const MigrationSummary s = ApplyMigrations(db, migrations);
+  EXPECT_EQ(s.status, MigrationStatus::kFailed);
+  EXPECT_EQ(db.UserVersion(), 1);
+  Statement st = db.Prepare("SELECT count(*) FROM sqlite_schema WHERE name = 'b'");
+  st.Step();
+  EXPECT_EQ(st.Int(0), 0) << "table b must have been rolled back with migration 2";
+}
+
+TEST(Transaction, RollsBackUnlessCommitted) {
+  Connection db = MigratedMemory();
+  {
+    Transaction tx(db, TxMode::kImmediate);
+    UpsertPrincipal(db, "alice", "t0");
+  }
+  Statement st = db.Prepare("SELECT count(*) FROM principals");
+  st.Step();
+  EXPECT_EQ(st.Int(0), 0);
+  {
+    Transaction tx(db, TxMode::kImmediate);
+    UpsertPrincipal(db, "alice", "t0");
+    tx.Commit();
+  }
+  st.Reset();
+  st.Step();
+  EXPECT_EQ(st.Int(0), 1);
+}
+
+SessionRow MakeSession(std::int64_t principal, const std::string& id) {
+  SessionRow r;
+  r.id = id;
+  r.principal_id = principal;
+  r.model_type = "admets";
+  r.subject_id = "rat1";
+  r.space_json = R"({"amplitude":{"max":4.0,"min":0.0,"step":0.05}})";
+  r.safety_json = R"({"epsilon":0.05,"hard_max":4.0,"max_step":1.0,"threshold":0.0})";
+  r.state = "active";
+  r.create_sha256 = Blob(32, 7);
+  r.created_at = r.updated_at = "t0";
+  return r;
+}
+
+TEST(Repository, ObservationsGetSequenceNumbersAndUniqueIdempotencyKeys) {
+  Connection db = MigratedMemory();
+  const PrincipalRow p = UpsertPrincipal(db, "alice", "t0");
+  InsertSession(db, MakeSession(p.id, "ses_1"));
+  ObservationRow o;
+  o.session_id = "ses_1";
+  o.setting_json = R"({"amplitude":0.5})";
+  o.outcome_json = R"({"ds":0.2})";
+  o.status = "completed";
+  o.idempotency_key = "k";
+  o.request_sha256 = Blob(32, 1);
+  o.id = "obs_1";
+  EXPECT_EQ(InsertObservation(db, o, "t1").seq, 1);
+  o.id = "obs_2";
+  try {
+    Transaction tx(db, TxMode::kImmediate);
+    InsertObservation(db, o, "t2");
+    tx.Commit();
+    FAIL() << "a repeated idempotency key must violate the UNIQUE constraint";
+  } catch (const StoreError& e) {
+    EXPECT_TRUE(e.IsUnique()) << e.what();
+  }
+  o.idempotency_key = std::nullopt;
+  EXPECT_EQ(InsertObservation(db, o, "t3").seq, 2)
+      << "the failed insert's count bump must have been rolled back with it";
+  auto found = FindObservationByKey(db, "ses_1", "k");
+  ASSERT_TRUE(found);
+  EXPECT_EQ(found->id, "obs_1");
+  EXPECT_EQ(ListObservations(db, "ses_1", 0, 10).size(), 2u);
+}
+
+TEST(Repository, SessionsAreVisibleOnlyToTheirPrincipal) {
+  Connection db = MigratedMemory();
+  const PrincipalRow a = UpsertPrincipal(db, "alice", "t0");
+  const PrincipalRow b = UpsertPrincipal(db, "bob", "t0");
+  InsertSession(db, MakeSession(a.id, "ses_a"));
+  EXPECT_TRUE(FindSession(db, a.id, "ses_a"));
+  EXPECT_FALSE(FindSession(db, b.id, "ses_a"));
+  EXPECT_TRUE(ListSessions(db, b.id, std::nullopt, 0, 10).empty());
+  EXPECT_EQ(ListSessions(db, a.id, std::string("rat1"), 0, 10).size(), 1u);
+  EXPECT_TRUE(ListSessions(db, a.id, std::string("rat2"), 0, 10).empty());
+}
+
+TEST(Repository, AuditLogIsAppendOnly) {
+  Connection db = MigratedMemory();
+  AppendAudit(db, {std::nullopt, "test.action", std::string("r"), std::string("req1"), std::nullopt},
+              "t0");
+  EXPECT_EQ(ListAudit(db, 10).size(), 1u);
+  EXPECT_THROW(db.Exec("UPDATE audit_log SET action = 'x'"), StoreError);
+  EXPECT_THROW(db.Exec("DELETE FROM audit_log"), StoreError);
+  EXPECT_EQ(ListAudit(db, 10).at(0).action, "test.action");
+}
+
+TEST(Repository, ForeignKeysAreEnforced) {
+  Connection db = MigratedMemory();
+  ObservationRow o;
+  o.id = "obs_x";
+  o.session_id = "no_such_session";
+  o.setting_json = "{}";
+  o.status = "failed";
+  o.request_sha256 = Blob(32, 0);
+  EXPECT_THROW(InsertObservation(db, o, "t"), StoreError);
+  EXPECT_THROW(InsertSession(db, MakeSession(12345, "ses_orphan")), StoreError);
+}
+
+TEST(Database, FileDatabaseUsesWalAndFullSync) {
+  const std::string path = ::testing::TempDir() + "/store_test_wal.db";
+  std::remove(path.c_str());
+  std::string why;
+  auto db = Database::Open({.path = path, .connections = 2}, &why);
+  ASSERT_TRUE(db) << why;
+  Database::Lease conn = db->Acquire();
+  Statement mode = conn->Prepare("PRAGMA journal_mode");
+  mode.Step();
+  EXPECT_EQ(mode.Text(0), "wal");
+  Statement sync = conn->Prepare("PRAGMA synchronous");
+  sync.Step();
+  EXPECT_EQ(sync.Int(0), 2) << "FULL";
+  Statement fk = conn->Prepare("PRAGMA foreign_keys");
+  fk.Step();
+  EXPECT_EQ(fk.Int(0), 1);
+}
+
+TEST(Database, OpenRefusesANewerFileAndNamesTheProblem) {
+  const std::string path = ::testing::TempDir() + "/store_test_newer.db";
+  std::remove(path.c_str());
+  {
+    Connection c = Connection::Open(path);
+    c.Exec("PRAGMA user_version = 999");
+  }
+  std::string why;
+  EXPECT_FALSE(Database::Open({.path = path}, &why));
+  EXPECT_NE(why.find("newer"), std::string::npos) << why;
+}
+
+}  // namespace
+}  // namespace safetune::store
