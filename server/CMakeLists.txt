@@ -3,8 +3,7 @@
 add_library(safetune_server STATIC)
 target_include_directories(safetune_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(safetune_server PRIVATE
-  SAFETUNE_VERSION="${PROJECT_VERSION}"
-  BOOST_BEAST_USE_STD_STRING_VIEW)
+  SAFETUNE_VERSION="${PROJECT_VERSION}")
 target_link_libraries(safetune_server
   PUBLIC safetune_models Boost::headers SQLite::SQLite3 OpenSSL::Crypto Threads::Threads
   PRIVATE safetune_warnings safetune_sanitizers)
