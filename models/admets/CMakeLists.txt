@@ -1,2 +1,4 @@
 target_sources(safetune_models PRIVATE
-  ${CMAKE_CURRENT_SOURCE_DIR}/admets_model_type.cc)
+  ${CMAKE_CURRENT_SOURCE_DIR}/admets_model_type.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/dataset.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/synthetic_rat.cc)
