@@ -1,0 +1,21 @@
+# Integration tests: each script starts its own `safetune serve` on 127.0.0.1:0 (the kernel picks
+# a free port; the script reads it from the "listening" log line) over its own temporary
+# database, so they run in parallel under `ctest -j` without port or file clashes.
+# Needs curl, jq and the sqlite3 CLI (docker/install-deps.sh).
+set(safetune_integration_tests
+  sessions
+  observations
+  errors
+  auth
+  ops
+  crash)
+
+foreach(name IN LISTS safetune_integration_tests)
+  add_test(NAME integration_${name}
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${name}.sh $<TARGET_FILE:safetune>)
+  set_tests_properties(integration_${name} PROPERTIES
+    TIMEOUT 180
+    # A missing curl / jq / sqlite3 exits 2 with a message, and that is a failure, not a skip:
+    # the suite must not pass on a machine that cannot run it.
+    LABELS integration)
+endforeach()

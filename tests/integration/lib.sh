@@ -1,0 +1,221 @@
+# Shared helpers for the integration tests: a real `safetune serve` on a free port with a
+# temporary database, driven by curl and jq. Source it from a test script:
+#
+#   source "$(dirname "$0")/lib.sh" "$1"     # $1: the safetune binary
+#   start_server                            # sets PORT, BASE, TOKEN, SERVER_PID
+#   req POST /v1/sessions '{"model_type":"admets","subject_id":"r1"}'
+#   expect_status 201; expect_json .subject_id '"r1"'
+#   finish                                  # prints the number of checks, exits 0
+#
+# Every server started here is killed on exit (trap), every wait is bounded, and each script
+# works in its own temporary directory, so scripts can run in parallel (ctest -j).
+
+set -euo pipefail
+
+SAFETUNE="${1:?usage: $0 PATH/TO/safetune}"
+[[ -x "$SAFETUNE" ]] || { echo "not executable: $SAFETUNE" >&2; exit 2; }
+SAFETUNE="$(cd "$(dirname "$SAFETUNE")" && pwd)/$(basename "$SAFETUNE")"
+command -v curl >/dev/null || { echo "curl is required" >&2; exit 2; }
+command -v jq >/dev/null || { echo "jq is required" >&2; exit 2; }
+
+WORK="$(mktemp -d "${TMPDIR:-/tmp}/safetune-it.XXXXXX")"
+DB="$WORK/test.db"
+CHECKS=0
+SERVER_PID=""
+SERVER_N=0
+ALL_PIDS=()
+STATUS=""
+BODY="$WORK/body"
+HEADERS="$WORK/headers"
+AUTH_TOKEN=""   # the token req sends; "" sends no Authorization header
+
+_cleanup() {
+  local rc=$?
+  for pid in "${ALL_PIDS[@]:-}"; do
+    if [[ -n "$pid" ]] && kill -9 "$pid" 2>/dev/null; then wait "$pid" 2>/dev/null || true; fi
+  done
+  if [[ $rc -ne 0 ]]; then
+    echo "---- last response: HTTP $STATUS" >&2
+    [[ -f "$HEADERS" ]] && tr -d '\r' <"$HEADERS" >&2 || true
+    [[ -f "$BODY" ]] && head -c 2000 "$BODY" >&2 && echo >&2 || true
+    for f in "$WORK"/server*.err; do
+      [[ -f "$f" ]] || continue
+      echo "---- $f (last 20 lines)" >&2
+      tail -n 20 "$f" >&2
+    done
+  fi
+  rm -rf "$WORK"
+  exit $rc
+}
+trap _cleanup EXIT
+trap 'exit 130' INT TERM
+
+fail() {
+  echo "FAIL: $*" >&2
+  exit 1
+}
+
+ok() {
+  CHECKS=$((CHECKS + 1))
+}
+
+finish() {
+  echo "ok: $CHECKS checks passed ($(basename "$0"))"
+  exit 0
+}
+
+# start_server [extra serve flags...]
+# Starts `safetune serve` on 127.0.0.1:0 over $DB (override with DB=...), waits (<= 15 s) for its
+# "listening" log line and sets PORT, BASE, SERVER_PID, SERVER_OUT, SERVER_ERR; TOKEN is set (and
+# made the default AUTH_TOKEN) when the server printed a first token.
+start_server() {
+  SERVER_N=$((SERVER_N + 1))
+  SERVER_OUT="$WORK/server$SERVER_N.out"
+  SERVER_ERR="$WORK/server$SERVER_N.err"
+  "$SAFETUNE" serve --db "$DB" --listen 127.0.0.1:0 "$@" >"$SERVER_OUT" 2>"$SERVER_ERR" &
+  SERVER_PID=$!
+  ALL_PIDS+=("$SERVER_PID")
+  local i
+  PORT=""
+  for ((i = 0; i < 300; i++)); do
+    PORT="$(grep '"msg":"listening"' "$SERVER_ERR" 2>/dev/null | head -n 1 | jq -r '.port' 2>/dev/null || true)"
+    [[ -n "$PORT" && "$PORT" != "null" ]] && break
+    PORT=""
+    if ! kill -0 "$SERVER_PID" 2>/dev/null; then
+      cat "$SERVER_ERR" >&2
+      fail "safetune serve exited before listening"
+    fi
+    sleep 0.05
+  done
+  [[ -n "$PORT" ]] || fail "safetune serve did not log 'listening' within 15 s"
+  BASE="http://127.0.0.1:$PORT"
+  local first
+  first="$(grep '^st_' "$SERVER_OUT" | head -n 1 || true)"
+  if [[ -n "$first" ]]; then
+    TOKEN="$first"
+    AUTH_TOKEN="$TOKEN"
+  fi
+}
+
+# wait_exit PID SECONDS: waits for PID to exit; sets EXIT_CODE. Fails when it does not exit.
+wait_exit() {
+  local pid=$1 limit=$2 i
+  for ((i = 0; i < limit * 20; i++)); do
+    if ! kill -0 "$pid" 2>/dev/null; then
+      set +e
+      wait "$pid"
+      EXIT_CODE=$?
+      set -e
+      return 0
+    fi
+    sleep 0.05
+  done
+  fail "process $pid did not exit within $limit s"
+}
+
+# stop_server: SIGTERM and wait (<= 15 s) for a graceful exit; sets EXIT_CODE.
+stop_server() {
+  kill -TERM "$SERVER_PID"
+  wait_exit "$SERVER_PID" 15
+}
+
+# kill_server: SIGKILL (no cleanup at all), as a power cut would.
+kill_server() {
+  kill -9 "$SERVER_PID" 2>/dev/null || true
+  set +e
+  wait "$SERVER_PID" 2>/dev/null
+  set -e
+}
+
+# req METHOD PATH [BODY] [extra curl args...]
+# Sends a request to $BASE with $AUTH_TOKEN (if any) and, when BODY is not empty, Content-Type:
+# application/json. Sets STATUS; the body is in $BODY and the headers in $HEADERS.
+req() {
+  local method=$1 path=$2 data=${3:-}
+  shift $(($# < 3 ? $# : 3))
+  local args=(-sS -o "$BODY" -D "$HEADERS" -w '%{http_code}' -X "$method" --max-time 20)
+  [[ -n "$AUTH_TOKEN" ]] && args+=(-H "Authorization: Bearer $AUTH_TOKEN")
+  if [[ -n "$data" ]]; then
+    args+=(-H 'Content-Type: application/json' --data-binary "$data")
+  fi
+  STATUS="$(curl "${args[@]}" "$@" "$BASE$path")" || fail "curl $method $path failed"
+}
+
+# expect_status CODE: the last response's status.
+expect_status() {
+  [[ "$STATUS" == "$1" ]] || fail "expected HTTP $1, got $STATUS: $(head -c 500 "$BODY")"
+  ok
+}
+
+# jbody FILTER: jq over the last response body (raw output).
+jbody() {
+  jq -r "$1" "$BODY"
+}
+
+# expect_json FILTER EXPECTED: jq -c FILTER of the last body equals EXPECTED, both as jq prints
+# them compactly (so 4.0 and 4 are the same number, as they are in JSON).
+expect_json() {
+  local got want
+  got="$(jq -c "$1" "$BODY" 2>/dev/null)" || fail "body is not JSON (filter $1): $(head -c 300 "$BODY")"
+  want="$(jq -c . <<<"$2" 2>/dev/null)" || want="$2"
+  [[ "$got" == "$want" ]] || fail "$1: expected $2, got $got"
+  ok
+}
+
+# expect_error STATUS CODE [FIELD]: an error response of the documented shape. CODE may be an
+# alternation ("invalid_argument|unknown_field") where the spec leaves the code open.
+expect_error() {
+  expect_status "$1"
+  local code
+  code="$(jq -r '.error.code' "$BODY" 2>/dev/null)" || fail "error body is not JSON: $(head -c 300 "$BODY")"
+  [[ "$code" =~ ^($2)$ ]] || fail "error code: expected $2, got $code: $(head -c 300 "$BODY")"
+  ok
+  if [[ $# -ge 3 ]]; then expect_json '.error.field' "\"$3\""; fi
+  expect_json '.error.message | type' '"string"'
+  local rid
+  rid="$(header X-Request-Id)"
+  [[ -n "$rid" ]] || fail "no X-Request-Id header on an error response"
+  expect_json '.error.request_id' "\"$rid\""
+}
+
+# header NAME: the value of a header of the last response (case-insensitive), or empty.
+header() {
+  tr -d '\r' <"$HEADERS" | awk -v n="$(echo "$1" | tr 'A-Z' 'a-z')" -F': ' \
+    'tolower($1) == n { sub(/^[^:]*: /, ""); print; exit }'
+}
+
+expect_header() {
+  local got
+  got="$(header "$1")"
+  [[ "$got" == "$2" ]] || fail "header $1: expected '$2', got '$got'"
+  ok
+}
+
+# expect_allow "GET, POST": the Allow header names exactly these methods (in any order).
+expect_allow() {
+  local got want
+  got="$(header Allow | tr -d ' ' | tr ',' '\n' | sort | paste -sd, -)"
+  want="$(echo "$1" | tr -d ' ' | tr ',' '\n' | sort | paste -sd, -)"
+  [[ "$got" == "$want" ]] || fail "Allow: expected '$1', got '$(header Allow)'"
+  ok
+}
+
+# expect_eq GOT EXPECTED WHAT
+expect_eq() {
+  [[ "$1" == "$2" ]] || fail "$3: expected '$2', got '$1'"
+  ok
+}
+
+# log_has PATTERN [FILE]: the server's stderr log contains a line matching PATTERN (grep -E).
+log_has() {
+  grep -Eq "$1" "${2:-$SERVER_ERR}" || fail "no log line matching '$1' in ${2:-$SERVER_ERR}"
+  ok
+}
+
+# create_session SUBJECT [EXTRA JSON MEMBERS]: POST a minimal ADMETS session; echoes its id.
+create_session() {
+  local extra=${2:-}
+  req POST /v1/sessions "{\"model_type\":\"admets\",\"subject_id\":\"$1\"${extra:+,$extra}}"
+  [[ "$STATUS" == 201 ]] || fail "create_session $1: HTTP $STATUS $(head -c 300 "$BODY")"
+  jq -r .id "$BODY"
+}

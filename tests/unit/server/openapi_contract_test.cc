@@ -1,0 +1,194 @@
+// The OpenAPI contract: api/openapi.yaml and the router must name the same (method, path) pairs.
+//
+// The spec is the document integrators code against; the router is what the server does. This
+// test fails in both directions: a route the spec does not describe, and a spec operation the
+// router lacks. No YAML library is available, so the `paths:` block is read with a small
+// line-based reader: path keys are indented two spaces, HTTP-method keys four.
+#include <fstream>
+#include <memory>
+#include <set>
+#include <sstream>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "models/model_type.h"
+#include "server/api/api.h"
+#include "server/api/metrics.h"
+#include "server/store/database.h"
+
+namespace safetune::api {
+namespace {
+
+using Operation = std::pair<std::string, std::string>;  // (METHOD, /path/{pattern})
+
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+int Indent(const std::string& line) {
+  int n = 0;
+  while (n < static_cast<int>(line.size()) && line[n] == ' ') ++n;
+  return n;
+}
+
+bool IsBlankOrComment(const std::string& line) {
+  const int n = Indent(line);
+  return n == static_cast<int>(line.size()) || line[n] == '#';
+}
+
+// "  '/v1/sessions/{id}':  # comment" -> "/v1/sessions/{id}"; empty when the line is not a
+// plain "key:" mapping entry (e.g. "key: value").
+std::string MappingKey(const std::string& line) {
+  std::string s = line.substr(Indent(line));
+  if (const auto hash = s.find(" #"); hash != std::string::npos) s = s.substr(0, hash);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\r')) s.pop_back();
+  if (s.empty() || s.back() != ':') return "";
+  s.pop_back();
+  if (s.size() >= 2 && (s.front() == '\'' || s.front() == '"') && s.back() == s.front()) {
+    s = s.substr(1, s.size() - 2);
+  }
+  return s;
+}
+
+struct SpecPaths {
+  std::set<Operation> operations;
+  std::vector<std::string> duplicates;
+  int path_count = 0;
+};
+
+SpecPaths ReadSpecPaths(const std::string& yaml) {
+  static const std::set<std::string> kMethods = {"get",    "put",     "post", "delete",
+                                                 "patch",  "head",    "options", "trace"};
+  SpecPaths out;
+  std::istringstream in(yaml);
+  std::string line;
+  bool in_paths = false;
+  std::string current_path;
+  while (std::getline(in, line)) {
+    if (IsBlankOrComment(line)) continue;
+    const int indent = Indent(line);
+    if (indent == 0) {
+      in_paths = MappingKey(line) == "paths";
+      current_path.clear();
+      continue;
+    }
+    if (!in_paths) continue;
+    if (indent == 2) {
+      current_path = MappingKey(line);
+      if (!current_path.empty()) ++out.path_count;
+    } else if (indent == 4 && !current_path.empty()) {
+      const std::string key = MappingKey(line);
+      if (kMethods.count(key) == 0) continue;  // parameters, summary, ...
+      std::string method = key;
+      for (char& c : method) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+      if (!out.operations.insert({method, current_path}).second) {
+        out.duplicates.push_back(method + " " + current_path);
+      }
+    }
+  }
+  return out;
+}
+
+std::string Describe(const std::set<Operation>& ops) {
+  std::string s;
+  for (const auto& [method, path] : ops) s += "\n  " + method + " " + path;
+  return s;
+}
+
+class OpenApiContractTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string why;
+    db_ = store::Database::Open({.path = ":memory:"}, &why);
+    ASSERT_NE(db_, nullptr) << why;
+    api_ = std::make_unique<Api>(*db_, registry_, metrics_, ApiOptions{.auth = AuthMode::kToken});
+    yaml_ = ReadFile(std::string(SAFETUNE_SOURCE_DIR) + "/api/openapi.yaml");
+    ASSERT_FALSE(yaml_.empty()) << "cannot read api/openapi.yaml under " << SAFETUNE_SOURCE_DIR;
+  }
+
+  std::set<Operation> RouterOperations() const {
+    std::set<Operation> ops;
+    for (const Route& r : api_->router().routes()) ops.insert({r.method, r.pattern});
+    return ops;
+  }
+
+  ModelTypeRegistry registry_ = ModelTypeRegistry::BuiltIn();
+  Metrics metrics_;
+  std::unique_ptr<store::Database> db_;
+  std::unique_ptr<Api> api_;
+  std::string yaml_;
+};
+
+TEST_F(OpenApiContractTest, SpecIsOpenApi31) {
+  EXPECT_NE(("\n" + yaml_).find("\nopenapi: 3.1."), std::string::npos)
+      << "api/openapi.yaml must declare `openapi: 3.1.x` at top level";
+}
+
+TEST_F(OpenApiContractTest, EveryRouteIsInTheSpec) {
+  const SpecPaths spec = ReadSpecPaths(yaml_);
+  std::set<Operation> missing;
+  for (const Operation& op : RouterOperations()) {
+    if (spec.operations.count(op) == 0) missing.insert(op);
+  }
+  EXPECT_TRUE(missing.empty()) << "routed but not described in api/openapi.yaml:"
+                               << Describe(missing);
+}
+
+TEST_F(OpenApiContractTest, EverySpecOperationIsRouted) {
+  const SpecPaths spec = ReadSpecPaths(yaml_);
+  ASSERT_GT(spec.path_count, 0) << "no paths found under `paths:` in api/openapi.yaml";
+  const std::set<Operation> routed = RouterOperations();
+  std::set<Operation> missing;
+  for (const Operation& op : spec.operations) {
+    if (routed.count(op) == 0) missing.insert(op);
+  }
+  EXPECT_TRUE(missing.empty()) << "described in api/openapi.yaml but not routed:"
+                               << Describe(missing);
+  EXPECT_TRUE(spec.duplicates.empty()) << "operations listed twice in the spec";
+}
+
+TEST_F(OpenApiContractTest, RouterHasNoDuplicateRoutes) {
+  std::set<Operation> seen;
+  for (const Route& r : api_->router().routes()) {
+    EXPECT_TRUE(seen.insert({r.method, r.pattern}).second)
+        << "route registered twice: " << r.method << " " << r.pattern;
+  }
+}
+
+// The reader itself: a spec fragment with quoted keys, comments, non-method keys and a second
+// top-level section must yield exactly the operations written under `paths:`.
+TEST(OpenApiPathReaderTest, ReadsOnlyMethodsUnderPaths) {
+  const std::string yaml =
+      "openapi: 3.1.0\n"
+      "paths:\n"
+      "  # a comment\n"
+      "  /healthz:\n"
+      "    get:\n"
+      "      responses: {}\n"
+      "  '/v1/sessions/{id}':\n"
+      "    parameters:\n"
+      "      - $ref: '#/components/parameters/SessionId'\n"
+      "    get:\n"
+      "      summary: x\n"
+      "    patch:   # limits\n"
+      "      summary: y\n"
+      "components:\n"
+      "  /not-a-path:\n"
+      "    get:\n"
+      "      summary: z\n";
+  const SpecPaths spec = ReadSpecPaths(yaml);
+  const std::set<Operation> expected = {
+      {"GET", "/healthz"}, {"GET", "/v1/sessions/{id}"}, {"PATCH", "/v1/sessions/{id}"}};
+  EXPECT_EQ(spec.operations, expected);
+  EXPECT_EQ(spec.path_count, 2);
+  EXPECT_TRUE(spec.duplicates.empty());
+}
+
+}  // namespace
+}  // namespace safetune::api
