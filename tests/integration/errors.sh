@@ -20,9 +20,9 @@ create '"admets"'
 expect_error 400 invalid_argument
 # An overflowing literal parses to infinity in most decoders; it must be refused, not stored.
 create '{"model_type":"admets","subject_id":"r","lambda":1e999}'
-expect_error 400 "invalid_json|non_finite_number"
+expect_error 400 non_finite_number
 create '{"model_type":"admets","subject_id":"r","safety":{"threshold":-1e999}}'
-expect_error 400 "invalid_json|non_finite_number"
+expect_error 400 non_finite_number
 create '{"model_type":"admets","subject_id":"r","lambda":NaN}'
 expect_error 400 invalid_json
 create '{"model_type":"admets","subject_id":"r","lambda":Infinity}'

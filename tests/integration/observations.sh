@@ -108,7 +108,7 @@ expect_error 400 unknown_field note
 post_obs '{"setting":{"amplitude":1},"outcome":{"ds":0.1},"status":"completed","suggestion_id":"sug_nope"}'
 expect_error 422 invalid_value suggestion_id
 post_obs '{"setting":{"amplitude":1},"outcome":{"ds":1e999},"status":"completed"}'
-expect_error 400 "invalid_json|non_finite_number"
+expect_error 400 non_finite_number
 req POST "/v1/sessions/ses_000000000000000000000000/observations" "$OBS"
 expect_error 404 not_found
 req GET "/v1/sessions/$S"

@@ -45,7 +45,8 @@ ok
 
 # --- a server on the migrated database --------------------------------------------------------
 DB="$FRESH"
-start_server
+# One worker and a queue of one, so that a request stuck on the database fills the pool.
+start_server --workers 1 --queue-limit 1
 expect_eq "$(sqlite3 "$DB" 'PRAGMA journal_mode')" wal "journal mode"
 
 req GET /healthz
@@ -99,26 +100,53 @@ ok
 expect_eq "$(sqlite3 "$DB" "SELECT count(*) FROM audit_log WHERE action = 'session.create'")" 2 "audited creates"
 expect_eq "$(sqlite3 "$DB" "SELECT count(*) FROM audit_log WHERE action = 'session.archive' AND resource = '$S'")" 1 "audited archive"
 
-# --- /readyz is 503 while another process holds the write lock --------------------------------
+# --- /readyz is 503 while another process holds the write lock; meanwhile the pool is full -----
 mkfifo "$WORK/lock.fifo"
 sqlite3 "$DB" <"$WORK/lock.fifo" >/dev/null 2>&1 &
 lock_pid=$!
 ALL_PIDS+=("$lock_pid")
 exec 9>"$WORK/lock.fifo"
 echo 'BEGIN IMMEDIATE; SELECT 1;' >&9
-sleep 0.3
-req GET /readyz
-expect_status 503
-expect_json '.error.code' '"unavailable"'
-[[ -n "$(header Retry-After)" ]] || fail "503 without Retry-After"
+# Bounded wait until the lock is really held (another writer is refused at once).
+for ((i = 0; i < 100; i++)); do
+  sqlite3 -cmd '.timeout 0' "$DB" 'BEGIN IMMEDIATE; ROLLBACK;' >/dev/null 2>&1 || break
+  sleep 0.05
+done
+[[ $i -lt 100 ]] || fail "the sqlite3 CLI did not take the write lock"
+# /readyz waits for the lock (busy timeout, 5 s) on the only worker...
+curl -sS -o "$WORK/readyz.body" -D "$WORK/readyz.headers" -w '%{http_code}' --max-time 20 \
+  "$BASE/readyz" >"$WORK/readyz.status" &
+readyz_pid=$!
+# ...so worker routes are refused with 503 + Retry-After (bounded wait for the pool to fill),
+full=0
+for ((i = 0; i < 40; i++)); do
+  req GET /v1/model-types
+  if [[ "$STATUS" == 503 ]]; then full=1; break; fi
+  sleep 0.05
+done
+[[ $full == 1 ]] || fail "a full worker pool did not answer 503"
 ok
+expect_error 503 unavailable
+[[ -n "$(header Retry-After)" ]] || fail "pool-full 503 without Retry-After"
+ok
+# ...while /healthz, answered on the network thread, still works.
 req GET /healthz
 expect_status 200
+set +e
+wait "$readyz_pid"
+set -e
+expect_eq "$(cat "$WORK/readyz.status")" 503 "/readyz while the database is locked"
+expect_eq "$(jq -r .error.code "$WORK/readyz.body")" unavailable "/readyz error code"
+grep -qi '^Retry-After:' "$WORK/readyz.headers" || fail "/readyz 503 without Retry-After"
+ok
 echo 'ROLLBACK;' >&9
 exec 9>&-
 wait_exit "$lock_pid" 5
 req GET /readyz
 expect_status 200
+req GET /metrics
+grep -Eq '^safetune_http_rejected_total\{reason="pool_full"\} [1-9]' "$BODY" || fail "pool_full not counted"
+ok
 
 # --- bind failure -----------------------------------------------------------------------------
 set +e
@@ -137,24 +165,38 @@ req GET /healthz
 expect_status 200
 
 # --- graceful shutdown: an in-flight request is answered, then exit 0 --------------------------
-# A valid body padded with 48 KiB of whitespace, uploaded at 16 KiB/s: about 3 s in flight.
-SLOW="$WORK/slow.json"
-{ printf '{"model_type":"admets","subject_id":"slow"'; head -c 49152 /dev/zero | tr '\0' ' '; printf '}'; } >"$SLOW"
-curl -sS -o "$WORK/slow.body" -w '%{http_code}' --max-time 20 --limit-rate 16K \
-  -H "Authorization: Bearer $TOKEN" -H 'Content-Type: application/json' --data-binary "@$SLOW" \
-  "$BASE/v1/sessions" >"$WORK/slow.status" 2>"$WORK/slow.err" &
-curl_pid=$!
+# The request is driven by hand over /dev/tcp: headers with Expect: 100-continue, then SIGTERM once
+# the server has answered "100 Continue" (so it has parsed the headers: the request is in
+# flight), then the body. The server must wait for it, answer it, and only then exit.
+SLOW_BODY='{"model_type":"admets","subject_id":"slow"}'
+exec 7<>"/dev/tcp/127.0.0.1/$PORT"
+printf 'POST /v1/sessions HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer %s\r\nContent-Type: application/json\r\nContent-Length: %d\r\nExpect: 100-continue\r\n\r\n' \
+  "$TOKEN" "${#SLOW_BODY}" >&7
+IFS= read -r -t 10 line <&7 || fail "no interim response to Expect: 100-continue"
+[[ "$line" == "HTTP/1.1 100 Continue"* ]] || fail "expected 100 Continue, got '$line'"
+ok
+IFS= read -r -t 10 line <&7   # the blank line ending the interim response
 # An idle keep-alive connection must not hold the shutdown up.
 exec 8<>"/dev/tcp/127.0.0.1/$PORT"
-sleep 1
 kill -TERM "$SERVER_PID"
+sleep 0.5
+kill -0 "$SERVER_PID" 2>/dev/null || fail "the server exited with a request in flight"
+ok
+printf '%s' "$SLOW_BODY" >&7
+IFS= read -r -t 10 line <&7 || fail "no response to the in-flight request"
+[[ "$line" == "HTTP/1.1 201 Created"* ]] || fail "in-flight request: expected 201, got '$line'"
+ok
+: >"$WORK/slow.body"
+while IFS= read -r -t 10 line <&7; do
+  line="${line%$'\r'}"
+  [[ -z "$line" ]] && break
+  [[ "${line,,}" == connection:* ]] && expect_eq "${line,,}" "connection: close" "Connection header while stopping"
+done
+IFS= read -r -t 10 line <&7 || true
+printf '%s' "$line" >"$WORK/slow.body"
 wait_exit "$SERVER_PID" 15
 expect_eq "$EXIT_CODE" 0 "serve exit code after SIGTERM"
-exec 8>&-
-set +e
-wait "$curl_pid"
-set -e
-expect_eq "$(cat "$WORK/slow.status")" 201 "the in-flight request's status"
+exec 7>&- 8>&-
 log_has '"msg":"signal received".*SIGTERM'
 log_has '"msg":"stopped cleanly"'
 SLOW_ID="$(jq -r .id "$WORK/slow.body")"
