@@ -7,3 +7,9 @@ target_link_libraries(engine_gp_bench PRIVATE safetune_engine benchmark::benchma
 # engine/nn + engine/acquisition: encoder + Q, backward, Adam, MLP timings (docs/performance/nn.md).
 add_executable(engine_nn_bench nn_bench.cc)
 target_link_libraries(engine_nn_bench PRIVATE safetune_engine benchmark::benchmark safetune_warnings)
+
+# engine/ensemble: bootstrapped-ensemble fit (LM vs Adam), predict + Jacobian, linearization
+# (docs/performance/ensemble.md).
+add_executable(engine_ensemble_bench ensemble_bench.cc)
+target_link_libraries(engine_ensemble_bench PRIVATE safetune_engine benchmark::benchmark
+                      safetune_warnings)
