@@ -582,14 +582,20 @@ Posterior GaussianProcess::Predict(const Eigen::MatrixXd& x) const {
   Eigen::MatrixXd xw = x.transpose();
   xw = (xw.array().colwise() - scaling_.input_shift.array()).colwise() /
        scaling_.input_scale.array();
-  Eigen::MatrixXd v(n_, m);
-  ScaledSquaredDistances(x_work_.leftCols(n_), xw, inv_length_scales_work_, v);
-  EvaluateKernel(options_.kernel, signal_var_work_, v, v, nullptr);
-  chol_.topLeftCorner(n_, n_).triangularView<Eigen::Lower>().solveInPlace(v);
-  post.mean.noalias() = v.transpose() * beta_.head(n_);
+  // vt = (L⁻¹ K(X, X*))ᵀ, m×n, by forward substitution one observation (column) at a time: each
+  // step is a matrix-vector product on contiguous columns, faster than a blocked triangular
+  // solve at these sizes (docs/performance/gp.md).
+  Eigen::MatrixXd vt(m, n_);
+  ScaledSquaredDistances(xw, x_work_.leftCols(n_), inv_length_scales_work_, vt);
+  EvaluateKernel(options_.kernel, signal_var_work_, vt, vt, nullptr);
+  for (int i = 0; i < n_; ++i) {
+    if (i > 0) vt.col(i).noalias() -= vt.leftCols(i) * chol_.row(i).head(i).transpose();
+    vt.col(i) /= chol_(i, i);
+  }
+  post.mean.noalias() = vt * beta_.head(n_);
   post.mean.array() = scaling_.output_shift + s_y * (post.mean.array() + mean_work_);
   post.latent_variance =
-      (signal_var_work_ - v.colwise().squaredNorm().transpose().array()).max(0.0) * s_y2;
+      (signal_var_work_ - vt.rowwise().squaredNorm().array()).max(0.0) * s_y2;
   post.predictive_variance = post.latent_variance.array() + s_y2 * noise_var_work_;
   return post;
 }
