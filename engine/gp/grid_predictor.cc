@@ -21,7 +21,12 @@ const Posterior& GridPredictor::Update(const GaussianProcess& gp) {
   assert(gp.input_dim() == points_.rows());
   const Eigen::Index m = points_.cols();
   const DataScaling& s = gp.scaling_;
-  if (source_ != &gp || revision_ != gp.revision_ || gp.n_ < n_) {
+  bool same = source_ == &gp && revision_ == gp.revision_ && gp.n_ >= n_;
+  if (same && n_ > 0) {
+    same = cached_pivots_.head(n_) == gp.chol_.diagonal().head(n_) &&
+           cached_beta_.head(n_) == gp.beta_.head(n_);
+  }
+  if (!same) {
     source_ = &gp;
     revision_ = gp.revision_;
     n_ = 0;
@@ -33,6 +38,8 @@ const Posterior& GridPredictor::Update(const GaussianProcess& gp) {
   if (vt_.cols() < gp.n_) {
     const Eigen::Index capacity = std::max<Eigen::Index>(gp.capacity_, 2 * vt_.cols());
     vt_.conservativeResize(m, capacity);
+    cached_pivots_.conservativeResize(capacity);
+    cached_beta_.conservativeResize(capacity);
   }
   for (int i = n_; i < gp.n_; ++i) {
     ScaledSquaredDistances(gp.x_work_.col(i), points_work_, gp.inv_length_scales_work_, r2_row_);
@@ -44,6 +51,8 @@ const Posterior& GridPredictor::Update(const GaussianProcess& gp) {
     v /= gp.chol_(i, i);
     mean_work_ += gp.beta_[i] * v;
     latent_work_ -= v.cwiseAbs2();
+    cached_pivots_[i] = gp.chol_(i, i);
+    cached_beta_[i] = gp.beta_[i];
   }
   n_ = gp.n_;
   const double s_y = s.output_scale;

@@ -5,6 +5,7 @@
 // hyperparameters and scaling), V gains one row per observation, computed in O(n·m), and the mean
 // and variances are updated in O(m). Any full refactor of the GP (SetData, SetHyperparameters,
 // Fit, a jitter fallback, or a different GP object) makes the next Update recompute from scratch.
+// The cache check costs O(n).
 // The result equals GaussianProcess::Predict up to floating-point rounding (tests: 1e-12).
 //
 // Usage:
@@ -38,9 +39,12 @@ class GridPredictor {
   Eigen::MatrixXd vt_;           // m × capacity: column i is row i of V
   Eigen::VectorXd mean_work_, latent_work_;  // m, working units
   Eigen::MatrixXd r2_row_, k_row_;           // 1×m scratch
+  // Cache key: the GP's address and factor revision, plus the factor's diagonal and β for the
+  // cached rows (so that another object assigned into the same address is never mistaken for it).
   const GaussianProcess* source_ = nullptr;  // identity only; not owned
   std::uint64_t revision_ = 0;
   int n_ = 0;
+  Eigen::VectorXd cached_pivots_, cached_beta_;  // capacity; the first n_ entries are valid
   Posterior posterior_;
 };
 

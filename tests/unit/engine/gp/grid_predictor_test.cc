@@ -44,5 +44,22 @@ TEST(GridPredictor, TracksAppendsAndRefactorsLikePredict) {
   }
 }
 
+// Another GP assigned into the same object (same address, possibly the same revision count) with
+// different data must not be extended from the stale cache.
+TEST(GridPredictor, DetectsADifferentGpAtTheSameAddress) {
+  const Eigen::MatrixXd grid = Eigen::VectorXd::LinSpaced(41, 0.0, 4.0);
+  const Eigen::MatrixXd x = testing::UniformInputs(6, 1, 0.0, 4.0, 51);
+  const Eigen::VectorXd y = Eigen::VectorXd::LinSpaced(6, 0.5, -0.5);
+  GaussianProcess a(AdmetsGpOptions());
+  ASSERT_TRUE(a.SetData(x.topRows(3), y.head(3)).IsUsable());
+  GaussianProcess b(AdmetsGpOptions());
+  ASSERT_TRUE(b.SetData(x.topRows(3), -y.head(3)).IsUsable());
+  ASSERT_TRUE(b.AddObservation(x.row(3).transpose(), 0.9).IsUsable());
+  GridPredictor predictor(grid);
+  predictor.Update(a);
+  a = b;  // same address, same revision count, one more point
+  ExpectClose(predictor.Update(a), a.Predict(grid), 1e-12);
+}
+
 }  // namespace
 }  // namespace safetune::gp
