@@ -3,5 +3,9 @@ target_sources(safetune_models PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/gtm_aero.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/gtm_data.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/gtm_simulator.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/linear_747.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/modes.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/plant.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/safety_sphere.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/sim_json.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/trim.cc)

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <sstream>
 
+#include <Eigen/Geometry>
 #include <Eigen/LU>
 
 #include "models/aircraft/gtm_data.h"
@@ -49,7 +50,7 @@ AirData ComputeAirData(const GtmState& x) {
   return a;
 }
 
-bool GtmAircraft::Options::IsValid(std::string* why) const {
+bool GtmAircraftOptions::IsValid(std::string* why) const {
   if (!(beta_limit_deg > 0.0 && beta_limit_deg <= 90.0)) {
     std::ostringstream os;
     os << "beta_limit_deg must be in (0, 90], got " << beta_limit_deg;
@@ -220,7 +221,7 @@ void ReferenceVelocityToNewCg(const MassProperties& before, const MassProperties
   x->segment<3>(GtmIndex::kU) += dv;
 }
 
-bool GtmSimulation::Options::IsValid(std::string* why) const {
+bool GtmSimulationOptions::IsValid(std::string* why) const {
   if (!(substep_s > 0.0 && substep_s <= 0.05)) {
     std::ostringstream os;
     os << "substep_s must be in (0, 0.05], got " << substep_s;

@@ -60,17 +60,19 @@ struct AirData {
 };
 AirData ComputeAirData(const GtmState& x);
 
+struct GtmAircraftOptions {
+  // Switches for verification runs (torque-free rotation, free fall); all on for flight.
+  bool aerodynamics = true;
+  bool propulsion = true;
+  bool gravity = true;
+  double beta_limit_deg = 45.0;  // beta clamp of the aero tables
+
+  bool IsValid(std::string* why) const;
+};
+
 class GtmAircraft {
  public:
-  struct Options {
-    // Switches for verification runs (torque-free rotation, free fall); all on for flight.
-    bool aerodynamics = true;
-    bool propulsion = true;
-    bool gravity = true;
-    double beta_limit_deg = 45.0;  // beta clamp of the aero tables
-
-    bool IsValid(std::string* why) const;
-  };
+  using Options = GtmAircraftOptions;
 
   // Preconditions: damage.IsValid(), options.IsValid(). Jams "at onset" act as jams at 0 deg
   // until ResolveOnsetJams() is called (GtmSimulation does this at onset).
@@ -117,15 +119,17 @@ class GtmAircraft {
 void ReferenceVelocityToNewCg(const MassProperties& before, const MassProperties& after,
                               GtmState* x);
 
+struct GtmSimulationOptions {
+  double substep_s = 0.005;      // RK4 step
+  int substeps_per_step = 10;    // agent step = substeps_per_step * substep_s
+  GtmAircraftOptions aircraft;
+
+  bool IsValid(std::string* why) const;
+};
+
 class GtmSimulation {
  public:
-  struct Options {
-    double substep_s = 0.005;      // RK4 step
-    int substeps_per_step = 10;    // agent step = substeps_per_step * substep_s
-    GtmAircraft::Options aircraft;
-
-    bool IsValid(std::string* why) const;
-  };
+  using Options = GtmSimulationOptions;
 
   // Precondition: options.IsValid().
   explicit GtmSimulation(const Options& options = Options{});

@@ -69,71 +69,112 @@ LinearModel Linearize(const GtmAircraft& aircraft, const TrimResult& trim) {
   return lin;
 }
 
-ModeSet ExtractModes(const LinearModel& model) {
-  // Drop psi (index 8): rows/cols 0..7.
-  const Eigen::Matrix<double, 8, 8> a8 = model.a.topLeftCorner<8, 8>();
-  Eigen::EigenSolver<Eigen::Matrix<double, 8, 8>> es(a8, true);
-  const Eigen::Matrix<std::complex<double>, 8, 1> lambda = es.eigenvalues();
-  const Eigen::Matrix<std::complex<double>, 8, 8> vec = es.eigenvectors();
-  const double v_ref = std::max(model.tas_fps, 1.0);
+namespace {
 
-  struct Root {
-    std::complex<double> l;
-    bool longitudinal;
-  };
-  std::vector<Root> complex_lon, complex_lat, real_lon, real_lat;
+// A mode of one decoupled subsystem, to be located among the coupled roots.
+struct Target {
+  std::complex<double> l;
+  int slot;  // 0 short period, 1 phugoid, 2 Dutch roll, 3 roll, 4 spiral
+};
+
+std::vector<std::complex<double>> UpperRoots(const Eigen::Matrix4d& m) {
+  Eigen::EigenSolver<Eigen::Matrix4d> es(m, false);
+  std::vector<std::complex<double>> out;
+  for (int k = 0; k < 4; ++k) {
+    if (es.eigenvalues()[k].imag() >= -kImagTol) out.push_back(es.eigenvalues()[k]);
+  }
+  return out;
+}
+
+}  // namespace
+
+ModeSet ExtractModes(const LinearModel& model) {
+  // Drop psi (index 8): states u v w p q r phi theta.
+  const Eigen::Matrix<double, 8, 8> a8 = model.a.topLeftCorner<8, 8>();
+  Eigen::EigenSolver<Eigen::Matrix<double, 8, 8>> es(a8, false);
   ModeSet out;
+  std::vector<std::complex<double>> roots;  // upper half plane and real axis
   for (int k = 0; k < 8; ++k) {
-    const std::complex<double> l = lambda[k];
+    const std::complex<double> l = es.eigenvalues()[k];
     out.eigenvalues.push_back(l);
-    if (l.imag() < -kImagTol) continue;  // keep one root of each pair
-    const double mag = std::max(std::abs(l), 1e-3);
-    // Scaled participation: [u v w] / V, [p q r] / |lambda|, [phi theta] as is.
-    const double scale[8] = {1.0 / v_ref, 1.0 / v_ref, 1.0 / v_ref, 1.0 / mag,
-                             1.0 / mag,   1.0 / mag,   1.0,         1.0};
-    double lon = 0.0, lat = 0.0;
-    for (int i = 0; i < 8; ++i) {
-      const double e = std::norm(vec(i, k)) * scale[i] * scale[i];
-      if (i == 0 || i == 2 || i == 4 || i == 7) lon += e;
-      else lat += e;
+    if (l.imag() >= -kImagTol) roots.push_back(l.imag() > kImagTol ? l : std::complex<double>(l.real(), 0.0));
+  }
+
+  // Decoupled subsystems name the modes: longitudinal (u, w, q, theta), lateral (v, p, r, phi).
+  const int lon[4] = {0, 2, 4, 7}, lat[4] = {1, 3, 5, 6};
+  Eigen::Matrix4d a_lon, a_lat;
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j < 4; ++j) {
+      a_lon(i, j) = a8(lon[i], lon[j]);
+      a_lat(i, j) = a8(lat[i], lat[j]);
     }
-    const Root r{l, lon >= lat};
-    const bool is_complex = l.imag() > kImagTol;
-    if (is_complex) (r.longitudinal ? complex_lon : complex_lat).push_back(r);
-    else (r.longitudinal ? real_lon : real_lat).push_back(r);
   }
-  auto by_mag = [](const Root& a, const Root& b) { return std::abs(a.l) < std::abs(b.l); };
-  std::sort(complex_lon.begin(), complex_lon.end(), by_mag);
-  std::sort(complex_lat.begin(), complex_lat.end(), by_mag);
-  std::sort(real_lat.begin(), real_lat.end(), by_mag);
-  auto fill = [](const Root& r, OscillatoryMode* m) {
-    m->present = true;
-    m->eigenvalue = r.l;
-    const double wn = std::abs(r.l);
-    m->freq_hz = wn / (2.0 * M_PI);
-    m->damping = -r.l.real() / wn;
+  auto by_mag = [](const std::complex<double>& a, const std::complex<double>& b) {
+    return std::abs(a) < std::abs(b);
   };
-  if (complex_lon.size() >= 2) {
-    fill(complex_lon.back(), &out.short_period);
-    fill(complex_lon.front(), &out.phugoid);
-    for (std::size_t i = 1; i + 1 < complex_lon.size(); ++i) out.other_complex.push_back(complex_lon[i].l);
-  } else if (complex_lon.size() == 1) {
-    // One longitudinal pair: the phugoid is slow (well under 1 rad/s), the short period is not.
-    fill(complex_lon[0], std::abs(complex_lon[0].l) < 1.0 ? &out.phugoid : &out.short_period);
+  std::vector<Target> targets;
+  {
+    std::vector<std::complex<double>> r = UpperRoots(a_lon), cx;
+    for (const auto& l : r) if (l.imag() > kImagTol) cx.push_back(l);
+    std::sort(cx.begin(), cx.end(), by_mag);
+    if (cx.size() == 2) {
+      targets.push_back({cx[1], 0});
+      targets.push_back({cx[0], 1});
+    } else if (cx.size() == 1) {
+      targets.push_back({cx[0], std::abs(cx[0]) < 1.0 ? 1 : 0});
+    }
   }
-  if (!complex_lat.empty()) {
-    fill(complex_lat.back(), &out.dutch_roll);
-    for (std::size_t i = 0; i + 1 < complex_lat.size(); ++i) out.other_complex.push_back(complex_lat[i].l);
+  {
+    std::vector<std::complex<double>> r = UpperRoots(a_lat), cx, re;
+    for (const auto& l : r) (l.imag() > kImagTol ? cx : re).push_back(l);
+    std::sort(cx.begin(), cx.end(), by_mag);
+    std::sort(re.begin(), re.end(), by_mag);
+    if (!cx.empty()) targets.push_back({cx.back(), 2});
+    if (re.size() >= 2) {
+      targets.push_back({re.back(), 3});
+      targets.push_back({re.front(), 4});
+    } else if (re.size() == 1) {
+      targets.push_back({re[0], std::abs(re[0]) > 1.0 ? 3 : 4});
+    }
   }
-  if (real_lat.size() >= 2) {
-    out.spiral = RealMode{true, real_lat.front().l.real()};
-    out.roll = RealMode{true, real_lat.back().l.real()};
-    for (std::size_t i = 1; i + 1 < real_lat.size(); ++i) out.other_real.push_back(real_lat[i].l.real());
-  } else if (real_lat.size() == 1) {
-    const double l = real_lat[0].l.real();
-    (std::abs(l) > 1.0 ? out.roll : out.spiral) = RealMode{true, l};
+  // Greedy nearest assignment of targets to coupled roots.
+  struct Pair {
+    double d;
+    int t, r;
+  };
+  std::vector<Pair> pairs;
+  for (int t = 0; t < static_cast<int>(targets.size()); ++t)
+    for (int r = 0; r < static_cast<int>(roots.size()); ++r)
+      pairs.push_back({std::abs(targets[t].l - roots[r]), t, r});
+  std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.d < b.d; });
+  std::vector<bool> t_used(targets.size(), false), r_used(roots.size(), false);
+  auto fill = [](const std::complex<double>& l, OscillatoryMode* m) {
+    m->present = true;
+    m->eigenvalue = l;
+    const double wn = std::abs(l);
+    m->freq_hz = wn / (2.0 * M_PI);
+    m->damping = wn > 0.0 ? -l.real() / wn : 0.0;
+  };
+  for (const Pair& p : pairs) {
+    if (t_used[p.t] || r_used[p.r]) continue;
+    const std::complex<double> l = roots[p.r];
+    const int slot = targets[p.t].slot;
+    // An oscillatory mode needs a complex root, a real mode a real one; otherwise leave both.
+    const bool complex_root = l.imag() > kImagTol;
+    if ((slot <= 2) != complex_root) continue;
+    t_used[p.t] = true;
+    r_used[p.r] = true;
+    if (slot == 0) fill(l, &out.short_period);
+    else if (slot == 1) fill(l, &out.phugoid);
+    else if (slot == 2) fill(l, &out.dutch_roll);
+    else if (slot == 3) out.roll = RealMode{true, l.real()};
+    else out.spiral = RealMode{true, l.real()};
   }
-  for (const Root& r : real_lon) out.other_real.push_back(r.l.real());
+  for (std::size_t r = 0; r < roots.size(); ++r) {
+    if (r_used[r]) continue;
+    if (roots[r].imag() > kImagTol) out.other_complex.push_back(roots[r]);
+    else out.other_real.push_back(roots[r].real());
+  }
   return out;
 }
 

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <sstream>
 
+#include <Eigen/Geometry>
+#include <Eigen/LU>
 #include <ceres/ceres.h>
 
 #include "models/aircraft/gtm_data.h"

@@ -1,0 +1,8 @@
+safetune_add_gtest(models_aircraft_test
+  SOURCES
+    damage_test.cc
+    gtm_eom_test.cc
+    gtm_response_test.cc
+    gtm_trim_modes_test.cc
+    plant_test.cc
+  LIBS safetune_models)
