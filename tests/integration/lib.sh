@@ -152,51 +152,75 @@ jbody() {
   jq -r "$1" "$BODY"
 }
 
-# expect_json FILTER EXPECTED: jq -c FILTER of the last body equals EXPECTED, both as jq prints
-# them compactly (so 4.0 and 4 are the same number, as they are in JSON).
+# expect_json FILTER EXPECTED: jq's FILTER of the last body equals the JSON value EXPECTED, as JSON
+# values (so 4.0 and 4 are the same number). One jq process per check: on a shared, loaded
+# machine every exec counts.
 expect_json() {
-  local got want
-  got="$(jq -c "$1" "$BODY" 2>/dev/null)" || fail "body is not JSON (filter $1): $(head -c 300 "$BODY")"
-  want="$(jq -c . <<<"$2" 2>/dev/null)" || want="$2"
-  [[ "$got" == "$want" ]] || fail "$1: expected $2, got $got"
+  if ! jq -e --argjson want "$2" "($1) == \$want" "$BODY" >/dev/null 2>&1; then
+    fail "$1: expected $2, got $(jq -c "$1" "$BODY" 2>&1 | head -c 500)"
+  fi
   ok
 }
 
-# expect_error STATUS CODE [FIELD]: an error response of the documented shape. CODE may be an
-# alternation ("invalid_argument|unknown_field") where the spec leaves the code open.
+# expect_error STATUS CODE [FIELD]: an error response of the documented shape, with the
+# X-Request-Id header repeated in the body. CODE may be an alternation
+# ("invalid_argument|unknown_field") where the spec leaves the code open.
 expect_error() {
   expect_status "$1"
-  local code
-  code="$(jq -r '.error.code' "$BODY" 2>/dev/null)" || fail "error body is not JSON: $(head -c 300 "$BODY")"
+  local code field mtype rid
+  IFS=$'\t' read -r code field mtype rid < <(jq -r \
+    '[.error.code, (.error.field // "<none>"), (.error.message | type), (.error.request_id // "<none>")] | @tsv' \
+    "$BODY" 2>/dev/null) || fail "error body is not of the documented shape: $(head -c 300 "$BODY")"
   [[ "$code" =~ ^($2)$ ]] || fail "error code: expected $2, got $code: $(head -c 300 "$BODY")"
   ok
-  if [[ $# -ge 3 ]]; then expect_json '.error.field' "\"$3\""; fi
-  expect_json '.error.message | type' '"string"'
-  local rid
-  rid="$(header X-Request-Id)"
-  [[ -n "$rid" ]] || fail "no X-Request-Id header on an error response"
-  expect_json '.error.request_id' "\"$rid\""
+  if [[ $# -ge 3 ]]; then
+    [[ "$field" == "$3" ]] || fail "error field: expected $3, got $field: $(head -c 300 "$BODY")"
+    ok
+  fi
+  [[ "$mtype" == string ]] || fail "error message is not a string: $(head -c 300 "$BODY")"
+  ok
+  get_header X-Request-Id
+  [[ -n "$HV" ]] || fail "no X-Request-Id header on an error response"
+  [[ "$rid" == "$HV" ]] || fail "error.request_id '$rid' differs from X-Request-Id '$HV'"
+  ok
 }
 
-# header NAME: the value of a header of the last response (case-insensitive), or empty.
+# get_header NAME: sets HV to the value of a header of the last response (case-insensitive), or
+# empty (bash builtins only).
+get_header() {
+  local want="${1,,}" name value line
+  HV=""
+  while IFS= read -r line; do
+    line="${line%$'\r'}"
+    [[ "$line" == *:* ]] || continue
+    name="${line%%:*}"
+    value="${line#*:}"
+    value="${value# }"
+    if [[ "${name,,}" == "$want" ]]; then HV="$value"; return 0; fi
+  done <"$HEADERS"
+}
+
+# header NAME: prints the header's value (for $(...) use).
 header() {
-  tr -d '\r' <"$HEADERS" | awk -v n="$(echo "$1" | tr 'A-Z' 'a-z')" -F': ' \
-    'tolower($1) == n { sub(/^[^:]*: /, ""); print; exit }'
+  get_header "$1"
+  printf '%s\n' "$HV"
 }
 
 expect_header() {
-  local got
-  got="$(header "$1")"
-  [[ "$got" == "$2" ]] || fail "header $1: expected '$2', got '$got'"
+  get_header "$1"
+  [[ "$HV" == "$2" ]] || fail "header $1: expected '$2', got '$HV'"
   ok
 }
 
 # expect_allow "GET, POST": the Allow header names exactly these methods (in any order).
 expect_allow() {
+  get_header Allow
   local got want
-  got="$(header Allow | tr -d ' ' | tr ',' '\n' | sort | paste -sd, -)"
-  want="$(echo "$1" | tr -d ' ' | tr ',' '\n' | sort | paste -sd, -)"
-  [[ "$got" == "$want" ]] || fail "Allow: expected '$1', got '$(header Allow)'"
+  IFS=', ' read -r -a got <<<"$HV"
+  IFS=', ' read -r -a want <<<"$1"
+  got="$(printf '%s\n' "${got[@]}" | sort | tr '\n' ' ')"
+  want="$(printf '%s\n' "${want[@]}" | sort | tr '\n' ' ')"
+  [[ "$got" == "$want" ]] || fail "Allow: expected '$1', got '$HV'"
   ok
 }
 
@@ -217,5 +241,8 @@ create_session() {
   local extra=${2:-}
   req POST /v1/sessions "{\"model_type\":\"admets\",\"subject_id\":\"$1\"${extra:+,$extra}}"
   [[ "$STATUS" == 201 ]] || fail "create_session $1: HTTP $STATUS $(head -c 300 "$BODY")"
-  jq -r .id "$BODY"
+  local line=""
+  IFS= read -r line <"$BODY" || true
+  [[ "$line" =~ \"id\":\"(ses_[0-9a-f]+)\" ]] || fail "create_session $1: no id in $line"
+  echo "${BASH_REMATCH[1]}"
 }
