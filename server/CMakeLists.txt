@@ -34,6 +34,7 @@ target_sources(safetune_server PRIVATE
 )
 # Each command of the CLI lives in its own file; areas append theirs here (one line each).
 target_sources(safetune_server PRIVATE
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/replay_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/sim_aircraft_command.cc
 )
 

@@ -45,7 +45,7 @@ struct LevenbergMarquardtOptions {
 };
 
 struct AdamTrainingOptions {
-  int max_epochs = 200;             // >= 1
+  int max_epochs = 400;             // >= 1
   int batch_size = 32;              // >= 1; a batch larger than n means full-batch steps
   double learning_rate = 3e-2;      // > 0, initial
   double final_learning_rate = 3e-3;  // > 0: lr decays geometrically to this at max_epochs

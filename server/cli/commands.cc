@@ -9,6 +9,7 @@ const std::vector<Command>& AllCommands() {
       {{"serve"}, "run the HTTP service", &RunServe},
       {{"migrate"}, "apply the database migrations and exit", &RunMigrate},
       {{"token", "create"}, "create a principal's bearer token (printed once)", &RunTokenCreate},
+      {{"replay"}, "replay a policy on a dataset subject's simulated twin", &RunReplay},
       {{"sim", "aircraft", "trim"}, "GTM T2 level-flight trim (optionally damaged)", &RunSimAircraftTrim},
       {{"sim", "aircraft", "modes"}, "GTM T2 linear modes at a trim", &RunSimAircraftModes},
       {{"sim", "aircraft", "run"}, "GTM T2 open-loop time history after damage", &RunSimAircraftRun},

@@ -112,6 +112,11 @@ void RunFit(benchmark::State& state, const Ensemble::Options& options) {
   state.counters["converged"] = summary.status == FitStatus::kConverged ? 1.0 : 0.0;
 }
 
+// The target: Ensemble::Options() unchanged (5 tanh-MLP members, hidden {32}, linear
+// skip, Adam). Must be <= 200 ms.
+void BM_FitDefaultOptions(benchmark::State& state) { RunFit(state, Ensemble::Options()); }
+BENCHMARK(BM_FitDefaultOptions)->Unit(benchmark::kMillisecond);
+
 void BM_FitLinear(benchmark::State& state) {
   Ensemble::Options options;
   options.member_kind = MemberKind::kLinear;
