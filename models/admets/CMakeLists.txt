@@ -1,4 +1,7 @@
 target_sources(safetune_models PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/admets_model_type.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/admets_replay.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/admets_surrogate.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/dataset.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/rat_twin.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/synthetic_rat.cc)

@@ -1,0 +1,103 @@
+// What every grid policy sees: the history, the surrogate's posterior on the setting grid, the
+// safety limits, and the safe set they imply.
+//
+// A policy chooses one setting a_g from a fixed, increasing 1-D grid (ADMETS: amplitudes in volts,
+// 0.05 V apart). The surrogate (a GP fitted to the history) gives, at every grid point, the
+// posterior mean μ_g and latent std σ_g of the safety outcome f (ADMETS: DS); the objective the
+// optimizing policies chase is objective_scale_g · f(a_g) (ADMETS: DA = a·DS, so the scale is the
+// grid itself), which keeps this folder free of any model type. A grid point is allowed when
+//   chance:      μ_g − Φ⁻¹(1 − ε)·σ_g >= threshold        (Pr(f(a_g) >= threshold) >= 1 − ε)
+//   hard limit:  hard_min <= a_g <= hard_max
+//   max step:    |a_g − a_last_safe| <= max_step, a_last_safe = the last history setting whose
+//                observed outcome was >= threshold
+// and the allowed set is the same for every policy, so that they differ only in how they pick
+// inside it. When it is empty the policy fails closed (SafeSet::Diagnose gives the reason).
+//
+// Usage:
+//   GridModel model = MakeGridModel(gp, grid_predictor.Update(gp), grid, /*objective_scale=*/grid);
+//   SafeSet safe = ComputeSafeSet(model, limits, history);
+//   if (safe.allowed.empty()) return safe.Diagnose();
+#pragma once
+
+#include <limits>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "engine/gp/gaussian_process.h"
+
+namespace safetune::policy {
+
+// One applied setting and the safety outcome measured there.
+struct Observation {
+  double setting = 0.0;
+  double outcome = 0.0;
+};
+// Observations in the order they were made.
+using History = std::vector<Observation>;
+
+// The surrogate on the grid. Vectors all have G >= 1 entries.
+struct GridModel {
+  Eigen::VectorXd grid;             // settings a_g, strictly increasing, finite
+  Eigen::VectorXd mean;             // posterior mean μ_g of the safety outcome
+  Eigen::VectorXd std;              // latent posterior std σ_g (no observation noise), >= 0
+  Eigen::VectorXd objective_scale;  // objective(a_g) = objective_scale_g · f(a_g)
+  // The GP the posterior came from, for policies that condition on hypothetical observations
+  // (safeopt's expanders). Not owned; must outlive the GridModel; may be null for the others.
+  const gp::GaussianProcess* gp = nullptr;
+
+  int size() const { return static_cast<int>(grid.size()); }
+  // Posterior mean and std of the objective at g.
+  double ObjectiveMean(int g) const { return objective_scale(g) * mean(g); }
+  double ObjectiveStd(int g) const { return std::abs(objective_scale(g)) * std(g); }
+  bool IsValid(std::string* why) const;
+};
+
+// Builds a GridModel from a GP and its posterior on `grid` (GridPredictor::Update or
+// GaussianProcess::Predict); σ_g = sqrt(max(latent_variance, 0)). Keeps a pointer to gp.
+GridModel MakeGridModel(const gp::GaussianProcess& gp, const gp::Posterior& on_grid,
+                        const Eigen::VectorXd& grid, const Eigen::VectorXd& objective_scale);
+
+// The session's safety specification in the units of the setting and the outcome.
+struct SafetyLimits {
+  double threshold = 0.0;  // safe iff outcome >= threshold
+  double epsilon = 0.05;   // allowed probability of an unsafe outcome, in (0, 0.5]
+  double hard_min = -std::numeric_limits<double>::infinity();
+  double hard_max = std::numeric_limits<double>::infinity();
+  double max_step = std::numeric_limits<double>::infinity();  // > 0, from the last safe setting
+  bool IsValid(std::string* why) const;
+};
+
+// The last history setting whose observed outcome was >= threshold; nullopt when none was.
+std::optional<double> LastSafeSetting(const History& history, double threshold);
+
+// Per grid point: which constraint families hold, and the allowed set.
+struct SafeSet {
+  double z = 0.0;                 // Φ⁻¹(1 − ε)
+  double last_safe = std::numeric_limits<double>::quiet_NaN();  // NaN: no safe observation
+  Eigen::VectorXd lower;          // μ_g − z·σ_g
+  Eigen::VectorXd prob_safe;      // Φ((μ_g − threshold)/σ_g) (0 or 1 where σ_g = 0)
+  std::vector<char> chance_ok;
+  std::vector<char> hard_ok;
+  std::vector<char> step_ok;      // all false when there is no safe observation to step from
+  std::vector<int> allowed;       // indices passing all three, increasing
+
+  bool IsAllowed(int g) const { return chance_ok[g] && hard_ok[g] && step_ok[g]; }
+  // When allowed is empty: a short code ("no_safe_anchor", "chance", "hard_limit", "max_step",
+  // or several joined by '+', e.g. "chance+max_step": every point fails at least one of them and
+  // no single family explains all) and a sentence for the clinician. Empty strings otherwise.
+  std::string ReasonCode() const;
+  std::string Diagnose() const;
+  // The constraint that stops the policy from going one grid step further from g: the families
+  // failing at the neighbours g−1 and g+1 ("hard_limit", "max_step", "chance", in that order of
+  // precedence; "space" at the end of the grid; "none" when both neighbours are allowed).
+  std::string BindingConstraint(int g) const;
+};
+
+// Preconditions: model.IsValid(), limits.IsValid().
+SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
+                       const History& history);
+
+}  // namespace safetune::policy

@@ -1,0 +1,101 @@
+// Policy: the one interface through which every acquisition rule proposes the next setting.
+//
+// Propose(history, model, safety, options) -> Proposal. The model is the surrogate's posterior on
+// the setting grid (grid_safe_set.h), the safety limits are the session's, and the proposal carries
+// everything that explains the choice: the setting, the predicted outcome mean and std and the
+// probability of safety there, the acquisition value, the constraint that binds, and a status.
+// When nothing is allowed the status is kNoSafeSetting with a reason code and a sentence: a policy
+// fails closed and never falls back to a random or unsafe setting.
+//
+// Every policy here is stateless and const: Propose is a pure function of its arguments (random
+// choices draw from ProposeOptions::seed), so the same history gives the same proposal after a
+// restart, and one Policy object may serve many threads at once.
+//
+// Usage:
+//   std::unique_ptr<Policy> p = MakeBaselinePolicy("bao");
+//   Proposal next = p->Propose(history, model, limits, ProposeOptions{.seed = 7});
+//   if (!next.IsUsable()) { report(next.reason, next.message); }
+//   apply(next.setting);
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "engine/policy/grid_safe_set.h"
+
+namespace safetune::policy {
+
+// Wire-stable: new values are only appended.
+enum class ProposalStatus {
+  kOk = 0,
+  kNoSafeSetting = 1,  // the allowed set is empty; reason and message say why
+  kInvalidInput = 2,   // the model, limits or options failed validation; message names the field
+};
+std::string_view ToString(ProposalStatus s);
+std::optional<ProposalStatus> ProposalStatusFromString(std::string_view name);
+
+struct Proposal {
+  ProposalStatus status = ProposalStatus::kInvalidInput;
+  std::string reason;   // kNoSafeSetting: SafeSet::ReasonCode(); kInvalidInput: "invalid_input"
+  std::string message;  // for a person; empty when kOk
+  std::string policy;   // the proposing policy's name
+
+  // Valid when status == kOk.
+  int grid_index = -1;
+  double setting = 0.0;           // the grid value a_g
+  double predicted_mean = 0.0;    // μ_g of the safety outcome
+  double predicted_std = 0.0;     // latent σ_g
+  double probability_safe = 0.0;  // Φ((μ_g − threshold)/σ_g)
+  double acquisition = 0.0;       // the value the policy maximized (policy-specific units)
+  std::string binding_constraint;  // SafeSet::BindingConstraint(grid_index)
+  int safe_set_size = 0;           // allowed grid points (also set for kNoSafeSetting: 0)
+
+  bool IsUsable() const { return status == ProposalStatus::kOk; }
+  std::string BriefReport() const;
+};
+
+struct ProposeOptions {
+  std::uint64_t seed = 0;  // seeds std::mt19937_64 for policies that randomize (random)
+  bool IsValid(std::string* why) const;
+};
+
+class Policy {
+ public:
+  virtual ~Policy() = default;
+  virtual std::string_view name() const = 0;
+  // Validates its inputs (kInvalidInput on failure), computes the safe set, and proposes.
+  virtual Proposal Propose(const History& history, const GridModel& model,
+                           const SafetyLimits& limits, const ProposeOptions& options) const = 0;
+};
+
+// Base for the rules that pick one allowed grid point: validation, the safe set, the fail-closed
+// path and the proposal's explanation are shared; a rule only scores the allowed points.
+class GridPolicy : public Policy {
+ public:
+  Proposal Propose(const History& history, const GridModel& model, const SafetyLimits& limits,
+                   const ProposeOptions& options) const final;
+
+  struct Choice {
+    int grid_index = -1;  // must be in safe.allowed
+    double acquisition = 0.0;
+  };
+
+ protected:
+  // Precondition: !safe.allowed.empty(); the inputs are valid.
+  virtual Choice Choose(const History& history, const GridModel& model, const SafeSet& safe,
+                        const SafetyLimits& limits, const ProposeOptions& options) const = 0;
+  // Whether Choose needs model.gp (checked before Choose is called).
+  virtual bool NeedsGp() const { return false; }
+};
+
+// "random", "uncertainty", "diversity", "bao", "safeopt" with default options; nullptr for any
+// other name.
+std::unique_ptr<Policy> MakeBaselinePolicy(std::string_view name);
+// The names MakeBaselinePolicy accepts, in a fixed order.
+const std::vector<std::string_view>& BaselinePolicyNames();
+
+}  // namespace safetune::policy

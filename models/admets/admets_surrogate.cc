@@ -1,0 +1,106 @@
+#include "models/admets/admets_surrogate.h"
+
+#include <cassert>
+#include <cmath>
+
+namespace safetune::admets {
+
+namespace {
+
+Eigen::MatrixXd AsColumn(const Eigen::VectorXd& v) {
+  Eigen::MatrixXd m(v.size(), 1);
+  m.col(0) = v;
+  return m;
+}
+
+}  // namespace
+
+Eigen::VectorXd GridOf(const AmplitudeSpace& space) {
+  const long count = static_cast<long>(std::floor((space.max - space.min) / space.step + 0.5)) + 1;
+  Eigen::VectorXd g(std::max(count, 0L));
+  for (long i = 0; i < count; ++i) g(i) = space.min + static_cast<double>(i) * space.step;
+  return g;
+}
+
+policy::SafetyLimits LimitsFromSpec(const SafetySpec& spec, const AmplitudeSpace& space) {
+  policy::SafetyLimits l;
+  l.threshold = spec.threshold;
+  l.epsilon = spec.epsilon;
+  l.hard_min = space.min;
+  l.hard_max = spec.hard_max;
+  l.max_step = spec.max_step;
+  return l;
+}
+
+bool AdmetsSurrogate::Options::IsValid(std::string* why) const {
+  if (!fit.IsValid(why)) {
+    *why = "fit: " + *why;
+    return false;
+  }
+  return true;
+}
+
+AdmetsSurrogate::AdmetsSurrogate(const AmplitudeSpace& space, const Options& options)
+    : options_(options),
+      grid_(GridOf(space)),
+      gp_(gp::AdmetsGpOptions()),
+      predictor_(AsColumn(grid_)) {
+  std::string why;
+  assert(options_.IsValid(&why) && grid_.size() >= 1);
+  (void)why;
+  model_ = policy::MakeGridModel(gp_, predictor_.Update(gp_), grid_, grid_);
+}
+
+bool AdmetsSurrogate::Update(const policy::History& history, gp::FitSummary* fit) {
+  gp::FitSummary local;
+  gp::FitSummary& out = fit != nullptr ? *fit : local;
+  const int n = static_cast<int>(history.size());
+  const int have = gp_.num_observations();
+  bool appended = false;
+  if (!options_.refit_hyperparameters && n == have + 1 && have > 0) {
+    const Eigen::MatrixXd x = gp_.inputs();
+    const Eigen::VectorXd y = gp_.outputs();
+    bool prefix = true;
+    for (int i = 0; i < have && prefix; ++i) {
+      prefix = x(i, 0) == history[static_cast<std::size_t>(i)].setting &&
+               y(i) == history[static_cast<std::size_t>(i)].outcome;
+    }
+    if (prefix) {
+      const gp::ConditionSummary c = gp_.AddObservation(
+          Eigen::VectorXd::Constant(1, history.back().setting), history.back().outcome);
+      if (!c.IsUsable()) {
+        out.status = gp::FitStatus::kFailed;
+        out.message = c.BriefReport();
+        return false;
+      }
+      appended = true;
+    }
+  }
+  if (!appended) {
+    Eigen::MatrixXd x(n, 1);
+    Eigen::VectorXd y(n);
+    for (int i = 0; i < n; ++i) {
+      x(i, 0) = history[static_cast<std::size_t>(i)].setting;
+      y(i) = history[static_cast<std::size_t>(i)].outcome;
+    }
+    const gp::ConditionSummary c = gp_.SetData(x, y);
+    if (!c.IsUsable()) {
+      out.status = gp::FitStatus::kFailed;
+      out.message = c.BriefReport();
+      return false;
+    }
+    if (options_.refit_hyperparameters) {
+      // A failed fit leaves the hyperparameters as they were (still a valid model); *fit says so.
+      out = gp_.Fit(options_.fit);
+    }
+  }
+  if (!options_.refit_hyperparameters || appended) {
+    out.status = gp::FitStatus::kConverged;
+    out.message = "hyperparameters held fixed";
+    out.hyperparameters = gp_.hyperparameters();
+  }
+  model_ = policy::MakeGridModel(gp_, predictor_.Update(gp_), grid_, grid_);
+  return true;
+}
+
+}  // namespace safetune::admets

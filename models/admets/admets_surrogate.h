@@ -1,0 +1,68 @@
+// The ADMETS surrogate as the policies see it: the amplitude grid, the GP on DS(amplitude) with
+// the SAFE-OPT priors, its posterior on the grid with DA = a·DS as the objective, and the session's
+// safety limits in policy form. The replay and (later) the HTTP suggestion route build the model a
+// policy gets through these functions, so both see the same thing.
+//
+//   AdmetsSurrogate s(AmplitudeSpace{}, AdmetsSurrogate::Options{});
+//   gp::FitSummary fit;
+//   if (!s.Update(history, &fit)) { report(fit.message); }
+//   policy::Proposal p = policy->Propose(history, s.model(), LimitsFromSpec(spec), {});
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include <Eigen/Core>
+
+#include "engine/gp/gaussian_process.h"
+#include "engine/gp/grid_predictor.h"
+#include "engine/policy/grid_safe_set.h"
+#include "models/admets/admets_model_type.h"
+#include "models/model_type.h"
+
+namespace safetune::admets {
+
+// The grid min, min + step, … up to max (inclusive within half a step), as a column vector.
+Eigen::VectorXd GridOf(const AmplitudeSpace& space);
+
+// A session's SafetySpec as policy limits: hard_min = space.min, hard_max, max_step, threshold,
+// epsilon as given.
+policy::SafetyLimits LimitsFromSpec(const SafetySpec& spec, const AmplitudeSpace& space);
+
+class AdmetsSurrogate {
+ public:
+  struct Options {
+    // MAP-fit the hyperparameters (SAFE-OPT priors, warm-started) after every Update; when false
+    // they stay at the prior means and observations are added by rank-one updates.
+    bool refit_hyperparameters = true;
+    gp::FitOptions fit;  // seed, iterations, tolerances of the MAP fit
+    bool IsValid(std::string* why) const;
+  };
+
+  // Preconditions: options.IsValid(), the space has at least one grid point.
+  AdmetsSurrogate(const AmplitudeSpace& space, const Options& options);
+  // Non-copyable: model() points into this object's GP.
+  AdmetsSurrogate(const AdmetsSurrogate&) = delete;
+  AdmetsSurrogate& operator=(const AdmetsSurrogate&) = delete;
+
+  // Conditions the GP on `history` (settings in volts, outcomes DS) and refreshes the grid model.
+  // When history extends the previous one by exactly one observation and refitting is off, the
+  // factor is extended in O(n²); otherwise the data are replaced (and refit). Returns false when
+  // the GP cannot be conditioned on the data (*fit: kFailed with the message; model() is then not
+  // refreshed). An unusable MAP fit keeps the previous hyperparameters, refreshes the model and
+  // returns true; *fit reports it. *fit may be null.
+  bool Update(const policy::History& history, gp::FitSummary* fit);
+
+  const policy::GridModel& model() const { return model_; }
+  const gp::GaussianProcess& gp() const { return gp_; }
+  const Eigen::VectorXd& grid() const { return grid_; }
+
+ private:
+  Options options_;
+  Eigen::VectorXd grid_;
+  gp::GaussianProcess gp_;
+  gp::GridPredictor predictor_;
+  policy::GridModel model_;
+};
+
+}  // namespace safetune::admets
