@@ -3,24 +3,10 @@
 #include <cassert>
 #include <cmath>
 
+#include "engine/nn/lstm_kernel.h"
 #include "engine/nn/random.h"
 
 namespace safetune::nn {
-
-namespace {
-
-// σ(v) and tanh(v) written with Eigen's vectorized exp (std::tanh is not vectorized for double).
-// Both saturate correctly: exp overflow to +inf gives 0 / ±1, never NaN.
-template <typename In, typename Out>
-void SigmoidInto(const In& v, Out&& out) {
-  out = (1.0 + (-v).exp()).inverse();
-}
-template <typename In, typename Out>
-void TanhInto(const In& v, Out&& out) {
-  out = 1.0 - 2.0 * (1.0 + (2.0 * v).exp()).inverse();
-}
-
-}  // namespace
 
 bool Lstm::Architecture::IsValid(std::string* why) const {
   auto fail = [&](const char* msg) {
@@ -76,16 +62,10 @@ void Lstm::Forward(const Eigen::Ref<const Eigen::MatrixXd>& x, Workspace* ws) co
   ws->gates.noalias() = input_weight * x;
   ws->gates.colwise() += bias;
   for (int t = 0; t < steps; ++t) {
-    Eigen::Ref<Eigen::VectorXd> a = ws->gates.col(t);
-    if (t > 0) a.noalias() += recurrent_weight * ws->hidden.col(t);
-    // [i; f] and o are sigmoids, g is tanh.
-    SigmoidInto(a.head(2 * h).array(), a.head(2 * h).array());
-    TanhInto(a.segment(2 * h, h).array(), a.segment(2 * h, h).array());
-    SigmoidInto(a.tail(h).array(), a.tail(h).array());
-    ws->cell.col(t + 1).array() = a.segment(h, h).array() * ws->cell.col(t).array() +
-                                  a.head(h).array() * a.segment(2 * h, h).array();
-    TanhInto(ws->cell.col(t + 1).array(), ws->tanh_cell.col(t).array());
-    ws->hidden.col(t + 1).array() = a.tail(h).array() * ws->tanh_cell.col(t).array();
+    internal::LstmStepForward(h, recurrent_weight.data(), ws->hidden.col(t).data(),
+                              ws->cell.col(t).data(), t > 0, ws->gates.col(t).data(),
+                              ws->cell.col(t + 1).data(), ws->tanh_cell.col(t).data(),
+                              ws->hidden.col(t + 1).data());
   }
 }
 

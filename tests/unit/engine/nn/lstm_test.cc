@@ -1,10 +1,12 @@
 #include "engine/nn/lstm.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
 #include <gtest/gtest.h>
 
+#include "engine/nn/lstm_kernel.h"
 #include "engine/nn/random.h"
 #include "tests/unit/engine/nn/gradient_check.h"
 
@@ -176,6 +178,20 @@ TEST(Lstm, ParameterLayoutRoundTrips) {
   Lstm other({.input_size = 2, .hidden_size = 3});
   other.SetParameters(p);
   EXPECT_EQ(other.GetParameters(), p);
+}
+
+TEST(LstmKernel, ExpIsAccurateAndClampsOutsideTheDoubleRange) {
+  double worst = 0.0;
+  for (int k = -70000; k <= 70000; ++k) {
+    const double x = k * 0.01 + 0.00123;  // [−700, 700], off the grid of exact powers
+    worst = std::max(worst, std::abs(internal::KernelExp(x) - std::exp(x)) / std::exp(x));
+  }
+  EXPECT_LT(worst, 4e-16);
+  EXPECT_EQ(internal::KernelExp(0.0), 1.0);
+  EXPECT_EQ(internal::KernelExp(-1e6), internal::KernelExp(-708.0));
+  EXPECT_EQ(internal::KernelExp(1e6), internal::KernelExp(708.0));
+  EXPECT_TRUE(std::isfinite(internal::KernelExp(1e300)));
+  EXPECT_GT(internal::KernelExp(-1e300), 0.0);
 }
 
 TEST(Lstm, ArchitectureValidationNamesTheField) {
