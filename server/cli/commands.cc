@@ -13,6 +13,7 @@ const std::vector<Command>& AllCommands() {
       {{"sim", "aircraft", "trim"}, "GTM T2 level-flight trim (optionally damaged)", &RunSimAircraftTrim},
       {{"sim", "aircraft", "modes"}, "GTM T2 linear modes at a trim", &RunSimAircraftModes},
       {{"sim", "aircraft", "run"}, "GTM T2 open-loop time history after damage", &RunSimAircraftRun},
+      {{"bench", "milp"}, "MILP policy benchmark (solve times, agreement with brute force)", &RunBenchMilp},
   };
   return kCommands;
 }

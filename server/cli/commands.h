@@ -30,5 +30,6 @@ int RunReplay(const std::vector<std::string>& args);       // replay_command.cc
 int RunSimAircraftTrim(const std::vector<std::string>& args);   // sim_aircraft_command.cc
 int RunSimAircraftModes(const std::vector<std::string>& args);  // sim_aircraft_command.cc
 int RunSimAircraftRun(const std::vector<std::string>& args);    // sim_aircraft_command.cc
+int RunBenchMilp(const std::vector<std::string>& args);  // bench_milp_command.cc
 
 }  // namespace safetune::cli

@@ -1,0 +1,527 @@
+#include "engine/milp/safe_action_milp.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <set>
+
+#include "engine/safety/normal.h"
+
+namespace safetune {
+
+std::string ToString(ProposalStatus s) {
+  switch (s) {
+    case ProposalStatus::kOptimal: return "optimal";
+    case ProposalStatus::kTimeLimit: return "time_limit";
+    case ProposalStatus::kInfeasible: return "infeasible";
+    case ProposalStatus::kInvalidInput: return "invalid_input";
+    case ProposalStatus::kSolverError: return "solver_error";
+  }
+  return "unknown";
+}
+
+bool FromString(const std::string& s, ProposalStatus* out) {
+  for (ProposalStatus v : {ProposalStatus::kOptimal, ProposalStatus::kTimeLimit,
+                           ProposalStatus::kInfeasible, ProposalStatus::kInvalidInput,
+                           ProposalStatus::kSolverError}) {
+    if (ToString(v) == s) {
+      *out = v;
+      return true;
+    }
+  }
+  return false;
+}
+
+std::string ProposalCommon::BriefReport() const {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "%s: Q=%.9g Qbar=%.6g objective=%.9g prob_term=%.6g %.1f ms",
+                ToString(status).c_str(), q, q_bar, objective, prob_term, seconds * 1e3);
+  std::string s = buf;
+  if (!binding.empty()) s += " binding=" + binding;
+  if (!message.empty()) s += " (" + message + ")";
+  return s + "; solver " + solver.BriefReport();
+}
+
+bool SafeMilpOptions::IsValid(std::string* why) const {
+  auto fail = [&](const char* msg) {
+    if (why) *why = msg;
+    return false;
+  };
+  if (!solver.IsValid(why)) return false;
+  if (incumbent_samples < 0) return fail("incumbent_samples must be >= 0");
+  if (q_bar_samples < 1) return fail("q_bar_samples must be >= 1");
+  if (max_sample_draws < 0) return fail("max_sample_draws must be >= 0");
+  if (local_search_evaluations < 0) return fail("local_search_evaluations must be >= 0");
+  if (cutoff_tightening_passes < 0) return fail("cutoff_tightening_passes must be >= 0");
+  if (!(verify_tolerance > 0.0) || !std::isfinite(verify_tolerance))
+    return fail("verify_tolerance must be finite and > 0");
+  return true;
+}
+
+namespace {
+
+double Seconds(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+bool Close(double a, double b, double tol) { return std::abs(a - b) <= tol * (1.0 + std::abs(a)); }
+
+double OutputValue(const ReluEncoding& enc, const Eigen::VectorXd& x) {
+  double q = enc.output_constant;
+  for (const auto& [j, c] : enc.output_terms) q += c * x(j);
+  return q;
+}
+
+// Puts −λ1 (Q − Q̄) into the (minimised) objective.
+void AddQObjective(const ReluEncoding& enc, double lambda1, double q_bar, MilpModel* model) {
+  for (const auto& [j, c] : enc.output_terms) model->AddCost(j, -lambda1 * c);
+  model->set_objective_offset(model->objective_offset() - lambda1 * (enc.output_constant - q_bar));
+}
+
+void FillModelStats(const MilpModel& m, ProposalCommon* p) {
+  p->num_variables = m.num_variables();
+  p->num_rows = m.num_rows();
+  p->num_binaries = m.num_integer_variables();
+}
+
+}  // namespace
+
+// ------------------------------------------------------------------------------------------------
+// Grid (ADMETS)
+
+GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& spec,
+                                double lambda1, const MilpSolver& solver,
+                                const SafeMilpOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  GridProposal out;
+  auto finish = [&](ProposalStatus s, std::string msg) {
+    out.status = s;
+    out.message = std::move(msg);
+    out.seconds = Seconds(start);
+    return out;
+  };
+  std::string why;
+  if (!options.IsValid(&why)) return finish(ProposalStatus::kInvalidInput, "options: " + why);
+  if (!spec.IsValid(&why)) return finish(ProposalStatus::kInvalidInput, "safety: " + why);
+  if (!net.IsValid(&why)) return finish(ProposalStatus::kInvalidInput, "network: " + why);
+  if (net.input_size() != 1)
+    return finish(ProposalStatus::kInvalidInput, "network: the grid form needs one input");
+  if (!std::isfinite(lambda1)) return finish(ProposalStatus::kInvalidInput, "lambda1 must be finite");
+
+  const GridSafetyTable table = EvaluateGridSafety(spec);
+  if (table.allowed.empty()) {
+    out.binding = table.InfeasibleFamily();
+    return finish(ProposalStatus::kInfeasible, table.Diagnose());
+  }
+  const int G = static_cast<int>(spec.grid.size());
+  Eigen::VectorXd u(1);
+  double q_sum = 0.0;
+  for (int g : table.allowed) {
+    u(0) = spec.grid(g);
+    q_sum += net.Evaluate(u);
+  }
+  out.q_bar = q_sum / static_cast<double>(table.allowed.size());
+
+  MilpModel model;
+  double a_lo = spec.grid(table.allowed.front()), a_hi = a_lo;
+  for (int g : table.allowed) {
+    a_lo = std::min(a_lo, spec.grid(g));
+    a_hi = std::max(a_hi, spec.grid(g));
+  }
+  const int a_col = model.AddVariable(a_lo, a_hi, false, "a");
+  std::vector<int> b_cols(G);
+  std::vector<std::pair<int, double>> onehot, link = {{a_col, 1.0}};
+  for (int g = 0; g < G; ++g) {
+    const bool ok = table.chance_ok[g] && table.hard_ok[g] && table.step_ok[g];
+    // Maximise Σ b_g Φ(...): cost −Φ on b_g. Excluded points are b_g = 0 (fixed by bounds).
+    b_cols[g] = model.AddVariable(0.0, ok ? 1.0 : 0.0, true, "b" + std::to_string(g),
+                                  -table.prob_safe(g));
+    onehot.push_back({b_cols[g], 1.0});
+    link.push_back({b_cols[g], -spec.grid(g)});
+  }
+  model.AddRow(onehot, 1.0, 1.0, "onehot");
+  model.AddRow(link, 0.0, 0.0, "a_link");
+
+  ReluEncodingOptions enc_opt;
+  enc_opt.lp_bound_tightening = options.lp_bound_tightening;
+  enc_opt.grid_selector_columns = b_cols;
+  enc_opt.grid_points = spec.grid.transpose();
+  enc_opt.grid_phase_rows = options.grid_phase_rows;
+  ReluEncoding enc;
+  out.encoding = EncodeReluNetwork(net, {a_col}, enc_opt, &model, &enc);
+  if (!out.encoding.IsUsable())
+    return finish(ProposalStatus::kSolverError, "encoding: " + out.encoding.message);
+  AddQObjective(enc, lambda1, out.q_bar, &model);
+  FillModelStats(model, &out);
+  if (options.want_lp_text) out.lp_text = ToLpString(model);
+
+  MilpSolverOptions sopt = options.solver;
+  sopt.cutoff = std::numeric_limits<double>::quiet_NaN();
+  sopt.priorities.clear();
+  if (options.branch_on_grid_first) {
+    sopt.priorities.assign(model.num_variables(), 2);
+    for (int c : b_cols) sopt.priorities[c] = 1;
+  }
+  out.solver = solver.Solve(model, sopt);
+  const MilpResult& r = out.solver;
+  if (r.call_status != MilpCallStatus::kOk)
+    return finish(ProposalStatus::kSolverError, "solver: " + r.message);
+  if (!r.has_solution) {
+    if (r.model_status == MilpModelStatus::kInfeasible)
+      return finish(ProposalStatus::kSolverError,
+                    "MILP reported infeasible although grid points are allowed");
+    return finish(ProposalStatus::kSolverError,
+                  "no solution (" + ToString(r.model_status) + ": " + r.message + ")");
+  }
+
+  // Verification.
+  int g = 0;
+  for (int k = 1; k < G; ++k)
+    if (r.x(b_cols[k]) > r.x(b_cols[g])) g = k;
+  if (!Close(r.x(b_cols[g]), 1.0, 1e-6))
+    return finish(ProposalStatus::kSolverError, "verification: no grid binary is 1");
+  if (!(table.chance_ok[g] && table.hard_ok[g] && table.step_ok[g]))
+    return finish(ProposalStatus::kSolverError, "verification: chosen grid point is excluded");
+  if (!Close(r.x(a_col), spec.grid(g), options.verify_tolerance))
+    return finish(ProposalStatus::kSolverError, "verification: a does not equal the grid point");
+  out.grid_index = g;
+  out.setting = spec.grid(g);
+  u(0) = out.setting;
+  out.q = net.Evaluate(u);
+  out.prob_safe = table.prob_safe(g);
+  out.prob_term = table.prob_safe(g);
+  out.objective = lambda1 * (out.q - out.q_bar) + out.prob_term;
+  const double q_milp = OutputValue(enc, r.x);
+  if (!Close(out.q, q_milp, options.verify_tolerance))
+    return finish(ProposalStatus::kSolverError,
+                  "verification: forward pass Q=" + std::to_string(out.q) + " but MILP Q=" +
+                      std::to_string(q_milp));
+  if (!Close(out.objective, -r.objective, options.verify_tolerance))
+    return finish(ProposalStatus::kSolverError, "verification: objective mismatch");
+
+  // Which families stop the setting from moving to a neighbouring grid point.
+  std::set<std::string> fam;
+  for (int nb : {g - 1, g + 1}) {
+    if (nb < 0 || nb >= G) continue;
+    if (!table.chance_ok[nb]) fam.insert("chance");
+    if (!table.hard_ok[nb]) fam.insert("hard_limit");
+    if (!table.step_ok[nb]) fam.insert("max_step");
+  }
+  for (const std::string& f : fam) out.binding += (out.binding.empty() ? "" : ",") + f;
+  return finish(r.model_status == MilpModelStatus::kOptimal ? ProposalStatus::kOptimal
+                                                            : ProposalStatus::kTimeLimit,
+                r.model_status == MilpModelStatus::kOptimal ? "" : r.message);
+}
+
+// ------------------------------------------------------------------------------------------------
+// Continuous sequence (aircraft)
+
+namespace {
+
+// The highest level at which U satisfies the linearized chance constraint, or −1.
+int BestLevel(const LinearizedChanceSpec& spec, const Eigen::VectorXd& U) {
+  int best = -1;
+  for (int k = 0; k < static_cast<int>(spec.confidence_levels.size()); ++k) {
+    if (spec.Margin(U, spec.confidence_levels[k], nullptr) < 0.0) continue;
+    if (best < 0 || NormalQuantile(spec.confidence_levels[k]) >
+                        NormalQuantile(spec.confidence_levels[best]))
+      best = k;
+  }
+  return best;
+}
+
+// Names the family that leaves no feasible sequence (called only when the MILP is infeasible).
+std::string DiagnoseSequence(const ActionLimits& limits, const LinearizedChanceSpec* chance,
+                             const MilpSolver& solver, const MilpSolverOptions& sopt,
+                             std::string* message) {
+  MilpModel hard;
+  std::vector<int> u;
+  if (!AddActionVariables(limits, &hard, &u)) {
+    *message = "the box and max_step leave no value for some control";
+    return "hard_limit+max_step";
+  }
+  MilpSolverOptions o = sopt;
+  o.priorities.clear();
+  o.cutoff = std::numeric_limits<double>::quiet_NaN();
+  MilpResult r = solver.Solve(hard, o);
+  if (r.model_status == MilpModelStatus::kInfeasible) {
+    *message = "the hard limits (box, rate limits, max step, linear rows) admit no action";
+    return "hard_limit";
+  }
+  if (chance != nullptr) {
+    // Per dimension, at the weakest level.
+    std::string dims;
+    for (Eigen::Index d = 0; d < chance->x_t.size(); ++d) {
+      if (std::isinf(chance->radius(d))) continue;
+      LinearizedChanceSpec one = *chance;
+      for (Eigen::Index e = 0; e < one.radius.size(); ++e)
+        if (e != d) one.radius(e) = std::numeric_limits<double>::infinity();
+      MilpModel m;
+      AddActionVariables(limits, &m, &u);
+      LinearizedChanceEncoding enc;
+      AddLinearizedChanceConstraints(one, u, &m, &enc);
+      if (solver.Solve(m, o).model_status == MilpModelStatus::kInfeasible)
+        dims += (dims.empty() ? "" : ",") + std::to_string(d);
+    }
+    *message = dims.empty()
+                   ? "no action satisfies all chance constraints together within the hard limits"
+                   : "no action satisfies the chance constraint of state dimension(s) " + dims +
+                         " within the hard limits";
+    return "chance";
+  }
+  *message = "infeasible";
+  return "unknown";
+}
+
+}  // namespace
+
+SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimits& limits,
+                                       const LinearizedChanceSpec* chance, double lambda1,
+                                       const MilpSolver& solver, const SafeMilpOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  SequenceProposal out;
+  auto finish = [&](ProposalStatus s, std::string msg) {
+    out.status = s;
+    out.message = std::move(msg);
+    out.seconds = Seconds(start);
+    return out;
+  };
+  std::string why;
+  if (!options.IsValid(&why)) return finish(ProposalStatus::kInvalidInput, "options: " + why);
+  if (!limits.IsValid(&why)) return finish(ProposalStatus::kInvalidInput, "limits: " + why);
+  if (chance != nullptr && !chance->IsValid(limits.dimension(), &why))
+    return finish(ProposalStatus::kInvalidInput, "chance: " + why);
+  if (!net.IsValid(&why)) return finish(ProposalStatus::kInvalidInput, "network: " + why);
+  if (net.input_size() != limits.dimension())
+    return finish(ProposalStatus::kInvalidInput, "network: input size must be T*m");
+  if (!std::isfinite(lambda1)) return finish(ProposalStatus::kInvalidInput, "lambda1 must be finite");
+
+  // Seeded feasible draws: Q̄ and the incumbent.
+  auto reward = [&](int level) {
+    return chance == nullptr ? 0.0
+                             : chance->lambda * NormalQuantile(chance->confidence_levels[level]);
+  };
+  std::mt19937_64 rng(options.seed);
+  const int wanted = std::max(options.q_bar_samples, options.incumbent_samples);
+  std::vector<Eigen::VectorXd> draws;
+  std::vector<double> draw_q;
+  std::vector<int> draw_level;
+  Eigen::VectorXd U;
+  for (int t = 0; t < options.max_sample_draws && static_cast<int>(draws.size()) < wanted; ++t) {
+    if (!SampleWithinLimits(limits, &rng, &U)) break;
+    if (limits.A.rows() > 0 && (limits.A * U - limits.c).maxCoeff() > 0.0) continue;
+    int level = 0;
+    if (chance != nullptr && (level = BestLevel(*chance, U)) < 0) continue;
+    draws.push_back(U);
+    draw_q.push_back(net.Evaluate(U));
+    draw_level.push_back(level);
+  }
+  const int nq = std::min<int>(options.q_bar_samples, static_cast<int>(draws.size()));
+  double q_bar = 0.0;
+  for (int i = 0; i < nq; ++i) q_bar += draw_q[i] / nq;
+  out.q_bar_samples = nq;
+  int best_draw = -1;
+  double best_obj = -std::numeric_limits<double>::infinity();
+  const int ni = std::min<int>(options.incumbent_samples, static_cast<int>(draws.size()));
+  for (int i = 0; i < ni; ++i) {
+    const double obj = lambda1 * (draw_q[i] - q_bar) + reward(draw_level[i]);
+    if (obj > best_obj) {
+      best_obj = obj;
+      best_draw = i;
+    }
+  }
+
+  // Pattern search from the best draw: coordinate moves that stay feasible and improve.
+  if (best_draw >= 0 && options.local_search_evaluations > 0) {
+    Eigen::VectorXd x0 = draws[best_draw];
+    int level0 = draw_level[best_draw];
+    double f0 = best_obj;
+    Eigen::VectorXd step = 0.25 * (limits.upper - limits.lower);
+    const int m = limits.num_controls();
+    int evals = 0;
+    while (evals < options.local_search_evaluations && step.maxCoeff() > 1e-5) {
+      bool improved = false;
+      for (int j = 0; j < limits.dimension() && evals < options.local_search_evaluations; ++j) {
+        for (double dir : {1.0, -1.0}) {
+          Eigen::VectorXd y = x0;
+          y(j) += dir * step(j % m);
+          ++evals;
+          if (ActionLimitsViolation(limits, y, nullptr) > 0.0) continue;
+          int lv = 0;
+          if (chance != nullptr && (lv = BestLevel(*chance, y)) < 0) continue;
+          const double f = lambda1 * (net.Evaluate(y) - q_bar) + reward(lv);
+          if (f > f0) {
+            x0 = y;
+            f0 = f;
+            level0 = lv;
+            improved = true;
+            break;
+          }
+        }
+      }
+      if (!improved) step *= 0.5;
+    }
+    draws.push_back(x0);
+    draw_q.push_back(net.Evaluate(x0));
+    draw_level.push_back(level0);
+    best_draw = static_cast<int>(draws.size()) - 1;
+    best_obj = f0;
+  }
+
+  MilpModel model;
+  std::vector<int> u_cols;
+  if (!AddActionVariables(limits, &model, &u_cols)) {
+    out.binding = "hard_limit+max_step";
+    return finish(ProposalStatus::kInfeasible,
+                  "the box and max_step leave no value for some control");
+  }
+  LinearizedChanceEncoding cenc;
+  if (chance != nullptr) AddLinearizedChanceConstraints(*chance, u_cols, &model, &cenc);
+  ReluEncodingOptions enc_opt;
+  enc_opt.lp_bound_tightening = options.lp_bound_tightening;
+  ReluEncoding enc;
+  out.encoding = EncodeReluNetwork(net, u_cols, enc_opt, &model, &enc);
+  if (!out.encoding.IsUsable())
+    return finish(ProposalStatus::kSolverError, "encoding: " + out.encoding.message);
+  AddQObjective(enc, lambda1, q_bar, &model);
+  MilpSolverOptions sopt = options.solver;
+  sopt.priorities.clear();
+  sopt.cutoff = std::numeric_limits<double>::quiet_NaN();
+  if (best_draw >= 0) {
+    sopt.cutoff = -best_obj + 1e-7 * (1.0 + std::abs(best_obj));
+    if (options.cutoff_tightening_passes > 0) {
+      std::vector<std::pair<int, double>> obj;
+      for (int j = 0; j < model.num_variables(); ++j)
+        if (model.variable(j).cost != 0.0) obj.push_back({j, model.variable(j).cost});
+      model.AddRow(obj, -kMilpInfinity, sopt.cutoff - model.objective_offset(), "cutoff");
+      const ReluEncodingSummary t =
+          TightenReluEncodingWithCutoff(net, options.cutoff_tightening_passes, &model, &enc);
+      out.encoding.num_unstable = t.num_unstable;
+      out.encoding.num_bound_lps += t.num_bound_lps;
+      out.encoding.seconds += t.seconds;
+    }
+  }
+  FillModelStats(model, &out);
+  if (options.want_lp_text) out.lp_text = ToLpString(model);
+
+  if (options.branch_by_layer) {
+    sopt.priorities.assign(model.num_variables(), 1000);
+    for (int c : cenc.level_columns) sopt.priorities[c] = 1;
+    for (std::size_t k = 0; k < enc.delta_columns.size(); ++k)
+      for (int c : enc.delta_columns[k])
+        if (c >= 0) sopt.priorities[c] = 2 + static_cast<int>(k);
+  }
+  out.solver = solver.Solve(model, sopt);
+  const MilpResult& r = out.solver;
+  if (r.call_status != MilpCallStatus::kOk)
+    return finish(ProposalStatus::kSolverError, "solver: " + r.message);
+
+  // The MILP vector to verify: CBC's, or the best draw completed by a forward pass when CBC
+  // proved that nothing beats it (infeasible under the cutoff) or ran out of time first.
+  Eigen::VectorXd x;
+  ProposalStatus status = ProposalStatus::kOptimal;
+  std::string note;
+  if (r.has_solution) {
+    x = r.x;
+    status = r.model_status == MilpModelStatus::kOptimal ? ProposalStatus::kOptimal
+                                                         : ProposalStatus::kTimeLimit;
+    if (status != ProposalStatus::kOptimal) note = r.message;
+  } else if (best_draw >= 0 && (r.model_status == MilpModelStatus::kInfeasible ||
+                                r.model_status == MilpModelStatus::kTimeLimit)) {
+    x = Eigen::VectorXd::Zero(model.num_variables());
+    for (int j = 0; j < limits.dimension(); ++j) x(u_cols[j]) = draws[best_draw](j);
+    CompleteReluPoint(net, enc, draws[best_draw], &x);
+    if (chance != nullptr) {
+      for (int j = 0; j < limits.dimension(); ++j) {
+        x(cenc.pos_columns[j]) = std::max(0.0, draws[best_draw](j));
+        x(cenc.neg_columns[j]) = std::max(0.0, -draws[best_draw](j));
+      }
+      x(cenc.level_columns[draw_level[best_draw]]) = 1.0;
+    }
+    if (r.model_status == MilpModelStatus::kInfeasible) {
+      note = "the best sampled action is optimal (nothing beats it)";
+    } else {
+      status = ProposalStatus::kTimeLimit;
+      note = "time limit; best sampled action";
+    }
+    std::string where;
+    if (model.MaxViolation(x, &where) > 1e-6)
+      return finish(ProposalStatus::kSolverError, "sampled incumbent violates " + where);
+  } else if (r.model_status == MilpModelStatus::kInfeasible) {
+    std::string msg;
+    out.binding = DiagnoseSequence(limits, chance, solver, sopt, &msg);
+    return finish(ProposalStatus::kInfeasible, msg);
+  } else if (r.model_status == MilpModelStatus::kTimeLimit) {
+    return finish(ProposalStatus::kTimeLimit, "time limit before any feasible action was found");
+  } else {
+    return finish(ProposalStatus::kSolverError,
+                  "no solution (" + ToString(r.model_status) + ": " + r.message + ")");
+  }
+
+  // Verification.
+  out.action.resize(limits.dimension());
+  for (int j = 0; j < limits.dimension(); ++j) out.action(j) = x(u_cols[j]);
+  out.q = net.Evaluate(out.action);
+  const double q_milp = OutputValue(enc, x);
+  if (!Close(out.q, q_milp, options.verify_tolerance))
+    return finish(ProposalStatus::kSolverError,
+                  "verification: forward pass Q=" + std::to_string(out.q) + " but MILP Q=" +
+                      std::to_string(q_milp));
+  std::string which;
+  if (ActionLimitsViolation(limits, out.action, &which) > 1e-6)
+    return finish(ProposalStatus::kSolverError, "verification: hard limit violated (" + which + ")");
+  int level = -1;
+  if (chance != nullptr) {
+    level = 0;
+    for (int k = 1; k < static_cast<int>(cenc.level_columns.size()); ++k)
+      if (x(cenc.level_columns[k]) > x(cenc.level_columns[level])) level = k;
+    out.confidence_level = chance->confidence_levels[level];
+    int dim = -1;
+    if (chance->Margin(out.action, out.confidence_level, &dim) < -1e-6)
+      return finish(ProposalStatus::kSolverError,
+                    "verification: chance constraint of dimension " + std::to_string(dim) +
+                        " violated at the chosen level");
+    out.prob_term = reward(level);
+  }
+  out.q_bar = q_bar;
+  out.objective = lambda1 * (out.q - q_bar) + out.prob_term;
+  const double milp_obj = r.has_solution ? -r.objective : -model.Objective(x);
+  if (!Close(out.objective, milp_obj, options.verify_tolerance))
+    return finish(ProposalStatus::kSolverError, "verification: objective mismatch");
+  if (nq == 0) {
+    // No feasible draw: Q̄ is taken as Q at the answer (the information term is then 0).
+    out.q_bar = out.q;
+    out.objective = out.prob_term;
+  }
+
+  // Families tight at the answer.
+  std::set<std::string> fam;
+  const int m = limits.num_controls();
+  for (int s = 0; s < limits.steps; ++s) {
+    for (int i = 0; i < m; ++i) {
+      const double v = out.action(s * m + i);
+      if (std::abs(v - limits.lower(i)) <= 1e-7 || std::abs(v - limits.upper(i)) <= 1e-7)
+        fam.insert("box");
+      if (limits.last_safe.size() != 0 &&
+          std::abs(std::abs(v - limits.last_safe(i)) - limits.max_step(i)) <= 1e-7)
+        fam.insert("max_step");
+      if (limits.max_rate.size() != 0 && std::isfinite(limits.max_rate(i))) {
+        const bool has_prev = s > 0 || limits.previous.size() != 0;
+        const double prev = s > 0 ? out.action((s - 1) * m + i)
+                                  : (has_prev ? limits.previous(i) : 0.0);
+        if (has_prev && std::abs(std::abs(v - prev) - limits.max_rate(i)) <= 1e-7)
+          fam.insert("rate");
+      }
+    }
+  }
+  if (limits.A.rows() > 0 && (limits.A * out.action - limits.c).maxCoeff() >= -1e-7)
+    fam.insert("linear");
+  if (chance != nullptr && chance->Margin(out.action, out.confidence_level, nullptr) <= 1e-6)
+    fam.insert("chance");
+  for (const std::string& f : fam) out.binding += (out.binding.empty() ? "" : ",") + f;
+  return finish(status, note);
+}
+
+}  // namespace safetune

@@ -1,0 +1,118 @@
+// SafeActionMilp: the MILP policy's two entry points — "which setting next?" for the ADMETS grid
+// (T = 0) and for a continuous T-step action sequence (aircraft) — built, solved and verified.
+//
+// Each call builds one MilpModel: the exact ReLU encoding of the Q-network (context Z already
+// folded into the first layer's bias), the hard limits, and the chance constraints, and solves
+//     maximise  λ1 (Q(U) − Q̄) + probability-of-safety term
+// as "minimise the negation" (Cbc #296). Q̄ is a constant: the mean of Q over the feasible
+// candidate set — exact on the grid (mean over the allowed grid points), and over a seeded sample
+// of feasible sequences in the continuous case (docs/decisions/milp.md says how they are drawn).
+// The grid's probability term is Σ_g b_g Φ((μ_g − threshold)/σ_g); the sequence's is
+// λ Φ⁻¹(p) for the chosen confidence level p (engine/safety/linearized_chance.h).
+//
+// Every answer is verified before it is returned: Q is re-evaluated at U with the network's
+// forward pass and must match the MILP's Q (and the objective) within verify_tolerance; every
+// hard limit and chance constraint is re-checked at U. A mismatch is kSolverError (the policy
+// fails closed), never a silent answer. When nothing is feasible the status is kInfeasible and
+// `binding` names the constraint family that leaves no action.
+//
+// A good incumbent (the best of `incumbent_samples` random feasible actions, improved by a short
+// pattern search) is handed to CBC as a cutoff rather than a MIP start, and also written into the
+// model as the row "objective <= incumbent + tolerance"; the ReLU bounds are then re-tightened
+// over that smaller region (TightenReluEncodingWithCutoff), which stabilises most neurons. If CBC
+// proves nothing is better, the incumbent is optimal and is returned as such; on a time limit it
+// is the feasible incumbent.
+//
+// Usage:
+//   CbcMilpSolver cbc;
+//   SafeMilpOptions opt;  opt.solver.time_limit_seconds = 1.0;
+//   GridProposal p = ProposeGridSetting(q_net, spec, /*lambda1=*/1.0, cbc, opt);
+//   if (p.status == ProposalStatus::kOptimal || p.status == ProposalStatus::kTimeLimit) use(p.setting);
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include <Eigen/Core>
+
+#include "engine/milp/milp_solver.h"
+#include "engine/milp/relu_encoding.h"
+#include "engine/nn/relu_network.h"
+#include "engine/safety/action_limits.h"
+#include "engine/safety/grid_safety.h"
+#include "engine/safety/linearized_chance.h"
+
+namespace safetune {
+
+struct SafeMilpOptions {
+  MilpSolverOptions solver;         // time limit, gaps (cutoff/priorities are set internally)
+  bool lp_bound_tightening = true;  // LP-OBBT of the ReLU bounds (continuous case)
+  bool grid_phase_rows = true;      // tie ReLU phases to the grid binaries (grid case)
+  bool branch_on_grid_first = true; // branching priority: grid binaries before ReLU binaries
+  bool branch_by_layer = false;     // continuous case: level binaries, then δ layer by layer
+  int incumbent_samples = 256;      // continuous case: random feasible actions tried, >= 0
+  int q_bar_samples = 1024;         // continuous case: feasible draws for Q̄, >= 1
+  int local_search_evaluations = 400;  // pattern search from the best draws (0 = none), >= 0
+  // Optimality-based bound tightening passes over the model cut off at the incumbent
+  // (TightenReluEncodingWithCutoff); 0 = none.
+  int cutoff_tightening_passes = 0;
+  int max_sample_draws = 20000;     // rejection-sampling budget for the two above
+  std::uint64_t seed = 1;           // for the sampling (deterministic)
+  double verify_tolerance = 1e-6;   // relative: |a − b| <= tol·(1 + |a|)
+  bool want_lp_text = false;        // fill Proposal::lp_text with the model in LP format
+  bool IsValid(std::string* why) const;
+};
+
+enum class ProposalStatus {
+  kOptimal = 0,       // proven optimal and verified
+  kTimeLimit = 1,     // feasible and verified, optimality not proven (time limit)
+  kInfeasible = 2,    // no action satisfies the constraints; `binding` says which family
+  kInvalidInput = 3,  // the request failed validation; `message` names the field
+  kSolverError = 4,   // the solver failed or its answer failed verification (fail closed)
+};
+std::string ToString(ProposalStatus s);
+bool FromString(const std::string& s, ProposalStatus* out);
+
+struct ProposalCommon {
+  ProposalStatus status = ProposalStatus::kSolverError;
+  std::string message;
+  std::string binding;     // infeasible: the family; otherwise the families tight at the answer
+  double q = 0.0;          // Q at the answer (forward pass)
+  double q_bar = 0.0;      // the constant Q̄
+  double objective = 0.0;  // λ1 (Q − Q̄) + probability term at the answer (maximised)
+  double prob_term = 0.0;  // the probability-of-safety term at the answer
+  MilpResult solver;       // the raw solver result (minimisation sense)
+  ReluEncodingSummary encoding;
+  int num_variables = 0, num_rows = 0, num_binaries = 0;
+  double seconds = 0.0;    // wall clock of the whole call
+  std::string lp_text;     // when requested
+  bool IsUsable() const {
+    return status == ProposalStatus::kOptimal || status == ProposalStatus::kTimeLimit;
+  }
+  std::string BriefReport() const;
+};
+
+struct GridProposal : ProposalCommon {
+  int grid_index = -1;   // index into spec.grid
+  double setting = 0.0;  // spec.grid(grid_index)
+  double prob_safe = 0.0;  // Φ((μ_g − threshold)/σ_g) at the answer
+};
+
+struct SequenceProposal : ProposalCommon {
+  Eigen::VectorXd action;       // U, size T·m
+  double confidence_level = 0;  // the chosen p (0 when there is no chance constraint)
+  int q_bar_samples = 0;        // feasible draws Q̄ is the mean of
+};
+
+// ADMETS: q_net has one input (the setting); spec as in engine/safety/grid_safety.h.
+GridProposal ProposeGridSetting(const ReluNetwork& q_net, const GridSafetySpec& spec,
+                                double lambda1, const MilpSolver& solver,
+                                const SafeMilpOptions& options);
+
+// Continuous T-step sequence: q_net has limits.dimension() inputs. chance may be null (hard
+// limits only; the probability term is then 0).
+SequenceProposal ProposeActionSequence(const ReluNetwork& q_net, const ActionLimits& limits,
+                                       const LinearizedChanceSpec* chance, double lambda1,
+                                       const MilpSolver& solver, const SafeMilpOptions& options);
+
+}  // namespace safetune

@@ -1,0 +1,102 @@
+#include "engine/safety/grid_safety.h"
+
+#include <cassert>
+#include <cmath>
+#include <cstdio>
+
+#include "engine/safety/normal.h"
+
+namespace safetune {
+
+bool GridSafetySpec::IsValid(std::string* why) const {
+  auto fail = [&](const char* msg) {
+    if (why) *why = msg;
+    return false;
+  };
+  if (grid.size() < 1) return fail("grid must have at least one point");
+  if (mu.size() != grid.size()) return fail("mu must have one entry per grid point");
+  if (sigma.size() != grid.size()) return fail("sigma must have one entry per grid point");
+  if (!grid.allFinite() || !mu.allFinite() || !sigma.allFinite())
+    return fail("grid, mu and sigma must be finite");
+  if (!(sigma.minCoeff() > 0.0)) return fail("sigma must be > 0 everywhere");
+  if (!std::isfinite(threshold)) return fail("threshold must be finite");
+  if (!(epsilon > 0.0 && epsilon < 1.0)) return fail("epsilon must be in (0, 1)");
+  if (std::isnan(hard_min) || std::isnan(hard_max) || hard_min > hard_max)
+    return fail("hard_min must be <= hard_max");
+  if (!(max_step >= 0.0)) return fail("max_step must be >= 0");
+  if (std::isinf(last_safe)) return fail("last_safe must be finite or NaN");
+  return true;
+}
+
+GridSafetyTable EvaluateGridSafety(const GridSafetySpec& spec) {
+  assert(spec.IsValid(nullptr));
+  const int G = static_cast<int>(spec.grid.size());
+  GridSafetyTable t;
+  t.chance_ok.assign(G, 0);
+  t.hard_ok.assign(G, 0);
+  t.step_ok.assign(G, 0);
+  t.prob_safe.resize(G);
+  const double z = NormalQuantile(1.0 - spec.epsilon);
+  for (int g = 0; g < G; ++g) {
+    const double a = spec.grid(g);
+    t.prob_safe(g) = NormalCdf((spec.mu(g) - spec.threshold) / spec.sigma(g));
+    t.chance_ok[g] = spec.mu(g) - z * spec.sigma(g) >= spec.threshold;
+    t.hard_ok[g] = a >= spec.hard_min && a <= spec.hard_max;
+    t.step_ok[g] = std::isnan(spec.last_safe) || std::abs(a - spec.last_safe) <= spec.max_step;
+    if (t.chance_ok[g] && t.hard_ok[g] && t.step_ok[g]) t.allowed.push_back(g);
+  }
+  return t;
+}
+
+namespace {
+
+bool Any(const GridSafetyTable& t, bool chance, bool hard, bool step) {
+  for (std::size_t g = 0; g < t.chance_ok.size(); ++g)
+    if ((!chance || t.chance_ok[g]) && (!hard || t.hard_ok[g]) && (!step || t.step_ok[g]))
+      return true;
+  return false;
+}
+
+}  // namespace
+
+std::string GridSafetyTable::InfeasibleFamily() const {
+  if (!allowed.empty()) return "";
+  // Smallest combination of families that already leaves nothing.
+  if (!Any(*this, true, false, false)) return "chance";
+  if (!Any(*this, false, true, false)) return "hard_limit";
+  if (!Any(*this, false, false, true)) return "max_step";
+  if (!Any(*this, false, true, true)) return "hard_limit+max_step";
+  if (!Any(*this, true, false, true)) return "chance+max_step";
+  if (!Any(*this, true, true, false)) return "chance+hard_limit";
+  return "chance+hard_limit+max_step";
+}
+
+std::string GridSafetyTable::Diagnose() const {
+  const std::string f = InfeasibleFamily();
+  if (f.empty()) return "";
+  if (f == "chance") {
+    int best = 0;
+    for (int g = 1; g < prob_safe.size(); ++g)
+      if (prob_safe(g) > prob_safe(best)) best = g;
+    char buf[160];
+    std::snprintf(buf, sizeof buf,
+                  "no grid point satisfies the chance constraint (highest probability of safety "
+                  "%.4g at grid index %d)",
+                  prob_safe(best), best);
+    return buf;
+  }
+  if (f == "hard_limit") return "no grid point lies within the hard limits";
+  if (f == "max_step") return "no grid point lies within max_step of the last safe setting";
+  if (f == "hard_limit+max_step")
+    return "no grid point lies both within the hard limits and within max_step of the last safe "
+           "setting";
+  if (f == "chance+max_step")
+    return "no grid point satisfies the chance constraint within max_step of the last safe "
+           "setting";
+  if (f == "chance+hard_limit")
+    return "no grid point satisfies the chance constraint within the hard limits";
+  return "no grid point satisfies the chance constraint within the hard limits and within "
+         "max_step of the last safe setting";
+}
+
+}  // namespace safetune
