@@ -47,8 +47,8 @@ TEST(GtmEomTest, TorqueFreeRotationConservesMomentumAndEnergy) {
   };
   const double h0 = momentum(x), e0 = energy(x), v0 = x.segment<3>(GtmIndex::kU).norm();
   for (int k = 0; k < 2000; ++k) ac.Rk4Step(0.005, u, &x);  // 10 s
-  EXPECT_NEAR(momentum(x) / h0 - 1.0, 0.0, 1e-11);
-  EXPECT_NEAR(energy(x) / e0 - 1.0, 0.0, 1e-11);
+  EXPECT_NEAR(momentum(x) / h0 - 1.0, 0.0, 2e-12);  // measured 3e-13
+  EXPECT_NEAR(energy(x) / e0 - 1.0, 0.0, 2e-12);    // measured 6e-13
   EXPECT_NEAR(x.segment<3>(GtmIndex::kU).norm() / v0 - 1.0, 0.0, 1e-10);
   // The body tumbles: the rate vector moved, so the check is not trivially satisfied.
   EXPECT_GT((x.segment<3>(GtmIndex::kP) - Eigen::Vector3d(1.2, -0.7, 0.9)).norm(), 0.1);
