@@ -133,12 +133,14 @@ expect_status 201
 
 # --- body limit ----------------------------------------------------------------------------------
 BIG="$WORK/big.json"
-# A syntactically fine object just over 1 MiB.
+# A syntactically fine object just over 1 MiB. Sent with Expect: 100-continue (curl adds it to
+# large uploads anyway): the 413 comes before the body is sent. Without it, the server closes
+# the socket while the body still arrives and the client may see a reset instead of the 413.
 { printf '{"model_type":"admets","subject_id":"r","name":"'; head -c 1048600 /dev/zero | tr '\0' 'x'; printf '"}'; } >"$BIG"
-req POST /v1/sessions '' -H 'Content-Type: application/json' --data-binary "@$BIG"
-expect_error 413 payload_too_large
-# With Expect: 100-continue the 413 comes before the body is sent.
 req POST /v1/sessions '' -H 'Content-Type: application/json' -H 'Expect: 100-continue' --data-binary "@$BIG"
+expect_error 413 payload_too_large
+req POST "/v1/sessions/ses_000000000000000000000000/observations" '' -H 'Content-Type: application/json' \
+  -H 'Expect: 100-continue' --data-binary "@$BIG"
 expect_error 413 payload_too_large
 # Just under the limit is read (and then refused by validation: the name is too long).
 { printf '{"model_type":"admets","subject_id":"r","name":"'; head -c 1000000 /dev/zero | tr '\0' 'x'; printf '"}'; } >"$BIG"
@@ -177,14 +179,14 @@ stop_server
 expect_eq "$EXIT_CODE" 0 "exit code after SIGTERM"
 start_server --quiet --max-body 2048
 { printf '{"model_type":"admets","subject_id":"r","name":"'; head -c 3000 /dev/zero | tr '\0' 'x'; printf '"}'; } >"$BIG"
-req POST /v1/sessions '' -H 'Content-Type: application/json' --data-binary "@$BIG"
+req POST /v1/sessions '' -H 'Content-Type: application/json' -H 'Expect: 100-continue' --data-binary "@$BIG"
 expect_error 413 payload_too_large
 expect_json '.error.message | test("2048")' 'true'
 req POST /v1/sessions '{"model_type":"admets","subject_id":"small"}'
 expect_status 201
 req GET /metrics
 expect_status 200
-grep -q 'safetune_http_rejected_total{reason="body_too_large"} 1' "$BODY" || fail "413 not counted in /metrics"
+grep -q '^safetune_http_rejected_total{reason="body_too_large"} 1$' "$BODY" || fail "413 not counted in /metrics"
 ok
 
 finish
