@@ -104,7 +104,7 @@ CPU="$(lscpu | awk -F': *' '/^Model name/ {print $2; exit}')"
   echo "Measured by \`tests/bench/server/load.sh\` on $(date -u +%Y-%m-%d) (UTC)."
   echo
   echo "- Machine: $(nproc) vCPU ($CPU), $(awk '/MemTotal/ {printf "%.0f GiB", $2 / 1048576}' /proc/meminfo) RAM, Debian $(cat /etc/debian_version), $(g++ --version | head -n 1), Release build."
-  echo "- Server: \`safetune serve --quiet $SERVER_FLAGS\` $SERVER_CONFIG, SQLite WAL with synchronous=FULL, on the same 2 vCPUs as wrk."
+  echo "- Server: \`safetune serve --quiet${SERVER_FLAGS:+ $SERVER_FLAGS}\` $SERVER_CONFIG, SQLite WAL with synchronous=FULL, on the same 2 vCPUs as wrk."
   echo "- Load average before the run: $LOAD_BEFORE (other work on the machine skews the numbers)."
   echo "- Load: wrk $WRK_THREADS thread(s), $CONNECTIONS keep-alive connections, $DURATION per scenario, one session."
   echo "- Targets (issue 2): >= 3000 GET/s, >= 500 observation POSTs/s, p99 < 20 ms."
