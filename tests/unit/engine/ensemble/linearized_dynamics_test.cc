@@ -1,6 +1,7 @@
 #include "engine/ensemble/linearized_dynamics.h"
 
 #include <cmath>
+#include <ostream>
 #include <random>
 #include <string>
 #include <vector>
@@ -105,6 +106,11 @@ struct ConvergenceCase {
   double shrink;
 };
 
+void PrintTo(const ConvergenceCase& c, std::ostream* os) {
+  *os << ToString(c.kind) << "/" << ToString(c.trainer) << ", tolerance " << c.tolerance
+      << ", shrink " << c.shrink;
+}
+
 class Convergence : public ::testing::TestWithParam<ConvergenceCase> {};
 
 TEST_P(Convergence, MeanJacobiansApproachTruthAndSpreadShrinks) {
@@ -153,7 +159,12 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(ConvergenceCase{MemberKind::kLinear, MlpTrainer::kAdam, 0.02, 2.0},
                       ConvergenceCase{MemberKind::kMlp, MlpTrainer::kAdam, 0.06, 1.5},
                       ConvergenceCase{MemberKind::kMlp, MlpTrainer::kLevenbergMarquardt, 0.06,
-                                      1.5}));
+                                      1.5}),
+    [](const ::testing::TestParamInfo<ConvergenceCase>& info) {
+      return info.param.kind == MemberKind::kLinear ? std::string("linear")
+                                                    : std::string("mlp_") +
+                                                          ToString(info.param.trainer);
+    });
 
 TEST(Linearize, MemberMatricesAreTheFiniteDifferenceLinearizationOfEachMember) {
   const TransitionData data = Simulate(TrueSystem(), 60, 0.05, 7);

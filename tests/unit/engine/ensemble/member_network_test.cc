@@ -1,6 +1,7 @@
 #include "engine/ensemble/member_network.h"
 
 #include <cmath>
+#include <ostream>
 #include <limits>
 #include <random>
 #include <string>
@@ -50,6 +51,19 @@ struct Shape {
   int out;
   bool skip;
 };
+
+void PrintTo(const Shape& shape, std::ostream* os) {
+  *os << "in " << shape.in << ", hidden " << shape.hidden.size() << " layers, out " << shape.out
+      << (shape.skip ? ", skip" : "");
+}
+
+std::string ShapeName(const ::testing::TestParamInfo<Shape>& info) {
+  std::string name = "in" + std::to_string(info.param.in);
+  for (int h : info.param.hidden) name += "_h" + std::to_string(h);
+  name += "_out" + std::to_string(info.param.out);
+  if (info.param.skip) name += "_skip";
+  return name;
+}
 
 class MemberNetworkShapes : public ::testing::TestWithParam<Shape> {};
 
@@ -117,7 +131,8 @@ TEST_P(MemberNetworkShapes, LayersRoundTripExactly) {
 INSTANTIATE_TEST_SUITE_P(Shapes, MemberNetworkShapes,
                          ::testing::Values(Shape{3, {}, 2, false}, Shape{4, {5}, 3, false},
                                            Shape{3, {4, 6}, 2, false}, Shape{4, {5}, 3, true},
-                                           Shape{3, {4, 6}, 2, true}));
+                                           Shape{3, {4, 6}, 2, true}),
+                         ShapeName);
 
 TEST(MemberNetwork, ForwardMatchesHandComputedTwoLayerNet) {
   MemberNetwork net(2, {2}, 1);

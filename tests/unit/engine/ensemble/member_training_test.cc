@@ -1,6 +1,7 @@
 #include "engine/ensemble/member_training.h"
 
 #include <cmath>
+#include <ostream>
 #include <random>
 #include <string>
 #include <vector>
@@ -33,6 +34,19 @@ struct Shape {
   int out;
   bool skip;
 };
+
+void PrintTo(const Shape& shape, std::ostream* os) {
+  *os << "in " << shape.in << ", hidden " << shape.hidden.size() << " layers, out " << shape.out
+      << (shape.skip ? ", skip" : "");
+}
+
+std::string ShapeName(const ::testing::TestParamInfo<Shape>& info) {
+  std::string name = "in" + std::to_string(info.param.in);
+  for (int h : info.param.hidden) name += "_h" + std::to_string(h);
+  name += "_out" + std::to_string(info.param.out);
+  if (info.param.skip) name += "_skip";
+  return name;
+}
 
 class ResidualShapes : public ::testing::TestWithParam<Shape> {};
 
@@ -91,7 +105,8 @@ TEST_P(ResidualShapes, OutputResidualJacobianMatchesCentralDifferences) {
 INSTANTIATE_TEST_SUITE_P(Shapes, ResidualShapes,
                          ::testing::Values(Shape{3, {}, 2, false}, Shape{4, {5}, 3, false},
                                            Shape{3, {4, 6}, 2, false}, Shape{4, {5}, 3, true},
-                                           Shape{3, {4, 6}, 2, true}));
+                                           Shape{3, {4, 6}, 2, true}),
+                         ShapeName);
 
 class WeightDecayBias : public ::testing::TestWithParam<bool> {};
 
