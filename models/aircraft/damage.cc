@@ -57,6 +57,24 @@ bool FromString(const std::string& s, Side* side) {
   return true;
 }
 
+std::string ToString(JamMode m) {
+  switch (m) {
+    case JamMode::kNone: return "none";
+    case JamMode::kAtValue: return "at_value";
+    case JamMode::kAtOnset: return "at_onset";
+  }
+  return "unknown";
+}
+bool FromString(const std::string& s, JamMode* mode) {
+  for (JamMode m : {JamMode::kNone, JamMode::kAtValue, JamMode::kAtOnset}) {
+    if (ToString(m) == s) {
+      *mode = m;
+      return true;
+    }
+  }
+  return false;
+}
+
 std::string ToString(Surface s) { return kSurfaceNames[static_cast<int>(s)]; }
 bool FromString(const std::string& s, Surface* surface) {
   for (int i = 0; i < kNumSurfaces; ++i) {

@@ -55,6 +55,8 @@ enum class JamMode {
   kAtValue,    // stuck at SurfaceFault::jam_deg
   kAtOnset,    // stuck where it was when the damage occurred
 };
+std::string ToString(JamMode m);  // "none", "at_value", "at_onset"
+bool FromString(const std::string& s, JamMode* mode);
 
 // One surface's fault. The surface's aerodynamic increment is multiplied by `effectiveness`
 // (0 = floating or missing, 1 = intact). Deflections are surface angles in degrees with the

@@ -32,6 +32,26 @@ bool FromString(const std::string& s, Linear747Damage* d) {
   return false;
 }
 
+std::string ToString(PlantStatus::Code c) {
+  switch (c) {
+    case PlantStatus::Code::kOk: return "ok";
+    case PlantStatus::Code::kInvalidArgument: return "invalid_argument";
+    case PlantStatus::Code::kDiverged: return "diverged";
+  }
+  return "unknown";
+}
+
+bool FromString(const std::string& s, PlantStatus::Code* code) {
+  for (PlantStatus::Code c : {PlantStatus::Code::kOk, PlantStatus::Code::kInvalidArgument,
+                              PlantStatus::Code::kDiverged}) {
+    if (ToString(c) == s) {
+      *code = c;
+      return true;
+    }
+  }
+  return false;
+}
+
 Eigen::VectorXd Plant::Observe() const {
   Eigen::VectorXd y(observation_size());
   Observe(y);

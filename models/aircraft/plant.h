@@ -48,6 +48,8 @@ struct PlantStatus {
   std::string message;
   bool ok() const { return code == Code::kOk; }
 };
+std::string ToString(PlantStatus::Code c);  // "ok", "invalid_argument", "diverged"
+bool FromString(const std::string& s, PlantStatus::Code* code);
 
 class Plant {
  public:

@@ -1,6 +1,7 @@
 safetune_add_gtest(models_aircraft_test
   SOURCES
     damage_test.cc
+    gtm_aero_test.cc
     gtm_eom_test.cc
     gtm_response_test.cc
     gtm_trim_modes_test.cc

@@ -161,6 +161,23 @@ TEST(DamageSamplerTest, SeededAndWithinRanges) {
   EXPECT_NE(DamageToJson(sampler.Sample(&c)), DamageToJson(sampler.Sample(&b)));
 }
 
+TEST(DamageEnumsTest, ToStringRoundTrips) {
+  for (JamMode m : {JamMode::kNone, JamMode::kAtValue, JamMode::kAtOnset}) {
+    JamMode back = JamMode::kNone;
+    EXPECT_TRUE(FromString(ToString(m), &back));
+    EXPECT_EQ(back, m);
+  }
+  for (int i = 0; i < kNumSurfaces; ++i) {
+    Surface back = Surface::kRudder;
+    EXPECT_TRUE(FromString(ToString(static_cast<Surface>(i)), &back));
+    EXPECT_EQ(static_cast<int>(back), i);
+  }
+  Side side = Side::kLeft;
+  EXPECT_TRUE(FromString("right", &side));
+  EXPECT_EQ(side, Side::kRight);
+  EXPECT_FALSE(FromString("up", &side));
+}
+
 TEST(DamageSamplerTest, OptionsIsValidNamesTheField) {
   DamageSampler::Options o;
   o.stabilizer_probability = 1.5;

@@ -133,6 +133,21 @@ TEST(SafetySphereTest, WingTipOnsetLeavesTheSphereOpenLoop) {
   EXPECT_LT(steps_inside, 10);  // |p| passes 60 deg/s within 0.3 s
 }
 
+TEST(PlantEnumsTest, ToStringRoundTrips) {
+  for (PlantStatus::Code c : {PlantStatus::Code::kOk, PlantStatus::Code::kInvalidArgument,
+                              PlantStatus::Code::kDiverged}) {
+    PlantStatus::Code back = PlantStatus::Code::kOk;
+    EXPECT_TRUE(FromString(ToString(c), &back));
+    EXPECT_EQ(back, c);
+  }
+  for (Linear747Damage d : {Linear747Damage::kNone, Linear747Damage::kWing,
+                            Linear747Damage::kVerticalStabilizer, Linear747Damage::kAileron}) {
+    Linear747Damage back = Linear747Damage::kNone;
+    EXPECT_TRUE(FromString(ToString(d), &back));
+    EXPECT_EQ(back, d);
+  }
+}
+
 TEST(Linear747Test, MatricesMatchSection9) {
   const Matrix747A a = Linear747A(Linear747Damage::kNone);
   EXPECT_DOUBLE_EQ(a(0, 0), -0.02204);
