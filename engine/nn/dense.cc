@@ -246,8 +246,8 @@ ReluNetwork Mlp::ToReluNetwork() const {
 // ---------------------------------------------------------------------------------------------
 namespace {
 
-double MseImpl(const Eigen::Ref<const Eigen::MatrixXd>& p, const Eigen::Ref<const Eigen::MatrixXd>& t,
-               Eigen::Ref<Eigen::MatrixXd>* grad) {
+double MseImpl(const Eigen::Ref<const Eigen::MatrixXd>& p,
+               const Eigen::Ref<const Eigen::MatrixXd>& t, Eigen::Ref<Eigen::MatrixXd>* grad) {
   assert(p.rows() == t.rows() && p.cols() == t.cols() && p.size() > 0);
   const double n = static_cast<double>(p.size());
   const Eigen::MatrixXd r = p - t;

@@ -136,9 +136,9 @@ TEST(HistoryEncoder, ChecksRejectMalformedInput) {
 }
 
 TEST(HistoryEncoder, MakeStepConcatenatesInOrder) {
-  const Eigen::VectorXd s = HistoryEncoder::MakeStep(Eigen::Vector2d(1, 2), Eigen::VectorXd::Constant(1, 3),
-                                                     Eigen::VectorXd::Constant(1, 4),
-                                                     Eigen::VectorXd::Constant(1, 5));
+  const Eigen::VectorXd s =
+      HistoryEncoder::MakeStep(Eigen::Vector2d(1, 2), Eigen::VectorXd::Constant(1, 3),
+                               Eigen::VectorXd::Constant(1, 4), Eigen::VectorXd::Constant(1, 5));
   ASSERT_EQ(s.size(), 5);
   for (int i = 0; i < 5; ++i) EXPECT_EQ(s(i), i + 1);
 }

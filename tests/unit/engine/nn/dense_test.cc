@@ -206,7 +206,8 @@ TEST(Mlp, ParameterRoundTrip) {
 
 TEST(Mlp, ArchitectureValidationNamesTheField) {
   std::string why;
-  EXPECT_FALSE((Mlp::Architecture{.input_size = 0, .hidden_sizes = {}, .output_size = 1}).IsValid(&why));
+  EXPECT_FALSE(
+      (Mlp::Architecture{.input_size = 0, .hidden_sizes = {}, .output_size = 1}).IsValid(&why));
   EXPECT_NE(why.find("input_size"), std::string::npos);
   EXPECT_FALSE((Mlp::Architecture{.input_size = 2, .hidden_sizes = {3, 0}}).IsValid(&why));
   EXPECT_NE(why.find("hidden_sizes[1]"), std::string::npos);
