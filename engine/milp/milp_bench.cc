@@ -5,6 +5,8 @@
 #include <cmath>
 #include <random>
 
+#include <time.h>
+
 #include "engine/milp/cbc_solver.h"
 #include "engine/milp/safe_action_milp.h"
 #include "engine/safety/normal.h"
@@ -50,8 +52,15 @@ bool MilpBenchOptions::IsValid(std::string* why) const {
 
 namespace {
 
+// CPU time of the calling thread, ms: stable when other processes share the cores.
+double ThreadCpuMs() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) * 1e3 + static_cast<double>(t.tv_nsec) * 1e-6;
+}
+
 struct CaseStats {
-  std::vector<double> ms;
+  std::vector<double> ms, cpu_ms;
   int optimal = 0, agree = 0, usable = 0;
   std::vector<int> binaries;
 };
@@ -75,6 +84,8 @@ nlohmann::json Summarize(const std::string& name, int dims, const std::string& h
   j["median_ms"] = Percentile(s.ms, 0.5);
   j["p95_ms"] = Percentile(s.ms, 0.95);
   j["max_ms"] = *std::max_element(s.ms.begin(), s.ms.end());
+  j["median_cpu_ms"] = Percentile(s.cpu_ms, 0.5);
+  j["p95_cpu_ms"] = Percentile(s.cpu_ms, 0.95);
   j["optimal_rate"] = s.optimal / n;
   j["agree_rate"] = s.agree / n;
   std::vector<double> b(s.binaries.begin(), s.binaries.end());
@@ -148,7 +159,9 @@ nlohmann::json RunMilpBenchmark(const MilpBenchOptions& o) {
       GridSafetySpec spec = MakeGridSpec(&rng);
       // The case measures solves: redraw the safety data until some grid point is allowed.
       while (EvaluateGridSafety(spec).allowed.empty()) spec = MakeGridSpec(&rng);
+      const double cpu0 = ThreadCpuMs();
       GridProposal p = ProposeGridSetting(net, spec, 1.0, cbc, opt);
+      st.cpu_ms.push_back(ThreadCpuMs() - cpu0);
       st.ms.push_back(p.seconds * 1e3);
       st.binaries.push_back(p.num_binaries);
       if (p.status == ProposalStatus::kOptimal) ++st.optimal;
@@ -192,7 +205,9 @@ nlohmann::json RunMilpBenchmark(const MilpBenchOptions& o) {
       if (c.steps > 1) lim.max_rate = Eigen::VectorXd::Constant(c.controls, 0.5);
       LinearizedChanceSpec cs;
       if (c.chance) cs = MakeChanceSpec(dim, &rng);
+      const double cpu0 = ThreadCpuMs();
       SequenceProposal p = ProposeActionSequence(net, lim, c.chance ? &cs : nullptr, 1.0, cbc, opt);
+      st.cpu_ms.push_back(ThreadCpuMs() - cpu0);
       st.ms.push_back(p.seconds * 1e3);
       st.binaries.push_back(p.num_binaries);
       if (p.status == ProposalStatus::kOptimal) ++st.optimal;

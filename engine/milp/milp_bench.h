@@ -6,7 +6,10 @@
 // policy's MILP for each with ProposeGridSetting / ProposeActionSequence, and compares against
 // brute force: exact enumeration on the grid, or the best of `samples` random feasible actions
 // in the continuous cases. Per case it reports
-//   {name, action_dims, hidden, solves, median_ms, p95_ms, optimal_rate, agree_rate, ...}.
+//   {name, action_dims, hidden, solves, median_ms, p95_ms, optimal_rate, agree_rate, ...}
+// (wall clock per proposal, including bound tightening and verification), plus max_ms,
+// median_cpu_ms / p95_cpu_ms (the calling thread's CPU time, which stays meaningful when other
+// processes share the cores) and median_binaries.
 //
 // Usage:
 //   MilpBenchOptions o;  o.solves_small = 20;

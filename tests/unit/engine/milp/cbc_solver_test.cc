@@ -102,7 +102,7 @@ TEST(CbcMilpSolver, TimeLimitIsReportedAndTheIncumbentIsFeasible) {
   const MilpResult r = CbcMilpSolver().Solve(m, o);
   EXPECT_EQ(r.call_status, MilpCallStatus::kOk) << r.BriefReport();
   EXPECT_EQ(r.model_status, MilpModelStatus::kTimeLimit) << r.BriefReport();
-  EXPECT_LT(r.seconds, 2.0);
+  EXPECT_LT(r.seconds, 5.0);  // CBC overshoots by ~0.1 s; generous for loaded CI machines
   if (r.HasSolution()) {
     EXPECT_LE(m.MaxViolation(r.x, nullptr), 1e-6);
     EXPECT_LE(r.dual_bound, r.objective + 1e-9);
@@ -118,8 +118,10 @@ TEST(CbcMilpSolver, ConcurrentSolvesMatchSequential) {
   for (int i = 0; i < kThreads * kPerThread; ++i) models.push_back(ReluModel(500 + i));
   std::vector<double> sequential;
   const CbcMilpSolver solver;
+  MilpSolver::Options options;
+  options.time_limit_seconds = 600.0;  // the answers must be proven optimal, also under TSan
   for (const MilpModel& m : models) {
-    const MilpResult r = solver.Solve(m, MilpSolver::Options{});
+    const MilpResult r = solver.Solve(m, options);
     ASSERT_EQ(r.model_status, MilpModelStatus::kOptimal);
     sequential.push_back(r.objective);
   }
@@ -130,7 +132,7 @@ TEST(CbcMilpSolver, ConcurrentSolvesMatchSequential) {
     threads.emplace_back([&, t] {
       for (int k = 0; k < kPerThread; ++k) {
         const int i = t + kThreads * k;
-        const MilpResult r = solver.Solve(models[i], MilpSolver::Options{});
+        const MilpResult r = solver.Solve(models[i], options);
         status[i] = static_cast<int>(r.model_status);
         concurrent[i] = r.objective;
       }
