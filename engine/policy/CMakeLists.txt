@@ -1,5 +1,4 @@
 target_sources(safetune_engine PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/baselines.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/grid_safe_set.cc
-  ${CMAKE_CURRENT_SOURCE_DIR}/normal_quantile.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/policy.cc)

@@ -2,9 +2,18 @@
 
 #include <cmath>
 
-#include "engine/policy/normal_quantile.h"
+#include "engine/safety/normal.h"
 
 namespace safetune::policy {
+
+namespace {
+
+// σ = 0 (a noise-free model at a data point) is decided by the mean: Φ(gap / 1e-300) is 0 or 1.
+constexpr double kMinStd = 1e-300;
+// Grid values are sums of floating-point steps; a point exactly max_step away stays allowed.
+constexpr double kStepTolerance = 1e-12;
+
+}  // namespace
 
 bool GridModel::IsValid(std::string* why) const {
   const Eigen::Index g = grid.size();
@@ -76,73 +85,58 @@ SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
                        const History& history) {
   const int g_count = model.size();
   SafeSet s;
-  s.z = StandardNormalQuantile(1.0 - limits.epsilon);
-  const std::optional<double> anchor = LastSafeSetting(history, limits.threshold);
-  if (anchor) s.last_safe = *anchor;
+  s.z = NormalQuantile(1.0 - limits.epsilon);
   s.lower = model.mean - s.z * model.std;
-  s.prob_safe.resize(g_count);
-  s.chance_ok.assign(g_count, 0);
-  s.hard_ok.assign(g_count, 0);
-  s.step_ok.assign(g_count, 0);
-  for (int g = 0; g < g_count; ++g) {
-    const double a = model.grid(g);
-    const double sd = model.std(g);
-    const double gap = model.mean(g) - limits.threshold;
-    s.prob_safe(g) = sd > 0.0 ? StandardNormalCdf(gap / sd) : (gap >= 0.0 ? 1.0 : 0.0);
-    s.chance_ok[g] = s.lower(g) >= limits.threshold;
-    s.hard_ok[g] = a >= limits.hard_min && a <= limits.hard_max;
-    s.step_ok[g] = anchor.has_value() && std::abs(a - *anchor) <= limits.max_step + 1e-12;
-    if (s.IsAllowed(g)) s.allowed.push_back(g);
+  const std::optional<double> anchor = LastSafeSetting(history, limits.threshold);
+  if (!anchor) {
+    // Fail closed: without a safe observation the step limit has nothing to start from.
+    s.prob_safe.resize(g_count);
+    s.chance_ok.assign(g_count, 0);
+    s.hard_ok.assign(g_count, 0);
+    s.step_ok.assign(g_count, 0);
+    for (int g = 0; g < g_count; ++g) {
+      const double sd = std::max(model.std(g), kMinStd);
+      s.prob_safe(g) = NormalCdf((model.mean(g) - limits.threshold) / sd);
+      s.chance_ok[g] = s.lower(g) >= limits.threshold;
+      s.hard_ok[g] = model.grid(g) >= limits.hard_min && model.grid(g) <= limits.hard_max;
+    }
+    return s;
   }
+  s.last_safe = *anchor;
+  // The shared grid form of the chance constraint and hard limits (engine/safety), so that these
+  // policies and the MILP policy decide the same allowed set.
+  GridSafetySpec spec;
+  spec.grid = model.grid;
+  spec.mu = model.mean;
+  spec.sigma = model.std.cwiseMax(kMinStd);
+  spec.threshold = limits.threshold;
+  spec.epsilon = limits.epsilon;
+  spec.hard_min = limits.hard_min;
+  spec.hard_max = limits.hard_max;
+  spec.last_safe = *anchor;
+  spec.max_step = limits.max_step + kStepTolerance;
+  s.table = EvaluateGridSafety(spec);
+  s.prob_safe = s.table.prob_safe;
+  s.chance_ok = s.table.chance_ok;
+  s.hard_ok = s.table.hard_ok;
+  s.step_ok = s.table.step_ok;
+  s.allowed = s.table.allowed;
   return s;
 }
 
 std::string SafeSet::ReasonCode() const {
   if (!allowed.empty()) return "";
   if (std::isnan(last_safe)) return "no_safe_anchor";
-  // A family "explains" the empty set on its own when no grid point passes it.
-  auto none_pass = [](const std::vector<char>& ok) {
-    for (char c : ok) {
-      if (c) return false;
-    }
-    return true;
-  };
-  std::string code;
-  auto add = [&code](const char* name) { code += (code.empty() ? "" : "+") + std::string(name); };
-  if (none_pass(chance_ok)) add("chance");
-  if (none_pass(hard_ok)) add("hard_limit");
-  if (none_pass(step_ok)) add("max_step");
-  if (!code.empty()) return code;
-  // Every family passes somewhere, but never all at once: name the families that fail somewhere.
-  bool chance = false, hard = false, step = false;
-  for (std::size_t g = 0; g < chance_ok.size(); ++g) {
-    chance = chance || !chance_ok[g];
-    hard = hard || !hard_ok[g];
-    step = step || !step_ok[g];
-  }
-  if (chance) add("chance");
-  if (hard) add("hard_limit");
-  if (step) add("max_step");
-  return code;
+  return table.InfeasibleFamily();
 }
 
 std::string SafeSet::Diagnose() const {
-  const std::string code = ReasonCode();
-  if (code.empty()) return "";
-  if (code == "no_safe_anchor") {
+  if (!allowed.empty()) return "";
+  if (std::isnan(last_safe)) {
     return "no observation so far had an outcome >= threshold, so the maximum step has no safe "
            "setting to start from; apply a known-safe seed setting first";
   }
-  if (code == "chance") {
-    return "no grid setting meets the chance constraint Pr(outcome >= threshold) >= 1 - epsilon "
-           "under the current model";
-  }
-  if (code == "hard_limit") return "no grid setting lies inside [hard_min, hard_max]";
-  if (code == "max_step") {
-    return "no grid setting lies within max_step of the last safe setting";
-  }
-  return "no grid setting meets all constraints at once (" + code +
-         "): each candidate fails at least one of them";
+  return table.Diagnose();
 }
 
 std::string SafeSet::BindingConstraint(int g) const {

@@ -27,6 +27,7 @@
 #include <Eigen/Core>
 
 #include "engine/gp/gaussian_process.h"
+#include "engine/safety/grid_safety.h"
 
 namespace safetune::policy {
 
@@ -83,11 +84,12 @@ struct SafeSet {
   std::vector<char> hard_ok;
   std::vector<char> step_ok;      // all false when there is no safe observation to step from
   std::vector<int> allowed;       // indices passing all three, increasing
+  GridSafetyTable table;          // engine/safety's table (empty when there is no anchor)
 
   bool IsAllowed(int g) const { return chance_ok[g] && hard_ok[g] && step_ok[g]; }
-  // When allowed is empty: a short code ("no_safe_anchor", "chance", "hard_limit", "max_step",
-  // or several joined by '+', e.g. "chance+max_step": every point fails at least one of them and
-  // no single family explains all) and a sentence for the clinician. Empty strings otherwise.
+  // When allowed is empty: a short code, "no_safe_anchor" or GridSafetyTable::InfeasibleFamily()
+  // (the smallest combination of "chance", "hard_limit", "max_step" that leaves nothing, e.g.
+  // "hard_limit+max_step"), and a sentence for the clinician. Empty strings otherwise.
   std::string ReasonCode() const;
   std::string Diagnose() const;
   // The constraint that stops the policy from going one grid step further from g: the families

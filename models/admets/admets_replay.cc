@@ -132,7 +132,7 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
   };
 
   std::vector<double> decision_ms;
-  std::vector<double> gains, finals, regrets;
+  std::vector<double> gains, initials, finals, regrets;
   std::vector<double> per_step_sum(static_cast<std::size_t>(options.steps), 0.0);
   int unsafe_total = 0;
   for (int trial = 0; trial < options.trials; ++trial) {
@@ -206,12 +206,16 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
     result.proposals += static_cast<int>(tr.steps.size());
     result.stopped_trials += tr.stop_reason.empty() ? 0 : 1;
     gains.push_back(tr.info_gain);
+    initials.push_back(tr.initial_error);
     finals.push_back(tr.final_error);
     regrets.push_back(tr.da_regret);
     result.trajectories.push_back(std::move(tr));
   }
   result.info_gain = eval::MeanWithInterval95(gains);
+  result.initial_error = eval::MeanWithInterval95(initials);
   result.final_error = eval::MeanWithInterval95(finals);
+  result.info_gain_pooled = eval::InformationGain(result.initial_error.mean,
+                                                  result.final_error.mean, floor);
   result.da_regret = eval::MeanWithInterval95(regrets);
   result.unsafe_rate =
       result.proposals > 0 ? static_cast<double>(unsafe_total) / result.proposals : 0.0;
@@ -262,6 +266,8 @@ nlohmann::json ToJson(const ReplayResult& r) {
           {"seed", r.seed},
           {"info_gain", r.info_gain.mean},
           {"info_gain_ci95", {r.info_gain.lo, r.info_gain.hi}},
+          {"info_gain_pooled", r.info_gain_pooled},
+          {"initial_error", r.initial_error.mean},
           {"final_error", r.final_error.mean},
           {"da_regret", r.da_regret.mean},
           {"unsafe_rate", r.unsafe_rate},

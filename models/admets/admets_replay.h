@@ -80,6 +80,10 @@ struct ReplayResult {
   std::uint64_t seed = 0;
   double true_optimum = 0.0;     // a*, volts
   eval::MeanInterval info_gain;  // over trials, fraction
+  // 1 − mean(e_M)/mean(e_0) over trials: the gain of the pooled errors. The per-trial gains are
+  // heavy-tailed when e_0 is near zero (a few trials start almost exact); this one is not.
+  double info_gain_pooled = 0.0;
+  eval::MeanInterval initial_error;
   eval::MeanInterval final_error;
   eval::MeanInterval da_regret;
   double unsafe_rate = 0.0;          // unsafe proposals / proposals, over all trials
@@ -108,6 +112,7 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
                                       const ReplayOptions& options, ReplaySummary* summary);
 
 // {"subject", "policy", "trials", "steps", "seed", "info_gain", "info_gain_ci95": [lo, hi],
+//  "info_gain_pooled", "initial_error",
 //  "final_error", "da_regret", "unsafe_rate", "decision_ms_median", "true_optimum",
 //  "stopped_trials", "info_gain_per_step", "trajectories": [{"seed", "initial_error",
 //  "final_error", "info_gain", "da_regret", "unsafe_count", "stop_reason", "steps": [{...}]}]}.

@@ -110,7 +110,8 @@ int RunReplay(const std::vector<std::string>& argv) {
   } else {
     std::cout << result->subject << " " << result->policy << ": info_gain "
               << result->info_gain.mean << " [" << result->info_gain.lo << ", "
-              << result->info_gain.hi << "], final_error " << result->final_error.mean
+              << result->info_gain.hi << "], pooled " << result->info_gain_pooled
+              << ", final_error " << result->final_error.mean
               << ", unsafe_rate " << result->unsafe_rate << ", decision_ms_median "
               << result->decision_ms_median << " (" << result->trials << " trials x "
               << result->steps << " steps)\n";

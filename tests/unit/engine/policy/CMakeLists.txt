@@ -2,5 +2,4 @@ safetune_add_gtest(engine_policy_test
   SOURCES
     baselines_test.cc
     grid_safe_set_test.cc
-    normal_quantile_test.cc
   LIBS safetune_engine)

@@ -7,7 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "engine/gp/gaussian_process.h"
-#include "engine/policy/normal_quantile.h"
+#include "engine/safety/normal.h"
 
 namespace safetune::policy {
 namespace {
@@ -62,7 +62,7 @@ TEST(BaselinesTest, NeverLeaveTheLimitsOrTheSafeSet) {
     l.hard_min = trial % 5 == 0 ? Uniform(rng, 0.0, 1.0) : 0.0;
     l.hard_max = Uniform(rng, std::max(0.3, l.hard_min), 4.0);
     l.max_step = Uniform(rng, 0.05, 1.5);
-    const double z = StandardNormalQuantile(1.0 - l.epsilon);
+    const double z = NormalQuantile(1.0 - l.epsilon);
     const std::optional<double> anchor = LastSafeSetting(f.history, l.threshold);
     // Brute force, written independently of ComputeSafeSet.
     bool any_allowed = false;

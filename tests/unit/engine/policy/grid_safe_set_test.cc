@@ -4,7 +4,7 @@
 
 #include <gtest/gtest.h>
 
-#include "engine/policy/normal_quantile.h"
+#include "engine/safety/normal.h"
 
 namespace safetune::policy {
 namespace {
@@ -28,13 +28,13 @@ TEST(GridSafeSetTest, ChanceHardAndStepLimits) {
   const History h = {{0.0, 0.4}, {1.0, -0.1}, {0.5, 0.3}};  // last safe: 0.5
   const SafeSet s = ComputeSafeSet(m, l, h);
   EXPECT_DOUBLE_EQ(s.last_safe, 0.5);
-  EXPECT_NEAR(s.z, StandardNormalQuantile(0.95), 1e-15);
+  EXPECT_NEAR(s.z, NormalQuantile(0.95), 1e-15);
   EXPECT_EQ(s.allowed, (std::vector<int>{0, 1, 2}));  // 0, 0.5, 1.0 (1.5 fails chance)
   EXPECT_FALSE(s.chance_ok[3]);
   EXPECT_TRUE(s.hard_ok[6]);
   EXPECT_FALSE(s.hard_ok[7]);
   EXPECT_FALSE(s.step_ok[3]);
-  EXPECT_NEAR(s.prob_safe(0), StandardNormalCdf(5.0), 1e-15);
+  EXPECT_NEAR(s.prob_safe(0), NormalCdf(5.0), 1e-15);
   EXPECT_EQ(s.BindingConstraint(2), "max_step");  // 1.5 is both unsafe and too far: step wins
   EXPECT_EQ(s.BindingConstraint(0), "space");
   EXPECT_EQ(s.BindingConstraint(1), "none");
@@ -70,7 +70,8 @@ TEST(GridSafeSetTest, ZeroStdIsDecidedByTheMean) {
   const SafeSet s = ComputeSafeSet(m, SafetyLimits{}, {{0.0, 0.5}});
   EXPECT_EQ(s.prob_safe(0), 1.0);
   EXPECT_EQ(s.prob_safe(8), 0.0);  // μ(4) = −0.5
-  EXPECT_TRUE(s.chance_ok[4]);     // μ(2) = 0 >= 0
+  EXPECT_TRUE(s.chance_ok[3]);     // μ(1.5) = 0.125
+  EXPECT_FALSE(s.chance_ok[4]);    // μ(2) = 0 exactly: σ is floored at 1e-300, so not allowed
   EXPECT_FALSE(s.chance_ok[5]);
 }
 
