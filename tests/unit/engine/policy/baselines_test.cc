@@ -228,6 +228,7 @@ TEST(BaselinesTest, SafeOptChoosesOnlyMaximizersOrExpanders) {
     ++expanders;
   }
   EXPECT_GT(maximizers + expanders, 40);
+  EXPECT_GT(expanders, 0);  // the expander path is exercised (5 of 48 choices with this seed)
 }
 
 TEST(BaselinesTest, RandomIsSeededAndCoversTheSafeSet) {
