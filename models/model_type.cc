@@ -51,7 +51,7 @@ bool ReadOptionalNumber(const nlohmann::json& object, const std::string& key,
   const nlohmann::json& v = object.at(key);
   const std::string field = path.empty() ? key : path + "." + key;
   if (!v.is_number()) {
-    *error = {field, "must be a number", FieldError::Kind::kMalformed};
+    *error = {field, "must be a number", FieldError::Kind::kMalformed, "invalid_type"};
     return false;
   }
   const double x = v.get<double>();
@@ -74,7 +74,7 @@ bool RejectUnknownMembers(const nlohmann::json& object, const std::vector<std::s
   for (auto it = object.begin(); it != object.end(); ++it) {
     if (std::find(allowed.begin(), allowed.end(), it.key()) == allowed.end()) {
       *error = {path.empty() ? it.key() : path + "." + it.key(), "unknown field",
-                FieldError::Kind::kMalformed};
+                FieldError::Kind::kMalformed, "unknown_field"};
       return false;
     }
   }

@@ -25,6 +25,9 @@ struct FieldError {
   std::string field;    // dotted JSON path of the offending value
   std::string message;  // what is wrong, for a person
   Kind kind = Kind::kInvalidValue;
+  // Optional machine-readable code for the API ("unknown_field", "missing_field",
+  // "invalid_type"); empty means the generic code of `kind`.
+  std::string code = "";
 };
 
 // The safety specification of a session, common to every model type.

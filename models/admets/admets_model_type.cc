@@ -16,7 +16,7 @@ constexpr int kMaxGridPoints = 2001;
 
 bool RequireObjectOrNull(const nlohmann::json& j, const std::string& path, FieldError* error) {
   if (j.is_null() || j.is_object()) return true;
-  *error = {path, "must be an object", FieldError::Kind::kMalformed};
+  *error = {path, "must be an object", FieldError::Kind::kMalformed, "invalid_type"};
   return false;
 }
 
@@ -90,7 +90,7 @@ std::optional<SessionConfig> AdmetsModelType::ValidateSessionConfig(const nlohma
   if (space.is_object() && space.contains("amplitude")) {
     const nlohmann::json& a = space.at("amplitude");
     if (!a.is_object()) {
-      *error = {"space.amplitude", "must be an object", FieldError::Kind::kMalformed};
+      *error = {"space.amplitude", "must be an object", FieldError::Kind::kMalformed, "invalid_type"};
       return std::nullopt;
     }
     if (!RejectUnknownMembers(a, {"min", "max", "step"}, "space.amplitude", error) ||
@@ -144,7 +144,7 @@ std::optional<SafetySpec> AdmetsModelType::ValidateSafetyPatch(const SessionConf
                                                                const nlohmann::json& patch,
                                                                FieldError* error) const {
   if (!patch.is_object()) {
-    *error = {"safety", "must be an object", FieldError::Kind::kMalformed};
+    *error = {"safety", "must be an object", FieldError::Kind::kMalformed, "invalid_type"};
     return std::nullopt;
   }
   SafetySpec s = current.safety;
@@ -163,12 +163,12 @@ std::optional<SafetySpec> AdmetsModelType::ValidateSafetyPatch(const SessionConf
 bool AdmetsModelType::ValidateSetting(const SessionConfig& config, const nlohmann::json& setting,
                                       FieldError* error) const {
   if (!setting.is_object()) {
-    *error = {"setting", "must be an object like {\"amplitude\": 1.5}", FieldError::Kind::kMalformed};
+    *error = {"setting", "must be an object like {\"amplitude\": 1.5}", FieldError::Kind::kMalformed, "invalid_type"};
     return false;
   }
   if (!RejectUnknownMembers(setting, {"amplitude"}, "setting", error)) return false;
   if (!setting.contains("amplitude")) {
-    *error = {"setting.amplitude", "is required", FieldError::Kind::kMalformed};
+    *error = {"setting.amplitude", "is required", FieldError::Kind::kMalformed, "missing_field"};
     return false;
   }
   const AmplitudeSpace s = SpaceOf(config);
@@ -178,12 +178,12 @@ bool AdmetsModelType::ValidateSetting(const SessionConfig& config, const nlohman
 
 bool AdmetsModelType::ValidateOutcome(const nlohmann::json& outcome, FieldError* error) const {
   if (!outcome.is_object()) {
-    *error = {"outcome", "must be an object like {\"ds\": 0.25}", FieldError::Kind::kMalformed};
+    *error = {"outcome", "must be an object like {\"ds\": 0.25}", FieldError::Kind::kMalformed, "invalid_type"};
     return false;
   }
   if (!RejectUnknownMembers(outcome, {"ds"}, "outcome", error)) return false;
   if (!outcome.contains("ds")) {
-    *error = {"outcome.ds", "is required", FieldError::Kind::kMalformed};
+    *error = {"outcome.ds", "is required", FieldError::Kind::kMalformed, "missing_field"};
     return false;
   }
   double ds = 0.0;

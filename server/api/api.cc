@@ -24,9 +24,20 @@ constexpr const char* kObservationStatuses[] = {"completed", "failed", "aborted"
 
 ApiError FromFieldError(const FieldError& fe) {
   if (fe.kind == FieldError::Kind::kMalformed) {
-    return ApiError::BadRequest("invalid_argument", fe.field + " " + fe.message, fe.field);
+    return ApiError::BadRequest(fe.code.empty() ? "invalid_argument" : fe.code,
+                                fe.field + " " + fe.message, fe.field);
   }
-  return ApiError::Unprocessable(fe.field + " " + fe.message, fe.field);
+  ApiError e = ApiError::Unprocessable(fe.field + " " + fe.message, fe.field);
+  if (!fe.code.empty()) e.code = fe.code;
+  return e;
+}
+
+// Metric labels must have bounded cardinality: unknown methods are counted as "other".
+std::string MethodLabel(const std::string& method) {
+  for (const char* m : {"GET", "POST", "PATCH", "PUT", "DELETE", "HEAD", "OPTIONS"}) {
+    if (method == m) return method;
+  }
+  return "other";
 }
 
 void ThrowIf(const std::optional<ApiError>& e) {
@@ -234,6 +245,11 @@ void Api::AddRoute(const std::string& method, const std::string& pattern, Execut
   r.handler = [this, handler, requires_auth](const ApiRequest& req, const RouteParams& params) {
     Principal principal;
     if (requires_auth) ThrowIf(Authenticate(req, &principal));
+    // After authentication, so an anonymous caller learns nothing but 401.
+    if (!req.body.empty() && !IsJsonContentType(req.Header("content-type"))) {
+      throw ApiError{415, "unsupported_media_type",
+                     "request bodies must be sent as Content-Type: application/json", "", {}};
+    }
     return (this->*handler)(Call{req, params, principal});
   };
   router_.Add(std::move(r));
@@ -261,10 +277,6 @@ ApiResponse Api::Handle(const ApiRequest& request) {
       e.headers.push_back({"Allow", m.allow});
       throw e;
     }
-    if (!request.body.empty() && !IsJsonContentType(request.Header("content-type"))) {
-      throw ApiError{415, "unsupported_media_type",
-                     "request bodies must be sent as Content-Type: application/json", "", {}};
-    }
     response = m.route->handler(request, m.params);
   } catch (const ApiError& e) {
     response = e.ToResponse(request.request_id);
@@ -284,7 +296,7 @@ ApiResponse Api::Handle(const ApiRequest& request) {
   if (!request.request_id.empty()) response.headers.push_back({"X-Request-Id", request.request_id});
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  metrics_.RecordRequest(request.method, route_label, response.status, seconds);
+  metrics_.RecordRequest(MethodLabel(request.method), route_label, response.status, seconds);
   return response;
 }
 
@@ -314,14 +326,15 @@ std::optional<ApiError> Api::Authenticate(const ApiRequest& request, Principal* 
 
 ApiResponse Api::Healthz(const Call&) { return ApiResponse::Json(200, {{"status", "ok"}}); }
 
-ApiResponse Api::Readyz(const Call&) {
+ApiResponse Api::Readyz(const Call& call) {
   try {
     store::Database::Lease conn = db_.Acquire();
     store::Transaction tx(*conn, store::TxMode::kImmediate);  // proves we can take the write lock
     tx.Rollback();
   } catch (const store::StoreError& e) {
     LogWarn("not ready", {{"error", e.what()}});
-    return ApiError::Unavailable("the database is not writable", 5).ToResponse("");
+    return ApiError::Unavailable("the database is not writable", 5)
+        .ToResponse(call.request.request_id);
   }
   return ApiResponse::Json(200, {{"status", "ready"}});
 }

@@ -24,7 +24,6 @@ void Metrics::RecordRejected(const std::string& reason) {
 std::string Metrics::Render(const std::vector<std::pair<std::string, double>>& gauges) const {
   std::lock_guard<std::mutex> lock(mu_);
   std::ostringstream os;
-  os.precision(17);
   os << "# HELP safetune_http_requests_total HTTP requests by method, route and status.\n"
         "# TYPE safetune_http_requests_total counter\n";
   for (const auto& [key, n] : requests_) {
@@ -42,7 +41,9 @@ std::string Metrics::Render(const std::vector<std::pair<std::string, double>>& g
     }
     os << "safetune_http_request_duration_seconds_bucket{" << labels << ",le=\"+Inf\"} "
        << h.count << "\n";
+    os.precision(17);  // sums keep full precision; bucket bounds print as written above
     os << "safetune_http_request_duration_seconds_sum{" << labels << "} " << h.sum << "\n";
+    os.precision(6);
     os << "safetune_http_request_duration_seconds_count{" << labels << "} " << h.count << "\n";
   }
   os << "# HELP safetune_http_rejected_total Requests refused before a handler ran.\n"

@@ -2,7 +2,6 @@
 // --seed S --case NAME[,NAME]]`: the MILP policy benchmark (engine/milp/milp_bench.h).
 // Thin: parses flags, calls RunMilpBenchmark, prints its JSON object {"cases": [...]} (or one
 // line per case without --json).
-#include <malloc.h>
 
 #include <iostream>
 #include <sstream>
@@ -55,11 +54,7 @@ int RunBenchMilp(const std::vector<std::string>& argv) {
     std::cerr << "safetune bench milp: " << why << "\n";
     return 2;
   }
-  // Clp allocates and frees its factorisation arrays at every node; without this glibc returns
-  // the heap top to the kernel each time and the page faults cost ~2-3x (docs/performance/milp.md).
-  mallopt(M_TRIM_THRESHOLD, 256 << 20);
-  mallopt(M_TOP_PAD, 64 << 20);
-  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  // The allocator is tuned for Clp once, in main.cc (ConfigureAllocatorForSolvers).
   const nlohmann::json result = RunMilpBenchmark(o);
   if (args->Has("json")) {
     std::cout << result.dump() << "\n";

@@ -1,5 +1,6 @@
 #include "server/http/server.h"
 
+#include <array>
 #include <csignal>
 #include <optional>
 
@@ -113,6 +114,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       DoClose();
       return;
     }
+    head_request_ = false;
     parser_.emplace();
     parser_->body_limit(server_.options.max_body_bytes);
     parser_->header_limit(16 * 1024);
@@ -174,6 +176,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   void SendError(const api::ApiError& e, unsigned version) {
     busy_ = true;
     close_after_response_ = true;
+    linger_ = true;  // the client may still be sending the body we refused
     const std::string rid = service::RandomHex(8);
     api::ApiResponse r = e.ToResponse(rid);
     r.headers.push_back({"X-Request-Id", rid});
@@ -198,6 +201,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     request.request_id = IsValidRequestId(client_id) ? client_id : service::RandomHex(8);
     const unsigned version = req.version();
     const bool keep_alive = req.keep_alive();
+    head_request_ = req.method() == bhttp::verb::head;
     started_ = std::chrono::steady_clock::now();
 
     if (!server_.api.NeedsWorker(request)) {
@@ -248,6 +252,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     res->body() = std::move(r.body);
     res->keep_alive(keep_alive && !close_after_response_ && !server_.stopping);
     res->prepare_payload();
+    if (head_request_) res->body().clear();  // HEAD: the headers of the GET, no body
     stream_.expires_after(server_.options.write_timeout);
     bhttp::async_write(stream_, *res,
                        [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
@@ -257,8 +262,33 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 
   void OnWrite(beast::error_code ec, bool close) {
     busy_ = false;
+    if (!ec && linger_) return DoLingeringClose();
     if (ec || close || close_after_response_ || server_.stopping) return DoClose();
     DoRead();
+  }
+
+  // After refusing a request mid-body (413, 400), closing at once would make the kernel answer
+  // the client's remaining bytes with a reset, and the client could lose our response. So: stop
+  // sending, read and discard for up to a second or 8 MiB, then close.
+  void DoLingeringClose() {
+    beast::error_code ec;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+    stream_.expires_after(std::chrono::seconds(1));
+    DrainSome();
+  }
+
+  void DrainSome() {
+    stream_.async_read_some(
+        net::buffer(drain_buffer_),
+        [self = shared_from_this()](beast::error_code ec, std::size_t n) {
+          self->drained_ += n;
+          if (ec || self->drained_ > (std::size_t{8} << 20)) {
+            beast::error_code ignored;
+            self->stream_.socket().close(ignored);
+            return;
+          }
+          self->DrainSome();
+        });
   }
 
   void DoClose() {
@@ -274,6 +304,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   std::string peer_;
   bool busy_ = false;
   bool close_after_response_ = false;
+  bool head_request_ = false;
+  bool linger_ = false;
+  std::size_t drained_ = 0;
+  std::array<char, 16384> drain_buffer_{};
   std::chrono::steady_clock::time_point started_;
 };
 

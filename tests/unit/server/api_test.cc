@@ -345,6 +345,40 @@ TEST_F(ApiTest, TransportLevelErrors) {
   EXPECT_TRUE(echoed);
 }
 
+TEST_F(ApiTest, NestedFieldErrorsCarryTheSameCodesAsTopLevelOnes) {
+  const std::string base = R"({"model_type": "admets", "subject_id": "r", )";
+  EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("safety": {"eps": 0.1}})")), "unknown_field");
+  EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("safety": {"epsilon": "x"}})")), "invalid_type");
+  EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("space": 3})")), "invalid_type");
+  EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("safety": {"epsilon": 0.9}})")), "invalid_value");
+  const std::string id = CreateSession();
+  EXPECT_EQ(Code(Call("POST", "/v1/sessions/" + id + "/observations",
+                      R"({"setting": {}, "outcome": {"ds": 0.1}, "status": "completed"})")),
+            "missing_field");
+}
+
+TEST_F(ApiTest, AnonymousCallersGet401BeforeAnyBodyCheck) {
+  ApiRequest r;
+  r.method = "POST";
+  r.target = "/v1/sessions";
+  r.body = "not json at all";
+  r.headers["content-type"] = "text/plain";
+  EXPECT_EQ(api_->Handle(r).status, 401);
+}
+
+TEST_F(ApiTest, MetricLabelsStayBounded) {
+  Call("FOO1", "/v1/sessions");
+  Call("BAR2", "/nowhere");
+  ApiRequest r;
+  r.method = "GET";
+  r.target = "/metrics";
+  const std::string text = api_->Handle(r).body;
+  EXPECT_EQ(text.find("FOO1"), std::string::npos);
+  EXPECT_EQ(text.find("BAR2"), std::string::npos);
+  EXPECT_NE(text.find("method=\"other\""), std::string::npos);
+  EXPECT_NE(text.find("le=\"0.0005\""), std::string::npos) << "bucket bounds print as written";
+}
+
 TEST_F(ApiTest, MetricsCountRequestsByRouteAndReportOpenSessions) {
   CreateSession();
   CreateSession();

@@ -114,6 +114,40 @@ TEST_F(HttpServerTest, OversizedBodyIs413AndTheConnectionCloses) {
   EXPECT_FALSE(r.keep_alive());
 }
 
+TEST_F(HttpServerTest, OversizedBodyWithoutExpectStillGets413) {
+  Start({.threads = 1, .queue_limit = 4}, /*max_body=*/2048);
+  for (int attempt = 0; attempt < 5; ++attempt) {
+    tcp::socket s = Connect();
+    const std::string body(3 << 20, ' ');
+    // Send the head, then as much of the body as the server takes before it answers.
+    net::write(s, net::buffer(std::string("POST /v1/sessions HTTP/1.1\r\nHost: x\r\n"
+                                          "Content-Type: application/json\r\nContent-Length: ") +
+                              std::to_string(body.size()) + "\r\n\r\n"));
+    boost::system::error_code ec;
+    net::write(s, net::buffer(body), ec);  // may fail once the server stops reading
+    boost::beast::flat_buffer buf;
+    bhttp::response<bhttp::string_body> r;
+    bhttp::read(s, buf, r, ec);
+    ASSERT_FALSE(ec) << "attempt " << attempt << ": the 413 was lost: " << ec.message();
+    EXPECT_EQ(r.result_int(), 413);
+  }
+}
+
+TEST_F(HttpServerTest, HeadResponsesHaveNoBody) {
+  Start();
+  tcp::socket s = Connect();
+  net::write(s, net::buffer(std::string("HEAD /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
+                                        "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")));
+  boost::beast::flat_buffer buf;
+  bhttp::response_parser<bhttp::empty_body> head;
+  head.skip(true);  // a HEAD response: Content-Length describes a body that is not sent
+  bhttp::read(s, buf, head);
+  EXPECT_EQ(head.get().result_int(), 405);
+  auto get = Read(s, buf);
+  EXPECT_EQ(get.result_int(), 200) << "the next response follows directly: no stray body bytes";
+  EXPECT_EQ(get.body(), R"({"status":"ok"})");
+}
+
 TEST_F(HttpServerTest, ExpectContinueIsAnswered) {
   Start();
   tcp::socket s = Connect();
