@@ -10,7 +10,8 @@ info:
 
     **Conventions**
     - Request bodies are JSON objects sent with `Content-Type: application/json`; any non-empty
-      body with another content type is a 415, on every route. Unknown members are errors (400
+      body with another content type is a 415, on every route (checked after authentication:
+      an anonymous caller gets 401 first). Unknown members are errors (400
       `unknown_field`), numbers must be finite (a literal such as `1e999`, which overflows a
       double, is a 400 `non_finite_number`).
     - Every response carries `X-Request-Id`: the client's value when it is 1 to 64 characters of
@@ -613,11 +614,12 @@ components:
       description: |
         The request is malformed. `code` is one of:
         `invalid_json` (the body is not JSON; NaN and Infinity are not JSON),
-        `invalid_argument` (the body is not a JSON object; a bad `page_size`; inside a
-        model-type object such as `space`, `safety`, `setting` or `outcome`: a member of the
-        wrong type, missing or unknown), `non_finite_number` (a number literal that overflows a
-        double, e.g. `1e999`), `unknown_field`, `missing_field`, `invalid_type` (a member of the
-        wrong JSON type), `unknown_parameter` (a query parameter the route does not take),
+        `invalid_argument` (the body is not a JSON object; a bad `page_size`),
+        `non_finite_number` (a number literal that overflows a double, e.g. `1e999`),
+        `unknown_field`, `missing_field`, `invalid_type` (a member of the wrong JSON type; the
+        same three codes apply inside model-type objects such as `space`, `safety`, `setting`
+        and `outcome`, with `field` the dotted path), `unknown_parameter` (a query parameter the
+        route does not take),
         `invalid_page_token`, `invalid_idempotency_key`, `invalid_query` (a malformed
         %-escape in the query string), `bad_http` (not a valid HTTP/1.1 message; the connection
         is closed). `field` names the member, parameter or header.
@@ -750,7 +752,7 @@ components:
               examples: [safety.epsilon]
             request_id:
               type: string
-              description: Equal to the `X-Request-Id` response header (absent on the 503 of /readyz).
+              description: Equal to the `X-Request-Id` response header.
 
     Status:
       type: object

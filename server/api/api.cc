@@ -228,7 +228,7 @@ Api::Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics,
 
   if (options_.auth == AuthMode::kNone) {
     store::Database::Lease conn = db_.Acquire();
-    store::Transaction tx(*conn, store::TxMode::kImmediate);
+    store::WriteTransaction tx(conn);
     dev_principal_id_ = store::UpsertPrincipal(*conn, options_.dev_principal, NowUtc()).id;
     tx.Commit();
   }
@@ -329,7 +329,7 @@ ApiResponse Api::Healthz(const Call&) { return ApiResponse::Json(200, {{"status"
 ApiResponse Api::Readyz(const Call& call) {
   try {
     store::Database::Lease conn = db_.Acquire();
-    store::Transaction tx(*conn, store::TxMode::kImmediate);  // proves we can take the write lock
+    store::WriteTransaction tx(conn);  // proves we can take the write lock
     tx.Rollback();
   } catch (const store::StoreError& e) {
     LogWarn("not ready", {{"error", e.what()}});
@@ -396,7 +396,7 @@ ApiResponse Api::CreateSession(const Call& call) {
   row.created_at = row.updated_at = NowUtc();
 
   store::Database::Lease conn = db_.Acquire();
-  store::Transaction tx(*conn, store::TxMode::kImmediate);
+  store::WriteTransaction tx(conn);
   if (name) {
     if (std::optional<store::SessionRow> existing =
             store::FindSessionByName(*conn, call.principal.id, *name)) {
@@ -456,7 +456,7 @@ ApiResponse Api::PatchSession(const Call& call) {
                                "safety");
   }
   store::Database::Lease conn = db_.Acquire();
-  store::Transaction tx(*conn, store::TxMode::kImmediate);
+  store::WriteTransaction tx(conn);
   store::SessionRow row = LoadSession(*conn, call.principal, call.params);
   if (row.state != "active") {
     throw ApiError::Conflict("session_archived", "session '" + row.id + "' is archived");
@@ -485,7 +485,7 @@ ApiResponse Api::PatchSession(const Call& call) {
 ApiResponse Api::ArchiveSession(const Call& call) {
   RejectUnknownQuery(call.params, {});
   store::Database::Lease conn = db_.Acquire();
-  store::Transaction tx(*conn, store::TxMode::kImmediate);
+  store::WriteTransaction tx(conn);
   store::SessionRow row = LoadSession(*conn, call.principal, call.params);
   if (row.state == "active") {
     const std::string now = NowUtc();
@@ -529,7 +529,7 @@ ApiResponse Api::CreateObservation(const Call& call) {
   const std::vector<unsigned char> hash = service::Sha256(body.dump());
 
   store::Database::Lease conn = db_.Acquire();
-  store::Transaction tx(*conn, store::TxMode::kImmediate);
+  store::WriteTransaction tx(conn);
   store::SessionRow session = LoadSession(*conn, call.principal, call.params);
   if (!key.empty()) {
     if (std::optional<store::ObservationRow> existing =

@@ -22,7 +22,7 @@ std::optional<std::string> IssueToken(store::Database& db, const std::string& pr
                                       std::string* why) {
   try {
     store::Database::Lease conn = db.Acquire();
-    store::Transaction tx(*conn, store::TxMode::kImmediate);
+    store::WriteTransaction tx(conn);
     std::string token = IssueInTransaction(*conn, principal, "token.create");
     tx.Commit();
     return token;
@@ -37,7 +37,7 @@ std::optional<std::string> IssueFirstTokenIfNone(store::Database& db, const std:
   why->clear();
   try {
     store::Database::Lease conn = db.Acquire();
-    store::Transaction tx(*conn, store::TxMode::kImmediate);
+    store::WriteTransaction tx(conn);
     store::Statement count = conn->Prepare("SELECT count(*) FROM tokens");
     count.Step();
     if (count.Int(0) > 0) return std::nullopt;

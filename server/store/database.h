@@ -42,6 +42,7 @@ class Database {
     ~Lease();
     Connection& operator*() { return *conn_; }
     Connection* operator->() { return conn_.get(); }
+    Database& database() { return *db_; }
 
    private:
     Database* db_;
@@ -51,14 +52,34 @@ class Database {
   Lease Acquire();
   const std::string& path() const { return options_.path; }
 
+  // Writers of this process queue here before BEGIN IMMEDIATE, so they wait for each other on a
+  // mutex instead of in SQLite's busy handler, which sleeps in steps up to 100 ms (long p99
+  // tails under concurrent writes). Other processes are still serialized by SQLite's lock.
+  std::mutex& write_mutex() { return write_mu_; }
+
  private:
   explicit Database(Options options) : options_(std::move(options)) {}
   void Release(std::unique_ptr<Connection> conn);
 
   Options options_;
   std::mutex mu_;
+  std::mutex write_mu_;
   std::condition_variable cv_;
   std::vector<std::unique_ptr<Connection>> idle_;
+};
+
+// A write transaction on a leased connection: takes the database's write mutex, then
+// BEGIN IMMEDIATE; rolls back unless committed; releases the mutex when destroyed.
+class WriteTransaction {
+ public:
+  explicit WriteTransaction(Database::Lease& lease)
+      : lock_(lease.database().write_mutex()), tx_(*lease, TxMode::kImmediate) {}
+  void Commit() { tx_.Commit(); }
+  void Rollback() { tx_.Rollback(); }
+
+ private:
+  std::unique_lock<std::mutex> lock_;
+  Transaction tx_;
 };
 
 }  // namespace safetune::store

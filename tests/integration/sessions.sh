@@ -141,7 +141,7 @@ expect_error 400 unknown_field lambda
 req PATCH "/v1/sessions/$S2" '{}'
 expect_error 400 missing_field safety
 req PATCH "/v1/sessions/$S2" '{"safety":[]}'
-expect_error 400 invalid_argument safety
+expect_error 400 invalid_type safety
 req PATCH "/v1/sessions/ses_000000000000000000000000" '{"safety":{"hard_max":1}}'
 expect_error 404 not_found
 # Failed patches changed nothing.

@@ -191,3 +191,34 @@ TEST(Database, OpenRefusesANewerFileAndNamesTheProblem) {
 
 }  // namespace
 }  // namespace safetune::store
+
+namespace safetune::store {
+namespace {
+
+TEST(WriteTransaction, HoldsTheProcessWriteMutexAndRollsBackUnlessCommitted) {
+  std::string why;
+  auto db = Database::Open({.path = ":memory:"}, &why);
+  ASSERT_TRUE(db) << why;
+  Database::Lease conn = db->Acquire();
+  {
+    WriteTransaction tx(conn);
+    EXPECT_FALSE(db->write_mutex().try_lock()) << "writers queue on the mutex while a tx is open";
+    UpsertPrincipal(*conn, "alice", "t0");
+  }
+  ASSERT_TRUE(db->write_mutex().try_lock());
+  db->write_mutex().unlock();
+  Statement st = conn->Prepare("SELECT count(*) FROM principals");
+  st.Step();
+  EXPECT_EQ(st.Int(0), 0);
+  {
+    WriteTransaction tx(conn);
+    UpsertPrincipal(*conn, "alice", "t0");
+    tx.Commit();
+  }
+  st.Reset();
+  st.Step();
+  EXPECT_EQ(st.Int(0), 1);
+}
+
+}  // namespace
+}  // namespace safetune::store
