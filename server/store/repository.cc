@@ -98,22 +98,26 @@ void InsertSession(Connection& db, const SessionRow& r) {
       .Run();
 }
 
-std::optional<SessionRow> FindSession(Connection& db, std::int64_t principal_id,
-                                      const std::string& id) {
-  Statement st = db.Prepare(std::string("SELECT ") + kSessionColumns +
-                            " FROM sessions WHERE id = ?1 AND principal_id = ?2");
-  st.Bind(1, id).Bind(2, principal_id);
+namespace {
+// One of the principal's sessions by a unique key column (`id` or `name`).
+std::optional<SessionRow> FindSessionBy(Connection& db, std::int64_t principal_id,
+                                        const char* column, const std::string& value) {
+  Statement st = db.Prepare(std::string("SELECT ") + kSessionColumns + " FROM sessions WHERE " +
+                            column + " = ?1 AND principal_id = ?2");
+  st.Bind(1, value).Bind(2, principal_id);
   if (!st.Step()) return std::nullopt;
   return ReadSession(st);
+}
+}  // namespace
+
+std::optional<SessionRow> FindSession(Connection& db, std::int64_t principal_id,
+                                      const std::string& id) {
+  return FindSessionBy(db, principal_id, "id", id);
 }
 
 std::optional<SessionRow> FindSessionByName(Connection& db, std::int64_t principal_id,
                                             const std::string& name) {
-  Statement st = db.Prepare(std::string("SELECT ") + kSessionColumns +
-                            " FROM sessions WHERE name = ?1 AND principal_id = ?2");
-  st.Bind(1, name).Bind(2, principal_id);
-  if (!st.Step()) return std::nullopt;
-  return ReadSession(st);
+  return FindSessionBy(db, principal_id, "name", name);
 }
 
 std::vector<SessionRow> ListSessions(Connection& db, std::int64_t principal_id,
