@@ -10,7 +10,7 @@ std::string ApiRequest::Header(const std::string& lower_name) const {
 ApiResponse ApiResponse::Json(int status, const nlohmann::json& body) {
   ApiResponse r;
   r.status = status;
-  r.body = body.dump();
+  r.body = body.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   return r;
 }
 

@@ -6,6 +6,7 @@
 //              "request_id": "..."}}
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <optional>
 #include <string>
@@ -22,6 +23,9 @@ struct ApiRequest {
   std::map<std::string, std::string> headers;  // lower-case names
   std::string body;
   std::string request_id;
+  // The client's address ("127.0.0.1" or "::1", no port), set by the HTTP layer; empty in tests
+  // that build requests by hand. Per-address limits key on it.
+  std::string peer_address;
 
   // Header value or empty.
   std::string Header(const std::string& lower_name) const;
@@ -32,7 +36,12 @@ struct ApiResponse {
   std::string content_type = "application/json";
   std::string body;
   std::vector<std::pair<std::string, std::string>> headers;
+  // The authenticated principal's id, 0 when the request was not authenticated (for the access
+  // log; never sent to the client).
+  std::int64_t principal_id = 0;
 
+  // Serializes `body`; invalid UTF-8 in any string is replaced by U+FFFD, so echoing a client's
+  // bytes in a message can never throw.
   static ApiResponse Json(int status, const nlohmann::json& body);
 };
 

@@ -91,7 +91,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     ++server_.live_sessions;
     beast::error_code ec;
     auto ep = stream_.socket().remote_endpoint(ec);
-    if (!ec) peer_ = ep.address().to_string() + ":" + std::to_string(ep.port());
+    if (!ec) {
+      peer_address_ = ep.address().to_string();
+      peer_ = peer_address_ + ":" + std::to_string(ep.port());
+    }
   }
   ~HttpSession() { --server_.live_sessions; }
 
@@ -197,6 +200,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       request.headers[name] = std::string(field.value());
     }
     request.body = std::move(req.body());
+    request.peer_address = peer_address_;
     const std::string client_id = request.Header("x-request-id");
     request.request_id = IsValidRequestId(client_id) ? client_id : service::RandomHex(8);
     const unsigned version = req.version();
@@ -302,6 +306,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   std::optional<bhttp::request_parser<bhttp::string_body>> parser_;
   HttpServer::Impl& server_;
   std::string peer_;
+  std::string peer_address_;
   bool busy_ = false;
   bool close_after_response_ = false;
   bool head_request_ = false;
