@@ -20,6 +20,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/api/api_types.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/json_input.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/metrics.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/page_token.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/router.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/args.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/commands.cc

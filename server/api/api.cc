@@ -10,6 +10,7 @@
 #include "models/admets/dataset.h"
 #include "models/admets/rat_twin.h"
 #include "server/api/json_input.h"
+#include "server/api/page_token.h"
 #include "server/log.h"
 #include "server/service/crypto.h"
 #include "server/store/repository.h"
@@ -65,36 +66,6 @@ bool IsJsonContentType(const std::string& content_type) {
 
 bool IsCsvContentType(const std::string& content_type) {
   return MediaType(content_type) == "text/csv";
-}
-
-// Page tokens are opaque to clients: hex of "<kind>:<position>".
-std::string EncodePageToken(char kind, std::int64_t position) {
-  const std::string raw = std::string(1, kind) + ":" + std::to_string(position);
-  return service::ToHex(service::Digest(raw.begin(), raw.end()));
-}
-
-std::int64_t DecodePageToken(const RouteParams& params, char kind) {
-  auto it = params.query.find("page_token");
-  if (it == params.query.end() || it->second.empty()) return 0;
-  const std::string& hex = it->second;
-  const ApiError bad =
-      ApiError::BadRequest("invalid_page_token", "page_token is not one this server issued",
-                           "page_token");
-  if (hex.size() % 2 != 0 || hex.size() > 64) throw bad;
-  std::string raw;
-  for (std::size_t i = 0; i < hex.size(); i += 2) {
-    unsigned int byte = 0;
-    if (std::sscanf(hex.substr(i, 2).c_str(), "%2x", &byte) != 1) throw bad;
-    raw.push_back(static_cast<char>(byte));
-  }
-  if (raw.size() < 3 || raw[0] != kind || raw[1] != ':') throw bad;
-  std::int64_t pos = 0;
-  for (std::size_t i = 2; i < raw.size(); ++i) {
-    if (raw[i] < '0' || raw[i] > '9' || pos > std::numeric_limits<std::int64_t>::max() / 10)
-      throw bad;
-    pos = pos * 10 + (raw[i] - '0');
-  }
-  return pos;
 }
 
 int PageSize(const RouteParams& params, const ApiOptions& options) {

@@ -4,6 +4,7 @@ set(server_test_sources
   crypto_test.cc
   http_server_test.cc
   json_input_test.cc
+  page_token_test.cc
   router_test.cc
   store_test.cc
   suggestions_test.cc

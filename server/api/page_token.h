@@ -1,0 +1,33 @@
+// Page tokens of the list routes (GET /v1/sessions, .../observations, .../suggestions).
+//
+// A token is opaque to clients: lowercase hex of "<kind>:<position>", where `kind` names the list
+// ('s' sessions, 'o' observations, 'g' suggestions) and `position` is the last row of the page
+// (a rowid or seq, >= 0). A token of another list, or anything that does not decode to
+// "<kind>:<digits>", is not one this server issued.
+//
+//   std::string t = EncodePageToken('s', 42);           // "733a3432"
+//   std::optional<std::int64_t> p = ParsePageToken(t, 's');   // 42
+//   std::int64_t after = DecodePageToken(params, 's');  // the query's page_token, or 0
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "server/api/router.h"
+
+namespace safetune::api {
+
+// `position` must be >= 0.
+std::string EncodePageToken(char kind, std::int64_t position);
+
+// The position `token` carries; std::nullopt when it is not a token of `kind` that
+// EncodePageToken could have produced.
+std::optional<std::int64_t> ParsePageToken(std::string_view token, char kind);
+
+// The `page_token` query parameter of a list route: 0 when absent or empty; otherwise its
+// position, or throws ApiError 400 `invalid_page_token` (field page_token).
+std::int64_t DecodePageToken(const RouteParams& params, char kind);
+
+}  // namespace safetune::api
