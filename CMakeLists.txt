@@ -17,6 +17,7 @@ option(SAFETUNE_BUILD_TESTS "Build the unit and integration tests" ON)
 option(SAFETUNE_BUILD_BENCHMARKS "Build the Google Benchmark programs under tests/bench" ON)
 option(SAFETUNE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(SAFETUNE_TSAN "Build with ThreadSanitizer" OFF)
+option(SAFETUNE_FUZZ "Build the libFuzzer harnesses under tests/fuzz (clang; ASan + UBSan)" OFF)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
@@ -42,6 +43,10 @@ add_subdirectory(engine)
 target_link_libraries(safetune_engine PRIVATE dlib::dlib)
 add_subdirectory(models)
 add_subdirectory(server)
+
+if(SAFETUNE_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
 
 if(SAFETUNE_BUILD_TESTS)
   enable_testing()
