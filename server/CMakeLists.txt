@@ -21,6 +21,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/api/json_input.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/metrics.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/router.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/text.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/args.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/commands.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/dataset_flags.cc

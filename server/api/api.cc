@@ -10,6 +10,7 @@
 #include "models/admets/dataset.h"
 #include "models/admets/rat_twin.h"
 #include "server/api/json_input.h"
+#include "server/api/text.h"
 #include "server/log.h"
 #include "server/service/crypto.h"
 #include "server/store/repository.h"
@@ -435,7 +436,8 @@ ApiResponse Api::Handle(const ApiRequest& request) {
   ApiResponse response;
   try {
     if (m.status == 400) {
-      throw ApiError::BadRequest("invalid_query", "the query string has a malformed %-escape");
+      throw ApiError::BadRequest(m.bad_encoding ? "invalid_encoding" : "invalid_query",
+                                 m.bad_query_reason);
     }
     if (m.status == 404) {
       throw ApiError::NotFound("no route for " + request.target.substr(0, request.target.find('?')));
@@ -458,6 +460,11 @@ ApiResponse Api::Handle(const ApiRequest& request) {
     }
   } catch (const std::exception& e) {
     LogError("unhandled exception", {{"request_id", request.request_id}, {"error", e.what()}});
+    response = ApiError{500, "internal", "internal error (see the server log)", "", {}}
+                   .ToResponse(request.request_id);
+  } catch (...) {
+    // A bug, not a request error: a 500 and a log line, never a dead process.
+    LogError("unhandled non-standard exception", {{"request_id", request.request_id}});
     response = ApiError{500, "internal", "internal error (see the server log)", "", {}}
                    .ToResponse(request.request_id);
   }
@@ -1037,9 +1044,12 @@ ApiResponse Api::CreateReplay(const Call& call) {
   auto param_string = [&](const std::string& k, const std::string& fallback) {
     if (!params.contains(k)) return fallback;
     const json& v = params.at(k);
-    if (!v.is_string() || v.get<std::string>().empty() || v.get<std::string>().size() > 128) {
+    if (!v.is_string()) {
       throw ApiError::BadRequest("invalid_argument", k + " must be a string of 1 to 128 characters",
                                  k);
+    }
+    if (std::optional<std::string> why = CheckIdentifierText(v.get_ref<const std::string&>(), 128)) {
+      throw ApiError::BadRequest("invalid_argument", k + " " + *why, k);
     }
     return v.get<std::string>();
   };
@@ -1093,8 +1103,7 @@ ApiResponse Api::CreateReplay(const Call& call) {
       if (!r.is_object()) throw ApiError::BadRequest("invalid_type", path + " must be an object", path);
       ThrowIf(RejectUnknown(r, {"subject", "amplitude", "ds"}, path));
       if (!r.contains("subject") || !r.at("subject").is_string() ||
-          r.at("subject").get<std::string>().empty() ||
-          r.at("subject").get<std::string>().size() > 128) {
+          CheckIdentifierText(r.at("subject").get_ref<const std::string&>(), 128)) {
         throw ApiError::BadRequest("invalid_argument",
                                    path + ".subject must be a string of 1 to 128 characters",
                                    path + ".subject");
@@ -1119,6 +1128,9 @@ ApiResponse Api::CreateReplay(const Call& call) {
   } else {
     std::string text;
     if (csv) {
+      if (!IsValidUtf8(req.body)) {
+        throw ApiError::BadRequest("invalid_encoding", "the CSV body is not valid UTF-8", "body");
+      }
       text = req.body;
     } else {
       if (!body.contains("csv") || !body.at("csv").is_string()) {

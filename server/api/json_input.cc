@@ -2,23 +2,98 @@
 
 #include <algorithm>
 #include <cmath>
+#include <set>
+#include <utility>
+
+#include "server/api/text.h"
 
 namespace safetune::api {
 
 namespace {
 
-// Depth-first search for a non-finite number; returns its path.
-std::optional<std::string> FindNonFinite(const nlohmann::json& j, const std::string& path) {
-  if (j.is_number_float() && !std::isfinite(j.get<double>())) return path.empty() ? "$" : path;
-  if (j.is_object()) {
-    for (auto it = j.begin(); it != j.end(); ++it) {
-      auto found = FindNonFinite(it.value(), path.empty() ? it.key() : path + "." + it.key());
-      if (found) return found;
+using DomParser = nlohmann::detail::json_sax_dom_parser<nlohmann::json>;
+
+// The DOM builder with two checks that must happen while parsing, not after: a depth limit
+// (so hostile nesting is refused after kMaxJsonDepth levels, before it costs memory or stack)
+// and duplicate keys (nlohmann keeps the last one silently). sax_parse() dispatches statically,
+// so these members hide DomParser's. Returning false stops the parser at once.
+class CheckedDomParser : public DomParser {
+ public:
+  explicit CheckedDomParser(nlohmann::json& root) : DomParser(root, /*allow_exceptions=*/true) {}
+
+  bool start_object(std::size_t len) {
+    if (!Enter()) return false;
+    keys_.emplace_back();
+    return DomParser::start_object(len);
+  }
+  bool end_object() {
+    keys_.pop_back();
+    path_.pop_back();
+    return DomParser::end_object();
+  }
+  bool start_array(std::size_t len) {
+    if (!Enter()) return false;
+    return DomParser::start_array(len);
+  }
+  bool end_array() {
+    path_.pop_back();
+    return DomParser::end_array();
+  }
+  bool key(std::string& k) {
+    if (!keys_.back().insert(k).second) {
+      path_.back() = k;
+      error_ = ApiError::BadRequest("duplicate_key",
+                                    "the key '" + k + "' appears twice in one object", Path());
+      return false;
     }
-  } else if (j.is_array()) {
-    for (std::size_t i = 0; i < j.size(); ++i) {
-      auto found = FindNonFinite(j[i], path + "[" + std::to_string(i) + "]");
-      if (found) return found;
+    path_.back() = k;
+    return DomParser::key(k);
+  }
+
+  const std::optional<ApiError>& error() const { return error_; }
+
+ private:
+  bool Enter() {
+    if (static_cast<int>(path_.size()) >= kMaxJsonDepth) {
+      error_ = ApiError::BadRequest(
+          "json_too_deep",
+          "the request body nests deeper than " + std::to_string(kMaxJsonDepth) + " levels");
+      return false;
+    }
+    path_.emplace_back();
+    return true;
+  }
+  // The dotted path of the current key (array elements are not indexed here).
+  std::string Path() const {
+    std::string p;
+    for (const std::string& k : path_) {
+      if (k.empty()) continue;
+      p += (p.empty() ? "" : ".") + k;
+    }
+    return p;
+  }
+
+  std::vector<std::set<std::string>> keys_;
+  std::vector<std::string> path_;  // one entry per open container: its current key, or ""
+  std::optional<ApiError> error_;
+};
+
+// Search for a non-finite number, with an explicit stack; returns its path. (The parser already
+// refuses overflowing literals; this guards documents built by other means.)
+std::optional<std::string> FindNonFinite(const nlohmann::json& root) {
+  std::vector<std::pair<const nlohmann::json*, std::string>> todo = {{&root, ""}};
+  while (!todo.empty()) {
+    auto [j, path] = std::move(todo.back());
+    todo.pop_back();
+    if (j->is_number_float() && !std::isfinite(j->get<double>())) return path.empty() ? "$" : path;
+    if (j->is_object()) {
+      for (auto it = j->begin(); it != j->end(); ++it) {
+        todo.emplace_back(&it.value(), path.empty() ? it.key() : path + "." + it.key());
+      }
+    } else if (j->is_array()) {
+      for (std::size_t i = 0; i < j->size(); ++i) {
+        todo.emplace_back(&(*j)[i], path + "[" + std::to_string(i) + "]");
+      }
     }
   }
   return std::nullopt;
@@ -29,8 +104,17 @@ std::optional<std::string> FindNonFinite(const nlohmann::json& j, const std::str
 Decoded<nlohmann::json> ParseBody(const std::string& body) {
   Decoded<nlohmann::json> out;
   nlohmann::json j;
+  CheckedDomParser sax(j);
   try {
-    j = nlohmann::json::parse(body);
+    const bool complete = nlohmann::json::sax_parse(body, &sax);
+    if (sax.error()) {
+      out.error = *sax.error();
+      return out;
+    }
+    if (!complete) {
+      out.error = ApiError::BadRequest("invalid_json", "the request body is not valid JSON");
+      return out;
+    }
   } catch (const nlohmann::json::parse_error& e) {
     // e.what() names the byte offset and the token; it never echoes more than the token.
     std::string what = e.what();
@@ -50,7 +134,7 @@ Decoded<nlohmann::json> ParseBody(const std::string& body) {
     out.error = ApiError::BadRequest("invalid_argument", "the request body must be a JSON object");
     return out;
   }
-  if (auto path = FindNonFinite(j, "")) {
+  if (auto path = FindNonFinite(j)) {
     out.error = ApiError::BadRequest("non_finite_number",
                                      "numbers must be finite (no overflowing literals)", *path);
     return out;
@@ -90,14 +174,8 @@ std::optional<ApiError> OptionalString(const nlohmann::json& object, const std::
     return ApiError::BadRequest("invalid_type", "'" + key + "' must be a string", key);
   }
   const std::string& s = v.get_ref<const std::string&>();
-  if (s.empty() || s.size() > max_len) {
-    return ApiError::Unprocessable(
-        "'" + key + "' must be 1 to " + std::to_string(max_len) + " characters", key);
-  }
-  for (unsigned char c : s) {
-    if (c < 0x20 || c == 0x7f) {
-      return ApiError::Unprocessable("'" + key + "' must not contain control characters", key);
-    }
+  if (std::optional<std::string> why = CheckIdentifierText(s, max_len)) {
+    return ApiError::Unprocessable("'" + key + "' " + *why, key);
   }
   *out = s;
   return std::nullopt;

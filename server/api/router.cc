@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <sstream>
 
+#include "server/api/text.h"
+
 namespace safetune::api {
 
 namespace {
@@ -70,6 +72,12 @@ void Router::Add(Route route) { routes_.push_back(std::move(route)); }
 
 RouteMatch Router::Match(const std::string& method, const std::string& target) const {
   RouteMatch m;
+  if (!IsValidUtf8(target)) {
+    m.status = 400;
+    m.bad_encoding = true;
+    m.bad_query_reason = "the request target is not valid UTF-8";
+    return m;
+  }
   const std::size_t q = target.find('?');
   const std::string path = target.substr(0, q);
   if (path.empty() || path[0] != '/') {
@@ -87,6 +95,13 @@ RouteMatch Router::Match(const std::string& method, const std::string& target) c
       if (!PercentDecode(pair.substr(0, eq), &key) ||
           !PercentDecode(eq == std::string::npos ? "" : pair.substr(eq + 1), &value)) {
         m.status = 400;
+        m.bad_query_reason = "the query string has a malformed %-escape";
+        return m;
+      }
+      if (!IsValidUtf8(key) || !IsValidUtf8(value)) {
+        m.status = 400;
+        m.bad_encoding = true;
+        m.bad_query_reason = "a query parameter is not valid UTF-8 once %-decoded";
         return m;
       }
       m.params.query[key] = value;

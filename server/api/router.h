@@ -36,12 +36,17 @@ struct RouteMatch {
   RouteParams params;
   int status = 200;              // 404 no such path, 405 path exists but not this method
   std::string allow;             // for 405: "GET, POST"
+  // For 400: what is wrong with the target ("a malformed %-escape", "invalid UTF-8").
+  std::string bad_query_reason;
+  bool bad_encoding = false;     // 400 because the target or a decoded part is not UTF-8
 };
 
 class Router {
  public:
   void Add(Route route);
-  // `target` may carry a query string. A malformed query (bad %-escape) matches with status 400.
+  // `target` may carry a query string. A malformed query (bad %-escape) matches with status 400,
+  // and so does a target, or a decoded query key or value, that is not well-formed UTF-8
+  // (bad_encoding): nothing downstream ever sees bytes it could not echo.
   RouteMatch Match(const std::string& method, const std::string& target) const;
   const std::vector<Route>& routes() const { return routes_; }
 

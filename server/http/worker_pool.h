@@ -12,6 +12,8 @@
 #include <thread>
 #include <vector>
 
+#include "server/log.h"
+
 namespace safetune::http {
 
 class WorkerPool {
@@ -73,7 +75,15 @@ class WorkerPool {
         queue_.pop_front();
         ++running_;
       }
-      task();
+      // Last resort: a task that throws is a bug, but it must not take the process down with it
+      // (std::terminate) nor leave running_ counted forever.
+      try {
+        task();
+      } catch (const std::exception& e) {
+        LogError("worker task threw", {{"error", e.what()}});
+      } catch (...) {
+        LogError("worker task threw a non-standard exception");
+      }
       std::lock_guard<std::mutex> lock(mu_);
       --running_;
     }

@@ -7,6 +7,7 @@ set(server_test_sources
   router_test.cc
   store_test.cc
   suggestions_test.cc
+  text_test.cc
   worker_pool_test.cc)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/openapi_contract_test.cc)
   list(APPEND server_test_sources openapi_contract_test.cc)

@@ -345,6 +345,87 @@ TEST_F(ApiTest, TransportLevelErrors) {
   EXPECT_TRUE(echoed);
 }
 
+// Regression (issue 14, critical): one unauthenticated request with a non-UTF-8 byte killed the
+// server: the 404 message echoed the target and the strict dump() threw inside Handle's catch.
+// Every such request is now a 400 invalid_encoding whose body is valid JSON, and nothing is
+// written.
+TEST_F(ApiTest, NonUtf8BytesAnywhereAreA400NeverACrash) {
+  auto anonymous = [&](const std::string& method, const std::string& target,
+                       const std::string& body = "") {
+    ApiRequest r;
+    r.method = method;
+    r.target = target;
+    r.body = body;
+    r.request_id = "rid";
+    if (!body.empty()) r.headers["content-type"] = "application/json";
+    return api_->Handle(r);
+  };
+  for (const std::string& target : {std::string("/\xff"), std::string("/v1/sessions/\xff"),
+                                   std::string("/v1/sessions?\xff=1"), std::string("/healthz\xc3")}) {
+    const ApiResponse r = anonymous("GET", target);
+    EXPECT_EQ(r.status, 400) << r.body;
+    EXPECT_EQ(Code(r), "invalid_encoding");
+  }
+  for (const std::string& target : {std::string("/v1/sessions?%FF=1"),
+                                   std::string("/v1/sessions?subject=%C3"),
+                                   std::string("/v1/nothing?x=%ED%A0%80")}) {
+    const ApiResponse r = Call("GET", target);
+    EXPECT_EQ(r.status, 400) << target;
+    EXPECT_EQ(Code(r), "invalid_encoding") << target;
+  }
+  // Bodies and keys with 0xFF: a 400 that serializes, for anonymous and authenticated callers.
+  const std::int64_t sessions = Count("sessions");
+  for (const std::string& body : {std::string("{\"model_type\": \"admets\", \"subject_id\": \"\xff\"}"),
+                                 std::string("{\"\xff\": 1}")}) {
+    const ApiResponse r = Call("POST", "/v1/sessions", body);
+    EXPECT_EQ(r.status, 400);
+    EXPECT_EQ(Code(r), "invalid_json");
+    EXPECT_EQ(anonymous("POST", "/v1/sessions", body).status, 401);
+  }
+  // A replay's subject in a CSV body.
+  const ApiResponse csv = Call("POST", "/v1/replays?subject=r&policy=bao",
+                               "subject,amplitude,ds\n\xff,1,0.1\n", "",
+                               {{"content-type", "text/csv"}});
+  EXPECT_EQ(csv.status, 400);
+  EXPECT_EQ(Code(csv), "invalid_encoding");
+  EXPECT_EQ(Count("sessions"), sessions);
+}
+
+TEST_F(ApiTest, DeepAndDuplicateJsonIsRefusedOnEveryJsonRoute) {
+  const std::string id = CreateSession();
+  const std::string deep = "{\"a\":" + std::string(50'000, '[') + std::string(50'000, ']') + "}";
+  for (const std::string& target : {std::string("/v1/sessions"), "/v1/sessions/" + id + "/observations",
+                                   "/v1/sessions/" + id + "/suggestions", std::string("/v1/replays")}) {
+    const ApiResponse r = Call("POST", target, deep);
+    EXPECT_EQ(r.status, 400) << target;
+    EXPECT_EQ(Code(r), "json_too_deep") << target;
+  }
+  EXPECT_EQ(Code(Call("PATCH", "/v1/sessions/" + id, deep)), "json_too_deep");
+  const ApiResponse dup = Call("POST", "/v1/sessions",
+                               R"({"model_type": "admets", "subject_id": "r", "subject_id": "s"})");
+  EXPECT_EQ(dup.status, 400);
+  EXPECT_EQ(Code(dup), "duplicate_key");
+  EXPECT_EQ(Field(dup), "subject_id");
+}
+
+TEST_F(ApiTest, SubjectIdsFollowTheContractsUnicodeRules) {
+  auto create = [&](const std::string& subject) {
+    return Call("POST", "/v1/sessions",
+                json{{"model_type", "admets"}, {"subject_id", subject}}.dump());
+  };
+  EXPECT_EQ(create("Ratte M\xc3\xbcller").status, 201);
+  for (const std::string& bad : {std::string("rat\xc2\x85"), std::string("rat\xe2\x80\xae" "70"),
+                                std::string("\xe2\x80\x8b"), std::string(" ")}) {
+    const ApiResponse r = create(bad);
+    EXPECT_EQ(r.status, 422) << r.body;
+    EXPECT_EQ(Field(r), "subject_id");
+  }
+  std::string long_chars;
+  for (int i = 0; i < 128; ++i) long_chars += "\xc3\xbc";  // 128 characters, 256 bytes
+  EXPECT_EQ(create(long_chars).status, 201);
+  EXPECT_EQ(create(long_chars + "u").status, 422);
+}
+
 TEST_F(ApiTest, NestedFieldErrorsCarryTheSameCodesAsTopLevelOnes) {
   const std::string base = R"({"model_type": "admets", "subject_id": "r", )";
   EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("safety": {"eps": 0.1}})")), "unknown_field");
