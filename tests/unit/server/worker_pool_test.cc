@@ -2,8 +2,12 @@
 
 #include <atomic>
 #include <future>
+#include <stdexcept>
+#include <thread>
 
 #include <gtest/gtest.h>
+
+#include "server/log.h"
 
 namespace safetune::http {
 namespace {
@@ -33,6 +37,27 @@ TEST(WorkerPool, ShutdownRunsEveryAcceptedTask) {
     for (int i = 0; i < 50; ++i) ASSERT_TRUE(pool.TrySubmit([&] { ++ran; }));
   }
   EXPECT_EQ(ran, 50);
+}
+
+// A task that throws (a bug) must neither terminate the process nor leak its slot.
+TEST(WorkerPool, ATaskThatThrowsKeepsThePoolAndItsSlot) {
+  SetQuietLogging(true);
+  std::atomic<int> ran{0};
+  {
+    WorkerPool pool({.threads = 1, .queue_limit = 1});
+    for (int i = 0; i < 20; ++i) {
+      while (!pool.TrySubmit([&, i] {
+        ++ran;
+        if (i % 2 == 0) throw std::runtime_error("bug");
+        throw 42;  // not even a std::exception
+      })) {
+        std::this_thread::yield();
+      }
+    }
+    pool.Shutdown();
+    EXPECT_EQ(pool.in_flight(), 0u);
+  }
+  EXPECT_EQ(ran, 20);
 }
 
 TEST(WorkerPool, OptionsValidate) {
