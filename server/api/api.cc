@@ -364,7 +364,8 @@ bool ApiOptions::IsValid(std::string* why) const {
 
 Api::Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics,
          ApiOptions options, const service::AdmetsAdvisor* advisor)
-    : db_(db), types_(types), metrics_(metrics), options_(std::move(options)), advisor_(advisor) {
+    : db_(db), types_(types), metrics_(metrics), options_(std::move(options)), advisor_(advisor),
+      committer_(std::make_unique<store::GroupCommitter>(db, store::GroupCommitter::Options{})) {
   AddRoute("GET", "/healthz", Execution::kInline, false, &Api::Healthz);
   AddRoute("GET", "/readyz", Execution::kWorker, false, &Api::Readyz);
   AddRoute("GET", "/metrics", Execution::kWorker, false, &Api::MetricsText);
@@ -722,67 +723,68 @@ ApiResponse Api::CreateObservation(const Call& call) {
   }
   const std::vector<unsigned char> hash = service::Sha256(body.dump());
 
-  store::Database::Lease conn = db_.Acquire();
-  store::WriteTransaction tx(conn);
-  store::SessionRow session = LoadSession(*conn, call.principal, call.params);
-  if (!key.empty()) {
-    if (std::optional<store::ObservationRow> existing =
-            store::FindObservationByKey(*conn, session.id, key)) {
-      if (!service::ConstantTimeEquals(existing->request_sha256, hash)) {
-        throw ApiError::Conflict("idempotency_conflict",
-                                 "Idempotency-Key '" + key +
-                                     "' was already used with a different body",
-                                 "Idempotency-Key");
+  // The write is one job of a group commit: its answer waits for the COMMIT (one fsync shared
+  // by every observation written meanwhile), so 201 still means durable.
+  return committer_->Run<ApiResponse>([&](store::Connection& conn) -> ApiResponse {
+    store::SessionRow session = LoadSession(conn, call.principal, call.params);
+    if (!key.empty()) {
+      if (std::optional<store::ObservationRow> existing =
+              store::FindObservationByKey(conn, session.id, key)) {
+        if (!service::ConstantTimeEquals(existing->request_sha256, hash)) {
+          throw ApiError::Conflict("idempotency_conflict",
+                                   "Idempotency-Key '" + key +
+                                       "' was already used with a different body",
+                                   "Idempotency-Key");
+        }
+        return ApiResponse::Json(200, ObservationToJson(*existing));
       }
-      return ApiResponse::Json(200, ObservationToJson(*existing));
     }
-  }
-  if (session.state != "active") {
-    throw ApiError::Conflict("session_archived", "session '" + session.id + "' is archived");
-  }
-  const ModelType* type = types_.Find(session.model_type);
-  if (type == nullptr) {
-    throw ApiError::Unprocessable("this server cannot run model type '" + session.model_type + "'",
-                                  "model_type");
-  }
-  const SessionConfig config = ConfigOf(session);
-  FieldError fe;
-  if (!type->ValidateSetting(config, body.at("setting"), &fe)) throw FromFieldError(fe);
-  if (has_data && !type->ValidateOutcome(outcome, &fe)) throw FromFieldError(fe);
-  if (suggestion_id && !store::SuggestionExists(*conn, session.id, *suggestion_id)) {
-    throw ApiError::Unprocessable("no suggestion '" + *suggestion_id + "' in this session",
-                                  "suggestion_id");
-  }
-  store::ObservationRow row;
-  row.id = "obs_" + service::RandomHex(12);
-  row.session_id = session.id;
-  row.setting_json = body.at("setting").dump();
-  if (has_data) row.outcome_json = outcome.dump();
-  row.status = status;
-  row.suggestion_id = suggestion_id;
-  if (!key.empty()) row.idempotency_key = key;
-  row.request_sha256 = hash;
-  const std::string now = NowUtc();
-  row = store::InsertObservation(*conn, std::move(row), now);
-  // Any outcome but `failed` (retryable: the same suggestion may be delivered again) ends the
-  // pending suggestion: consumed when this observation answers it (whatever setting was actually
-  // applied), expired otherwise (the history it was computed from has changed).
-  if (status != "failed") {
-    std::optional<store::SuggestionRow> pending = store::FindPendingSuggestion(*conn, session.id);
-    if (pending) {
-      store::ClosePendingSuggestion(
-          *conn, session.id,
-          suggestion_id && *suggestion_id == pending->id ? "consumed" : "expired");
+    if (session.state != "active") {
+      throw ApiError::Conflict("session_archived", "session '" + session.id + "' is archived");
     }
-  }
-  store::AppendAudit(*conn,
-                     {call.principal.id, "observation.create", row.id, call.request.request_id,
-                      json{{"session_id", session.id}, {"seq", row.seq}, {"status", status}}.dump()},
-                     now);
-  tx.Commit();
-  ApiResponse r = ApiResponse::Json(201, ObservationToJson(row));
-  r.headers.push_back({"Location", "/v1/sessions/" + session.id + "/observations"});
-  return r;
+    const ModelType* type = types_.Find(session.model_type);
+    if (type == nullptr) {
+      throw ApiError::Unprocessable("this server cannot run model type '" + session.model_type + "'",
+                                    "model_type");
+    }
+    const SessionConfig config = ConfigOf(session);
+    FieldError fe;
+    if (!type->ValidateSetting(config, body.at("setting"), &fe)) throw FromFieldError(fe);
+    if (has_data && !type->ValidateOutcome(outcome, &fe)) throw FromFieldError(fe);
+    if (suggestion_id && !store::SuggestionExists(conn, session.id, *suggestion_id)) {
+      throw ApiError::Unprocessable("no suggestion '" + *suggestion_id + "' in this session",
+                                    "suggestion_id");
+    }
+    store::ObservationRow row;
+    row.id = "obs_" + service::RandomHex(12);
+    row.session_id = session.id;
+    row.setting_json = body.at("setting").dump();
+    if (has_data) row.outcome_json = outcome.dump();
+    row.status = status;
+    row.suggestion_id = suggestion_id;
+    if (!key.empty()) row.idempotency_key = key;
+    row.request_sha256 = hash;
+    const std::string now = NowUtc();
+    row = store::InsertObservation(conn, std::move(row), now);
+    // Any outcome but `failed` (retryable: the same suggestion may be delivered again) ends the
+    // pending suggestion: consumed when this observation answers it (whatever setting was actually
+    // applied), expired otherwise (the history it was computed from has changed).
+    if (status != "failed") {
+      std::optional<store::SuggestionRow> pending = store::FindPendingSuggestion(conn, session.id);
+      if (pending) {
+        store::ClosePendingSuggestion(
+            conn, session.id,
+            suggestion_id && *suggestion_id == pending->id ? "consumed" : "expired");
+      }
+    }
+    store::AppendAudit(conn,
+                       {call.principal.id, "observation.create", row.id, call.request.request_id,
+                        json{{"session_id", session.id}, {"seq", row.seq}, {"status", status}}.dump()},
+                       now);
+    ApiResponse r = ApiResponse::Json(201, ObservationToJson(row));
+    r.headers.push_back({"Location", "/v1/sessions/" + session.id + "/observations"});
+    return r;
+  });
 }
 
 ApiResponse Api::ListObservations(const Call& call) {

@@ -14,6 +14,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 
@@ -23,6 +24,7 @@
 #include "server/api/router.h"
 #include "server/service/admets_advisor.h"
 #include "server/store/database.h"
+#include "server/store/group_commit.h"
 
 namespace safetune::api {
 
@@ -102,6 +104,8 @@ class Api {
   std::int64_t dev_principal_id_ = 0;
   const service::AdmetsAdvisor* advisor_ = nullptr;
   std::atomic<int> replays_running_{0};
+  // Observation writes share commits (server/store/group_commit.h).
+  std::unique_ptr<store::GroupCommitter> committer_;
 };
 
 // "2026-12-13T07:20:00.123Z"
