@@ -4,12 +4,13 @@
 #   tests/bench/server/load.sh build/release/safetune            # 20 s per scenario
 #   DURATION=5s CONNECTIONS=8 tests/bench/server/load.sh ./safetune
 #
-# Starts `safetune serve --quiet` (no access log) on 127.0.0.1:0 over a fresh temporary database,
-# creates one ADMETS session, then runs wrk on
+# Starts `safetune serve --quiet` (no access log) on 127.0.0.1:0 over a fresh temporary database
+# (its token made beforehand with `safetune token create`), creates one ADMETS session, then runs wrk on
 #   1. GET  /v1/sessions/{id}
 #   2. POST /v1/sessions/{id}/observations, each with a fresh Idempotency-Key (a durable
 #      transaction per request: WAL, synchronous=FULL, BEGIN IMMEDIATE)
 #   3. POST /v1/sessions/{id}/observations without Idempotency-Key
+#   4. as 2, while two more wrk processes flood GET /readyz and GET /metrics
 # and writes req/s, p50 and p99 as a markdown table to docs/performance/server_load.md (OUT=...), with
 # the machine and the commands. Environment knobs: DURATION (20s), CONNECTIONS (16),
 # WRK_THREADS (1; wrk shares the 2 cores with the server), SERVER_FLAGS (extra serve flags),
@@ -36,6 +37,9 @@ cleanup() {
 }
 trap cleanup EXIT
 
+"$SAFETUNE" migrate --db "$WORK/bench.db" >/dev/null
+export SAFETUNE_TOKEN="$("$SAFETUNE" token create --db "$WORK/bench.db" --name bench | grep '^st_' | head -n 1)"
+[[ "$SAFETUNE_TOKEN" == st_* ]] || { echo "could not create a token" >&2; exit 1; }
 # shellcheck disable=SC2086
 "$SAFETUNE" serve --db "$WORK/bench.db" --listen 127.0.0.1:0 --quiet $SERVER_FLAGS \
   >"$WORK/server.out" 2>"$WORK/server.err" &
@@ -49,7 +53,6 @@ for ((i = 0; i < 200; i++)); do
 done
 [[ -n "$PORT" && "$PORT" != null ]] || { echo "server did not start" >&2; exit 1; }
 SERVER_CONFIG="$(grep '"msg":"listening"' "$WORK/server.err" | head -n 1 | jq -c '{io_threads, workers}')"
-export SAFETUNE_TOKEN="$(grep '^st_' "$WORK/server.out" | head -n 1)"
 BASE="http://127.0.0.1:$PORT"
 LOAD_BEFORE="$(cut -d" " -f1-3 /proc/loadavg)"
 SESSION="$(curl -sS -H "Authorization: Bearer $SAFETUNE_TOKEN" -H 'Content-Type: application/json' \
@@ -90,6 +93,15 @@ run() {
 run "GET /v1/sessions/{id}" get_session.lua "/v1/sessions/$SESSION"
 run "POST observation (Idempotency-Key)" post_observation.lua "/v1/sessions/$SESSION/observations" SAFETUNE_IDEMPOTENCY=1
 run "POST observation (no key)" post_observation.lua "/v1/sessions/$SESSION/observations" SAFETUNE_IDEMPOTENCY=0
+# Issue 14: clinical writes while the unauthenticated operations routes are flooded (8 + 8 more
+# connections on /readyz and /metrics for the whole scenario).
+wrk -t1 -c8 -d"$DURATION" "$BASE/readyz" >"$WORK/flood_readyz.txt" 2>&1 &
+FLOOD1=$!
+wrk -t1 -c8 -d"$DURATION" "$BASE/metrics" >"$WORK/flood_metrics.txt" 2>&1 &
+FLOOD2=$!
+run "POST observation (Idempotency-Key), /readyz + /metrics flooded" post_observation.lua "/v1/sessions/$SESSION/observations" SAFETUNE_IDEMPOTENCY=1
+wait "$FLOOD1" "$FLOOD2" || true
+FLOOD_RPS="$(awk '/^Requests\/sec:/ {printf "%.0f", $2}' "$WORK/flood_readyz.txt") /readyz/s and $(awk '/^Requests\/sec:/ {printf "%.0f", $2}' "$WORK/flood_metrics.txt") /metrics/s"
 STORED="$(curl -sS -H "Authorization: Bearer $SAFETUNE_TOKEN" "$BASE/v1/sessions/$SESSION" | jq -r .observation_count)"
 
 # Durability sanity: every acknowledged POST is stored (wrk's count omits requests cut off at the end).
@@ -113,7 +125,9 @@ CPU="$(lscpu | awk -F': *' '/^Model name/ {print $2; exit}')"
   echo "| --- | ---: | ---: | ---: | ---: | ---: | --- |"
   printf '%s\n' "${ROWS[@]}"
   echo
-  echo "Observations stored after both POST runs: $STORED (each one acknowledged = one committed, fsynced transaction)."
+  echo "The flooded scenario ran two more wrk processes (8 connections each) on /readyz and /metrics: $FLOOD_RPS."
+  echo
+  echo "Observations stored after the POST runs: $STORED (each one acknowledged = one committed, fsynced transaction)."
   echo
   echo "Commands (\$SAFETUNE_TOKEN and the port come from the server started by the script):"
   echo
