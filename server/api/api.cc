@@ -11,6 +11,7 @@
 #include "models/admets/rat_twin.h"
 #include "server/api/json_input.h"
 #include "server/api/page_token.h"
+#include "server/api/text.h"
 #include "server/log.h"
 #include "server/service/crypto.h"
 #include "server/store/repository.h"
@@ -334,7 +335,8 @@ bool ApiOptions::IsValid(std::string* why) const {
 
 Api::Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics,
          ApiOptions options, const service::AdmetsAdvisor* advisor)
-    : db_(db), types_(types), metrics_(metrics), options_(std::move(options)), advisor_(advisor) {
+    : db_(db), types_(types), metrics_(metrics), options_(std::move(options)), advisor_(advisor),
+      committer_(std::make_unique<store::GroupCommitter>(db, store::GroupCommitter::Options{})) {
   AddRoute("GET", "/healthz", Execution::kInline, false, &Api::Healthz);
   AddRoute("GET", "/readyz", Execution::kWorker, false, &Api::Readyz);
   AddRoute("GET", "/metrics", Execution::kWorker, false, &Api::MetricsText);
@@ -406,7 +408,8 @@ ApiResponse Api::Handle(const ApiRequest& request) {
   ApiResponse response;
   try {
     if (m.status == 400) {
-      throw ApiError::BadRequest("invalid_query", "the query string has a malformed %-escape");
+      throw ApiError::BadRequest(m.bad_encoding ? "invalid_encoding" : "invalid_query",
+                                 m.bad_query_reason);
     }
     if (m.status == 404) {
       throw ApiError::NotFound("no route for " + request.target.substr(0, request.target.find('?')));
@@ -429,6 +432,11 @@ ApiResponse Api::Handle(const ApiRequest& request) {
     }
   } catch (const std::exception& e) {
     LogError("unhandled exception", {{"request_id", request.request_id}, {"error", e.what()}});
+    response = ApiError{500, "internal", "internal error (see the server log)", "", {}}
+                   .ToResponse(request.request_id);
+  } catch (...) {
+    // A bug, not a request error: a 500 and a log line, never a dead process.
+    LogError("unhandled non-standard exception", {{"request_id", request.request_id}});
     response = ApiError{500, "internal", "internal error (see the server log)", "", {}}
                    .ToResponse(request.request_id);
   }
@@ -686,67 +694,68 @@ ApiResponse Api::CreateObservation(const Call& call) {
   }
   const std::vector<unsigned char> hash = service::Sha256(body.dump());
 
-  store::Database::Lease conn = db_.Acquire();
-  store::WriteTransaction tx(conn);
-  store::SessionRow session = LoadSession(*conn, call.principal, call.params);
-  if (!key.empty()) {
-    if (std::optional<store::ObservationRow> existing =
-            store::FindObservationByKey(*conn, session.id, key)) {
-      if (!service::ConstantTimeEquals(existing->request_sha256, hash)) {
-        throw ApiError::Conflict("idempotency_conflict",
-                                 "Idempotency-Key '" + key +
-                                     "' was already used with a different body",
-                                 "Idempotency-Key");
+  // The write is one job of a group commit: its answer waits for the COMMIT (one fsync shared
+  // by every observation written meanwhile), so 201 still means durable.
+  return committer_->Run<ApiResponse>([&](store::Connection& conn) -> ApiResponse {
+    store::SessionRow session = LoadSession(conn, call.principal, call.params);
+    if (!key.empty()) {
+      if (std::optional<store::ObservationRow> existing =
+              store::FindObservationByKey(conn, session.id, key)) {
+        if (!service::ConstantTimeEquals(existing->request_sha256, hash)) {
+          throw ApiError::Conflict("idempotency_conflict",
+                                   "Idempotency-Key '" + key +
+                                       "' was already used with a different body",
+                                   "Idempotency-Key");
+        }
+        return ApiResponse::Json(200, ObservationToJson(*existing));
       }
-      return ApiResponse::Json(200, ObservationToJson(*existing));
     }
-  }
-  if (session.state != "active") {
-    throw ApiError::Conflict("session_archived", "session '" + session.id + "' is archived");
-  }
-  const ModelType* type = types_.Find(session.model_type);
-  if (type == nullptr) {
-    throw ApiError::Unprocessable("this server cannot run model type '" + session.model_type + "'",
-                                  "model_type");
-  }
-  const SessionConfig config = ConfigOf(session);
-  FieldError fe;
-  if (!type->ValidateSetting(config, body.at("setting"), &fe)) throw FromFieldError(fe);
-  if (has_data && !type->ValidateOutcome(outcome, &fe)) throw FromFieldError(fe);
-  if (suggestion_id && !store::SuggestionExists(*conn, session.id, *suggestion_id)) {
-    throw ApiError::Unprocessable("no suggestion '" + *suggestion_id + "' in this session",
-                                  "suggestion_id");
-  }
-  store::ObservationRow row;
-  row.id = "obs_" + service::RandomHex(12);
-  row.session_id = session.id;
-  row.setting_json = body.at("setting").dump();
-  if (has_data) row.outcome_json = outcome.dump();
-  row.status = status;
-  row.suggestion_id = suggestion_id;
-  if (!key.empty()) row.idempotency_key = key;
-  row.request_sha256 = hash;
-  const std::string now = NowUtc();
-  row = store::InsertObservation(*conn, std::move(row), now);
-  // Any outcome but `failed` (retryable: the same suggestion may be delivered again) ends the
-  // pending suggestion: consumed when this observation answers it (whatever setting was actually
-  // applied), expired otherwise (the history it was computed from has changed).
-  if (status != "failed") {
-    std::optional<store::SuggestionRow> pending = store::FindPendingSuggestion(*conn, session.id);
-    if (pending) {
-      store::ClosePendingSuggestion(
-          *conn, session.id,
-          suggestion_id && *suggestion_id == pending->id ? "consumed" : "expired");
+    if (session.state != "active") {
+      throw ApiError::Conflict("session_archived", "session '" + session.id + "' is archived");
     }
-  }
-  store::AppendAudit(*conn,
-                     {call.principal.id, "observation.create", row.id, call.request.request_id,
-                      json{{"session_id", session.id}, {"seq", row.seq}, {"status", status}}.dump()},
-                     now);
-  tx.Commit();
-  ApiResponse r = ApiResponse::Json(201, ObservationToJson(row));
-  r.headers.push_back({"Location", "/v1/sessions/" + session.id + "/observations"});
-  return r;
+    const ModelType* type = types_.Find(session.model_type);
+    if (type == nullptr) {
+      throw ApiError::Unprocessable("this server cannot run model type '" + session.model_type + "'",
+                                    "model_type");
+    }
+    const SessionConfig config = ConfigOf(session);
+    FieldError fe;
+    if (!type->ValidateSetting(config, body.at("setting"), &fe)) throw FromFieldError(fe);
+    if (has_data && !type->ValidateOutcome(outcome, &fe)) throw FromFieldError(fe);
+    if (suggestion_id && !store::SuggestionExists(conn, session.id, *suggestion_id)) {
+      throw ApiError::Unprocessable("no suggestion '" + *suggestion_id + "' in this session",
+                                    "suggestion_id");
+    }
+    store::ObservationRow row;
+    row.id = "obs_" + service::RandomHex(12);
+    row.session_id = session.id;
+    row.setting_json = body.at("setting").dump();
+    if (has_data) row.outcome_json = outcome.dump();
+    row.status = status;
+    row.suggestion_id = suggestion_id;
+    if (!key.empty()) row.idempotency_key = key;
+    row.request_sha256 = hash;
+    const std::string now = NowUtc();
+    row = store::InsertObservation(conn, std::move(row), now);
+    // Any outcome but `failed` (retryable: the same suggestion may be delivered again) ends the
+    // pending suggestion: consumed when this observation answers it (whatever setting was actually
+    // applied), expired otherwise (the history it was computed from has changed).
+    if (status != "failed") {
+      std::optional<store::SuggestionRow> pending = store::FindPendingSuggestion(conn, session.id);
+      if (pending) {
+        store::ClosePendingSuggestion(
+            conn, session.id,
+            suggestion_id && *suggestion_id == pending->id ? "consumed" : "expired");
+      }
+    }
+    store::AppendAudit(conn,
+                       {call.principal.id, "observation.create", row.id, call.request.request_id,
+                        json{{"session_id", session.id}, {"seq", row.seq}, {"status", status}}.dump()},
+                       now);
+    ApiResponse r = ApiResponse::Json(201, ObservationToJson(row));
+    r.headers.push_back({"Location", "/v1/sessions/" + session.id + "/observations"});
+    return r;
+  });
 }
 
 ApiResponse Api::ListObservations(const Call& call) {
@@ -1008,9 +1017,12 @@ ApiResponse Api::CreateReplay(const Call& call) {
   auto param_string = [&](const std::string& k, const std::string& fallback) {
     if (!params.contains(k)) return fallback;
     const json& v = params.at(k);
-    if (!v.is_string() || v.get<std::string>().empty() || v.get<std::string>().size() > 128) {
+    if (!v.is_string()) {
       throw ApiError::BadRequest("invalid_argument", k + " must be a string of 1 to 128 characters",
                                  k);
+    }
+    if (std::optional<std::string> why = CheckIdentifierText(v.get_ref<const std::string&>(), 128)) {
+      throw ApiError::BadRequest("invalid_argument", k + " " + *why, k);
     }
     return v.get<std::string>();
   };
@@ -1064,8 +1076,7 @@ ApiResponse Api::CreateReplay(const Call& call) {
       if (!r.is_object()) throw ApiError::BadRequest("invalid_type", path + " must be an object", path);
       ThrowIf(RejectUnknown(r, {"subject", "amplitude", "ds"}, path));
       if (!r.contains("subject") || !r.at("subject").is_string() ||
-          r.at("subject").get<std::string>().empty() ||
-          r.at("subject").get<std::string>().size() > 128) {
+          CheckIdentifierText(r.at("subject").get_ref<const std::string&>(), 128)) {
         throw ApiError::BadRequest("invalid_argument",
                                    path + ".subject must be a string of 1 to 128 characters",
                                    path + ".subject");
@@ -1090,6 +1101,9 @@ ApiResponse Api::CreateReplay(const Call& call) {
   } else {
     std::string text;
     if (csv) {
+      if (!IsValidUtf8(req.body)) {
+        throw ApiError::BadRequest("invalid_encoding", "the CSV body is not valid UTF-8", "body");
+      }
       text = req.body;
     } else {
       if (!body.contains("csv") || !body.at("csv").is_string()) {

@@ -2,12 +2,14 @@ set(server_test_sources
   api_test.cc
   args_test.cc
   crypto_test.cc
+  group_commit_test.cc
   http_server_test.cc
   json_input_test.cc
   page_token_test.cc
   router_test.cc
   store_test.cc
   suggestions_test.cc
+  text_test.cc
   worker_pool_test.cc)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/openapi_contract_test.cc)
   list(APPEND server_test_sources openapi_contract_test.cc)
