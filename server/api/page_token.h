@@ -2,8 +2,9 @@
 //
 // A token is opaque to clients: lowercase hex of "<kind>:<position>", where `kind` names the list
 // ('s' sessions, 'o' observations, 'g' suggestions) and `position` is the last row of the page
-// (a rowid or seq, >= 0). A token of another list, or anything that does not decode to
-// "<kind>:<digits>", is not one this server issued.
+// (a rowid or seq, >= 0). The decoder accepts exactly what the encoder produces (hex digits in
+// either case): a token of another list, a negative or overflowing position, or anything else is
+// not one this server issued.
 //
 //   std::string t = EncodePageToken('s', 42);           // "733a3432"
 //   std::optional<std::int64_t> p = ParsePageToken(t, 's');   // 42

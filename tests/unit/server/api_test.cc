@@ -175,6 +175,19 @@ TEST_F(ApiTest, ListFiltersBySubjectAndPaginates) {
   EXPECT_EQ(Body(Call("GET", "/v1/sessions", "", bob_)).at("items").size(), 0u);
 }
 
+// Found by fuzz_page_token: "s:9223372036854775809" overflowed the position (signed overflow,
+// UB; in practice a negative position that listed from the start) and "s:01" was accepted though
+// the server never writes a leading zero. Both are now 400 invalid_page_token.
+TEST_F(ApiTest, PageTokensThisServerNeverIssuedAreRefused) {
+  CreateSession();
+  for (const char* hex : {"733a39323233333732303336383534373735383039",  // s:9223372036854775809
+                          "733a3031"}) {                                  // s:01
+    ApiResponse r = Call("GET", std::string("/v1/sessions?page_token=") + hex);
+    EXPECT_EQ(r.status, 400) << hex << " " << r.body;
+    if (r.status == 400) EXPECT_EQ(Code(r), "invalid_page_token");
+  }
+}
+
 TEST_F(ApiTest, AuthenticationAndOwnership) {
   const std::string id = CreateSession();
   ApiRequest r;

@@ -37,6 +37,14 @@ TEST(PageTokenTest, RejectsTokensThisServerDidNotIssue) {
            std::string("733a3478"),        // "s:4x"
            std::string("733a2d31"),        // "s:-1"
            std::string(66, '3'),           // longer than any token
+           // Found by fuzz_page_token (regressions):
+           std::string("733a3032"),        // "s:02": a leading zero, never written
+           std::string("733a3030"),        // "s:00"
+           std::string("733a39323233333732303336383534373735383038"),  // INT64_MAX + 1
+           std::string("733a39323233333732303336383534373735383039"),  // INT64_MAX + 2
+           std::string("733a3939393939393939393939393939393939393939"),  // 20 nines
+           std::string("733a 4"),          // sscanf took " 4" for 0x04
+           std::string("733a+4"),          // and "+4" for 0x04
        }) {
     EXPECT_EQ(ParsePageToken(bad, 's'), std::nullopt) << bad;
   }
