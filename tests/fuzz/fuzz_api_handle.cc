@@ -214,10 +214,19 @@ void Check(const ApiRequest& req, const ApiResponse& r) {
   }
 }
 
+std::unique_ptr<World> world;
+
 }  // namespace
 
+// The first world is made before any input: OpenSSL allocates its random generator's state on
+// first use and keeps it in thread-local storage, which LeakSanitizer would otherwise report
+// against whichever input ran first.
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  world = World::Make();
+  return 0;
+}
+
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  static std::unique_ptr<World> world;
   if (!world || world->runs >= kRunsPerWorld) {
     world.reset();  // the old database closes before the new one opens
     world = World::Make();

@@ -9,8 +9,11 @@
 # the tree stays clean) with its dictionary if it has one, under ASan + UBSan with
 # -rss_limit_mb=2048 -timeout=10. Any crash, leak, timeout or OOM fails the run (exit 1); the
 # reproducer is kept under BUILD_DIR/fuzz-artifacts/<date-time>/<harness>/ and its path and bytes
-# (hex) are printed. Reproduce with: BUILD_DIR/<harness> <reproducer>. The last line is
-# "fuzz: N passed, M failed" (one harness is one test).
+# (hex) are printed. Reproduce with
+#   LSAN_OPTIONS=suppressions=tests/fuzz/lsan.supp BUILD_DIR/<harness> <reproducer>
+# The last line is "fuzz: N passed, M failed" (one harness is one test). Each harness's libFuzzer
+# log is kept as BUILD_DIR/fuzz-logs/<date-time>/<harness>.log. FUZZ_FLAGS adds libFuzzer flags
+# (the long runs of docs/performance/fuzzing.md use FUZZ_FLAGS=-runs=10000000).
 set -uo pipefail
 
 if [[ $# -lt 1 || ! -d "$1" ]]; then
@@ -29,6 +32,7 @@ work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 
 export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:allocator_may_return_null=0}"
+export LSAN_OPTIONS="${LSAN_OPTIONS:-suppressions=$here/lsan.supp:print_suppressions=0}"
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 
 run_id="$(date +%Y%m%d-%H%M%S)"
@@ -46,11 +50,12 @@ for h in "${harnesses[@]}"; do
   cp "$here/corpus/$h/"* "$corpus/"
   dict=()
   [[ -f "$here/$h.dict" ]] && dict=(-dict="$here/$h.dict")
-  log="$work/$h.log"
+  log="$build/fuzz-logs/$run_id/$h.log"
+  mkdir -p "$(dirname "$log")"
   echo "fuzz smoke: $h for ${seconds} s ($(ls "$corpus" | wc -l) seeds)"
   start=$(date +%s)
   "$bin" "$corpus" "${dict[@]}" -max_total_time="$seconds" -rss_limit_mb=2048 -timeout=10 \
-    -artifact_prefix="$artifacts/" -print_final_stats=1 >"$log" 2>&1
+    -artifact_prefix="$artifacts/" -print_final_stats=1 ${FUZZ_FLAGS:-} >"$log" 2>&1
   rc=$?
   wall=$(( $(date +%s) - start ))
   # The last status line: "#N DONE cov: C ft: F corp: ... exec/s: E rss: R".
