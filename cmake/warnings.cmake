@@ -1,11 +1,9 @@
 # Warnings and sanitizers as INTERFACE targets, linked by every project target.
 add_library(safetune_warnings INTERFACE)
-target_compile_options(safetune_warnings INTERFACE
-  -Wall -Wextra -Wpedantic -Wnon-virtual-dtor -Wno-unused-parameter)
 # -Wshadow=local is GCC's; clang (the fuzz preset) has no equivalent of that exact level.
-if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  target_compile_options(safetune_warnings INTERFACE -Wshadow=local)
-endif()
+target_compile_options(safetune_warnings INTERFACE
+  -Wall -Wextra -Wpedantic $<$<CXX_COMPILER_ID:GNU>:-Wshadow=local> -Wnon-virtual-dtor
+  -Wno-unused-parameter)
 
 add_library(safetune_sanitizers INTERFACE)
 if(SAFETUNE_SANITIZE)
