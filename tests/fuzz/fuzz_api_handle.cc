@@ -32,6 +32,9 @@
 // The database is recreated every kRunsPerWorld inputs, so it stays small; within one world,
 // inputs see each other's writes (a crash that needs state is reproduced by its run's prefix:
 // libFuzzer's -runs on a single file starts from a fresh world).
+//
+// FUZZ_API_TRACE=1 prints each response's status and the start of its body (to check that the
+// seeds reach what they are meant to: build/fuzz/fuzz_api_handle tests/fuzz/corpus/fuzz_api_handle/*).
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -139,6 +142,17 @@ struct World {
     return json::parse(resp.body).at("id").get<std::string>();
   }
 
+  // An input that archives $SESSION would close its write paths (409 session_archived) for the
+  // rest of the world; the harness opens it again before every input (the archive path itself
+  // is still reached by every input that archives it).
+  void KeepSessionActive() {
+    safetune::store::Database::Lease conn = db->Acquire();
+    safetune::store::Statement st =
+        conn->Prepare("UPDATE sessions SET state = 'active' WHERE id = ?1 AND state <> 'active'");
+    st.Bind(1, session);
+    st.Run();
+  }
+
   std::string Expand(std::string s) const {
     s = Replace(std::move(s), "$TOKEN", alice_token);
     s = Replace(std::move(s), "$BOB", bob_token);
@@ -232,10 +246,16 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     world = World::Make();
   }
   ++world->runs;
+  world->KeepSessionActive();
   const ApiRequest req =
       Decode(std::string_view(reinterpret_cast<const char*>(data), size), *world);
   (void)world->api->NeedsWorker(req);
   const ApiResponse r = world->api->Handle(req);
+  static const bool trace = std::getenv("FUZZ_API_TRACE") != nullptr;
+  if (trace) {
+    std::fprintf(stderr, "fuzz_api_handle: %d %s %s %.200s\n", r.status, req.method.c_str(),
+                 req.target.c_str(), r.body.c_str());
+  }
   Check(req, r);
   return 0;
 }
