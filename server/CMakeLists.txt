@@ -33,6 +33,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/service/admets_advisor.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/service/crypto.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/database.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/health_probe.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/migrations.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/repository.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/sqlite.cc

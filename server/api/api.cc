@@ -37,6 +37,19 @@ ApiError FromFieldError(const FieldError& fe) {
   return e;
 }
 
+// Storage faults (store::StorageFault) are the disk's, not the request's: 503
+// storage_unavailable. Retry-After when the fault can clear without a restore (space freed,
+// permissions restored, a transient I/O error); a damaged file cannot, so no Retry-After invites
+// a retry loop.
+constexpr int kStorageRetryAfterSeconds = 5;
+ApiError StorageUnavailable(store::StorageFault fault, std::string message) {
+  ApiError e{503, "storage_unavailable", std::move(message), "", {}};
+  if (fault != store::StorageFault::kCorrupt) {
+    e.headers.push_back({"Retry-After", std::to_string(kStorageRetryAfterSeconds)});
+  }
+  return e;
+}
+
 // Metric labels must have bounded cardinality: unknown methods are counted as "other".
 std::string MethodLabel(const std::string& method) {
   for (const char* m : {"GET", "POST", "PATCH", "PUT", "DELETE", "HEAD", "OPTIONS"}) {
@@ -365,8 +378,9 @@ Api::Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics,
          ApiOptions options, const service::AdmetsAdvisor* advisor)
     : db_(db), types_(types), metrics_(metrics), options_(std::move(options)), advisor_(advisor) {
   AddRoute("GET", "/healthz", Execution::kInline, false, &Api::Healthz);
-  AddRoute("GET", "/readyz", Execution::kWorker, false, &Api::Readyz);
-  AddRoute("GET", "/metrics", Execution::kWorker, false, &Api::MetricsText);
+  // Inline: they read the health probe's cached state, never the database (store/health_probe.h).
+  AddRoute("GET", "/readyz", Execution::kInline, false, &Api::Readyz);
+  AddRoute("GET", "/metrics", Execution::kInline, false, &Api::MetricsText);
   AddRoute("GET", "/v1/model-types", Execution::kWorker, true, &Api::ListModelTypes);
   AddRoute("POST", "/v1/sessions", Execution::kWorker, true, &Api::CreateSession);
   AddRoute("GET", "/v1/sessions", Execution::kWorker, true, &Api::ListSessions);
@@ -451,6 +465,15 @@ ApiResponse Api::Handle(const ApiRequest& request) {
   } catch (const store::StoreError& e) {
     if (e.IsBusy()) {
       response = ApiError::Unavailable("the database is busy; retry", 1).ToResponse(request.request_id);
+    } else if (const store::StorageFault fault = e.Fault(); fault != store::StorageFault::kNone) {
+      // The disk, not the request: 503 storage_unavailable, and the probe looks again at once.
+      LogError("storage fault", {{"request_id", request.request_id},
+                                 {"fault", store::ToString(fault)},
+                                 {"error", e.what()}});
+      if (health_probe_ != nullptr) health_probe_->ReportFault(fault);
+      response = StorageUnavailable(fault, store::StorageFaultMessage(fault) +
+                                               std::string("; the request was not carried out"))
+                     .ToResponse(request.request_id);
     } else {
       LogError("database error", {{"request_id", request.request_id}, {"error", e.what()}});
       response = ApiError{500, "internal", "internal error (see the server log)", "", {}}
@@ -495,31 +518,42 @@ std::optional<ApiError> Api::Authenticate(const ApiRequest& request, Principal* 
 ApiResponse Api::Healthz(const Call&) { return ApiResponse::Json(200, {{"status", "ok"}}); }
 
 ApiResponse Api::Readyz(const Call& call) {
-  try {
-    store::Database::Lease conn = db_.Acquire();
-    store::WriteTransaction tx(conn);  // proves we can take the write lock
-    tx.Rollback();
-  } catch (const store::StoreError& e) {
-    LogWarn("not ready", {{"error", e.what()}});
-    return ApiError::Unavailable("the database is not writable", 5)
+  if (health_probe_ == nullptr) {
+    return ApiError::Unavailable("readiness is not being probed", kStorageRetryAfterSeconds)
         .ToResponse(call.request.request_id);
   }
-  return ApiResponse::Json(200, {{"status", "ready"}});
+  const store::HealthProbe::Readiness r = health_probe_->Check(std::chrono::steady_clock::now());
+  if (r.ready) return ApiResponse::Json(200, {{"status", "ready"}});
+  if (r.fault != store::StorageFault::kNone || r.stale) {
+    return StorageUnavailable(r.fault, r.message).ToResponse(call.request.request_id);
+  }
+  return ApiError::Unavailable(r.message, kStorageRetryAfterSeconds)
+      .ToResponse(call.request.request_id);
 }
 
 ApiResponse Api::MetricsText(const Call&) {
-  std::int64_t open = 0;
-  std::int64_t pending = 0;
-  {
-    store::Database::Lease conn = db_.Acquire();
-    open = store::CountActiveSessions(*conn);
-    pending = store::CountLeasedSuggestions(*conn, NowUtc());
+  std::vector<std::pair<std::string, double>> gauges;
+  if (health_probe_ != nullptr) {
+    const auto now = std::chrono::steady_clock::now();
+    const store::ProbeSummary last = health_probe_->Latest();
+    if (last.gauges_known) {
+      gauges.push_back({"safetune_open_sessions", static_cast<double>(last.open_sessions)});
+      gauges.push_back({"safetune_pending_leases", static_cast<double>(last.pending_leases)});
+    }
+    gauges.push_back({"safetune_ready", health_probe_->Check(now).ready ? 1.0 : 0.0});
+    if (last.status != store::ProbeStatus::kNotRun) {
+      gauges.push_back({"safetune_storage_probe_age_seconds",
+                        std::chrono::duration<double>(now - last.finished_at).count()});
+      gauges.push_back({"safetune_storage_probe_duration_seconds", last.seconds});
+    }
+    if (last.free_bytes >= 0) {
+      gauges.push_back({"safetune_storage_free_bytes", static_cast<double>(last.free_bytes)});
+    }
   }
   ApiResponse r;
   r.status = 200;
   r.content_type = "text/plain; version=0.0.4";
-  r.body = metrics_.Render({{"safetune_open_sessions", static_cast<double>(open)},
-                            {"safetune_pending_leases", static_cast<double>(pending)}});
+  r.body = metrics_.Render(gauges);
   return r;
 }
 

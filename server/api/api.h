@@ -5,6 +5,10 @@
 // the handler's one transaction, error rendering, metrics. The HTTP layer only asks
 // NeedsWorker() to decide whether to run Handle() on the worker pool or inline.
 //
+// GET /readyz and GET /metrics run inline on the network thread and never touch the database:
+// they answer from the HealthProbe's last result (store/health_probe.h). Without an attached
+// probe /readyz is 503 and /metrics has no database gauges.
+//
 // The suggestion, posterior and replay routes need the ADMETS advisor (the trained artifacts,
 // loaded once at startup); without one they answer 503 `models_unavailable`.
 //
@@ -23,6 +27,7 @@
 #include "server/api/router.h"
 #include "server/service/admets_advisor.h"
 #include "server/store/database.h"
+#include "server/store/health_probe.h"
 
 namespace safetune::api {
 
@@ -61,6 +66,9 @@ class Api {
 
   ApiResponse Handle(const ApiRequest& request);
   bool NeedsWorker(const ApiRequest& request) const;
+  // The probe /readyz and /metrics answer from, told about storage faults that requests see.
+  // Does NOT take ownership; it must outlive the Api. Attach before serving.
+  void AttachHealthProbe(store::HealthProbe* probe) { health_probe_ = probe; }
   const Router& router() const { return router_; }
 
  private:
@@ -101,6 +109,7 @@ class Api {
   Router router_;
   std::int64_t dev_principal_id_ = 0;
   const service::AdmetsAdvisor* advisor_ = nullptr;
+  store::HealthProbe* health_probe_ = nullptr;
   std::atomic<int> replays_running_{0};
 };
 

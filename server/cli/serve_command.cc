@@ -10,6 +10,7 @@
 #include "server/log.h"
 #include "server/service/admets_advisor.h"
 #include "server/store/database.h"
+#include "server/store/health_probe.h"
 
 namespace safetune::cli {
 
@@ -156,6 +157,10 @@ int RunServe(const std::vector<std::string>& argv) {
   api::ApiOptions api_options;
   api_options.auth = auth == "none" ? api::AuthMode::kNone : api::AuthMode::kToken;
   api::Api api(*db, registry, metrics, api_options, &advisor);
+  // Readiness and the database gauges, probed off the request path (store/health_probe.h).
+  store::HealthProbe probe(*db, {});
+  probe.Start();
+  api.AttachHealthProbe(&probe);
   http::WorkerPool pool(pool_options);
   http::HttpServer server(server_options, api, pool, metrics);
   if (!server.Listen(&why)) {
@@ -169,6 +174,7 @@ int RunServe(const std::vector<std::string>& argv) {
                         {"io_threads", server_options.io_threads},
                         {"auth", auth}});
   server.Run();
+  probe.Stop();
   db.reset();  // closes every SQLite connection (checkpointing the WAL)
   LogInfo("stopped cleanly");
   return 0;

@@ -1,10 +1,26 @@
 #include "server/store/sqlite.h"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <sqlite3.h>
 
 namespace safetune::store {
 
 namespace {
+// Creates `path` empty with mode 0600 when it does not exist yet, so SQLite opens a file nobody
+// else can read (fchmod: the umask does not apply). SQLite creates -wal and -shm with the main
+// file's mode. An existing file keeps its mode (the operator's choice). Errors are left for
+// sqlite3_open_v2 to report.
+void CreatePrivateFileIfMissing(const std::string& path) {
+  if (path.empty() || path == ":memory:" || path.rfind("file:", 0) == 0) return;
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC | O_NOFOLLOW, 0600);
+  if (fd < 0) return;
+  (void)::fchmod(fd, 0600);
+  ::close(fd);
+}
+
 [[noreturn]] void Throw(sqlite3* db, int rc, const std::string& context) {
   const int ext = db != nullptr ? sqlite3_extended_errcode(db) : rc;
   std::string msg = context + ": ";
@@ -20,11 +36,61 @@ bool StoreError::IsUnique() const {
 bool StoreError::IsBusy() const {
   return (code_ & 0xff) == SQLITE_BUSY || (code_ & 0xff) == SQLITE_LOCKED;
 }
+bool StoreError::IsFull() const { return (code_ & 0xff) == SQLITE_FULL; }
+bool StoreError::IsReadOnly() const { return (code_ & 0xff) == SQLITE_READONLY; }
+bool StoreError::IsIoError() const { return (code_ & 0xff) == SQLITE_IOERR; }
+bool StoreError::IsCantOpen() const { return (code_ & 0xff) == SQLITE_CANTOPEN; }
+bool StoreError::IsCorrupt() const {
+  return (code_ & 0xff) == SQLITE_CORRUPT || (code_ & 0xff) == SQLITE_NOTADB;
+}
+
+const char* ToString(StorageFault fault) {
+  switch (fault) {
+    case StorageFault::kNone: return "none";
+    case StorageFault::kFull: return "full";
+    case StorageFault::kReadOnly: return "read_only";
+    case StorageFault::kIoError: return "io_error";
+    case StorageFault::kCantOpen: return "cant_open";
+    case StorageFault::kCorrupt: return "corrupt";
+  }
+  return "unknown";
+}
+
+StorageFault StorageFaultOf(int sqlite_code) {
+  switch (sqlite_code & 0xff) {
+    case SQLITE_FULL: return StorageFault::kFull;
+    case SQLITE_READONLY: return StorageFault::kReadOnly;
+    // SQLITE_IOERR_NOMEM is memory, not storage, but it is as transient as the others.
+    case SQLITE_IOERR: return StorageFault::kIoError;
+    case SQLITE_CANTOPEN: return StorageFault::kCantOpen;
+    case SQLITE_CORRUPT:
+    case SQLITE_NOTADB: return StorageFault::kCorrupt;
+    default: return StorageFault::kNone;
+  }
+}
+
+const char* StorageFaultMessage(StorageFault fault) {
+  switch (fault) {
+    case StorageFault::kNone: return "the database is available";
+    case StorageFault::kFull: return "the database disk is full";
+    case StorageFault::kReadOnly:
+      return "the database is read-only (file or directory permissions, an immutable file, a "
+             "read-only mount, or the file was replaced under the server)";
+    case StorageFault::kIoError: return "the database disk reported an I/O error";
+    case StorageFault::kCantOpen: return "a database file cannot be opened or created";
+    case StorageFault::kCorrupt:
+      return "the database file is damaged; an operator must restore it from a backup";
+  }
+  return "the database is unavailable";
+}
 
 Connection Connection::Open(const std::string& path, const ConnectionOptions& options) {
+  const bool create = options.create && !options.read_only;
+  if (create) CreatePrivateFileIfMissing(path);
   sqlite3* db = nullptr;
   const int flags = (options.read_only ? SQLITE_OPEN_READONLY
-                                       : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE) |
+                     : create          ? SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE
+                                       : SQLITE_OPEN_READWRITE) |
                     SQLITE_OPEN_NOMUTEX | SQLITE_OPEN_EXRESCODE;
   const int rc = sqlite3_open_v2(path.c_str(), &db, flags, nullptr);
   if (rc != SQLITE_OK) {

@@ -13,7 +13,11 @@
 //   tx.Commit();          // a Transaction that is destroyed uncommitted rolls back
 //
 // Errors (disk full, corrupt file, constraint violations) throw StoreError with SQLite's
-// extended result code; callers that expect a constraint (e.g. UNIQUE) check ConstraintKind().
+// extended result code; callers that expect a constraint (e.g. UNIQUE) check IsUnique(), and the
+// API turns a storage fault (Fault() != kNone) into 503 `storage_unavailable`.
+//
+// A database file that Open() creates is created with mode 0600 whatever the umask; SQLite gives
+// its -wal and -shm files the main file's mode (tests/unit/server/store_test.cc checks both).
 #pragma once
 
 #include <cstdint>
@@ -29,6 +33,22 @@ struct sqlite3_stmt;
 
 namespace safetune::store {
 
+// Why the storage cannot serve a request, as far as SQLite's result code tells (append only).
+enum class StorageFault {
+  kNone,      // not a storage fault (a constraint, a bug, busy: see IsBusy())
+  kFull,      // SQLITE_FULL: the disk (or a quota) is full
+  kReadOnly,  // SQLITE_READONLY*: file or directory permissions, an immutable file, a read-only
+              // mount, or the file was moved or replaced under the server
+  kIoError,   // SQLITE_IOERR*: the operating system reported an I/O error
+  kCantOpen,  // SQLITE_CANTOPEN*: a database, WAL or temporary file cannot be opened or created
+  kCorrupt,   // SQLITE_CORRUPT* / SQLITE_NOTADB: the file is damaged; only a restore repairs it
+};
+const char* ToString(StorageFault fault);
+// The fault an extended result code stands for (kNone for codes that are not storage faults).
+StorageFault StorageFaultOf(int sqlite_code);
+// A sentence for clients: what is wrong, without file names.
+const char* StorageFaultMessage(StorageFault fault);
+
 class StoreError : public std::runtime_error {
  public:
   StoreError(int code, const std::string& what) : std::runtime_error(what), code_(code) {}
@@ -36,6 +56,12 @@ class StoreError : public std::runtime_error {
   bool IsConstraint() const;          // any SQLITE_CONSTRAINT_*
   bool IsUnique() const;              // SQLITE_CONSTRAINT_UNIQUE or _PRIMARYKEY
   bool IsBusy() const;                // SQLITE_BUSY / SQLITE_LOCKED after the busy timeout
+  bool IsFull() const;                // SQLITE_FULL
+  bool IsReadOnly() const;            // any SQLITE_READONLY_*
+  bool IsIoError() const;             // any SQLITE_IOERR_*
+  bool IsCantOpen() const;            // any SQLITE_CANTOPEN_*
+  bool IsCorrupt() const;             // any SQLITE_CORRUPT_*, or SQLITE_NOTADB
+  StorageFault Fault() const { return StorageFaultOf(code_); }
 
  private:
   int code_;
@@ -44,13 +70,16 @@ class StoreError : public std::runtime_error {
 struct ConnectionOptions {
   int busy_timeout_ms = 5000;
   bool read_only = false;
+  // Create the file (mode 0600) when it does not exist; false: a missing file is SQLITE_CANTOPEN.
+  bool create = true;
 };
 
 class Statement;
 
 class Connection {
  public:
-  // Opens (creating if needed) a database file, or ":memory:". Throws StoreError.
+  // Opens (creating if needed, see ConnectionOptions::create) a database file, or ":memory:".
+  // Throws StoreError.
   static Connection Open(const std::string& path, const ConnectionOptions& options = {});
 
   Connection(Connection&&) noexcept;

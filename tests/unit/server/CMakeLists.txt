@@ -2,6 +2,8 @@ set(server_test_sources
   api_test.cc
   args_test.cc
   crypto_test.cc
+  faulty_vfs.cc
+  health_probe_test.cc
   http_server_test.cc
   json_input_test.cc
   router_test.cc

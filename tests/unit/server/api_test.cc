@@ -1,10 +1,18 @@
 // The v1 handlers, driven through Api::Handle without sockets.
 #include "server/api/api.h"
 
+#include <sqlite3.h>
+
+#include <filesystem>
+#include <fstream>
+#include <future>
+
 #include <gtest/gtest.h>
 
 #include "server/cli/token_issuer.h"
+#include "server/log.h"
 #include "server/store/repository.h"
+#include "tests/unit/server/faulty_vfs.h"
 
 namespace safetune::api {
 namespace {
@@ -37,6 +45,12 @@ class ApiTest : public ::testing::Test {
   static json Body(const ApiResponse& r) { return json::parse(r.body); }
   static std::string Code(const ApiResponse& r) { return Body(r).at("error").at("code"); }
   static std::string Field(const ApiResponse& r) { return Body(r).at("error").value("field", ""); }
+  static std::string HeaderOf(const ApiResponse& r, const std::string& name) {
+    for (const auto& [k, v] : r.headers) {
+      if (k == name) return v;
+    }
+    return "";
+  }
 
   std::string CreateSession(const std::string& extra = "") {
     ApiResponse r = Call("POST", "/v1/sessions",
@@ -380,8 +394,11 @@ TEST_F(ApiTest, MetricLabelsStayBounded) {
 }
 
 TEST_F(ApiTest, MetricsCountRequestsByRouteAndReportOpenSessions) {
+  store::HealthProbe probe(*db_, {});
+  api_->AttachHealthProbe(&probe);
   CreateSession();
   CreateSession();
+  probe.RunOnce();  // the gauges come from the probe, not from the scrape
   Call("GET", "/v1/nothing");
   ApiRequest r;
   r.method = "GET";
@@ -393,7 +410,236 @@ TEST_F(ApiTest, MetricsCountRequestsByRouteAndReportOpenSessions) {
             std::string::npos)
       << m.body;
   EXPECT_NE(m.body.find("safetune_open_sessions 2"), std::string::npos);
+  EXPECT_NE(m.body.find("safetune_ready 1\n"), std::string::npos) << m.body;
+  EXPECT_NE(m.body.find("safetune_storage_probe_age_seconds "), std::string::npos);
   EXPECT_NE(m.body.find("safetune_http_request_duration_seconds_bucket"), std::string::npos);
+}
+
+TEST_F(ApiTest, OperationsRoutesRunInlineAndNeverWaitForTheDatabase) {
+  // A flood of /readyz or /metrics used to take every worker and the write lock; now they run
+  // on the network thread and read the probe's cached result.
+  for (const char* target : {"/readyz", "/metrics", "/healthz"}) {
+    ApiRequest r;
+    r.method = "GET";
+    r.target = target;
+    EXPECT_FALSE(api_->NeedsWorker(r)) << target;
+  }
+  store::HealthProbe probe(*db_, {});
+  api_->AttachHealthProbe(&probe);
+  probe.RunOnce();
+  // Every connection of the pool is busy (":memory:" has one) and a writer holds the lock.
+  std::optional<store::Database::Lease> busy(db_->Acquire());
+  std::unique_lock<std::timed_mutex> writers(db_->write_mutex());
+  auto answer = std::async(std::launch::async, [&] {
+    ApiRequest r;
+    r.method = "GET";
+    r.target = "/readyz";
+    const int ready = api_->Handle(r).status;
+    r.target = "/metrics";
+    return std::make_pair(ready, api_->Handle(r).status);
+  });
+  // A deadlock detector, not a speed test: the old handlers waited here until released.
+  const std::future_status done = answer.wait_for(std::chrono::seconds(10));
+  writers.unlock();
+  busy.reset();
+  ASSERT_EQ(done, std::future_status::ready) << "/readyz or /metrics waited for the database";
+  EXPECT_EQ(answer.get(), std::make_pair(200, 200));
+}
+
+TEST_F(ApiTest, ReadyzAnswersFromTheProbe) {
+  ApiRequest r;
+  r.method = "GET";
+  r.target = "/readyz";
+  ApiResponse none = api_->Handle(r);
+  EXPECT_EQ(none.status, 503) << "nobody probes: not ready";
+  EXPECT_EQ(Code(none), "unavailable");
+  store::HealthProbe probe(*db_, {});
+  api_->AttachHealthProbe(&probe);
+  EXPECT_EQ(api_->Handle(r).status, 503) << "not probed yet";
+  probe.RunOnce();
+  ApiResponse ready = api_->Handle(r);
+  EXPECT_EQ(ready.status, 200);
+  EXPECT_EQ(Body(ready), json({{"status", "ready"}}));
+  // Another writer holds the lock past the probe's patience: 503 unavailable (contention, not
+  // the disk's fault).
+  store::HealthProbe::Options impatient;
+  impatient.busy_timeout_ms = 0;
+  store::HealthProbe probe2(*db_, impatient);
+  api_->AttachHealthProbe(&probe2);
+  {
+    std::unique_lock<std::timed_mutex> writers(db_->write_mutex());
+    probe2.RunOnce();
+  }
+  ApiResponse busy = api_->Handle(r);
+  EXPECT_EQ(busy.status, 503);
+  EXPECT_EQ(Code(busy), "unavailable");
+  EXPECT_FALSE(HeaderOf(busy, "Retry-After").empty());
+}
+
+TEST_F(ApiTest, AReadOnlyDatabaseAnswers503StorageUnavailable) {
+  const std::string id = CreateSession();
+  {
+    store::Database::Lease c = db_->Acquire();
+    c->Exec("PRAGMA query_only = ON");  // every write now fails with SQLITE_READONLY
+  }
+  ApiResponse r = Call("POST", "/v1/sessions/" + id + "/observations",
+                       R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "completed"})");
+  EXPECT_EQ(r.status, 503) << r.body;
+  EXPECT_EQ(Code(r), "storage_unavailable");
+  EXPECT_NE(Body(r).at("error").at("message").get<std::string>().find("read-only"), std::string::npos);
+  EXPECT_EQ(HeaderOf(r, "Retry-After"), "5");
+  EXPECT_EQ(Call("GET", "/v1/sessions/" + id).status, 200) << "reads still work";
+  {
+    store::Database::Lease c = db_->Acquire();
+    c->Exec("PRAGMA query_only = OFF");
+  }
+  EXPECT_EQ(Count("observations"), 0);
+}
+
+// Storage faults on a real file, injected by a wrapping VFS: full disk, I/O error, damage.
+class ApiStorageFaultTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    SetQuietLogging(true);
+    dir_ = std::filesystem::path(::testing::TempDir()) /
+           ("api_storage_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+    path_ = (dir_ / "t.db").string();
+    Open();
+    std::string why;
+    token_ = cli::IssueToken(*db_, "alice", &why).value();
+  }
+  void TearDown() override {
+    Close();
+    std::filesystem::remove_all(dir_);
+    SetQuietLogging(false);
+  }
+  void Open() {
+    std::string why;
+    db_ = store::Database::Open({.path = path_, .connections = 2}, &why);
+    ASSERT_TRUE(db_) << why;
+    api_ = std::make_unique<Api>(*db_, registry_, metrics_, ApiOptions{});
+    store::HealthProbe::Options o;
+    o.min_free_bytes = 0;
+    probe_ = std::make_unique<store::HealthProbe>(*db_, o);
+    api_->AttachHealthProbe(probe_.get());
+  }
+  void Close() {
+    probe_.reset();
+    api_.reset();
+    db_.reset();
+  }
+  ApiResponse Call(const std::string& method, const std::string& target, const std::string& body = "") {
+    ApiRequest r;
+    r.method = method;
+    r.target = target;
+    r.body = body;
+    r.request_id = "req-test";
+    if (!body.empty()) r.headers["content-type"] = "application/json";
+    r.headers["authorization"] = "Bearer " + token_;
+    return api_->Handle(r);
+  }
+  ApiResponse Observe(const std::string& session) {
+    return Call("POST", "/v1/sessions/" + session + "/observations",
+                R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "completed"})");
+  }
+  std::string CreateSession() {
+    ApiResponse r = Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "rat1"})");
+    EXPECT_EQ(r.status, 201) << r.body;
+    return json::parse(r.body).at("id");
+  }
+  std::int64_t Count(const std::string& table) {
+    store::Database::Lease c = db_->Acquire();
+    store::Statement st = c->Prepare("SELECT count(*) FROM " + table);
+    st.Step();
+    return st.Int(0);
+  }
+  static std::string Code(const ApiResponse& r) { return json::parse(r.body).at("error").at("code"); }
+  static std::string Message(const ApiResponse& r) {
+    return json::parse(r.body).at("error").at("message");
+  }
+  static bool HasRetryAfter(const ApiResponse& r) {
+    for (const auto& [k, v] : r.headers) {
+      if (k == "Retry-After") return true;
+    }
+    return false;
+  }
+
+  testing::FaultyVfs vfs_;  // first: outlives every connection
+  std::filesystem::path dir_;
+  std::string path_;
+  ModelTypeRegistry registry_ = ModelTypeRegistry::BuiltIn();
+  Metrics metrics_;
+  std::unique_ptr<store::Database> db_;
+  std::unique_ptr<Api> api_;
+  std::unique_ptr<store::HealthProbe> probe_;
+  std::string token_;
+};
+
+TEST_F(ApiStorageFaultTest, AFullDiskAnswers503StorageUnavailableWithRetryAfterNot500) {
+  const std::string s = CreateSession();
+  vfs_.FailWritesAfter(0, SQLITE_FULL);
+  ApiResponse r = Observe(s);
+  EXPECT_EQ(r.status, 503) << r.body;
+  EXPECT_EQ(Code(r), "storage_unavailable");
+  EXPECT_NE(Message(r).find("full"), std::string::npos) << Message(r);
+  EXPECT_EQ(Message(r).find(dir_.string()), std::string::npos) << "no paths for clients";
+  EXPECT_TRUE(HasRetryAfter(r));
+  probe_->RunOnce();
+  ApiResponse ready = Call("GET", "/readyz");
+  EXPECT_EQ(ready.status, 503);
+  EXPECT_EQ(Code(ready), "storage_unavailable");
+  EXPECT_TRUE(HasRetryAfter(ready));
+
+  vfs_.Heal();
+  EXPECT_EQ(Count("observations"), 0) << "the failed request stored nothing";
+  probe_->RunOnce();
+  EXPECT_EQ(Call("GET", "/readyz").status, 200);
+  ApiResponse again = Observe(s);
+  EXPECT_EQ(again.status, 201) << again.body;
+  EXPECT_EQ(json::parse(again.body).at("seq"), 1);
+}
+
+TEST_F(ApiStorageFaultTest, AnIoErrorAnswers503StorageUnavailable) {
+  const std::string s = CreateSession();
+  vfs_.FailWritesAfter(0, SQLITE_IOERR_WRITE);
+  ApiResponse r = Observe(s);
+  EXPECT_EQ(r.status, 503) << r.body;
+  EXPECT_EQ(Code(r), "storage_unavailable");
+  EXPECT_NE(Message(r).find("I/O error"), std::string::npos) << Message(r);
+  vfs_.Heal();
+  EXPECT_EQ(Observe(s).status, 201);
+}
+
+TEST_F(ApiStorageFaultTest, ADamagedFileAnswers503WithoutRetryAfterAndStaysNotReady) {
+  CreateSession();
+  CreateSession();
+  Close();  // checkpoints the WAL into the file
+  int root = 0;
+  {
+    store::Connection c = store::Connection::Open(path_, {.read_only = true});
+    store::Statement st = c.Prepare("SELECT rootpage FROM sqlite_master WHERE name = 'sessions'");
+    ASSERT_TRUE(st.Step());
+    root = static_cast<int>(st.Int(0));
+  }
+  for (const char* suffix : {"-wal", "-shm"}) std::filesystem::remove(path_ + suffix);
+  {
+    std::fstream f(path_, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(root - 1) * 4096);
+    const std::string garbage(16, '\xff');
+    f.write(garbage.data(), static_cast<std::streamsize>(garbage.size()));
+  }
+  Open();
+  ApiResponse r = Call("GET", "/v1/sessions");
+  EXPECT_EQ(r.status, 503) << r.body;
+  EXPECT_EQ(Code(r), "storage_unavailable");
+  EXPECT_NE(Message(r).find("backup"), std::string::npos) << Message(r);
+  EXPECT_FALSE(HasRetryAfter(r)) << "a retry cannot succeed before a restore";
+  probe_->RunOnce();
+  ApiResponse ready = Call("GET", "/readyz");
+  EXPECT_EQ(ready.status, 503) << "damage is remembered even though the probe's write succeeds";
+  EXPECT_EQ(Code(ready), "storage_unavailable");
 }
 
 TEST(ApiNoAuth, DevModeActsAsOnePrincipal) {

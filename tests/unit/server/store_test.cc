@@ -1,3 +1,8 @@
+#include <sqlite3.h>
+#include <sys/stat.h>
+
+#include <filesystem>
+
 #include <gtest/gtest.h>
 
 #include "server/store/database.h"
@@ -189,6 +194,75 @@ TEST(Database, OpenRefusesANewerFileAndNamesTheProblem) {
   EXPECT_NE(why.find("newer"), std::string::npos) << why;
 }
 
+
+TEST(Database, FilesAreCreatedPrivateWhateverTheUmask) {
+  // Patient data: the database, its WAL and its shared-memory index are 0600 even under the
+  // usual umask 022 (SQLite gives -wal and -shm the main file's mode).
+  const std::string path = ::testing::TempDir() + "/store_test_private.db";
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
+  const mode_t old = ::umask(022);
+  {
+    std::string why;
+    auto db = Database::Open({.path = path, .connections = 2}, &why);
+    ASSERT_TRUE(db) << why;
+    for (const char* suffix : {"", "-wal", "-shm"}) {
+      struct stat st {};
+      ASSERT_EQ(::stat((path + suffix).c_str(), &st), 0) << suffix;
+      EXPECT_EQ(st.st_mode & 0777, 0600u) << path << suffix;
+    }
+  }
+  ::umask(old);
+  // An existing file keeps the mode its operator gave it.
+  ASSERT_EQ(::chmod(path.c_str(), 0640), 0);
+  Connection::Open(path);
+  struct stat st {};
+  ASSERT_EQ(::stat(path.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0640u);
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
+}
+
+TEST(Connection, OpenWithoutCreateDoesNotCreateTheFile) {
+  const std::string path = ::testing::TempDir() + "/store_test_nocreate.db";
+  std::remove(path.c_str());
+  try {
+    Connection::Open(path, {.create = false});
+    ADD_FAILURE() << "opened a missing file";
+  } catch (const StoreError& e) {
+    EXPECT_TRUE(e.IsCantOpen()) << e.code() << " " << e.what();
+  }
+  EXPECT_FALSE(std::filesystem::exists(path));
+}
+
+TEST(StoreError, StorageFaultsAreToldApartFromBugsAndContention) {
+  EXPECT_EQ(StoreError(SQLITE_FULL, "").Fault(), StorageFault::kFull);
+  EXPECT_TRUE(StoreError(SQLITE_FULL, "").IsFull());
+  for (int code : {SQLITE_READONLY, SQLITE_READONLY_DBMOVED, SQLITE_READONLY_DIRECTORY,
+                   SQLITE_READONLY_RECOVERY, SQLITE_READONLY_CANTLOCK}) {
+    EXPECT_TRUE(StoreError(code, "").IsReadOnly()) << code;
+    EXPECT_EQ(StoreError(code, "").Fault(), StorageFault::kReadOnly) << code;
+  }
+  for (int code : {SQLITE_IOERR, SQLITE_IOERR_WRITE, SQLITE_IOERR_FSYNC, SQLITE_IOERR_SHORT_READ}) {
+    EXPECT_TRUE(StoreError(code, "").IsIoError()) << code;
+    EXPECT_EQ(StoreError(code, "").Fault(), StorageFault::kIoError) << code;
+  }
+  EXPECT_EQ(StoreError(SQLITE_CANTOPEN, "").Fault(), StorageFault::kCantOpen);
+  EXPECT_TRUE(StoreError(SQLITE_CANTOPEN_ISDIR, "").IsCantOpen());
+  EXPECT_EQ(StoreError(SQLITE_CORRUPT, "").Fault(), StorageFault::kCorrupt);
+  EXPECT_TRUE(StoreError(SQLITE_CORRUPT_INDEX, "").IsCorrupt());
+  EXPECT_TRUE(StoreError(SQLITE_NOTADB, "").IsCorrupt());
+  // Not storage faults: contention has its own 503, constraints and bugs are not the disk's.
+  for (int code : {SQLITE_BUSY, SQLITE_LOCKED, SQLITE_CONSTRAINT_UNIQUE, SQLITE_ERROR, SQLITE_MISUSE,
+                   SQLITE_NOMEM, 0}) {
+    EXPECT_EQ(StoreError(code, "").Fault(), StorageFault::kNone) << code;
+  }
+  EXPECT_TRUE(StoreError(SQLITE_BUSY, "").IsBusy());
+  EXPECT_FALSE(StoreError(SQLITE_BUSY, "").IsFull());
+  for (StorageFault f : {StorageFault::kFull, StorageFault::kReadOnly, StorageFault::kIoError,
+                         StorageFault::kCantOpen, StorageFault::kCorrupt}) {
+    EXPECT_STRNE(ToString(f), "unknown");
+    EXPECT_EQ(std::string(StorageFaultMessage(f)).find(".db"), std::string::npos) << "no paths";
+  }
+}
 }  // namespace
 }  // namespace safetune::store
 

@@ -300,6 +300,9 @@ TEST_F(SuggestionsTest, MetricsCountStagesAndPendingLeases) {
   const std::string s = CreateSession(R"(, "policy": "meta")");
   Seeds(s);
   ASSERT_EQ(Ask(s).status, 201);
+  store::HealthProbe probe(*db_, {});  // the gauges come from the probe
+  api_->AttachHealthProbe(&probe);
+  probe.RunOnce();
   const std::string text = Call("GET", "/metrics").body;
   EXPECT_NE(text.find("safetune_suggestion_stage_seconds_count{stage=\"gp_fit\"} 1\n"),
             std::string::npos) << text;
@@ -307,6 +310,7 @@ TEST_F(SuggestionsTest, MetricsCountStagesAndPendingLeases) {
             std::string::npos);
   EXPECT_NE(text.find("safetune_pending_leases 1\n"), std::string::npos);
   Sql("UPDATE suggestions SET lease_expires_at = '2000-01-01T00:00:00.000Z'");
+  probe.RunOnce();
   EXPECT_NE(Call("GET", "/metrics").body.find("safetune_pending_leases 0\n"), std::string::npos);
 }
 
