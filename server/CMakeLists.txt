@@ -32,6 +32,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/log.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/service/admets_advisor.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/service/crypto.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/backup.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/database.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/health_probe.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/migrations.cc
@@ -46,6 +47,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/train_lal_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/train_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/bench_admets_command.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/backup_command.cc
 )
 
 add_executable(safetune ${CMAKE_CURRENT_SOURCE_DIR}/main.cc)

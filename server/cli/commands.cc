@@ -10,6 +10,8 @@ const std::vector<Command>& AllCommands() {
       {{"serve"}, "run the HTTP service", &RunServe},
       {{"migrate"}, "apply the database migrations and exit", &RunMigrate},
       {{"token", "create"}, "create a principal's bearer token (printed once)", &RunTokenCreate},
+      {{"backup"}, "a consistent, verified copy of the database (the server may be running)", &RunBackup},
+      {{"restore"}, "put a backup back in place (the server must be stopped)", &RunRestore},
       {{"replay"}, "replay a policy on a dataset subject's simulated twin", &RunReplay},
       {{"sim", "aircraft", "trim"}, "GTM T2 level-flight trim (optionally damaged)", &RunSimAircraftTrim},
       {{"sim", "aircraft", "modes"}, "GTM T2 linear modes at a trim", &RunSimAircraftModes},

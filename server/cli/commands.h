@@ -31,6 +31,8 @@ int RunCli(int argc, char** argv);
 int RunServe(const std::vector<std::string>& args);        // serve_command.cc
 int RunMigrate(const std::vector<std::string>& args);      // migrate_command.cc
 int RunTokenCreate(const std::vector<std::string>& args);  // token_command.cc
+int RunBackup(const std::vector<std::string>& args);       // backup_command.cc
+int RunRestore(const std::vector<std::string>& args);      // backup_command.cc
 int RunReplay(const std::vector<std::string>& args);       // replay_command.cc
 int RunSimAircraftTrim(const std::vector<std::string>& args);   // sim_aircraft_command.cc
 int RunSimAircraftModes(const std::vector<std::string>& args);  // sim_aircraft_command.cc

@@ -1,6 +1,7 @@
 set(server_test_sources
   api_test.cc
   args_test.cc
+  backup_test.cc
   crypto_test.cc
   faulty_vfs.cc
   health_probe_test.cc
