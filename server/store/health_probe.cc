@@ -1,6 +1,8 @@
 #include "server/store/health_probe.h"
 
+#include <fcntl.h>
 #include <sys/statvfs.h>
+#include <unistd.h>
 
 #include <cassert>
 #include <cerrno>
@@ -35,6 +37,30 @@ std::int64_t FreeBytes(const std::string& db_path, std::string* detail) {
     return -1;
   }
   return static_cast<std::int64_t>(vfs.f_bavail) * static_cast<std::int64_t>(vfs.f_frsize);
+}
+
+// Whether this process may still write the database, its -wal and -shm (when present) and
+// create files in its directory: access(2) with the effective ids sees chmod (for a non-root
+// server), an immutable file (even for root) and a read-only mount. A fresh connection alone
+// does not: SQLite reuses the process's open, writable descriptor of the same file.
+std::optional<std::string> NotWritable(const std::string& db_path) {
+  std::filesystem::path dir = std::filesystem::path(db_path).parent_path();
+  if (dir.empty()) dir = ".";
+  struct Check {
+    std::string path;
+    int mode;
+    bool must_exist;
+  };
+  const Check checks[] = {{db_path, W_OK, false},
+                          {db_path + "-wal", W_OK, false},
+                          {db_path + "-shm", W_OK, false},
+                          {dir.string(), W_OK | X_OK, true}};
+  for (const Check& c : checks) {
+    if (::faccessat(AT_FDCWD, c.path.c_str(), c.mode, AT_EACCESS) == 0) continue;
+    if (errno == ENOENT && !c.must_exist) continue;
+    return "access(" + c.path + ", write): " + std::strerror(errno);
+  }
+  return std::nullopt;
 }
 
 ProbeSummary FaultSummary(const StoreError& e) {
@@ -123,8 +149,15 @@ ProbeSummary HealthProbe::Probe() {
           db_.path(), {.busy_timeout_ms = options_.busy_timeout_ms, .create = false}));
       conn = &*own;
     }
+    const std::optional<std::string> not_writable =
+        in_memory ? std::nullopt : NotWritable(db_.path());
     std::unique_lock<std::timed_mutex> writers(db_.write_mutex(), std::defer_lock);
-    if (!writers.try_lock_for(std::chrono::milliseconds(options_.busy_timeout_ms))) {
+    if (not_writable) {
+      s.status = ProbeStatus::kStorageFault;
+      s.fault = StorageFault::kReadOnly;
+      s.message = StorageFaultMessage(StorageFault::kReadOnly);
+      s.detail = *not_writable;
+    } else if (!writers.try_lock_for(std::chrono::milliseconds(options_.busy_timeout_ms))) {
       s.status = ProbeStatus::kBusy;
       s.message = "the server's writers held the write lock longer than the probe waits";
       s.detail =

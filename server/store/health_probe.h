@@ -9,10 +9,12 @@
 //   1. the free space of the file system that holds the database (statvfs); less than
 //      `min_free_bytes` counts as a full disk (a write may grow the WAL by up to ~4 MiB before
 //      the next checkpoint);
-//   2. a fresh connection to the file, never created by the probe: a file, directory or mount
-//      that has become read-only or immutable since the start opens read-only, as it would after
-//      a restart (the service's own connections keep their writable descriptors and may still
-//      write, or fail later with an I/O error);
+//   2. whether the process may still write the file, its -wal and -shm, and its directory
+//      (access(2) with the effective ids: chmod for a non-root server, an immutable file even
+//      for root, a read-only mount). The service's own connections keep their writable
+//      descriptors and may still write for a while, or fail with an I/O error; a restart could
+//      not write at all. Then a fresh connection, never created by the probe (a file that was
+//      deleted or moved away shows up here);
 //   3. a committed write: the process's write mutex (at most `busy_timeout_ms`), BEGIN IMMEDIATE
 //      (the same bound for another process's lock), one UPDATE of the one-row `health_probe`
 //      table (migration 0003), COMMIT. That appends to the WAL and syncs it like any request;

@@ -10,7 +10,11 @@ set(safetune_integration_tests
   ops
   crash
   suggestions
-  bench_cli)
+  bench_cli
+  backup
+  ops_flood
+  storage_readonly
+  storage_full)
 
 foreach(name IN LISTS safetune_integration_tests)
   add_test(NAME integration_${name}
@@ -21,3 +25,8 @@ foreach(name IN LISTS safetune_integration_tests)
     # the suite must not pass on a machine that cannot run it.
     LABELS integration)
 endforeach()
+
+# These need root (chattr +i, mount -t tmpfs) and exit 77 where they cannot run: a skip, since the
+# same faults are covered without root by the unit tests' injecting VFS (ApiStorageFaultTest).
+set_tests_properties(integration_storage_readonly integration_storage_full PROPERTIES
+  SKIP_RETURN_CODE 77)

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Operations: /healthz, /readyz (also 503 while another process holds the write lock),
+# Operations: /healthz, /readyz (also 503 while another process holds the write lock, answered
+# at once on the network thread while the worker pool is full),
 # /metrics in the Prometheus text format, graceful shutdown on SIGTERM / SIGINT (an in-flight
 # request is answered first), a bind failure, `safetune migrate` on a fresh database and its
 # refusal of a database newer than the binary.
@@ -12,9 +13,9 @@ FRESH="$WORK/fresh.db"
 ok
 grep -q 'applied' "$WORK/m1.out" || fail "migrate did not report what it applied: $(cat "$WORK/m1.out")"
 ok
-expect_eq "$(sqlite3 "$FRESH" 'PRAGMA user_version')" 2 "user_version after migrate"
+expect_eq "$(sqlite3 "$FRESH" 'PRAGMA user_version')" 3 "user_version after migrate"
 tables="$(sqlite3 "$FRESH" "SELECT group_concat(name, ' ') FROM (SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name)")"
-expect_eq "$tables" "audit_log observations principals sessions suggestions tokens" "tables after migrate"
+expect_eq "$tables" "audit_log health_probe observations principals sessions suggestions tokens" "tables after migrate"
 "$SAFETUNE" migrate --db "$FRESH" >"$WORK/m2.out" 2>&1 || fail "second migrate: $(cat "$WORK/m2.out")"
 ok
 grep -q 'up_to_date' "$WORK/m2.out" || fail "second migrate is not up_to_date: $(cat "$WORK/m2.out")"
@@ -88,6 +89,12 @@ grep -Eq '^safetune_http_request_duration_seconds_count\{method="POST",route="/v
 ok
 grep -q '^# TYPE safetune_open_sessions gauge$' "$BODY" || fail "no open sessions gauge"
 ok
+# The gauges come from the storage probe (about once a second), not from the scrape.
+for ((i = 0; i < 50; i++)); do
+  grep -Eq '^safetune_open_sessions 1$' "$BODY" && break
+  sleep 0.1
+  req GET /metrics
+done
 grep -Eq '^safetune_open_sessions 1$' "$BODY" || fail "open sessions is not 1: $(grep open_sessions "$BODY")"
 ok
 # Every sample line is "name{labels} value" or "name value" with a numeric value.
@@ -100,7 +107,8 @@ ok
 expect_eq "$(sqlite3 "$DB" "SELECT count(*) FROM audit_log WHERE action = 'session.create'")" 2 "audited creates"
 expect_eq "$(sqlite3 "$DB" "SELECT count(*) FROM audit_log WHERE action = 'session.archive' AND resource = '$S'")" 1 "audited archive"
 
-# --- /readyz is 503 while another process holds the write lock; meanwhile the pool is full -----
+# --- another process holds the write lock: a write waits on the only worker and fills the pool;
+# /readyz, answered on the network thread from the storage probe, turns 503 within seconds -----
 mkfifo "$WORK/lock.fifo"
 sqlite3 "$DB" <"$WORK/lock.fifo" >/dev/null 2>&1 &
 lock_pid=$!
@@ -113,13 +121,24 @@ for ((i = 0; i < 100; i++)); do
   sleep 0.05
 done
 [[ $i -lt 100 ]] || fail "the sqlite3 CLI did not take the write lock"
-# /readyz waits for the lock (busy timeout, 5 s) on the only worker...
-curl -sS -o "$WORK/readyz.body" -D "$WORK/readyz.headers" -w '%{http_code}' --max-time 20 \
-  "$BASE/readyz" >"$WORK/readyz.status" &
-readyz_pid=$!
-# ...so worker routes are refused with 503 + Retry-After (bounded wait for the pool to fill),
+# A write waits for the lock (busy timeout, 5 s) on the only worker...
+start_write() {
+  curl -sS -o "$WORK/write.body" -w '%{http_code}' --max-time 20 -H "Authorization: Bearer $TOKEN" \
+    -H 'Content-Type: application/json' -d '{"model_type":"admets","subject_id":"locked"}' \
+    "$BASE/v1/sessions" >"$WORK/write.status" &
+  write_pid=$!
+}
+start_write
+# ...so worker routes are refused with 503 + Retry-After (bounded wait for the pool to fill).
+# The write is sent again if it lost the race for the worker to one of these GETs.
 full=0
-for ((i = 0; i < 40; i++)); do
+for ((i = 0; i < 100; i++)); do
+  if ! kill -0 "$write_pid" 2>/dev/null; then
+    wait "$write_pid" || true
+    start_write
+    sleep 0.1
+    continue
+  fi
   req GET /v1/model-types
   if [[ "$STATUS" == 503 ]]; then full=1; break; fi
   sleep 0.05
@@ -129,20 +148,36 @@ ok
 expect_error 503 unavailable
 [[ -n "$(header Retry-After)" ]] || fail "pool-full 503 without Retry-After"
 ok
-# ...while /healthz, answered on the network thread, still works.
+# ...while /healthz and /readyz still answer: /readyz says 503 once the probe gives up waiting.
 req GET /healthz
 expect_status 200
-set +e
-wait "$readyz_pid"
-set -e
-expect_eq "$(cat "$WORK/readyz.status")" 503 "/readyz while the database is locked"
-expect_eq "$(jq -r .error.code "$WORK/readyz.body")" unavailable "/readyz error code"
-grep -qi '^Retry-After:' "$WORK/readyz.headers" || fail "/readyz 503 without Retry-After"
+ready=""
+for ((i = 0; i < 100; i++)); do
+  req GET /readyz
+  ready="$STATUS"
+  [[ "$ready" == 503 ]] && break
+  sleep 0.1
+done
+expect_eq "$ready" 503 "/readyz while the database is locked"
+expect_error 503 unavailable
+[[ -n "$(header Retry-After)" ]] || fail "/readyz 503 without Retry-After"
 ok
+req GET /metrics
+expect_status 200
+grep -Eq '^safetune_ready 0$' "$BODY" || fail "safetune_ready is not 0 while locked"
+ok
+set +e
+wait "$write_pid"
+set -e
+expect_eq "$(cat "$WORK/write.status")" 503 "a write that waited out the busy timeout"
 echo 'ROLLBACK;' >&9
 exec 9>&-
 wait_exit "$lock_pid" 5
-req GET /readyz
+for ((i = 0; i < 100; i++)); do
+  req GET /readyz
+  [[ "$STATUS" == 200 ]] && break
+  sleep 0.1
+done
 expect_status 200
 req GET /metrics
 grep -Eq '^safetune_http_rejected_total\{reason="pool_full"\} [1-9]' "$BODY" || fail "pool_full not counted"

@@ -2,7 +2,12 @@
 // another writer's lock), staleness, the gauges, and its thread.
 #include "server/store/health_probe.h"
 
+#include <fcntl.h>
+#include <linux/fs.h>
 #include <sqlite3.h>
+#include <sys/ioctl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <thread>
@@ -128,6 +133,47 @@ TEST_F(HealthProbeTest, AFileThatOpensReadOnlyIsAStorageFault) {
   EXPECT_EQ(s.fault, StorageFault::kReadOnly);
   EXPECT_NE(probe.Check(s.finished_at).message.find("read-only"), std::string::npos);
   vfs_.Heal();
+  EXPECT_TRUE(probe.RunOnce().IsReady());
+}
+
+// Sets or clears the immutable attribute (chattr +i); false where that is not permitted.
+bool SetImmutable(const std::string& path, bool on) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  int flags = 0;
+  bool done = ::ioctl(fd, FS_IOC_GETFLAGS, &flags) == 0;
+  if (done) {
+    flags = on ? (flags | FS_IMMUTABLE_FL) : (flags & ~FS_IMMUTABLE_FL);
+    done = ::ioctl(fd, FS_IOC_SETFLAGS, &flags) == 0;
+  }
+  ::close(fd);
+  return done;
+}
+
+TEST_F(HealthProbeTest, AnImmutableFileIsReadOnlyEvenForRoot) {
+  HealthProbe probe(*db_, Fast());
+  ASSERT_TRUE(probe.RunOnce().IsReady());
+  if (!SetImmutable(path_, true)) GTEST_SKIP() << "chattr +i is not permitted here";
+  const ProbeSummary s = probe.RunOnce();
+  SetImmutable(path_, false);
+  EXPECT_EQ(s.status, ProbeStatus::kStorageFault) << s.BriefReport();
+  EXPECT_EQ(s.fault, StorageFault::kReadOnly);
+  EXPECT_NE(s.detail.find("access("), std::string::npos) << s.detail;
+  EXPECT_TRUE(s.gauges_known);
+  EXPECT_TRUE(probe.RunOnce().IsReady());
+}
+
+TEST_F(HealthProbeTest, AFileOrDirectoryChmodReadOnlyIsAStorageFault) {
+  if (::geteuid() == 0) GTEST_SKIP() << "chmod does not bind root (the immutable test covers it)";
+  HealthProbe probe(*db_, Fast());
+  ASSERT_EQ(::chmod(path_.c_str(), 0444), 0);
+  ProbeSummary s = probe.RunOnce();
+  ::chmod(path_.c_str(), 0600);
+  EXPECT_EQ(s.fault, StorageFault::kReadOnly) << s.BriefReport();
+  ASSERT_EQ(::chmod(dir_.c_str(), 0555), 0);
+  s = probe.RunOnce();
+  ::chmod(dir_.c_str(), 0755);
+  EXPECT_EQ(s.fault, StorageFault::kReadOnly) << s.BriefReport();
   EXPECT_TRUE(probe.RunOnce().IsReady());
 }
 
