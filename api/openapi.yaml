@@ -78,8 +78,20 @@ paths:
     get:
       tags: [operations]
       operationId: getReadyz
-      summary: Readiness (the database is writable).
-      description: Takes and releases the SQLite write lock (BEGIN IMMEDIATE; ROLLBACK).
+      summary: Readiness (the database can take writes now).
+      description: |
+        Answered on the network thread from the storage probe's last result; it never waits
+        for the database and never takes a worker, so a flood of it cannot starve clinical
+        requests. A background probe runs about once a second: it checks that the database
+        file, its `-wal`/`-shm` and its directory are writable by the server, that the file
+        system has at least 4 MiB free, and commits a one-row write (BEGIN IMMEDIATE, UPDATE,
+        COMMIT: the lock, a WAL append and its sync). 200 means the last probe succeeded and
+        finished less than 5 s ago. 503 `storage_unavailable`: the probe found a full disk, a
+        read-only or immutable file, directory or mount, an I/O error, a missing file, or a
+        request met a damaged file (then without `Retry-After`, until a restore and restart),
+        or the probe has not finished for 5 s (a hung disk). 503 `unavailable`: the probe could
+        not take the write lock within 1 s (another process, or this server's writers), or has
+        not run yet. The message says what is wrong; it never names files.
       security: []
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -103,7 +115,21 @@ paths:
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
         '503':
-          $ref: '#/components/responses/Unavailable'
+          description: Not ready; `error.code` is `storage_unavailable` or `unavailable` (see above).
+          headers:
+            Retry-After:
+              $ref: '#/components/headers/Retry-After'
+            X-Request-Id:
+              $ref: '#/components/headers/X-Request-Id'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+              example:
+                error:
+                  code: storage_unavailable
+                  message: the database disk is nearly full (0 bytes free, at least 4194304 needed)
+                  request_id: 3f2a9c1e5b7d4a60
 
   /metrics:
     get:
@@ -117,6 +143,14 @@ paths:
         - `safetune_http_rejected_total{reason}` (counter; `body_too_large`,
           `header_too_large`, `bad_http`, `pool_full`)
         - `safetune_open_sessions` (gauge; sessions in state `active`, all principals)
+        - `safetune_pending_leases` (gauge; pending suggestions whose lease has not expired)
+        - `safetune_ready` (gauge; 1 when /readyz would answer 200)
+        - `safetune_storage_probe_age_seconds`, `safetune_storage_probe_duration_seconds`,
+          `safetune_storage_free_bytes` (gauges of the storage probe)
+
+        Answered on the network thread, never from the database: the session and lease gauges
+        are those of the last storage probe (about once a second), so they lag by up to a
+        second or so.
       security: []
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -649,7 +683,9 @@ paths:
             `policy_unavailable` (`field`: `policy`): the session's policy needs an artifact the
             server did not load (e.g. `meta` without `acquisition.json` under `--models`);
             `solver_failure`: the MILP solver failed or its answer did not verify (fail closed);
-            `unavailable`: pool full or database busy (`Retry-After`).
+            `unavailable`: pool full or database busy (`Retry-After`);
+            `storage_unavailable`: the storage cannot take the write (see the Unavailable
+            response).
           headers:
             X-Request-Id:
               $ref: '#/components/headers/X-Request-Id'
@@ -1072,7 +1108,15 @@ components:
           example:
             error: {code: invalid_value, message: "safety.epsilon must be in (0, 0.5]", field: safety.epsilon, request_id: 8b11a0ec4cb046b2}
     Unavailable:
-      description: '`unavailable`: the worker pool is full or the database is busy (or, for /readyz, not writable). Retry after `Retry-After` seconds.'
+      description: |
+        `unavailable`: the worker pool is full or the database is busy. Retry after
+        `Retry-After` seconds.
+        `storage_unavailable`: the storage cannot serve the request, and nothing was written:
+        the disk is full, the database is read-only (permissions, an immutable file, a read-only
+        mount, the file replaced under the server), the disk reported an I/O error, or a
+        database file cannot be opened. Retry after `Retry-After` seconds; an operator has to
+        act (free space, restore permissions). A damaged database file is the same code
+        without `Retry-After`: no retry succeeds before it is restored from a backup.
       headers:
         Retry-After:
           $ref: '#/components/headers/Retry-After'
@@ -1106,7 +1150,8 @@ components:
                 internal (500), no_safe_setting, history_changed, model_failure,
                 policy_unavailable, models_unavailable, solver_failure, no_milp,
                 too_many_rows, replay_too_large, replay_busy, invalid_dataset,
-                invalid_subject, no_true_safe_optimum, policy_failure.
+                invalid_subject, no_true_safe_optimum, policy_failure,
+                storage_unavailable (503).
               examples: [invalid_value]
             message:
               type: string
