@@ -13,7 +13,7 @@ build_packages=(
   libeigen3-dev libceres-dev libboost-dev nlohmann-json3-dev libsqlite3-dev libssl-dev
   coinor-libcbc-dev libdlib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  curl jq sqlite3 glpk-utils wrk
+  curl jq sqlite3 openssl glpk-utils wrk
 )
 
 if [[ "${1:-}" == "--runtime" ]]; then

@@ -8,7 +8,7 @@ target_compile_definitions(safetune_server PRIVATE
   SAFETUNE_VERSION="${PROJECT_VERSION}"
   SAFETUNE_MODELS_DIR="${SAFETUNE_MODELS_DIR}")
 target_link_libraries(safetune_server
-  PUBLIC safetune_models Boost::headers SQLite::SQLite3 OpenSSL::Crypto Threads::Threads
+  PUBLIC safetune_models Boost::headers SQLite::SQLite3 OpenSSL::SSL OpenSSL::Crypto Threads::Threads
   PRIVATE safetune_warnings safetune_sanitizers)
 
 include(${PROJECT_SOURCE_DIR}/cmake/embed_migrations.cmake)

@@ -1,4 +1,7 @@
 // `safetune serve`: the HTTP service on an embedded SQLite file.
+#include <sys/resource.h>
+
+#include <algorithm>
 #include <iostream>
 
 #include "server/api/api.h"
@@ -23,6 +26,10 @@ const std::vector<FlagSpec> kServeFlags = {
     {"queue-limit", "N", "64", "requests waiting or running on the workers before 503"},
     {"max-body", "BYTES", "1048576", "request body limit (413 beyond it)"},
     {"read-timeout-ms", "MS", "30000", "per-request read timeout and keep-alive idle limit"},
+    {"max-connections", "N", "512", "open connections in total; more are closed at once"},
+    {"max-connections-per-client", "N", "64", "open connections per client address"},
+    {"tls-cert", "PEM", "", "serve HTTPS with this certificate (chain) file; SIGHUP reloads it"},
+    {"tls-key", "PEM", "", "the certificate's private key (unencrypted PEM)"},
     {"auth", "token|none", "token", "bearer tokens, or none (local development only)"},
     {"models", "DIR", "", "directory of the trained models (default: the shipped ones)"},
     {"quiet", "", "", "no access log lines (warnings and errors are still logged)"},
@@ -60,6 +67,32 @@ bool ParseListen(const std::string& s, std::string* host, unsigned short* port, 
   return true;
 }
 
+// Descriptors kept apart from connections: the database files, the log, the event loop.
+constexpr rlim_t kReservedDescriptors = 64;
+
+// Raises the soft open-file limit to the hard one (idle sockets are cheap, running out of
+// descriptors is not) and lowers *max_connections, with a warning, when the limit cannot hold
+// that many connections next to the reserved descriptors.
+void FitConnectionsToFileLimit(int* max_connections) {
+  rlimit lim{};
+  if (getrlimit(RLIMIT_NOFILE, &lim) != 0) return;
+  if (lim.rlim_cur < lim.rlim_max) {
+    rlimit raised = lim;
+    raised.rlim_cur = lim.rlim_max;
+    if (setrlimit(RLIMIT_NOFILE, &raised) == 0) lim = raised;
+  }
+  if (lim.rlim_cur == RLIM_INFINITY) return;
+  const rlim_t usable = lim.rlim_cur > 2 * kReservedDescriptors ? lim.rlim_cur - kReservedDescriptors
+                                                                 : lim.rlim_cur / 2;
+  if (static_cast<rlim_t>(*max_connections) > usable) {
+    LogWarn("--max-connections lowered to fit the open-file limit",
+            {{"requested", *max_connections},
+             {"max_connections", static_cast<int>(usable)},
+             {"nofile", static_cast<std::uint64_t>(lim.rlim_cur)}});
+    *max_connections = static_cast<int>(usable);
+  }
+}
+
 }  // namespace
 
 int RunServe(const std::vector<std::string>& argv) {
@@ -83,7 +116,10 @@ int RunServe(const std::vector<std::string>& argv) {
   auto queue_limit = workers ? args->GetInt("queue-limit", &why) : std::nullopt;
   auto max_body = queue_limit ? args->GetInt("max-body", &why) : std::nullopt;
   auto read_timeout = max_body ? args->GetInt("read-timeout-ms", &why) : std::nullopt;
-  if (!read_timeout) {
+  auto max_connections = read_timeout ? args->GetInt("max-connections", &why) : std::nullopt;
+  auto max_per_client =
+      max_connections ? args->GetInt("max-connections-per-client", &why) : std::nullopt;
+  if (!max_per_client) {
     std::cerr << "safetune serve: " << why << "\n";
     return 2;
   }
@@ -96,12 +132,25 @@ int RunServe(const std::vector<std::string>& argv) {
   server_options.max_body_bytes = static_cast<std::size_t>(std::max<long long>(0, *max_body));
   server_options.read_timeout = std::chrono::milliseconds(*read_timeout);
   server_options.access_log = !args->Has("quiet");
+  server_options.max_connections = static_cast<int>(std::clamp<long long>(*max_connections, 0, 1 << 30));
+  server_options.max_connections_per_client =
+      static_cast<int>(std::clamp<long long>(*max_per_client, 0, 1 << 30));
+  server_options.tls_cert_file = args->Get("tls-cert");
+  server_options.tls_key_file = args->Get("tls-key");
   http::WorkerPool::Options pool_options{static_cast<int>(*workers),
                                          static_cast<int>(*queue_limit)};
   if (!server_options.IsValid(&why) || !pool_options.IsValid(&why)) {
     std::cerr << "safetune serve: " << why << "\n";
     return 2;
   }
+  if (!http::CheckTlsFiles(server_options, &why)) {
+    LogError("cannot use the TLS certificate", {{"error", why}});
+    std::cerr << "safetune serve: " << why << "\n";
+    return 1;
+  }
+  FitConnectionsToFileLimit(&server_options.max_connections);
+  server_options.max_connections_per_client =
+      std::min(server_options.max_connections_per_client, server_options.max_connections);
 
   store::Database::Options db_options;
   db_options.path = args->Get("db");
@@ -167,6 +216,9 @@ int RunServe(const std::vector<std::string>& argv) {
                         {"port", server.port()},
                         {"workers", pool_options.threads},
                         {"io_threads", server_options.io_threads},
+                        {"tls", server_options.tls()},
+                        {"max_connections", server_options.max_connections},
+                        {"max_connections_per_client", server_options.max_connections_per_client},
                         {"auth", auth}});
   server.Run();
   db.reset();  // closes every SQLite connection (checkpointing the WAL)

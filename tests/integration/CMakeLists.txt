@@ -1,7 +1,7 @@
 # Integration tests: each script starts its own `safetune serve` on 127.0.0.1:0 (the kernel picks
 # a free port; the script reads it from the "listening" log line) over its own temporary
 # database, so they run in parallel under `ctest -j` without port or file clashes.
-# Needs curl, jq and the sqlite3 CLI (docker/install-deps.sh).
+# Needs curl, jq, the sqlite3 and openssl CLIs (docker/install-deps.sh).
 set(safetune_integration_tests
   sessions
   observations
@@ -10,7 +10,9 @@ set(safetune_integration_tests
   ops
   crash
   suggestions
-  bench_cli)
+  bench_cli
+  tls
+  connections)
 
 foreach(name IN LISTS safetune_integration_tests)
   add_test(NAME integration_${name}

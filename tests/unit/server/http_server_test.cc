@@ -1,9 +1,16 @@
 // The Beast front end over loopback: keep-alive, pipelining order, body limit, 100-continue,
-// 503 from a saturated pool, malformed HTTP, graceful stop.
+// 503 from a saturated pool, malformed HTTP, graceful stop; the hardening of issue 14
+// (ambiguous duplicate headers, Content-Encoding, Host, request ids and nosniff on every
+// response, connection caps, a throwing handler, the access log's principal). TLS is covered by
+// tests/integration/tls.sh.
 #include "server/http/server.h"
 
 #include <future>
+#include <stdexcept>
 #include <thread>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/post.hpp>
 
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -13,6 +20,7 @@
 #include <boost/beast/http.hpp>
 #include <gtest/gtest.h>
 
+#include "server/http/connection_limiter.h"
 #include "server/log.h"
 
 namespace safetune::http {
@@ -22,10 +30,44 @@ namespace net = boost::asio;
 namespace bhttp = boost::beast::http;
 using tcp = net::ip::tcp;
 
+// Stands in for the Api: "/inline..." runs on the I/O thread, the rest on a worker; "...throw"
+// throws an int (not a std::exception), "/std-throw" a std::runtime_error, "/route-throw" throws
+// from NeedsWorker; anything else is 200 for principal 7.
+class ScriptedHandler : public RequestHandler {
+ public:
+  bool NeedsWorker(const api::ApiRequest& r) const override {
+    if (r.target == "/route-throw") throw 7;
+    return r.target.rfind("/inline", 0) != 0;
+  }
+  api::ApiResponse Handle(const api::ApiRequest& r) override {
+    if (r.target == "/std-throw") throw std::runtime_error("boom");
+    if (r.target.size() >= 5 && r.target.compare(r.target.size() - 5, 5, "throw") == 0) throw 42;
+    api::ApiResponse ok = api::ApiResponse::Json(200, {{"status", "ok"}});
+    ok.principal_id = 7;
+    ok.headers.push_back({"X-Request-Id", r.request_id});
+    return ok;
+  }
+};
+
 class HttpServerTest : public ::testing::Test {
  protected:
+  static ServerOptions TestOptions(std::size_t max_body = 4096) {
+    ServerOptions o;
+    o.port = 0;
+    o.max_body_bytes = max_body;
+    o.read_timeout = std::chrono::milliseconds(2000);
+    o.access_log = false;
+    return o;
+  }
+
   void Start(WorkerPool::Options pool_options = {.threads = 2, .queue_limit = 16},
              std::size_t max_body = 4096) {
+    StartWith(TestOptions(max_body), pool_options);
+  }
+
+  // With the real Api (auth none) unless `handler` is given.
+  void StartWith(ServerOptions o, WorkerPool::Options pool_options = {.threads = 2, .queue_limit = 16},
+                 RequestHandler* handler = nullptr) {
     SetQuietLogging(true);
     std::string why;
     db_ = store::Database::Open({.path = ":memory:"}, &why);
@@ -33,12 +75,8 @@ class HttpServerTest : public ::testing::Test {
     api_ = std::make_unique<api::Api>(*db_, registry_, metrics_,
                                       api::ApiOptions{.auth = api::AuthMode::kNone});
     pool_ = std::make_unique<WorkerPool>(pool_options);
-    ServerOptions o;
-    o.port = 0;
-    o.max_body_bytes = max_body;
-    o.read_timeout = std::chrono::milliseconds(2000);
-    o.access_log = false;
-    server_ = std::make_unique<HttpServer>(o, *api_, *pool_, metrics_);
+    server_ = handler != nullptr ? std::make_unique<HttpServer>(o, *handler, *pool_, metrics_)
+                                 : std::make_unique<HttpServer>(o, *api_, *pool_, metrics_);
     ASSERT_TRUE(server_->Listen(&why)) << why;
     runner_ = std::thread([this] { server_->Run(); });
   }
@@ -51,10 +89,29 @@ class HttpServerTest : public ::testing::Test {
     SetQuietLogging(false);
   }
 
-  tcp::socket Connect() {
+  // A connection from `from` (any 127.0.0.0/8 address is loopback on Linux).
+  tcp::socket Connect(const std::string& from = "127.0.0.1") {
     tcp::socket s(ioc_);
+    s.open(tcp::v4());
+    s.bind(tcp::endpoint(net::ip::make_address(from), 0));
     s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), server_->port()));
     return s;
+  }
+
+  // One request on a fresh connection; its response.
+  bhttp::response<bhttp::string_body> Exchange(const std::string& raw) {
+    tcp::socket s = Connect();
+    net::write(s, net::buffer(raw));
+    boost::beast::flat_buffer buf;
+    return Read(s, buf);
+  }
+
+  // True when the server closed `s` (EOF) rather than leaving it open.
+  static bool ClosedByServer(tcp::socket& s) {
+    char byte = 0;
+    boost::system::error_code ec;
+    s.read_some(net::buffer(&byte, 1), ec);  // the server sends nothing before a request
+    return ec == net::error::eof || ec == net::error::connection_reset;
   }
 
   static bhttp::response<bhttp::string_body> Read(tcp::socket& s, boost::beast::flat_buffer& buf) {
@@ -228,6 +285,217 @@ TEST_F(HttpServerTest, ListenFailsClearlyWhenThePortIsTaken) {
   EXPECT_NE(why.find("cannot listen on 127.0.0.1:" + std::to_string(server_->port())),
             std::string::npos)
       << why;
+}
+
+TEST_F(HttpServerTest, AmbiguousDuplicateHeadersAre400DuplicateHeader) {
+  Start();
+  const std::string body = R"({"model_type":"admets","subject_id":"a"})";
+  for (const std::string header :
+       {"Authorization: Bearer st_a", "Content-Type: application/json", "Host: y",
+        "Idempotency-Key: k-1", "X-Request-Id: rid-1"}) {
+    const std::string name = header.substr(0, header.find(':'));
+    // Once is fine ...
+    auto once = Exchange(Post("/v1/sessions", body, name == "Content-Type" || name == "Host"
+                                                         ? ""
+                                                         : header + "\r\n"));
+    EXPECT_EQ(once.result_int(), 201) << name << ": " << once.body();
+    // ... twice (the test's Post already sends Host and Content-Type once) is refused.
+    const std::string twice = name == "Content-Type" || name == "Host"
+                                  ? header + "\r\n"
+                                  : header + "\r\n" + header + "\r\n";
+    auto r = Exchange(Post("/v1/sessions", body, twice));
+    EXPECT_EQ(r.result_int(), 400) << name;
+    EXPECT_NE(r.body().find(R"("code":"duplicate_header")"), std::string::npos) << r.body();
+    EXPECT_NE(r.body().find(R"("field":")" + name + R"(")"), std::string::npos) << r.body();
+    EXPECT_FALSE(r["X-Request-Id"].empty());
+    EXPECT_NE(r["X-Request-Id"], "rid-1") << "an ambiguous request id is not echoed";
+  }
+  // Repeats of a list header are not ambiguous and reach the handler.
+  auto r = Exchange("GET /healthz HTTP/1.1\r\nHost: x\r\nAccept: a/b\r\nAccept: */*\r\n\r\n");
+  EXPECT_EQ(r.result_int(), 200);
+  store::Database::Lease c = db_->Acquire();
+  store::Statement st = c->Prepare("SELECT count(*) FROM sessions");
+  st.Step();
+  EXPECT_EQ(st.Int(0), 5) << "only the five requests with single headers created a session";
+}
+
+TEST_F(HttpServerTest, ContentEncodingOtherThanIdentityIs415) {
+  Start();
+  const std::string body = R"({"model_type":"admets","subject_id":"a"})";
+  for (const std::string encoding : {"gzip", "br", "identity, gzip", "x-unknown"}) {
+    auto r = Exchange(Post("/v1/sessions", body, "Content-Encoding: " + encoding + "\r\n"));
+    EXPECT_EQ(r.result_int(), 415) << encoding;
+    EXPECT_NE(r.body().find(R"("code":"unsupported_encoding")"), std::string::npos) << r.body();
+  }
+  EXPECT_EQ(Exchange(Post("/v1/sessions", body, "Content-Encoding: identity\r\n")).result_int(), 201);
+  EXPECT_EQ(Exchange(Post("/v1/sessions", body, "Content-Encoding: Identity \r\n")).result_int(), 201);
+}
+
+TEST_F(HttpServerTest, Http11WithoutHostIs400AndHttp10IsServed) {
+  Start();
+  auto r = Exchange("GET /healthz HTTP/1.1\r\n\r\n");
+  EXPECT_EQ(r.result_int(), 400);
+  EXPECT_NE(r.body().find(R"("code":"missing_host")"), std::string::npos) << r.body();
+  EXPECT_EQ(Exchange("GET /healthz HTTP/1.0\r\n\r\n").result_int(), 200);
+  EXPECT_EQ(Exchange("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n").result_int(), 200);
+}
+
+TEST_F(HttpServerTest, TheClientsRequestIdIsEchoedOnErrorsTheHttpLayerSends) {
+  Start({.threads = 1, .queue_limit = 4}, /*max_body=*/2048);
+  // 413 decided on Content-Length, with the id before and after that header.
+  for (const bool id_first : {true, false}) {
+    const std::string id = "X-Request-Id: big-body-1\r\n";
+    const std::string head = std::string("POST /v1/sessions HTTP/1.1\r\nHost: x\r\n") +
+                             (id_first ? id : "") + "Content-Length: 5000\r\n" +
+                             (id_first ? "" : id) + "Content-Type: application/json\r\n\r\n";
+    auto r = Exchange(head);
+    EXPECT_EQ(r.result_int(), 413);
+    EXPECT_EQ(r["X-Request-Id"], "big-body-1") << (id_first ? "id first" : "id last");
+  }
+  // 431: the head is never parsed.
+  auto r = Exchange("GET /healthz HTTP/1.1\r\nHost: x\r\nX-Request-Id: big-head-1\r\nX-Pad: " +
+                    std::string(20000, 'a') + "\r\n\r\n");
+  EXPECT_EQ(r.result_int(), 431);
+  EXPECT_EQ(r["X-Request-Id"], "big-head-1");
+  EXPECT_NE(r.body().find(R"("request_id":"big-head-1")"), std::string::npos) << r.body();
+  // 400 bad_http (conflicting Content-Length), 400 missing_host, 415.
+  r = Exchange("POST /v1/sessions HTTP/1.1\r\nHost: x\r\nX-Request-Id: bad-1\r\n"
+               "Content-Length: 1\r\nContent-Length: 2\r\n\r\nab");
+  EXPECT_EQ(r.result_int(), 400);
+  EXPECT_EQ(r["X-Request-Id"], "bad-1");
+  r = Exchange("GET /healthz HTTP/1.1\r\nX-Request-Id: no-host-1\r\n\r\n");
+  EXPECT_EQ(r.result_int(), 400);
+  EXPECT_EQ(r["X-Request-Id"], "no-host-1");
+  r = Exchange(Post("/v1/sessions", "{}", "Content-Encoding: gzip\r\nX-Request-Id: gz-1\r\n"));
+  EXPECT_EQ(r.result_int(), 415);
+  EXPECT_EQ(r["X-Request-Id"], "gz-1");
+  // An invalid id is replaced, never echoed.
+  r = Exchange("GET /healthz HTTP/1.1\r\nHost: x\r\nX-Request-Id: <script>\r\nX-Pad: " +
+               std::string(20000, 'a') + "\r\n\r\n");
+  EXPECT_EQ(r.result_int(), 431);
+  EXPECT_EQ(r["X-Request-Id"].size(), 16u) << r["X-Request-Id"];
+}
+
+TEST_F(HttpServerTest, EveryResponseCarriesNosniff) {
+  Start({.threads = 1, .queue_limit = 1}, /*max_body=*/2048);
+  std::vector<bhttp::response<bhttp::string_body>> responses;
+  responses.push_back(Exchange("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"));             // 200
+  responses.push_back(Exchange("GET /v1/nothing HTTP/1.1\r\nHost: x\r\n\r\n"));           // 404
+  responses.push_back(Exchange(Post("/v1/sessions", "not json")));                        // 400
+  responses.push_back(Exchange(Post("/v1/sessions", std::string(3000, ' '))));            // 413
+  responses.push_back(Exchange("GARBAGE\r\n\r\n"));                                       // bad_http
+  std::promise<void> release;
+  std::shared_future<void> gate = release.get_future().share();
+  ASSERT_TRUE(pool_->TrySubmit([gate] { gate.wait(); }));
+  responses.push_back(Exchange("GET /v1/sessions HTTP/1.1\r\nHost: x\r\n\r\n"));          // 503
+  release.set_value();
+  const std::vector<int> statuses = {200, 404, 400, 413, 400, 503};
+  ASSERT_EQ(responses.size(), statuses.size());
+  for (std::size_t i = 0; i < responses.size(); ++i) {
+    EXPECT_EQ(responses[i].result_int(), statuses[i]);
+    EXPECT_EQ(responses[i]["X-Content-Type-Options"], "nosniff") << statuses[i];
+    EXPECT_FALSE(responses[i]["X-Request-Id"].empty()) << statuses[i];
+  }
+}
+
+TEST_F(HttpServerTest, AThrowingHandlerIs500OnEitherThreadAndTheConnectionLivesOn) {
+  ScriptedHandler handler;
+  StartWith(TestOptions(), {.threads = 1, .queue_limit = 4}, &handler);
+  tcp::socket s = Connect();
+  boost::beast::flat_buffer buf;
+  for (const std::string target : {"/inline-throw", "/worker-throw", "/std-throw", "/route-throw"}) {
+    net::write(s, net::buffer("GET " + target + " HTTP/1.1\r\nHost: x\r\nX-Request-Id: t-1\r\n\r\n"));
+    auto r = Read(s, buf);
+    EXPECT_EQ(r.result_int(), 500) << target;
+    EXPECT_NE(r.body().find(R"("code":"internal")"), std::string::npos) << r.body();
+    EXPECT_EQ(r["X-Request-Id"], "t-1") << target;
+    EXPECT_TRUE(r.keep_alive()) << target;
+  }
+  net::write(s, net::buffer(std::string("GET /inline-ok HTTP/1.1\r\nHost: x\r\n\r\n"
+                                        "GET /worker-ok HTTP/1.1\r\nHost: x\r\n\r\n")));
+  EXPECT_EQ(Read(s, buf).result_int(), 200);
+  EXPECT_EQ(Read(s, buf).result_int(), 200);
+}
+
+TEST(RunIoContextTest, AnExceptionEscapingAHandlerDoesNotEndTheLoop) {
+  SetQuietLogging(true);
+  net::io_context ioc;
+  int ran = 0;
+  net::post(ioc, [] { throw 42; });
+  net::post(ioc, [] { throw std::logic_error("a bug"); });
+  net::post(ioc, [&] {
+    ++ran;
+    ioc.stop();
+  });
+  RunIoContext(ioc);  // returns once stopped
+  EXPECT_EQ(ran, 1);
+  SetQuietLogging(false);
+}
+
+TEST_F(HttpServerTest, TheAccessLogNamesThePrincipal) {
+  ScriptedHandler handler;
+  ServerOptions o = TestOptions();
+  o.access_log = true;
+  StartWith(o, {.threads = 1, .queue_limit = 4}, &handler);
+  SetQuietLogging(false);
+  testing::internal::CaptureStderr();
+  tcp::socket s = Connect();
+  boost::beast::flat_buffer buf;
+  net::write(s, net::buffer(std::string("GET /worker-ok HTTP/1.1\r\nHost: x\r\nX-Request-Id: who-1\r\n\r\n")));
+  EXPECT_EQ(Read(s, buf).result_int(), 200);
+  net::write(s, net::buffer(std::string("GET /x HTTP/1.1\r\nX-Request-Id: who-2\r\n\r\n")));  // no Host
+  EXPECT_EQ(Read(s, buf).result_int(), 400);
+  const std::string log = testing::internal::GetCapturedStderr();
+  SetQuietLogging(true);
+  const auto line_of = [&](const std::string& rid) {
+    const auto at = log.find(R"("request_id":")" + rid + "\"");
+    if (at == std::string::npos) return std::string();
+    const auto begin = log.rfind('\n', at);
+    return log.substr(begin == std::string::npos ? 0 : begin + 1,
+                      log.find('\n', at) - (begin == std::string::npos ? 0 : begin + 1));
+  };
+  EXPECT_NE(line_of("who-1").find(R"("principal":7)"), std::string::npos) << log;
+  EXPECT_NE(line_of("who-2").find(R"("principal":null)"), std::string::npos) << log;
+  EXPECT_NE(line_of("who-2").find(R"("status":400)"), std::string::npos) << log;
+}
+
+TEST(ConnectionLimiterTest, CapsPerAddressAndInTotalAndFreesOnRelease) {
+  ConnectionLimiter limiter({.max_total = 3, .max_per_address = 2});
+  ConnectionLimiter::Admission a1 = limiter.TryAdmit("10.0.0.1");
+  ConnectionLimiter::Admission a2 = limiter.TryAdmit("10.0.0.1");
+  EXPECT_EQ(limiter.TryAdmit("10.0.0.1").verdict, ConnectionLimiter::Verdict::kOverPerAddress);
+  ConnectionLimiter::Admission b1 = limiter.TryAdmit("10.0.0.2");
+  EXPECT_EQ(b1.verdict, ConnectionLimiter::Verdict::kAdmitted);
+  EXPECT_TRUE(b1.slot.held());
+  EXPECT_EQ(limiter.TryAdmit("10.0.0.3").verdict, ConnectionLimiter::Verdict::kOverTotal);
+  EXPECT_EQ(limiter.open(), 3u);
+  { ConnectionLimiter::Slot gone = std::move(a1.slot); }
+  EXPECT_EQ(limiter.open(), 2u);
+  EXPECT_EQ(limiter.TryAdmit("10.0.0.3").verdict, ConnectionLimiter::Verdict::kAdmitted);
+  EXPECT_EQ(limiter.open(), 2u) << "a refused or dropped admission holds nothing";
+  b1 = {};
+  a2 = {};
+  EXPECT_EQ(limiter.open(), 0u);
+  EXPECT_EQ(limiter.addresses(), 0u) << "the per-address map shrinks with the live set";
+}
+
+TEST_F(HttpServerTest, OneClientOverItsCapDoesNotLockOutAnother) {
+  ServerOptions o = TestOptions();
+  o.max_connections = 16;
+  o.max_connections_per_client = 2;
+  StartWith(o);
+  tcp::socket a = Connect("127.0.0.1");
+  tcp::socket b = Connect("127.0.0.1");
+  tcp::socket over = Connect("127.0.0.1");
+  EXPECT_TRUE(ClosedByServer(over)) << "the third connection from 127.0.0.1 is closed at once";
+  tcp::socket other = Connect("127.0.0.2");
+  net::write(other, net::buffer(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")));
+  boost::beast::flat_buffer buf;
+  EXPECT_EQ(Read(other, buf).result_int(), 200);
+  // The held ones are served too.
+  net::write(a, net::buffer(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")));
+  boost::beast::flat_buffer buf_a;
+  EXPECT_EQ(Read(a, buf_a).result_int(), 200);
 }
 
 }  // namespace
