@@ -951,7 +951,7 @@ components:
 
   headers:
     X-Request-Id:
-      description: The request's id (the client's `X-Request-Id` when valid, else generated).
+      description: The request's id (the client's `X-Request-Id` when valid, else generated), on every response, 413 and 431 included.
       schema:
         type: string
     Location:
@@ -984,7 +984,10 @@ components:
         route does not take),
         `invalid_page_token`, `invalid_idempotency_key`, `invalid_query` (a malformed
         %-escape in the query string), `bad_http` (not a valid HTTP/1.1 message; the connection
-        is closed). `field` names the member, parameter or header.
+        is closed), `duplicate_header` (`Authorization`, `Content-Type`, `Host`,
+        `Idempotency-Key` or `X-Request-Id` sent more than once; `field` names it; the
+        connection is closed), `missing_host` (an HTTP/1.1 request without `Host`; the
+        connection is closed). `field` names the member, parameter or header.
       headers:
         X-Request-Id:
           $ref: '#/components/headers/X-Request-Id'
@@ -1047,7 +1050,10 @@ components:
           schema:
             $ref: '#/components/schemas/Error'
     UnsupportedMediaType:
-      description: '`unsupported_media_type`: a non-empty body whose Content-Type is not `application/json` (parameters such as `charset` are allowed).'
+      description: |
+        `unsupported_media_type`: a non-empty body whose Content-Type is not `application/json`
+        (parameters such as `charset` are allowed). `unsupported_encoding`: a `Content-Encoding`
+        other than `identity` (bodies are never decompressed); the connection is closed.
       headers:
         X-Request-Id:
           $ref: '#/components/headers/X-Request-Id'
@@ -1100,7 +1106,8 @@ components:
                 Stable, machine-readable (append only): invalid_json, invalid_argument,
                 non_finite_number, unknown_field, missing_field, invalid_type,
                 unknown_parameter, invalid_page_token, invalid_idempotency_key, invalid_query,
-                bad_http, unauthenticated, not_found, method_not_allowed, name_conflict,
+                bad_http, duplicate_header, missing_host, unsupported_encoding,
+                unauthenticated, not_found, method_not_allowed, name_conflict,
                 idempotency_conflict, session_archived, payload_too_large,
                 unsupported_media_type, invalid_value, headers_too_large (431), unavailable,
                 internal (500), no_safe_setting, history_changed, model_failure,
