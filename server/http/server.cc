@@ -464,9 +464,9 @@ class HttpSession : public SessionBase, public std::enable_shared_from_this<Http
       return SendError(*e, req.version());
     }
     if (beast::iequals(req[bhttp::field::expect], "100-continue")) {
+      // An interim response: no headers (nosniff and the rest come with the final one).
       auto cont = std::make_shared<bhttp::response<bhttp::empty_body>>(bhttp::status::continue_,
                                                                         req.version());
-      SetCommonHeaders(*cont);
       Tcp().expires_after(server_.options.write_timeout);
       bhttp::async_write(stream_, *cont,
                          [self = this->shared_from_this(), cont](beast::error_code wec, std::size_t) {

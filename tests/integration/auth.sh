@@ -40,8 +40,13 @@ AUTH_TOKEN="$ADMIN"
 req GET /v1/sessions
 expect_json '.items | length' '1'
 # The scheme is case-insensitive.
+AUTH_TOKEN=""
 req GET /v1/sessions '' -H "Authorization: bearer $ADMIN"
 expect_status 200
+# Two Authorization headers are ambiguous (which one counts?): 400, whichever is valid.
+req GET /v1/sessions '' -H "Authorization: Bearer $ADMIN" -H "Authorization: Bearer $WRONG"
+expect_error 400 duplicate_header Authorization
+AUTH_TOKEN="$ADMIN"
 # Operations routes need no token.
 AUTH_TOKEN=""
 req GET /healthz

@@ -125,7 +125,25 @@ SAFETUNE_TLS_CERT="$WORK/tls.crt" SAFETUNE_TLS_KEY="$WORK/tls.key" SAFETUNE_LIST
   sh "$ENTRYPOINT" healthcheck >/dev/null || fail "entrypoint healthcheck over TLS failed"
 ok
 
+# A body over --max-body is answered 413 over TLS too (the lingering close sends close_notify
+# first, then drains).
+head -c 2000000 /dev/zero | tr '\0' ' ' >"$WORK/big.json"
+req POST /v1/sessions "" -H 'Content-Type: application/json' --data-binary "@$WORK/big.json"
+expect_error 413 payload_too_large
+
 # --- SIGHUP reload ------------------------------------------------------------------------------
+# A connection opened before the reload keeps working on its own certificate afterwards.
+mkfifo "$WORK/old-conn.in"
+openssl s_client -quiet -connect "127.0.0.1:$PORT" -servername localhost \
+  <"$WORK/old-conn.in" >"$WORK/old-conn.out" 2>"$WORK/old-conn.err" &
+ALL_PIDS+=("$!")
+exec {old_conn}>"$WORK/old-conn.in"
+for ((i = 0; i < 200; i++)); do
+  grep -q 'depth=0' "$WORK/old-conn.err" 2>/dev/null && break  # the handshake is done
+  sleep 0.05
+done
+grep -q 'depth=0' "$WORK/old-conn.err" || fail "the long-lived connection did not finish its handshake"
+ok
 make_cert b
 cp "$WORK/b.crt" "$WORK/tls.crt"
 cp "$WORK/b.key" "$WORK/tls.key"
@@ -146,6 +164,15 @@ expect_eq "$rc" 60 "a client trusting only the old certificate no longer verifie
 export CURL_CA_BUNDLE="$WORK/b.crt"
 req GET /healthz
 expect_status 200
+printf 'GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n' >&"$old_conn"
+for ((i = 0; i < 100; i++)); do
+  grep -q '"status":"ok"' "$WORK/old-conn.out" 2>/dev/null && break
+  sleep 0.05
+done
+grep -q '^HTTP/1.1 200 OK' "$WORK/old-conn.out" ||
+  fail "a connection from before the reload was not served: $(cat "$WORK/old-conn.out" "$WORK/old-conn.err")"
+ok
+exec {old_conn}>&-
 
 # A broken certificate, then a key that does not match: both keep b, and say why.
 echo "not a certificate" >"$WORK/tls.crt"
