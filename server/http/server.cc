@@ -352,12 +352,9 @@ struct HttpServer::Impl {
   RequestHandler& handler;
   WorkerPool& pool;
   api::Metrics& metrics;
+  // Everything a session touches, also from its destructor, is declared before `ioc`: sessions
+  // still pending when the server is destroyed die with the io_context, after what follows it.
   ConnectionLimiter limiter;
-  net::io_context ioc;
-  tcp::acceptor acceptor;
-  net::signal_set signals;
-  net::signal_set reload_signals;
-  net::steady_timer retry_timer;
   std::atomic<bool> stopping{false};
   std::atomic<int> live_sessions{0};
   std::mutex sessions_mu;
@@ -367,6 +364,11 @@ struct HttpServer::Impl {
   LogThrottle total_cap_log{std::chrono::seconds(10)};
   LogThrottle client_cap_log{std::chrono::seconds(10)};
   LogThrottle handshake_log{std::chrono::seconds(10)};
+  net::io_context ioc;
+  tcp::acceptor acceptor;
+  net::signal_set signals;
+  net::signal_set reload_signals;
+  net::steady_timer retry_timer;
   std::thread drainer;
 };
 

@@ -38,6 +38,17 @@ count_idle_open() {
   done
   echo "$n"
 }
+# idle_open_settles N: count_idle_open until it is N (the server may still be accepting the
+# backlog, and a socket waiting there looks open); prints the last count.
+idle_open_settles() {
+  local n i
+  for ((i = 0; i < 10; i++)); do
+    n="$(count_idle_open)"
+    ((n <= $1)) && break
+    sleep 0.3
+  done
+  echo "$n"
+}
 # get_from ADDRESS PATH: a GET from source ADDRESS; sets STATUS ("000" when refused or timed out).
 get_from() {
   set +e
@@ -55,16 +66,15 @@ rejected_metric() {
 }
 
 # --- one client over its cap does not lock out another -----------------------------------------
-start_server --max-connections-per-client 8
+start_server --max-connections-per-client 8 --read-timeout-ms 120000
 log_has '"msg":"--max-connections lowered to fit the open-file limit"'
 open_idle 150
-sleep 0.5
 get_from 127.0.0.2 /healthz
 expect_status 200
 req POST /v1/sessions '{"model_type":"admets","subject_id":"conn-rat"}' --interface 127.0.0.2
 expect_status 201
 S="$(jbody .id)"
-expect_eq "$(count_idle_open)" 8 "idle sockets from 127.0.0.1 that the server holds"
+expect_eq "$(idle_open_settles 8)" 8 "idle sockets from 127.0.0.1 that the server holds"
 get_from 127.0.0.1 /healthz
 expect_eq "$STATUS" 000 "a ninth connection from 127.0.0.1 is refused"
 expect_eq "$(rejected_metric client_connection_limit)" 143 "refusals counted (142 idle + 1 curl)"
@@ -82,10 +92,9 @@ stop_server
 expect_eq "$EXIT_CODE" 0 "graceful exit"
 
 # --- the global cap: N + 100 idle sockets, then the server keeps serving ------------------------
-start_server --max-connections 20 --max-connections-per-client 20
+start_server --max-connections 20 --max-connections-per-client 20 --read-timeout-ms 120000
 open_idle 120
-sleep 0.5
-expect_eq "$(count_idle_open)" 20 "idle sockets the server holds at --max-connections 20"
+expect_eq "$(idle_open_settles 20)" 20 "idle sockets the server holds at --max-connections 20"
 get_from 127.0.0.2 /healthz
 expect_eq "$STATUS" 000 "at the global cap, new connections are refused"
 lines="$(grep -c 'connection refused: the server is at --max-connections' "$SERVER_ERR")"
