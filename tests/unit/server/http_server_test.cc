@@ -106,12 +106,15 @@ class HttpServerTest : public ::testing::Test {
     return Read(s, buf);
   }
 
-  // True when the server closed `s` (EOF) rather than leaving it open.
-  static bool ClosedByServer(tcp::socket& s) {
-    char byte = 0;
+  // True when a request on `s` gets no response because the server closed the connection.
+  static bool RequestIsRefused(tcp::socket& s) {
     boost::system::error_code ec;
-    s.read_some(net::buffer(&byte, 1), ec);  // the server sends nothing before a request
-    return ec == net::error::eof || ec == net::error::connection_reset;
+    net::write(s, net::buffer(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")), ec);
+    boost::beast::flat_buffer buf;
+    bhttp::response<bhttp::string_body> res;
+    bhttp::read(s, buf, res, ec);
+    return ec == bhttp::error::end_of_stream || ec == net::error::eof ||
+           ec == net::error::connection_reset || ec == net::error::broken_pipe;
   }
 
   static bhttp::response<bhttp::string_body> Read(tcp::socket& s, boost::beast::flat_buffer& buf) {
@@ -487,7 +490,7 @@ TEST_F(HttpServerTest, OneClientOverItsCapDoesNotLockOutAnother) {
   tcp::socket a = Connect("127.0.0.1");
   tcp::socket b = Connect("127.0.0.1");
   tcp::socket over = Connect("127.0.0.1");
-  EXPECT_TRUE(ClosedByServer(over)) << "the third connection from 127.0.0.1 is closed at once";
+  EXPECT_TRUE(RequestIsRefused(over)) << "the third connection from 127.0.0.1 is closed at once";
   tcp::socket other = Connect("127.0.0.2");
   net::write(other, net::buffer(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")));
   boost::beast::flat_buffer buf;
