@@ -55,8 +55,7 @@ class Database {
   // Writers of this process queue here before BEGIN IMMEDIATE, so they wait for each other on a
   // mutex instead of in SQLite's busy handler, which sleeps in steps up to 100 ms (long p99
   // tails under concurrent writes). Other processes are still serialized by SQLite's lock.
-  // Timed, so that the readiness probe (health_probe.h) can give up instead of queueing forever.
-  std::timed_mutex& write_mutex() { return write_mu_; }
+  std::mutex& write_mutex() { return write_mu_; }
 
  private:
   explicit Database(Options options) : options_(std::move(options)) {}
@@ -64,7 +63,7 @@ class Database {
 
   Options options_;
   std::mutex mu_;
-  std::timed_mutex write_mu_;
+  std::mutex write_mu_;
   std::condition_variable cv_;
   std::vector<std::unique_ptr<Connection>> idle_;
 };
@@ -79,7 +78,7 @@ class WriteTransaction {
   void Rollback() { tx_.Rollback(); }
 
  private:
-  std::unique_lock<std::timed_mutex> lock_;
+  std::unique_lock<std::mutex> lock_;
   Transaction tx_;
 };
 

@@ -39,6 +39,18 @@ std::int64_t FreeBytes(const std::string& db_path, std::string* detail) {
   return static_cast<std::int64_t>(vfs.f_bavail) * static_cast<std::int64_t>(vfs.f_frsize);
 }
 
+// Takes `lock` within `timeout`, polling every millisecond. (std::timed_mutex::try_lock_for
+// would do, but ThreadSanitizer does not see pthread_mutex_clocklock and then reports every
+// unlock; the write mutex stays a plain std::mutex for the request path.)
+bool TryLockFor(std::unique_lock<std::mutex>& lock, std::chrono::milliseconds timeout) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (!lock.try_lock()) {
+    if (std::chrono::steady_clock::now() >= deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  return true;
+}
+
 // Whether this process may still write the database, its -wal and -shm (when present) and
 // create files in its directory: access(2) with the effective ids sees chmod (for a non-root
 // server), an immutable file (even for root) and a read-only mount. A fresh connection alone
@@ -151,13 +163,13 @@ ProbeSummary HealthProbe::Probe() {
     }
     const std::optional<std::string> not_writable =
         in_memory ? std::nullopt : NotWritable(db_.path());
-    std::unique_lock<std::timed_mutex> writers(db_.write_mutex(), std::defer_lock);
+    std::unique_lock<std::mutex> writers(db_.write_mutex(), std::defer_lock);
     if (not_writable) {
       s.status = ProbeStatus::kStorageFault;
       s.fault = StorageFault::kReadOnly;
       s.message = StorageFaultMessage(StorageFault::kReadOnly);
       s.detail = *not_writable;
-    } else if (!writers.try_lock_for(std::chrono::milliseconds(options_.busy_timeout_ms))) {
+    } else if (!TryLockFor(writers, std::chrono::milliseconds(options_.busy_timeout_ms))) {
       s.status = ProbeStatus::kBusy;
       s.message = "the server's writers held the write lock longer than the probe waits";
       s.detail =

@@ -429,7 +429,7 @@ TEST_F(ApiTest, OperationsRoutesRunInlineAndNeverWaitForTheDatabase) {
   probe.RunOnce();
   // Every connection of the pool is busy (":memory:" has one) and a writer holds the lock.
   std::optional<store::Database::Lease> busy(db_->Acquire());
-  std::unique_lock<std::timed_mutex> writers(db_->write_mutex());
+  std::unique_lock<std::mutex> writers(db_->write_mutex());
   auto answer = std::async(std::launch::async, [&] {
     ApiRequest r;
     r.method = "GET";
@@ -467,7 +467,7 @@ TEST_F(ApiTest, ReadyzAnswersFromTheProbe) {
   store::HealthProbe probe2(*db_, impatient);
   api_->AttachHealthProbe(&probe2);
   {
-    std::unique_lock<std::timed_mutex> writers(db_->write_mutex());
+    std::unique_lock<std::mutex> writers(db_->write_mutex());
     probe2.RunOnce();
   }
   ApiResponse busy = api_->Handle(r);

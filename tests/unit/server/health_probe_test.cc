@@ -198,7 +198,7 @@ TEST_F(HealthProbeTest, AnotherProcesssWriteLockIsBusy) {
 }
 
 TEST_F(HealthProbeTest, ThisProcesssWritersQueueFirstAndTheProbeGivesUp) {
-  std::unique_lock<std::timed_mutex> writers(db_->write_mutex());
+  std::unique_lock<std::mutex> writers(db_->write_mutex());
   HealthProbe probe(*db_, Fast());
   EXPECT_EQ(probe.RunOnce().status, ProbeStatus::kBusy);
   writers.unlock();
