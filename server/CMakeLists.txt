@@ -21,6 +21,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/api/json_input.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/metrics.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/router.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/text.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/args.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/commands.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/dataset_flags.cc
@@ -34,6 +35,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/service/crypto.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/backup.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/database.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/group_commit.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/health_probe.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/migrations.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/repository.cc

@@ -18,6 +18,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 
@@ -27,6 +28,7 @@
 #include "server/api/router.h"
 #include "server/service/admets_advisor.h"
 #include "server/store/database.h"
+#include "server/store/group_commit.h"
 #include "server/store/health_probe.h"
 
 namespace safetune::api {
@@ -111,6 +113,8 @@ class Api {
   const service::AdmetsAdvisor* advisor_ = nullptr;
   store::HealthProbe* health_probe_ = nullptr;
   std::atomic<int> replays_running_{0};
+  // Observation writes share commits (server/store/group_commit.h).
+  std::unique_ptr<store::GroupCommitter> committer_;
 };
 
 // "2026-12-13T07:20:00.123Z"

@@ -3,6 +3,7 @@ set(server_test_sources
   args_test.cc
   backup_test.cc
   crypto_test.cc
+  group_commit_test.cc
   faulty_vfs.cc
   health_probe_test.cc
   http_server_test.cc
@@ -10,6 +11,7 @@ set(server_test_sources
   router_test.cc
   store_test.cc
   suggestions_test.cc
+  text_test.cc
   worker_pool_test.cc)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/openapi_contract_test.cc)
   list(APPEND server_test_sources openapi_contract_test.cc)
