@@ -14,7 +14,7 @@ build_packages=(
   coinor-libcbc-dev libdlib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev
-  curl jq sqlite3 glpk-utils wrk
+  curl jq sqlite3 openssl glpk-utils wrk
 )
 
 if [[ "${1:-}" == "--runtime" ]]; then

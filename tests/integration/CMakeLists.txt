@@ -1,7 +1,7 @@
 # Integration tests: each script starts its own `safetune serve` on 127.0.0.1:0 (the kernel picks
 # a free port; the script reads it from the "listening" log line) over its own temporary
 # database, so they run in parallel under `ctest -j` without port or file clashes.
-# Needs curl, jq and the sqlite3 CLI (docker/install-deps.sh).
+# Needs curl, jq, the sqlite3 and openssl CLIs (docker/install-deps.sh).
 set(safetune_integration_tests
   sessions
   observations
@@ -11,7 +11,13 @@ set(safetune_integration_tests
   crash
   suggestions
   bench_cli
-  hostile)
+  hostile
+  backup
+  ops_flood
+  storage_readonly
+  storage_full
+  tls
+  connections)
 
 foreach(name IN LISTS safetune_integration_tests)
   add_test(NAME integration_${name}
@@ -22,3 +28,8 @@ foreach(name IN LISTS safetune_integration_tests)
     # the suite must not pass on a machine that cannot run it.
     LABELS integration)
 endforeach()
+
+# These need root (chattr +i, mount -t tmpfs) and exit 77 where they cannot run: a skip, since the
+# same faults are covered without root by the unit tests' injecting VFS (ApiStorageFaultTest).
+set_tests_properties(integration_storage_readonly integration_storage_full PROPERTIES
+  SKIP_RETURN_CODE 77)

@@ -1,8 +1,11 @@
 set(server_test_sources
   api_test.cc
   args_test.cc
+  backup_test.cc
   crypto_test.cc
   group_commit_test.cc
+  faulty_vfs.cc
+  health_probe_test.cc
   http_server_test.cc
   json_input_test.cc
   page_token_test.cc
