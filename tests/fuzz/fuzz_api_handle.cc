@@ -50,6 +50,7 @@
 #include "server/api/metrics.h"
 #include "server/cli/token_issuer.h"
 #include "server/store/database.h"
+#include "server/store/health_probe.h"
 #include "server/store/repository.h"
 
 namespace {
@@ -83,6 +84,7 @@ struct World {
   safetune::ModelTypeRegistry registry = safetune::ModelTypeRegistry::BuiltIn();
   safetune::api::Metrics metrics;
   std::unique_ptr<safetune::store::Database> db;
+  std::unique_ptr<safetune::store::HealthProbe> probe;  // run by hand, no thread
   std::unique_ptr<Api> api;
   std::string alice_token;
   std::string bob_token;
@@ -100,6 +102,11 @@ struct World {
       std::abort();
     }
     w->api = std::make_unique<Api>(*w->db, w->registry, w->metrics, safetune::api::ApiOptions{});
+    // /readyz and /metrics answer from the probe's last result: one probe per world (a world
+    // lasts far less than the probe's 5 s staleness bound, so /readyz is 200 throughout).
+    w->probe = std::make_unique<safetune::store::HealthProbe>(
+        *w->db, safetune::store::HealthProbe::Options{});
+    w->api->AttachHealthProbe(w->probe.get());
     w->alice_token = safetune::cli::IssueToken(*w->db, "alice", &why).value();
     w->bob_token = safetune::cli::IssueToken(*w->db, "bob", &why).value();
     w->session = w->Seed("POST", "/v1/sessions", w->alice_token,
@@ -108,21 +115,27 @@ struct World {
                                R"({"model_type":"admets","subject_id":"rat9"})");
     w->Seed("POST", "/v1/sessions/" + w->session + "/observations", w->alice_token,
             R"({"setting":{"amplitude":0.5},"outcome":{"ds":0.2},"status":"completed"})");
-    // A pending suggestion with an LP, as the advisor would have stored it.
-    safetune::store::Database::Lease conn = w->db->Acquire();
+    w->suggestion = w->SeedSuggestion();
+    w->probe->RunOnce();
+    return w;
+  }
+
+  // A pending suggestion of $SESSION with an LP, as the advisor would have stored it.
+  std::string SeedSuggestion() {
+    safetune::store::Database::Lease conn = db->Acquire();
     safetune::store::WriteTransaction tx(conn);
     safetune::store::SuggestionRow row;
     row.id = "sug_000000000000000000000001";
-    row.session_id = w->session;
+    row.session_id = session;
     row.state = "pending";
     row.setting_json = R"({"amplitude":1.0})";
     row.provenance_json = R"({"policy":"meta","milp":{"solver_seconds":0.01,"status":"optimal"}})";
     row.milp_lp = "\\ fuzz seed\nMaximize\n obj: x\nSubject To\n c1: x <= 1\nEnd\n";
     row.lease_expires_at = "2999-01-01T00:00:00.000Z";
     row.created_at = "2026-12-16T00:00:00.000Z";
-    w->suggestion = safetune::store::InsertSuggestion(*conn, std::move(row)).id;
+    std::string id = safetune::store::InsertSuggestion(*conn, std::move(row)).id;
     tx.Commit();
-    return w;
+    return id;
   }
 
   // A request every world starts with; returns the created resource's id.
