@@ -16,11 +16,14 @@ safetune_embed_migrations(${CMAKE_CURRENT_BINARY_DIR}/generated/migrations_embed
 
 target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_BINARY_DIR}/generated/migrations_embedded.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/access_recorder.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/api.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/api_types.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/json_input.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/metrics.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/rate_limits.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/router.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/scope.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/args.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/commands.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/dataset_flags.cc

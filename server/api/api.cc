@@ -1,5 +1,6 @@
 #include "server/api/api.h"
 
+#include <cassert>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -358,36 +359,53 @@ bool ApiOptions::IsValid(std::string* why) const {
     *why = "default_page_size must be in [1, max_page_size]";
     return false;
   }
-  return true;
+  return rate_limit.IsValid(why) && auth_failures.IsValid(why) && access_recorder.IsValid(why);
 }
 
 Api::Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics,
          ApiOptions options, const service::AdmetsAdvisor* advisor)
-    : db_(db), types_(types), metrics_(metrics), options_(std::move(options)), advisor_(advisor) {
-  AddRoute("GET", "/healthz", Execution::kInline, false, &Api::Healthz);
-  AddRoute("GET", "/readyz", Execution::kWorker, false, &Api::Readyz);
-  AddRoute("GET", "/metrics", Execution::kWorker, false, &Api::MetricsText);
-  AddRoute("GET", "/v1/model-types", Execution::kWorker, true, &Api::ListModelTypes);
-  AddRoute("POST", "/v1/sessions", Execution::kWorker, true, &Api::CreateSession);
-  AddRoute("GET", "/v1/sessions", Execution::kWorker, true, &Api::ListSessions);
-  AddRoute("GET", "/v1/sessions/{id}", Execution::kWorker, true, &Api::GetSession);
-  AddRoute("PATCH", "/v1/sessions/{id}", Execution::kWorker, true, &Api::PatchSession);
-  AddRoute("POST", "/v1/sessions/{id}/archive", Execution::kWorker, true, &Api::ArchiveSession);
-  AddRoute("POST", "/v1/sessions/{id}/observations", Execution::kWorker, true,
+    : db_(db),
+      types_(types),
+      metrics_(metrics),
+      options_(std::move(options)),
+      advisor_(advisor),
+      rate_limiter_(options_.rate_limit),
+      auth_failures_(options_.auth_failures,
+                     [](const std::string& message, const json& fields) {
+                       LogWarn(message, fields);
+                     }),
+      recorder_(db, options_.access_recorder) {
+  // The scope each route needs: read for every GET (a read token can never change anything),
+  // clinician for the clinical writes, admin for replays (they run a whole dataset).
+  AddRoute("GET", "/healthz", Execution::kInline, kPublic, &Api::Healthz);
+  AddRoute("GET", "/readyz", Execution::kWorker, kPublic, &Api::Readyz);
+  AddRoute("GET", "/metrics", Execution::kWorker, kPublic, &Api::MetricsText);
+  AddRoute("GET", "/v1/model-types", Execution::kWorker, Scope::kRead, &Api::ListModelTypes);
+  AddRoute("POST", "/v1/sessions", Execution::kWorker, Scope::kClinician, &Api::CreateSession);
+  AddRoute("GET", "/v1/sessions", Execution::kWorker, Scope::kRead, &Api::ListSessions,
+           {.read_audit = "sessions.list"});
+  AddRoute("GET", "/v1/sessions/{id}", Execution::kWorker, Scope::kRead, &Api::GetSession,
+           {.read_audit = "session.read"});
+  AddRoute("PATCH", "/v1/sessions/{id}", Execution::kWorker, Scope::kClinician,
+           &Api::PatchSession);
+  AddRoute("POST", "/v1/sessions/{id}/archive", Execution::kWorker, Scope::kClinician,
+           &Api::ArchiveSession);
+  AddRoute("POST", "/v1/sessions/{id}/observations", Execution::kWorker, Scope::kClinician,
            &Api::CreateObservation);
-  AddRoute("GET", "/v1/sessions/{id}/observations", Execution::kWorker, true,
-           &Api::ListObservations);
-  AddRoute("POST", "/v1/sessions/{id}/suggestions", Execution::kWorker, true,
+  AddRoute("GET", "/v1/sessions/{id}/observations", Execution::kWorker, Scope::kRead,
+           &Api::ListObservations, {.read_audit = "observations.read"});
+  AddRoute("POST", "/v1/sessions/{id}/suggestions", Execution::kWorker, Scope::kClinician,
            &Api::CreateSuggestion);
-  AddRoute("GET", "/v1/sessions/{id}/suggestions", Execution::kWorker, true,
-           &Api::ListSuggestions);
-  AddRoute("GET", "/v1/sessions/{id}/suggestions/{sid}", Execution::kWorker, true,
-           &Api::GetSuggestion);
-  AddRoute("GET", "/v1/sessions/{id}/suggestions/{sid}/milp", Execution::kWorker, true,
-           &Api::GetSuggestionMilp);
-  AddRoute("GET", "/v1/sessions/{id}/posterior", Execution::kWorker, true, &Api::GetPosterior);
-  AddRoute("POST", "/v1/replays", Execution::kWorker, true, &Api::CreateReplay,
-           /*accepts_csv=*/true);
+  AddRoute("GET", "/v1/sessions/{id}/suggestions", Execution::kWorker, Scope::kRead,
+           &Api::ListSuggestions, {.read_audit = "suggestions.read"});
+  AddRoute("GET", "/v1/sessions/{id}/suggestions/{sid}", Execution::kWorker, Scope::kRead,
+           &Api::GetSuggestion, {.read_audit = "suggestion.read"});
+  AddRoute("GET", "/v1/sessions/{id}/suggestions/{sid}/milp", Execution::kWorker, Scope::kRead,
+           &Api::GetSuggestionMilp, {.read_audit = "suggestion_milp.read"});
+  AddRoute("GET", "/v1/sessions/{id}/posterior", Execution::kWorker, Scope::kRead,
+           &Api::GetPosterior, {.read_audit = "posterior.read"});
+  AddRoute("POST", "/v1/replays", Execution::kWorker, Scope::kAdmin, &Api::CreateReplay,
+           {.accepts_csv = true});
 
   if (options_.auth == AuthMode::kNone) {
     store::Database::Lease conn = db_.Acquire();
@@ -397,30 +415,86 @@ Api::Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics,
   }
 }
 
+Api::~Api() { Shutdown(); }
+
 void Api::AddRoute(const std::string& method, const std::string& pattern, Execution exec,
-                   bool requires_auth, Method handler, bool accepts_csv) {
+                   std::optional<Scope> scope, Method handler, RouteExtras extras) {
+  // A read token must never be able to change anything: only GET routes may need just `read`.
+  assert(method == "GET" || !scope || *scope != Scope::kRead);
   Route r;
   r.method = method;
   r.pattern = pattern;
   r.execution = exec;
-  r.requires_auth = requires_auth;
-  // The router only holds the pattern-level data; dispatch goes through the member pointer.
-  r.handler = [this, handler, requires_auth, accepts_csv](const ApiRequest& req,
-                                                           const RouteParams& params) {
+  r.requires_auth = scope.has_value();
+  // The router holds the pattern-level data; Handle() dispatches through specs_ (so it learns
+  // the principal for the access log), and so does the route's own handler.
+  const std::size_t index = specs_.size();
+  specs_.push_back({scope, handler, extras});
+  r.handler = [this, index](const ApiRequest& req, const RouteParams& params) {
     Principal principal;
-    if (requires_auth) ThrowIf(Authenticate(req, &principal));
-    // After authentication, so an anonymous caller learns nothing but 401.
-    const std::string ct = req.Header("content-type");
-    if (!req.body.empty() && !IsJsonContentType(ct) && !(accepts_csv && IsCsvContentType(ct))) {
-      throw ApiError{415, "unsupported_media_type",
-                     accepts_csv ? "request bodies must be sent as Content-Type: application/json "
-                                   "or text/csv"
-                                 : "request bodies must be sent as Content-Type: application/json",
-                     "", {}};
-    }
-    return (this->*handler)(Call{req, params, principal});
+    return Dispatch(specs_[index], req, params, &principal);
   };
   router_.Add(std::move(r));
+}
+
+const Api::RouteSpec& Api::SpecOf(const Route& route) const {
+  const std::size_t index = static_cast<std::size_t>(&route - router_.routes().data());
+  assert(index < specs_.size());
+  return specs_[index];
+}
+
+std::optional<Scope> Api::RequiredScope(const Route& route) const { return SpecOf(route).scope; }
+
+SteadyTime Api::Now() const {
+  return options_.clock ? options_.clock() : std::chrono::steady_clock::now();
+}
+
+ApiResponse Api::Dispatch(const RouteSpec& spec, const ApiRequest& req, const RouteParams& params,
+                          Principal* principal) {
+  if (spec.scope) ThrowIf(Admit(req, *spec.scope, principal));
+  // After authentication, so an anonymous caller learns nothing but 401.
+  const bool accepts_csv = spec.extras.accepts_csv;
+  const std::string ct = req.Header("content-type");
+  if (!req.body.empty() && !IsJsonContentType(ct) && !(accepts_csv && IsCsvContentType(ct))) {
+    throw ApiError{415, "unsupported_media_type",
+                   accepts_csv ? "request bodies must be sent as Content-Type: application/json "
+                                 "or text/csv"
+                               : "request bodies must be sent as Content-Type: application/json",
+                   "", {}};
+  }
+  const Call call{req, params, *principal};
+  ApiResponse response = (this->*spec.handler)(call);
+  if (spec.extras.read_audit != nullptr && response.status >= 200 && response.status < 300) {
+    AuditRead(spec, call);
+  }
+  return response;
+}
+
+void Api::AuditRead(const RouteSpec& spec, const Call& call) {
+  // The resource is the most specific id in the path; the query (already validated by the
+  // handler) says which page or subject was read.
+  const auto& path = call.params.path;
+  std::optional<std::string> resource;
+  json detail = json::object();
+  if (auto sid = path.find("sid"); sid != path.end()) {
+    resource = sid->second;
+    detail["session_id"] = path.at("id");
+  } else if (auto id = path.find("id"); id != path.end()) {
+    resource = id->second;
+  }
+  if (!call.params.query.empty()) detail["query"] = call.params.query;
+  const std::optional<std::string> detail_json =
+      detail.empty() ? std::nullopt
+                     : std::optional<std::string>(
+                           detail.dump(-1, ' ', false, json::error_handler_t::replace));
+  if (!recorder_.RecordAudit({call.principal.id, spec.extras.read_audit, resource,
+                              call.request.request_id, detail_json},
+                             NowUtc())) {
+    // Data that cannot be audited is not handed out.
+    ApiError e = ApiError::Unavailable("the audit log cannot be written; retry shortly", 5);
+    e.code = "audit_unavailable";
+    throw e;
+  }
 }
 
 bool Api::NeedsWorker(const ApiRequest& request) const {
@@ -433,6 +507,7 @@ ApiResponse Api::Handle(const ApiRequest& request) {
   RouteMatch m = router_.Match(request.method, request.target);
   const std::string route_label = m.route ? m.route->pattern : "unmatched";
   ApiResponse response;
+  Principal principal;
   try {
     if (m.status == 400) {
       throw ApiError::BadRequest("invalid_query", "the query string has a malformed %-escape");
@@ -445,7 +520,7 @@ ApiResponse Api::Handle(const ApiRequest& request) {
       e.headers.push_back({"Allow", m.allow});
       throw e;
     }
-    response = m.route->handler(request, m.params);
+    response = Dispatch(SpecOf(*m.route), request, m.params, &principal);
   } catch (const ApiError& e) {
     response = e.ToResponse(request.request_id);
   } catch (const store::StoreError& e) {
@@ -461,6 +536,7 @@ ApiResponse Api::Handle(const ApiRequest& request) {
     response = ApiError{500, "internal", "internal error (see the server log)", "", {}}
                    .ToResponse(request.request_id);
   }
+  response.principal_id = principal.id;
   if (!request.request_id.empty()) response.headers.push_back({"X-Request-Id", request.request_id});
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -468,27 +544,93 @@ ApiResponse Api::Handle(const ApiRequest& request) {
   return response;
 }
 
+std::optional<ApiError> Api::Admit(const ApiRequest& request, Scope needed,
+                                   Principal* principal) {
+  if (std::optional<ApiError> e = Authenticate(request, principal)) return e;
+  int retry_after = 0;
+  if (!rate_limiter_.Admit(principal->id, Now(), &retry_after)) {
+    metrics_.RecordRejected("rate_limited");
+    char rate[32];
+    std::snprintf(rate, sizeof(rate), "%g", options_.rate_limit.requests_per_second);
+    return ApiError{429, "rate_limited",
+                    "principal '" + principal->name + "' is over its request rate (" + rate +
+                        " per second, bursts of " + std::to_string(options_.rate_limit.burst) +
+                        "); retry after " + std::to_string(retry_after) + " s",
+                    "", {{"Retry-After", std::to_string(retry_after)}}};
+  }
+  if (!Satisfies(principal->scope, needed)) {
+    const std::string need = ToString(needed);
+    ApiError e{403, "insufficient_scope",
+               std::string("this request needs a token with scope '") + need +
+                   "'; this token's scope is '" + ToString(principal->scope) + "'",
+               "", {{"WWW-Authenticate",
+                     "Bearer error=\"insufficient_scope\", scope=\"" + need + "\""}}};
+    e.details = {{"required_scope", need}, {"token_scope", ToString(principal->scope)}};
+    return e;
+  }
+  return std::nullopt;
+}
+
 std::optional<ApiError> Api::Authenticate(const ApiRequest& request, Principal* principal) {
   if (options_.auth == AuthMode::kNone) {
-    *principal = {dev_principal_id_, options_.dev_principal};
+    *principal = {dev_principal_id_, options_.dev_principal, Scope::kAdmin, ""};
     return std::nullopt;
   }
+  const SteadyTime now = Now();
+  // An address with too many recent failures is refused before its token is even looked at.
+  if (const int retry_after = auth_failures_.RetryAfterSeconds(request.peer_address, now)) {
+    metrics_.RecordRejected("auth_failures");
+    return ApiError{429, "too_many_requests",
+                    "too many failed authentications from this address; retry after " +
+                        std::to_string(retry_after) + " s",
+                    "", {{"Retry-After", std::to_string(retry_after)}}};
+  }
   const std::string header = request.Header("authorization");
+  // No credentials at all is not a guess: 401, but neither counted nor logged.
   if (header.empty()) return ApiError::Unauthorized("missing 'Authorization: Bearer <token>'");
+  // Every presented credential that fails is counted against the address and logged (bounded
+  // by AuthFailureLimiter). Never the token: at most its public id, for a known token.
+  const auto fail = [&](const std::string& reason, ApiError error,
+                        const std::string& token_id = "") {
+    json context = {{"request_id", request.request_id}};
+    if (!token_id.empty()) context["token_id"] = token_id;
+    auth_failures_.RecordFailure(request.peer_address, reason, context, now);
+    return std::optional<ApiError>(std::move(error));
+  };
   std::string scheme = header.substr(0, 7);
   for (char& c : scheme) c = static_cast<char>(std::tolower(c));
-  if (scheme != "bearer ") return ApiError::Unauthorized("the Authorization scheme must be Bearer");
+  if (scheme != "bearer ") {
+    return fail("scheme", ApiError::Unauthorized("the Authorization scheme must be Bearer"));
+  }
   std::optional<service::ParsedToken> parsed = service::ParseToken(header.substr(7));
-  if (!parsed) return ApiError::Unauthorized("invalid bearer token");
+  if (!parsed) return fail("malformed", ApiError::Unauthorized("invalid bearer token"));
   std::optional<store::TokenRow> row;
   {
     store::Database::Lease conn = db_.Acquire();
     row = store::FindToken(*conn, parsed->token_id);
   }
-  if (!row || row->revoked || !service::ConstantTimeEquals(row->secret_sha256, parsed->secret_sha256)) {
-    return ApiError::Unauthorized("invalid bearer token");
+  // Unknown id and wrong secret look the same to the client.
+  if (!row) return fail("unknown_token", ApiError::Unauthorized("invalid bearer token"));
+  if (!service::ConstantTimeEquals(row->secret_sha256, parsed->secret_sha256)) {
+    return fail("wrong_secret", ApiError::Unauthorized("invalid bearer token"), row->token_id);
   }
-  *principal = {row->principal_id, row->principal_name};
+  // The caller holds the real token from here on: say what is wrong with it.
+  const std::string wall_now = NowUtc();
+  if (row->revoked) {
+    return fail("revoked", ApiError::Unauthorized("this bearer token was revoked"), row->token_id);
+  }
+  if (row->expires_at && *row->expires_at <= wall_now) {
+    return fail("expired",
+                ApiError::Unauthorized("this bearer token expired at " + *row->expires_at),
+                row->token_id);
+  }
+  const std::optional<Scope> scope = ParseScope(row->scope);
+  if (!scope) {  // the schema's CHECK makes this unreachable
+    LogError("token with an unknown scope", {{"token_id", row->token_id}, {"scope", row->scope}});
+    return ApiError{500, "internal", "internal error (see the server log)", "", {}};
+  }
+  *principal = {row->principal_id, row->principal_name, *scope, row->token_id};
+  recorder_.TouchToken(row->token_id, wall_now, now);
   return std::nullopt;
 }
 

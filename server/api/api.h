@@ -1,9 +1,14 @@
 // Api: the v1 REST resources over a Database, without sockets.
 //
 // Handle() does everything a request needs after the bytes have arrived: routing (404/405),
-// authentication (401), content-type checks (415), body decoding and validation (400/422),
-// the handler's one transaction, error rendering, metrics. The HTTP layer only asks
-// NeedsWorker() to decide whether to run Handle() on the worker pool or inline.
+// authentication (401; 429 for an address with too many failures), the principal's request
+// rate (429), the route's scope (403), content-type checks (415), body decoding and validation
+// (400/422), the handler's one transaction, the read audit, error rendering, metrics. The HTTP
+// layer only asks NeedsWorker() to decide whether to run Handle() on the worker pool or inline.
+//
+// Each route names in its table entry the scope a token needs (scope.h) and, for reads of a
+// session's data, the audit action; the audit row and the token's last-used time are written
+// off the request's path by an AccessRecorder (access_recorder.h).
 //
 // The suggestion, posterior and replay routes need the ADMETS advisor (the trained artifacts,
 // loaded once at startup); without one they answer 503 `models_unavailable`.
@@ -18,9 +23,12 @@
 #include <string>
 
 #include "models/model_type.h"
+#include "server/api/access_recorder.h"
 #include "server/api/api_types.h"
 #include "server/api/metrics.h"
+#include "server/api/rate_limits.h"
 #include "server/api/router.h"
+#include "server/api/scope.h"
 #include "server/service/admets_advisor.h"
 #include "server/store/database.h"
 
@@ -44,12 +52,29 @@ struct ApiOptions {
   int max_replay_rows = 20000;
   int max_replay_proposals = 1000;
   int max_concurrent_replays = 1;
+  // Requests per principal (a token bucket; 429 rate_limited beyond it).
+  RateLimiter::Options rate_limit{};
+  // Failed authentications per client address (429 too_many_requests beyond them).
+  AuthFailureLimiter::Options auth_failures{};
+  // The read-audit rows and token last-used times, written in batches off the request path.
+  AccessRecorder::Options access_recorder{};
+  // The clock of the limits and of last_used_at's granularity; null: steady_clock::now.
+  Clock clock{};
   bool IsValid(std::string* why) const;
 };
 
 struct Principal {
   std::int64_t id = 0;
   std::string name;
+  Scope scope = Scope::kAdmin;
+  std::string token_id;  // empty with AuthMode::kNone
+};
+
+// What an Api route's table entry says beyond method, pattern, execution and scope.
+struct RouteExtras {
+  bool accepts_csv = false;
+  // Audit action of a successful read of a session's data ("session.read"); null: none.
+  const char* read_audit = nullptr;
 };
 
 class Api {
@@ -59,9 +84,17 @@ class Api {
   Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics, ApiOptions options,
       const service::AdmetsAdvisor* advisor = nullptr);
 
+  ~Api();
+
   ApiResponse Handle(const ApiRequest& request);
   bool NeedsWorker(const ApiRequest& request) const;
   const Router& router() const { return router_; }
+  // The scope `route` (one of router().routes()) needs; std::nullopt for the public ones.
+  std::optional<Scope> RequiredScope(const Route& route) const;
+  // Blocks until every read audit and last-used time queued so far is committed.
+  bool FlushAccessRecords() { return recorder_.Flush(); }
+  // Writes what is queued and stops the background writer: call before closing the database.
+  void Shutdown() { recorder_.Stop(); }
 
  private:
   struct Call {
@@ -70,10 +103,23 @@ class Api {
     Principal principal;
   };
   using Method = ApiResponse (Api::*)(const Call&);
+  struct RouteSpec {
+    std::optional<Scope> scope;  // std::nullopt: public (no token)
+    Method handler = nullptr;
+    RouteExtras extras;
+  };
+  static constexpr std::optional<Scope> kPublic = std::nullopt;
   void AddRoute(const std::string& method, const std::string& pattern, Execution exec,
-                bool requires_auth, Method handler, bool accepts_csv = false);
-
+                std::optional<Scope> scope, Method handler, RouteExtras extras = {});
+  const RouteSpec& SpecOf(const Route& route) const;
+  // Authentication, rate, scope, content type, the handler, the read audit. Sets *principal as
+  // soon as the token is known to be valid.
+  ApiResponse Dispatch(const RouteSpec& spec, const ApiRequest& request, const RouteParams& params,
+                       Principal* principal);
+  std::optional<ApiError> Admit(const ApiRequest& request, Scope needed, Principal* principal);
   std::optional<ApiError> Authenticate(const ApiRequest& request, Principal* principal);
+  void AuditRead(const RouteSpec& spec, const Call& call);
+  SteadyTime Now() const;
 
   ApiResponse Healthz(const Call& call);
   ApiResponse Readyz(const Call& call);
@@ -102,6 +148,10 @@ class Api {
   std::int64_t dev_principal_id_ = 0;
   const service::AdmetsAdvisor* advisor_ = nullptr;
   std::atomic<int> replays_running_{0};
+  std::vector<RouteSpec> specs_;  // parallel to router_.routes()
+  RateLimiter rate_limiter_;
+  AuthFailureLimiter auth_failures_;
+  AccessRecorder recorder_;
 };
 
 // "2026-12-13T07:20:00.123Z"

@@ -8,7 +8,8 @@
 namespace safetune::cli {
 
 std::optional<ParsedArgs> ParsedArgs::Parse(const std::vector<std::string>& argv,
-                                            const std::vector<FlagSpec>& specs, std::string* why) {
+                                            const std::vector<FlagSpec>& specs, std::string* why,
+                                            std::size_t max_positional) {
   ParsedArgs out;
   for (const FlagSpec& s : specs) {
     if (!s.default_value.empty()) out.values_[s.name] = s.default_value;
@@ -20,6 +21,10 @@ std::optional<ParsedArgs> ParsedArgs::Parse(const std::vector<std::string>& argv
       continue;
     }
     if (a.rfind("--", 0) != 0) {
+      if (out.positional_.size() < max_positional) {
+        out.positional_.push_back(a);
+        continue;
+      }
       *why = "unexpected argument '" + a + "'";
       return std::nullopt;
     }

@@ -30,9 +30,11 @@ struct FlagSpec {
 class ParsedArgs {
  public:
   // Returns std::nullopt and sets *why on an unknown flag, a missing value or a stray argument.
-  // `--help` is always accepted and reported by help_requested().
+  // `--help` is always accepted and reported by help_requested(). Up to `max_positional`
+  // arguments that are not flags (e.g. `token revoke ID`) are kept, in order, in positional().
   static std::optional<ParsedArgs> Parse(const std::vector<std::string>& argv,
-                                         const std::vector<FlagSpec>& specs, std::string* why);
+                                         const std::vector<FlagSpec>& specs, std::string* why,
+                                         std::size_t max_positional = 0);
 
   bool help_requested() const { return help_; }
   // True when the flag was given on the command line or has a non-empty default.
@@ -42,9 +44,11 @@ class ParsedArgs {
   // Numeric accessors: std::nullopt and *why set when the value is absent or not a number.
   std::optional<long long> GetInt(const std::string& name, std::string* why) const;
   std::optional<double> GetDouble(const std::string& name, std::string* why) const;
+  const std::vector<std::string>& positional() const { return positional_; }
 
  private:
   std::map<std::string, std::string> values_;
+  std::vector<std::string> positional_;
   bool help_ = false;
 };
 

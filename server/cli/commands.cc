@@ -9,7 +9,10 @@ const std::vector<Command>& AllCommands() {
   static const std::vector<Command> kCommands = {
       {{"serve"}, "run the HTTP service", &RunServe},
       {{"migrate"}, "apply the database migrations and exit", &RunMigrate},
+      {{"token"}, "manage bearer tokens: create, list, revoke", &RunToken},
       {{"token", "create"}, "create a principal's bearer token (printed once)", &RunTokenCreate},
+      {{"token", "list"}, "list the tokens: scope, expiry, last use (never a secret)", &RunTokenList},
+      {{"token", "revoke"}, "revoke a token at once", &RunTokenRevoke},
       {{"replay"}, "replay a policy on a dataset subject's simulated twin", &RunReplay},
       {{"sim", "aircraft", "trim"}, "GTM T2 level-flight trim (optionally damaged)", &RunSimAircraftTrim},
       {{"sim", "aircraft", "modes"}, "GTM T2 linear modes at a trim", &RunSimAircraftModes},

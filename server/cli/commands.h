@@ -30,7 +30,10 @@ int RunCli(int argc, char** argv);
 // ---- commands (one file each) ----
 int RunServe(const std::vector<std::string>& args);        // serve_command.cc
 int RunMigrate(const std::vector<std::string>& args);      // migrate_command.cc
+int RunToken(const std::vector<std::string>& args);        // token_command.cc (usage)
 int RunTokenCreate(const std::vector<std::string>& args);  // token_command.cc
+int RunTokenList(const std::vector<std::string>& args);    // token_command.cc
+int RunTokenRevoke(const std::vector<std::string>& args);  // token_command.cc
 int RunReplay(const std::vector<std::string>& args);       // replay_command.cc
 int RunSimAircraftTrim(const std::vector<std::string>& args);   // sim_aircraft_command.cc
 int RunSimAircraftModes(const std::vector<std::string>& args);  // sim_aircraft_command.cc

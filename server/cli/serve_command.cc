@@ -1,4 +1,5 @@
 // `safetune serve`: the HTTP service on an embedded SQLite file.
+#include <algorithm>
 #include <iostream>
 
 #include "server/api/api.h"
@@ -26,6 +27,12 @@ const std::vector<FlagSpec> kServeFlags = {
     {"auth", "token|none", "token", "bearer tokens, or none (local development only)"},
     {"models", "DIR", "", "directory of the trained models (default: the shipped ones)"},
     {"quiet", "", "", "no access log lines (warnings and errors are still logged)"},
+    {"first-token-file", "PATH", "",
+     "where the first admin token of an empty database is written, mode 0600 (default: "
+     "<db>.admin-token)"},
+    {"print-first-token", "", "", "print the first admin token on stdout instead (it ends up in logs)"},
+    {"rate-limit", "RPS", "200", "requests per second per principal, 429 beyond (0: no limit)"},
+    {"rate-burst", "N", "400", "requests a principal may send at once"},
 };
 
 bool ParseListen(const std::string& s, std::string* host, unsigned short* port, std::string* why) {
@@ -83,7 +90,9 @@ int RunServe(const std::vector<std::string>& argv) {
   auto queue_limit = workers ? args->GetInt("queue-limit", &why) : std::nullopt;
   auto max_body = queue_limit ? args->GetInt("max-body", &why) : std::nullopt;
   auto read_timeout = max_body ? args->GetInt("read-timeout-ms", &why) : std::nullopt;
-  if (!read_timeout) {
+  auto rate_limit = read_timeout ? args->GetDouble("rate-limit", &why) : std::nullopt;
+  auto rate_burst = rate_limit ? args->GetInt("rate-burst", &why) : std::nullopt;
+  if (!rate_burst) {
     std::cerr << "safetune serve: " << why << "\n";
     return 2;
   }
@@ -98,7 +107,16 @@ int RunServe(const std::vector<std::string>& argv) {
   server_options.access_log = !args->Has("quiet");
   http::WorkerPool::Options pool_options{static_cast<int>(*workers),
                                          static_cast<int>(*queue_limit)};
-  if (!server_options.IsValid(&why) || !pool_options.IsValid(&why)) {
+  api::ApiOptions api_options;
+  api_options.auth = auth == "none" ? api::AuthMode::kNone : api::AuthMode::kToken;
+  api_options.rate_limit.requests_per_second = *rate_limit;
+  api_options.rate_limit.burst = static_cast<int>(std::clamp<long long>(*rate_burst, 0, 1 << 30));
+  if (args->Has("print-first-token") && args->Has("first-token-file")) {
+    std::cerr << "safetune serve: give --first-token-file or --print-first-token, not both\n";
+    return 2;
+  }
+  if (!server_options.IsValid(&why) || !pool_options.IsValid(&why) ||
+      !api_options.IsValid(&why)) {
     std::cerr << "safetune serve: " << why << "\n";
     return 2;
   }
@@ -116,15 +134,30 @@ int RunServe(const std::vector<std::string>& argv) {
   LogInfo("database ready", {{"db", db_options.path}, {"schema", migrations.BriefReport()}});
 
   if (auth == "token") {
-    std::optional<std::string> first = IssueFirstTokenIfNone(*db, "admin", &why);
-    if (!why.empty()) {
-      std::cerr << "safetune serve: " << why << "\n";
+    // The first token never goes to stdout unless asked: stdout ends up in container logs.
+    const bool print = args->Has("print-first-token");
+    const std::string token_file = args->Has("first-token-file")
+                                       ? args->Get("first-token-file")
+                                       : db_options.path + ".admin-token";
+    const FirstTokenSummary first = IssueFirstTokenIfNone(
+        *db, "admin", [&](const std::string& token, std::string* deliver_why) {
+          if (print) {
+            std::cout << "First access token for principal 'admin' (shown once, store it now):\n"
+                      << token << "\n"
+                      << std::flush;
+            return true;
+          }
+          return WriteSecretFile(token_file, token + "\n", deliver_why);
+        });
+    if (first.status == FirstTokenStatus::kFailed) {
+      LogError("cannot issue the first access token", {{"error", first.message}});
+      std::cerr << "safetune serve: " << first.message << "\n";
       return 1;
     }
-    if (first) {
-      std::cout << "First access token for principal 'admin' (shown once, store it now):\n"
-                << *first << "\n"
-                << std::flush;
+    if (first.status == FirstTokenStatus::kIssued && !print) {
+      LogInfo("first access token written",
+              {{"path", token_file}, {"principal", "admin"}, {"scope", "admin"},
+               {"hint", "read it, store it elsewhere, delete the file"}});
     }
   } else {
     LogWarn("AUTHENTICATION IS DISABLED (--auth none): every request acts as principal "
@@ -153,8 +186,6 @@ int RunServe(const std::vector<std::string>& argv) {
 
   const ModelTypeRegistry registry = ModelTypeRegistry::BuiltIn();
   api::Metrics metrics;
-  api::ApiOptions api_options;
-  api_options.auth = auth == "none" ? api::AuthMode::kNone : api::AuthMode::kToken;
   api::Api api(*db, registry, metrics, api_options, &advisor);
   http::WorkerPool pool(pool_options);
   http::HttpServer server(server_options, api, pool, metrics);
@@ -167,8 +198,11 @@ int RunServe(const std::vector<std::string>& argv) {
                         {"port", server.port()},
                         {"workers", pool_options.threads},
                         {"io_threads", server_options.io_threads},
-                        {"auth", auth}});
+                        {"auth", auth},
+                        {"rate_limit", *rate_limit},
+                        {"rate_burst", *rate_burst}});
   server.Run();
+  api.Shutdown();  // writes the queued read audits before the database closes
   db.reset();  // closes every SQLite connection (checkpointing the WAL)
   LogInfo("stopped cleanly");
   return 0;

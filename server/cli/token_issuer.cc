@@ -1,5 +1,13 @@
 #include "server/cli/token_issuer.h"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <vector>
+
 #include "server/api/api.h"
 #include "server/service/crypto.h"
 #include "server/store/repository.h"
@@ -7,23 +15,34 @@
 namespace safetune::cli {
 
 namespace {
-std::string IssueInTransaction(store::Connection& conn, const std::string& principal,
+std::string IssueInTransaction(store::Connection& conn, const TokenSpec& spec,
                                const std::string& action) {
   const std::string now = api::NowUtc();
-  const store::PrincipalRow p = store::UpsertPrincipal(conn, principal, now);
+  const store::PrincipalRow p = store::UpsertPrincipal(conn, spec.principal, now);
   const service::IssuedToken t = service::IssueToken();
-  store::InsertToken(conn, t.token_id, p.id, t.secret_sha256, now);
-  store::AppendAudit(conn, {p.id, action, "token:" + t.token_id, std::nullopt, std::nullopt}, now);
+  store::NewToken row;
+  row.token_id = t.token_id;
+  row.principal_id = p.id;
+  row.secret_sha256 = t.secret_sha256;
+  row.name = spec.label;
+  row.scope = api::ToString(spec.scope);
+  row.expires_at = spec.expires_at;
+  store::InsertToken(conn, row, now);
+  nlohmann::json detail = {{"scope", row.scope},
+                           {"expires_at", spec.expires_at ? nlohmann::json(*spec.expires_at)
+                                                          : nlohmann::json(nullptr)}};
+  store::AppendAudit(conn, {p.id, action, "token:" + t.token_id, std::nullopt, detail.dump()},
+                     now);
   return t.token;
 }
 }  // namespace
 
-std::optional<std::string> IssueToken(store::Database& db, const std::string& principal,
+std::optional<std::string> IssueToken(store::Database& db, const TokenSpec& spec,
                                       std::string* why) {
   try {
     store::Database::Lease conn = db.Acquire();
     store::WriteTransaction tx(conn);
-    std::string token = IssueInTransaction(*conn, principal, "token.create");
+    std::string token = IssueInTransaction(*conn, spec, "token.create");
     tx.Commit();
     return token;
   } catch (const store::StoreError& e) {
@@ -32,22 +51,95 @@ std::optional<std::string> IssueToken(store::Database& db, const std::string& pr
   }
 }
 
-std::optional<std::string> IssueFirstTokenIfNone(store::Database& db, const std::string& principal,
-                                                 std::string* why) {
-  why->clear();
+std::optional<std::string> IssueToken(store::Database& db, const std::string& principal,
+                                      std::string* why) {
+  return IssueToken(db, TokenSpec{principal, std::nullopt, api::Scope::kAdmin, std::nullopt}, why);
+}
+
+std::optional<std::optional<std::chrono::seconds>> ParseLifetime(const std::string& text,
+                                                                 std::string* why) {
+  if (text == "never") return std::optional<std::chrono::seconds>();
+  const auto bad = [&] {
+    *why = "expiry must look like 90d, 12h or never, got '" + text + "'";
+    return std::nullopt;
+  };
+  if (text.size() < 2 || text.size() > 6) return bad();
+  const char unit = text.back();
+  if (unit != 'd' && unit != 'h') return bad();
+  long long n = 0;
+  for (std::size_t i = 0; i + 1 < text.size(); ++i) {
+    if (text[i] < '0' || text[i] > '9') return bad();
+    n = n * 10 + (text[i] - '0');
+  }
+  const long long hours = unit == 'd' ? n * 24 : n;
+  if (hours < 1 || hours > 3650LL * 24) {
+    *why = "expiry must be between 1h and 3650d, got '" + text + "'";
+    return std::nullopt;
+  }
+  return std::optional<std::chrono::seconds>(std::chrono::hours(hours));
+}
+
+FirstTokenSummary IssueFirstTokenIfNone(store::Database& db, const std::string& principal,
+                                        const TokenDelivery& deliver) {
+  FirstTokenSummary summary;
   try {
     store::Database::Lease conn = db.Acquire();
     store::WriteTransaction tx(conn);
     store::Statement count = conn->Prepare("SELECT count(*) FROM tokens");
     count.Step();
-    if (count.Int(0) > 0) return std::nullopt;
-    std::string token = IssueInTransaction(*conn, principal, "token.create_first");
+    if (count.Int(0) > 0) {
+      summary.status = FirstTokenStatus::kNotNeeded;
+      return summary;
+    }
+    const std::string token = IssueInTransaction(
+        *conn, TokenSpec{principal, "first admin token", api::Scope::kAdmin, std::nullopt},
+        "token.create_first");
+    if (!deliver(token, &summary.message)) return summary;  // rolls back
     tx.Commit();
-    return token;
+    summary.status = FirstTokenStatus::kIssued;
   } catch (const store::StoreError& e) {
-    *why = e.what();
-    return std::nullopt;
+    summary.message = e.what();
   }
+  return summary;
+}
+
+bool WriteSecretFile(const std::filesystem::path& path, const std::string& text,
+                     std::string* why) {
+  const std::string target = path.string();
+  std::vector<char> tmp(target.begin(), target.end());
+  for (char c : std::string(".XXXXXX")) tmp.push_back(c);
+  tmp.push_back('\0');
+  const int fd = mkstemp(tmp.data());  // O_EXCL, mode 0600
+  if (fd < 0) {
+    *why = "cannot create a file next to " + target + ": " + std::strerror(errno);
+    return false;
+  }
+  const auto fail = [&](const std::string& what) {
+    *why = what + " " + target + ": " + std::strerror(errno);
+    ::close(fd);
+    ::unlink(tmp.data());
+    return false;
+  };
+  if (::fchmod(fd, S_IRUSR | S_IWUSR) != 0) return fail("cannot chmod 0600");
+  std::size_t done = 0;
+  while (done < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return fail("cannot write");
+    done += static_cast<std::size_t>(n);
+  }
+  if (::fsync(fd) != 0) return fail("cannot fsync");
+  if (::close(fd) != 0) {
+    *why = "cannot close " + target + ": " + std::strerror(errno);
+    ::unlink(tmp.data());
+    return false;
+  }
+  if (::rename(tmp.data(), target.c_str()) != 0) {
+    *why = "cannot rename to " + target + ": " + std::strerror(errno);
+    ::unlink(tmp.data());
+    return false;
+  }
+  return true;
 }
 
 }  // namespace safetune::cli

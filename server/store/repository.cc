@@ -14,24 +14,73 @@ PrincipalRow UpsertPrincipal(Connection& db, const std::string& name, const std:
   return {st.Int(0), st.Text(1), st.Text(2)};
 }
 
-void InsertToken(Connection& db, const std::string& token_id, std::int64_t principal_id,
-                 const Blob& secret_sha256, const std::string& now) {
-  db.Prepare("INSERT INTO tokens(token_id, principal_id, secret_sha256, created_at) "
-             "VALUES (?1, ?2, ?3, ?4)")
-      .Bind(1, token_id)
-      .Bind(2, principal_id)
-      .BindBlob(3, secret_sha256)
+void InsertToken(Connection& db, const NewToken& t, const std::string& now) {
+  db.Prepare("INSERT INTO tokens(token_id, principal_id, secret_sha256, created_at, name, scope, "
+             "expires_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)")
+      .Bind(1, t.token_id)
+      .Bind(2, t.principal_id)
+      .BindBlob(3, t.secret_sha256)
       .Bind(4, now)
+      .Bind(5, t.name)
+      .Bind(6, t.scope)
+      .Bind(7, t.expires_at)
       .Run();
 }
 
+namespace {
+constexpr const char* kTokenSelect =
+    "SELECT t.token_id, t.principal_id, p.name, t.secret_sha256, t.name, t.scope, t.created_at, "
+    "t.expires_at, t.last_used_at, t.revoked_at "
+    "FROM tokens t JOIN principals p ON p.id = t.principal_id";
+
+TokenRow ReadToken(const Statement& st) {
+  TokenRow r;
+  r.token_id = st.Text(0);
+  r.principal_id = st.Int(1);
+  r.principal_name = st.Text(2);
+  r.secret_sha256 = st.Blob(3);
+  r.name = st.OptionalText(4);
+  r.scope = st.Text(5);
+  r.created_at = st.Text(6);
+  r.expires_at = st.OptionalText(7);
+  r.last_used_at = st.OptionalText(8);
+  r.revoked_at = st.OptionalText(9);
+  r.revoked = r.revoked_at.has_value();
+  return r;
+}
+}  // namespace
+
 std::optional<TokenRow> FindToken(Connection& db, const std::string& token_id) {
-  Statement st = db.Prepare(
-      "SELECT t.token_id, t.principal_id, p.name, t.secret_sha256, t.revoked_at IS NOT NULL "
-      "FROM tokens t JOIN principals p ON p.id = t.principal_id WHERE t.token_id = ?1");
+  Statement st = db.Prepare(std::string(kTokenSelect) + " WHERE t.token_id = ?1");
   st.Bind(1, token_id);
   if (!st.Step()) return std::nullopt;
-  return TokenRow{st.Text(0), st.Int(1), st.Text(2), st.Blob(3), st.Int(4) != 0};
+  return ReadToken(st);
+}
+
+std::vector<TokenRow> ListTokens(Connection& db) {
+  Statement st = db.Prepare(std::string(kTokenSelect) + " ORDER BY t.created_at, t.rowid");
+  std::vector<TokenRow> out;
+  while (st.Step()) out.push_back(ReadToken(st));
+  return out;
+}
+
+bool RevokeToken(Connection& db, const std::string& token_id, const std::string& now) {
+  db.Prepare("UPDATE tokens SET revoked_at = ?2 WHERE token_id = ?1 AND revoked_at IS NULL")
+      .Bind(1, token_id)
+      .Bind(2, now)
+      .Run();
+  if (db.Changes() > 0) return true;
+  Statement st = db.Prepare("SELECT 1 FROM tokens WHERE token_id = ?1");
+  st.Bind(1, token_id);
+  return st.Step();
+}
+
+void RecordTokenUse(Connection& db, const std::string& token_id, const std::string& at) {
+  db.Prepare("UPDATE tokens SET last_used_at = ?2 "
+             "WHERE token_id = ?1 AND (last_used_at IS NULL OR last_used_at < ?2)")
+      .Bind(1, token_id)
+      .Bind(2, at)
+      .Run();
 }
 
 namespace {

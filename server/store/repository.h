@@ -23,16 +23,36 @@ struct PrincipalRow {
 };
 // Inserts a principal, or returns the existing one of that name.
 PrincipalRow UpsertPrincipal(Connection& db, const std::string& name, const std::string& now);
-void InsertToken(Connection& db, const std::string& token_id, std::int64_t principal_id,
-                 const Blob& secret_sha256, const std::string& now);
+// A token as stored (0001 + 0003). Times are ISO-8601 UTC text; scope is read | clinician | admin.
+struct NewToken {
+  std::string token_id;
+  std::int64_t principal_id = 0;
+  Blob secret_sha256;
+  std::optional<std::string> name;        // a human label
+  std::string scope;
+  std::optional<std::string> expires_at;  // std::nullopt: never
+};
+void InsertToken(Connection& db, const NewToken& token, const std::string& now);
 struct TokenRow {
   std::string token_id;
   std::int64_t principal_id = 0;
   std::string principal_name;
   Blob secret_sha256;
   bool revoked = false;
+  std::optional<std::string> name;
+  std::string scope;
+  std::string created_at;
+  std::optional<std::string> expires_at;
+  std::optional<std::string> last_used_at;
+  std::optional<std::string> revoked_at;
 };
 std::optional<TokenRow> FindToken(Connection& db, const std::string& token_id);
+// Every token, oldest first.
+std::vector<TokenRow> ListTokens(Connection& db);
+// Sets revoked_at unless already set; false when there is no such token.
+bool RevokeToken(Connection& db, const std::string& token_id, const std::string& now);
+// last_used_at = `at` unless it is already later.
+void RecordTokenUse(Connection& db, const std::string& token_id, const std::string& at);
 
 // ---- sessions ----
 struct SessionRow {

@@ -1,6 +1,7 @@
 set(server_test_sources
   api_test.cc
   args_test.cc
+  auth_test.cc
   crypto_test.cc
   http_server_test.cc
   json_input_test.cc

@@ -45,6 +45,7 @@ class ApiTest : public ::testing::Test {
     return Body(r).at("id");
   }
   std::int64_t Count(const std::string& table) {
+    EXPECT_TRUE(api_->FlushAccessRecords());  // the read audits are written in the background
     store::Database::Lease c = db_->Acquire();
     store::Statement st = c->Prepare("SELECT count(*) FROM " + table);
     st.Step();
@@ -83,7 +84,8 @@ TEST_F(ApiTest, CreateFillsDefaultsAndGetReturnsTheSameResource) {
   ApiResponse g = Call("GET", "/v1/sessions/" + s.at("id").get<std::string>());
   ASSERT_EQ(g.status, 200);
   EXPECT_EQ(Body(g), s);
-  EXPECT_EQ(Count("audit_log"), 3) << "two token.create entries and one session.create";
+  EXPECT_EQ(Count("audit_log"), 4)
+      << "two token.create entries, one session.create and the GET's session.read";
 }
 
 TEST_F(ApiTest, GetOrCreateByName) {
@@ -302,14 +304,14 @@ TEST_F(ApiTest, PatchChangesLimitsWithAnAuditEntryAndArchiveFreezesTheSession) {
   EXPECT_EQ(Body(p).at("safety").at("epsilon"), 0.2);
   EXPECT_EQ(Body(p).at("safety").at("max_step"), 0.5);
   EXPECT_EQ(Body(Call("GET", "/v1/sessions/" + id)).at("safety").at("epsilon"), 0.2);
-  const std::int64_t audits = Count("audit_log");
+  const std::int64_t audits = Count("audit_log WHERE action NOT LIKE '%.read'");
   ApiResponse bad = Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"epsilon": 0.9}})");
   EXPECT_EQ(bad.status, 422);
   EXPECT_EQ(Field(bad), "safety.epsilon");
   EXPECT_EQ(Call("PATCH", "/v1/sessions/" + id, R"({"lambda": 2})").status, 400);
   EXPECT_EQ(Call("PATCH", "/v1/sessions/" + id, R"({})").status, 400);
   EXPECT_EQ(Body(Call("GET", "/v1/sessions/" + id)).at("safety").at("epsilon"), 0.2);
-  EXPECT_EQ(Count("audit_log"), audits);
+  EXPECT_EQ(Count("audit_log WHERE action NOT LIKE '%.read'"), audits) << "refused PATCHes";
 
   ApiResponse a = Call("POST", "/v1/sessions/" + id + "/archive");
   ASSERT_EQ(a.status, 200) << a.body;

@@ -426,6 +426,8 @@ TEST_F(SuggestionsTest, RestartReproducesTheNextSuggestion) {
 // ---- property: 1000 random sessions and histories -------------------------------------------
 
 TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
+  // About 6000 requests as fast as the machine allows: no per-principal rate limit here.
+  Open(":memory:", {.auth = AuthMode::kNone, .rate_limit = {.requests_per_second = 0.0}});
   std::mt19937_64 rng(20261213);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   const std::vector<std::string> policies = {"meta", "bao", "safeopt", "uncertainty",
