@@ -10,7 +10,8 @@ set(safetune_integration_tests
   ops
   crash
   suggestions
-  bench_cli)
+  bench_cli
+  tokens)
 
 foreach(name IN LISTS safetune_integration_tests)
   add_test(NAME integration_${name}

@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
-# Authentication over real HTTP: the first token printed by `serve`, missing / malformed / wrong
-# tokens (401), a second principal from `safetune token create` that cannot see the first one's
-# sessions (404, and not in its lists), and --auth none.
+# Authentication over real HTTP: the first token `serve` writes to <db>.admin-token, missing /
+# malformed / wrong tokens (401), a second principal from `safetune token create` that cannot see
+# the first one's sessions (404, and not in its lists), and --auth none. Scopes, expiry,
+# revocation and the limits are in tokens.sh.
 source "$(dirname "$0")/lib.sh" "$1"
 
 start_server --quiet
-[[ "$TOKEN" =~ ^st_[0-9a-f]{16}_[0-9a-f]{64}$ ]] || fail "no first token on stdout: $(cat "$SERVER_OUT")"
+[[ "$TOKEN" =~ ^st_[0-9a-f]{16}_[0-9a-f]{64}$ ]] || fail "no first token in the token file: $(cat "$SERVER_ERR")"
+ok
+expect_eq "$FIRST_TOKEN_FILE" "$DB.admin-token" "the first token's file"
+grep -q 'st_' "$SERVER_OUT" "$SERVER_ERR" && fail "the first token was printed or logged"
 ok
 ADMIN="$TOKEN"
 S="$(create_session rat-1)"
@@ -106,9 +110,11 @@ ok
 # A restart keeps the tokens and prints no new first token.
 stop_server
 expect_eq "$EXIT_CODE" 0 "exit code after SIGTERM"
+FIRST_SUM="$(sha256sum "$DB.admin-token")"
 start_server --quiet
-grep -q '^st_' "$SERVER_OUT" && fail "a second first token was printed on restart"
+[[ -z "$FIRST_TOKEN_FILE" ]] || fail "a second first token was issued on restart"
 ok
+expect_eq "$(sha256sum "$DB.admin-token")" "$FIRST_SUM" "the first token's file after a restart"
 AUTH_TOKEN="$ADMIN"
 req GET "/v1/sessions/$S"
 expect_status 200
@@ -118,6 +124,8 @@ stop_server
 DB="$WORK/dev.db"
 start_server --auth none
 grep -q '^st_' "$SERVER_OUT" && fail "--auth none printed a token"
+ok
+[[ ! -e "$DB.admin-token" ]] || fail "--auth none wrote a token file"
 ok
 log_has 'AUTHENTICATION IS DISABLED'
 AUTH_TOKEN=""

@@ -22,6 +22,7 @@ WORK="$(mktemp -d "${TMPDIR:-/tmp}/safetune-it.XXXXXX")"
 DB="$WORK/test.db"
 CHECKS=0
 SERVER_PID=""
+FIRST_TOKEN_FILE=""
 SERVER_N=0
 ALL_PIDS=()
 STATUS=""
@@ -66,8 +67,10 @@ finish() {
 
 # start_server [extra serve flags...]
 # Starts `safetune serve` on 127.0.0.1:0 over $DB (override with DB=...), waits (<= 15 s) for its
-# "listening" log line and sets PORT, BASE, SERVER_PID, SERVER_OUT, SERVER_ERR; TOKEN is set (and
-# made the default AUTH_TOKEN) when the server printed a first token.
+# "listening" log line and sets PORT, BASE, SERVER_PID, SERVER_OUT, SERVER_ERR. When this start
+# issued the first admin token, TOKEN is set (and made the default AUTH_TOKEN) and FIRST_TOKEN_FILE
+# names the 0600 file it was written to (the path comes from the "first access token written" log
+# line; with --print-first-token the token is read from stdout instead and FIRST_TOKEN_FILE is "").
 start_server() {
   SERVER_N=$((SERVER_N + 1))
   SERVER_OUT="$WORK/server$SERVER_N.out"
@@ -89,8 +92,15 @@ start_server() {
   done
   [[ -n "$PORT" ]] || fail "safetune serve did not log 'listening' within 15 s"
   BASE="http://127.0.0.1:$PORT"
-  local first
-  first="$(grep '^st_' "$SERVER_OUT" | head -n 1 || true)"
+  local first=""
+  FIRST_TOKEN_FILE="$(grep '"msg":"first access token written"' "$SERVER_ERR" | head -n 1 |
+    jq -r '.path' 2>/dev/null || true)"
+  if [[ -n "$FIRST_TOKEN_FILE" && "$FIRST_TOKEN_FILE" != null ]]; then
+    first="$(head -n 1 "$FIRST_TOKEN_FILE")"
+  else
+    FIRST_TOKEN_FILE=""
+    first="$(grep '^st_' "$SERVER_OUT" | head -n 1 || true)"
+  fi
   if [[ -n "$first" ]]; then
     TOKEN="$first"
     AUTH_TOKEN="$TOKEN"

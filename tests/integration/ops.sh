@@ -12,7 +12,8 @@ FRESH="$WORK/fresh.db"
 ok
 grep -q 'applied' "$WORK/m1.out" || fail "migrate did not report what it applied: $(cat "$WORK/m1.out")"
 ok
-expect_eq "$(sqlite3 "$FRESH" 'PRAGMA user_version')" 2 "user_version after migrate"
+NEWEST="$(find "$(dirname "$0")/../../migrations" -name '[0-9][0-9][0-9][0-9]_*.sql' | wc -l)"
+expect_eq "$(sqlite3 "$FRESH" 'PRAGMA user_version')" "$NEWEST" "user_version after migrate (one per migration)"
 tables="$(sqlite3 "$FRESH" "SELECT group_concat(name, ' ') FROM (SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name)")"
 expect_eq "$tables" "audit_log observations principals sessions suggestions tokens" "tables after migrate"
 "$SAFETUNE" migrate --db "$FRESH" >"$WORK/m2.out" 2>&1 || fail "second migrate: $(cat "$WORK/m2.out")"

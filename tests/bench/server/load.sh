@@ -36,8 +36,10 @@ cleanup() {
 }
 trap cleanup EXIT
 
+# --rate-limit 0: the benchmark measures the server's capacity from one principal, far above the
+# default per-principal rate (200/s); SERVER_FLAGS may set another.
 # shellcheck disable=SC2086
-"$SAFETUNE" serve --db "$WORK/bench.db" --listen 127.0.0.1:0 --quiet $SERVER_FLAGS \
+"$SAFETUNE" serve --db "$WORK/bench.db" --listen 127.0.0.1:0 --quiet --rate-limit 0 $SERVER_FLAGS \
   >"$WORK/server.out" 2>"$WORK/server.err" &
 SERVER_PID=$!
 PORT=""
@@ -49,7 +51,7 @@ for ((i = 0; i < 200; i++)); do
 done
 [[ -n "$PORT" && "$PORT" != null ]] || { echo "server did not start" >&2; exit 1; }
 SERVER_CONFIG="$(grep '"msg":"listening"' "$WORK/server.err" | head -n 1 | jq -c '{io_threads, workers}')"
-export SAFETUNE_TOKEN="$(grep '^st_' "$WORK/server.out" | head -n 1)"
+export SAFETUNE_TOKEN="$(head -n 1 "$WORK/bench.db.admin-token")"  # the first admin token (0600)
 BASE="http://127.0.0.1:$PORT"
 LOAD_BEFORE="$(cut -d" " -f1-3 /proc/loadavg)"
 SESSION="$(curl -sS -H "Authorization: Bearer $SAFETUNE_TOKEN" -H 'Content-Type: application/json' \
@@ -104,7 +106,7 @@ CPU="$(lscpu | awk -F': *' '/^Model name/ {print $2; exit}')"
   echo "Measured by \`tests/bench/server/load.sh\` on $(date -u +%Y-%m-%d) (UTC)."
   echo
   echo "- Machine: $(nproc) vCPU ($CPU), $(awk '/MemTotal/ {printf "%.0f GiB", $2 / 1048576}' /proc/meminfo) RAM, Debian $(cat /etc/debian_version), $(g++ --version | head -n 1), Release build."
-  echo "- Server: \`safetune serve --quiet${SERVER_FLAGS:+ $SERVER_FLAGS}\` $SERVER_CONFIG, SQLite WAL with synchronous=FULL, on the same 2 vCPUs as wrk."
+  echo "- Server: \`safetune serve --quiet --rate-limit 0${SERVER_FLAGS:+ $SERVER_FLAGS}\` $SERVER_CONFIG, SQLite WAL with synchronous=FULL, on the same 2 vCPUs as wrk."
   echo "- Load average before the run: $LOAD_BEFORE (other work on the machine skews the numbers)."
   echo "- Load: wrk $WRK_THREADS thread(s), $CONNECTIONS keep-alive connections, $DURATION per scenario, one session."
   echo "- Targets (issue 2): >= 3000 GET/s, >= 500 observation POSTs/s, p99 < 20 ms."
