@@ -26,13 +26,29 @@ info:
     - Paths the router does not know are a 404 (`not_found`); a known path with another method
       is a 405 (`method_not_allowed`) with an `Allow` header listing the methods it supports.
     - A full worker pool or a busy database is a 503 (`unavailable`) with `Retry-After`.
+    - **Tokens and scopes.** A token has a scope: `read` (GET only), `clinician` (also creating
+      and changing sessions, observations and suggestions) or `admin` (also `POST
+      /v1/replays`); each operation's `security` names the scope it needs. A token without it
+      gets a 403 `insufficient_scope` naming the scope needed. Tokens may expire; expired and
+      revoked tokens are a 401.
+    - **Limits.** Each principal has a request rate (a token bucket; `safetune serve
+      --rate-limit`, default 200 per second in bursts of 400); beyond it a 429 `rate_limited`
+      with `Retry-After`. A client address that presented 20 bad credentials within a minute
+      gets a 429 `too_many_requests` with `Retry-After` for every authenticated request, before
+      its token is looked at, until the oldest of those failures is a minute old.
+    - **Audit.** Every successful read of a session's data (the session, its list, its
+      observations, suggestions, a suggestion, its MILP, the posterior) is recorded in the
+      audit log with the principal and the request id. A read whose audit record cannot be
+      written is refused (503 `audit_unavailable`).
   license:
     name: Proprietary
 servers:
   - url: http://127.0.0.1:8080
     description: "`safetune serve` defaults (--listen 127.0.0.1:8080)"
+# Every operation names the token scope it needs (read < clinician < admin); the public
+# operations say `security: []`.
 security:
-  - bearerAuth: []
+  - bearerAuth: [read]
 tags:
   - name: operations
     description: Health, readiness and metrics (no authentication).
@@ -150,6 +166,7 @@ paths:
     get:
       tags: [model-types]
       operationId: listModelTypes
+      security: [{bearerAuth: [read]}]
       summary: The model types this server can run, with their parameter schemas and defaults.
       description: Takes no query parameters (any is a 400 `unknown_parameter`); never paginated.
       parameters:
@@ -168,12 +185,16 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
         '413':
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
 
@@ -181,6 +202,7 @@ paths:
     post:
       tags: [sessions]
       operationId: createSession
+      security: [{bearerAuth: [clinician]}]
       summary: Create a session (or get it back by its client-supplied name).
       description: |
         Validates every field against the model type's schema (`GET /v1/model-types`) and fills
@@ -232,6 +254,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
         '409':
@@ -251,11 +275,14 @@ paths:
           $ref: '#/components/responses/UnsupportedMediaType'
         '422':
           $ref: '#/components/responses/Unprocessable'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
     get:
       tags: [sessions]
       operationId: listSessions
+      security: [{bearerAuth: [read]}]
       summary: The caller's sessions, oldest first, optionally for one subject.
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -281,12 +308,16 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
         '413':
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
 
@@ -296,6 +327,7 @@ paths:
     get:
       tags: [sessions]
       operationId: getSession
+      security: [{bearerAuth: [read]}]
       summary: One session.
       description: Takes no query parameters (any is a 400 `unknown_parameter`).
       parameters:
@@ -314,6 +346,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -322,11 +356,14 @@ paths:
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
     patch:
       tags: [sessions]
       operationId: patchSession
+      security: [{bearerAuth: [clinician]}]
       summary: Change the clinician limits (safety spec) of an active session.
       description: |
         Members of `safety` that are present replace the stored ones; the merged spec is
@@ -356,6 +393,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -375,6 +414,8 @@ paths:
           $ref: '#/components/responses/UnsupportedMediaType'
         '422':
           $ref: '#/components/responses/Unprocessable'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
 
@@ -384,6 +425,7 @@ paths:
     post:
       tags: [sessions]
       operationId: archiveSession
+      security: [{bearerAuth: [clinician]}]
       summary: Archive a session (sessions are never deleted).
       description: |
         Idempotent: archiving an archived session returns it unchanged with 200. An archived
@@ -405,6 +447,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -413,6 +457,8 @@ paths:
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
 
@@ -422,6 +468,7 @@ paths:
     post:
       tags: [observations]
       operationId: createObservation
+      security: [{bearerAuth: [clinician]}]
       summary: Tell the outcome of a setting actually applied to the subject.
       description: |
         One durable transaction: the observation gets the next `seq` of the session.
@@ -475,6 +522,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -498,11 +547,14 @@ paths:
           $ref: '#/components/responses/UnsupportedMediaType'
         '422':
           $ref: '#/components/responses/Unprocessable'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
     get:
       tags: [observations]
       operationId: listObservations
+      security: [{bearerAuth: [read]}]
       summary: The session's observations in `seq` order.
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -522,6 +574,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -530,6 +584,8 @@ paths:
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
 
@@ -539,6 +595,7 @@ paths:
     post:
       tags: [suggestions]
       operationId: createSuggestion
+      security: [{bearerAuth: [clinician]}]
       summary: Ask for the next safe setting (ADMETS sessions).
       description: |
         Fits the session's GP to its stored observations (`completed` and `adverse`; an adverse
@@ -608,6 +665,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -643,6 +702,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Error'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           description: |
             `models_unavailable`: the server has no trained models loaded;
@@ -660,6 +721,7 @@ paths:
     get:
       tags: [suggestions]
       operationId: listSuggestions
+      security: [{bearerAuth: [read]}]
       summary: The session's suggestions in `seq` order (without their LP text).
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -679,8 +741,12 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
   /v1/sessions/{id}/suggestions/{sid}:
@@ -690,6 +756,7 @@ paths:
     get:
       tags: [suggestions]
       operationId: getSuggestion
+      security: [{bearerAuth: [read]}]
       summary: One suggestion with its provenance.
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -705,8 +772,12 @@ paths:
                 $ref: '#/components/schemas/Suggestion'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
   /v1/sessions/{id}/suggestions/{sid}/milp:
@@ -716,6 +787,7 @@ paths:
     get:
       tags: [suggestions]
       operationId: getSuggestionMilp
+      security: [{bearerAuth: [read]}]
       summary: The MILP a suggestion was computed from, in CPLEX LP format.
       description: Stored with the suggestion (policy `meta` only), so it can be re-solved offline with any LP-format solver.
       parameters:
@@ -732,6 +804,8 @@ paths:
                 type: string
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           description: '`not_found`: no such session or suggestion. `no_milp`: the suggestion was not computed by a MILP (a baseline policy).'
           headers:
@@ -741,6 +815,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Error'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
   /v1/sessions/{id}/posterior:
@@ -749,6 +825,7 @@ paths:
     get:
       tags: [suggestions]
       operationId: getPosterior
+      security: [{bearerAuth: [read]}]
       summary: The session's model on the grid, for plots (ADMETS sessions).
       description: |
         The same GP fit (same data, same seed) the next suggestion uses: per grid amplitude the
@@ -773,16 +850,21 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '422':
           $ref: '#/components/responses/Unprocessable'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
   /v1/replays:
     post:
       tags: [replays]
       operationId: createReplay
+      security: [{bearerAuth: [admin]}]
       summary: Batch replay of a policy on a dataset subject's GP twin (the `safetune replay --json` object).
       description: |
         The same computation as `safetune replay --model-type admets --json`: the twin of
@@ -832,6 +914,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
         '413':
@@ -866,6 +950,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Error'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           description: '`replay_busy` (another replay is running), `policy_unavailable` (its artifact is not loaded), `models_unavailable`, `unavailable`.'
           headers:
@@ -883,10 +969,16 @@ components:
       scheme: bearer
       bearerFormat: st_<16 hex token id>_<64 hex secret>
       description: |
-        `Authorization: Bearer st_...`. Tokens are issued by `safetune token create --name NAME`
-        (and once by `safetune serve` on an empty database, for principal `admin`); only a hash
-        of the secret is stored. `safetune serve --auth none` disables authentication for local
-        development (every request acts as principal `local-dev`).
+        `Authorization: Bearer st_...`. Tokens are issued by `safetune token create --name NAME
+        [--scope read|clinician|admin] [--expires 90d|12h|never]` (default scope `clinician`,
+        default lifetime 90 days), listed by `safetune token list` and revoked at once by
+        `safetune token revoke ID`. On an empty database `safetune serve` issues one `admin`
+        token for principal `admin` and writes it to a file readable only by its owner
+        (`<db>.admin-token`, or `--first-token-file`), never to its output unless
+        `--print-first-token`. Only a hash of the secret is stored. Every token of a principal
+        sees that principal's sessions; the scope limits what it may do (see each operation's
+        `security`). `safetune serve --auth none` disables authentication for local development
+        (every request acts as principal `local-dev` with scope `admin`).
 
   parameters:
     SessionId:
@@ -967,7 +1059,7 @@ components:
       schema:
         type: integer
     WWW-Authenticate:
-      description: Always `Bearer`.
+      description: '`Bearer` on a 401; `Bearer error="insufficient_scope", scope="clinician"` (the scope needed) on a 403.'
       schema:
         type: string
 
@@ -995,7 +1087,11 @@ components:
           example:
             error: {code: unknown_field, message: "unknown field 'subjet_id'", field: subjet_id, request_id: d89b92a36c8ab6fd}
     Unauthorized:
-      description: '`unauthenticated`: no `Authorization` header, a scheme other than Bearer, or an unknown, malformed or revoked token.'
+      description: |
+        `unauthenticated`: no `Authorization` header, a scheme other than Bearer, or an
+        unknown, malformed, expired or revoked token (an unknown token and a wrong secret get
+        the same message; an expired or revoked one says so). Every presented credential that
+        fails counts against the client's address (see `TooManyRequests`).
       headers:
         WWW-Authenticate:
           $ref: '#/components/headers/WWW-Authenticate'
@@ -1021,6 +1117,41 @@ components:
             $ref: '#/components/schemas/Error'
           example:
             error: {code: not_found, message: "no session 'ses_000000000000000000000000'", request_id: 91cb33d715abbf6f}
+    Forbidden:
+      description: |
+        `insufficient_scope`: the token is valid but its scope does not allow this operation
+        (a `read` token on anything but GET, a `clinician` token on `POST /v1/replays`).
+        `details` has `required_scope` and `token_scope`; nothing was written.
+      headers:
+        WWW-Authenticate:
+          $ref: '#/components/headers/WWW-Authenticate'
+        X-Request-Id:
+          $ref: '#/components/headers/X-Request-Id'
+      content:
+        application/json:
+          schema:
+            $ref: '#/components/schemas/Error'
+          example:
+            error: {code: insufficient_scope, message: "this request needs a token with scope 'clinician'; this token's scope is 'read'", details: {required_scope: clinician, token_scope: read}, request_id: 5f0d0c3a2b1e4d6c}
+    TooManyRequests:
+      description: |
+        Retry after `Retry-After` seconds; nothing was done. `code` is one of:
+        `rate_limited` (the principal is over its request rate: `safetune serve --rate-limit`
+        per second in bursts of `--rate-burst`, default 200 and 400, shared by all its tokens),
+        `too_many_requests` (this client address presented 20 bad credentials within the last
+        minute; every authenticated request from it is refused, even with a valid token, until
+        the oldest of them is a minute old).
+      headers:
+        Retry-After:
+          $ref: '#/components/headers/Retry-After'
+        X-Request-Id:
+          $ref: '#/components/headers/X-Request-Id'
+      content:
+        application/json:
+          schema:
+            $ref: '#/components/schemas/Error'
+          example:
+            error: {code: rate_limited, message: "principal 'dr-a' is over its request rate (200 per second, bursts of 400); retry after 1 s", request_id: 0b4c7d1e9f2a3b5c}
     MethodNotAllowed:
       description: '`method_not_allowed`: the path exists, but not with the method used; `Allow` lists the methods it has.'
       headers:
@@ -1072,7 +1203,10 @@ components:
           example:
             error: {code: invalid_value, message: "safety.epsilon must be in (0, 0.5]", field: safety.epsilon, request_id: 8b11a0ec4cb046b2}
     Unavailable:
-      description: '`unavailable`: the worker pool is full or the database is busy (or, for /readyz, not writable). Retry after `Retry-After` seconds.'
+      description: |
+        `unavailable`: the worker pool is full or the database is busy (or, for /readyz, not
+        writable); `audit_unavailable`: a read of a session's data whose audit record cannot be
+        written (the audit log is not writable). Retry after `Retry-After` seconds.
       headers:
         Retry-After:
           $ref: '#/components/headers/Retry-After'
@@ -1106,7 +1240,9 @@ components:
                 internal (500), no_safe_setting, history_changed, model_failure,
                 policy_unavailable, models_unavailable, solver_failure, no_milp,
                 too_many_rows, replay_too_large, replay_busy, invalid_dataset,
-                invalid_subject, no_true_safe_optimum, policy_failure.
+                invalid_subject, no_true_safe_optimum, policy_failure,
+                insufficient_scope (403), rate_limited (429), too_many_requests (429),
+                audit_unavailable (503).
               examples: [invalid_value]
             message:
               type: string
@@ -1120,7 +1256,7 @@ components:
               description: Equal to the `X-Request-Id` response header.
             details:
               type: object
-              description: Machine-readable detail of some codes (`no_safe_setting`).
+              description: Machine-readable detail of some codes (`no_safe_setting`, `insufficient_scope`).
 
     Status:
       type: object

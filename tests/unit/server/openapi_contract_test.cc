@@ -5,7 +5,9 @@
 // router lacks. No YAML library is available, so the `paths:` block is read with a small
 // line-based reader: path keys are indented two spaces, HTTP-method keys four.
 #include <fstream>
+#include <map>
 #include <memory>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <string>
@@ -58,6 +60,8 @@ std::string MappingKey(const std::string& line) {
 
 struct SpecPaths {
   std::set<Operation> operations;
+  // An operation's one-line `security:` value, e.g. "[{bearerAuth: [read]}]" or "[]".
+  std::map<Operation, std::string> security;
   std::vector<std::string> duplicates;
   int path_count = 0;
 };
@@ -70,6 +74,7 @@ SpecPaths ReadSpecPaths(const std::string& yaml) {
   std::string line;
   bool in_paths = false;
   std::string current_path;
+  std::optional<Operation> current_op;
   while (std::getline(in, line)) {
     if (IsBlankOrComment(line)) continue;
     const int indent = Indent(line);
@@ -81,15 +86,22 @@ SpecPaths ReadSpecPaths(const std::string& yaml) {
     if (!in_paths) continue;
     if (indent == 2) {
       current_path = MappingKey(line);
+      current_op.reset();
       if (!current_path.empty()) ++out.path_count;
     } else if (indent == 4 && !current_path.empty()) {
       const std::string key = MappingKey(line);
+      current_op.reset();
       if (kMethods.count(key) == 0) continue;  // parameters, summary, ...
       std::string method = key;
       for (char& c : method) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
-      if (!out.operations.insert({method, current_path}).second) {
+      current_op = Operation{method, current_path};
+      if (!out.operations.insert(*current_op).second) {
         out.duplicates.push_back(method + " " + current_path);
       }
+    } else if (indent == 6 && current_op && line.compare(6, 10, "security: ") == 0) {
+      std::string value = line.substr(16);
+      while (!value.empty() && (value.back() == ' ' || value.back() == '\r')) value.pop_back();
+      out.security[*current_op] = value;
     }
   }
   return out;
@@ -153,6 +165,21 @@ TEST_F(OpenApiContractTest, EverySpecOperationIsRouted) {
   EXPECT_TRUE(spec.duplicates.empty()) << "operations listed twice in the spec";
 }
 
+// The scope a token needs is part of the contract: each operation's `security` must name the
+// scope its route requires (Api::AddRoute), or be `[]` for the public routes.
+TEST_F(OpenApiContractTest, EveryOperationNamesTheScopeItsRouteNeeds) {
+  const SpecPaths spec = ReadSpecPaths(yaml_);
+  for (const Route& r : api_->router().routes()) {
+    const std::optional<Scope> scope = api_->RequiredScope(r);
+    const std::string expected =
+        scope ? std::string("[{bearerAuth: [") + ToString(*scope) + "]}]" : std::string("[]");
+    const auto it = spec.security.find({r.method, r.pattern});
+    ASSERT_NE(it, spec.security.end())
+        << r.method << " " << r.pattern << " has no one-line `security:` in api/openapi.yaml";
+    EXPECT_EQ(it->second, expected) << r.method << " " << r.pattern;
+  }
+}
+
 TEST_F(OpenApiContractTest, RouterHasNoDuplicateRoutes) {
   std::set<Operation> seen;
   for (const Route& r : api_->router().routes()) {
@@ -177,6 +204,7 @@ TEST(OpenApiPathReaderTest, ReadsOnlyMethodsUnderPaths) {
       "    get:\n"
       "      summary: x\n"
       "    patch:   # limits\n"
+      "      security: [{bearerAuth: [clinician]}]\n"
       "      summary: y\n"
       "components:\n"
       "  /not-a-path:\n"
@@ -188,6 +216,9 @@ TEST(OpenApiPathReaderTest, ReadsOnlyMethodsUnderPaths) {
   EXPECT_EQ(spec.operations, expected);
   EXPECT_EQ(spec.path_count, 2);
   EXPECT_TRUE(spec.duplicates.empty());
+  const std::map<Operation, std::string> security = {
+      {{"PATCH", "/v1/sessions/{id}"}, "[{bearerAuth: [clinician]}]"}};
+  EXPECT_EQ(spec.security, security);
 }
 
 }  // namespace
