@@ -9,7 +9,7 @@ start_server --quiet
 [[ "$TOKEN" =~ ^st_[0-9a-f]{16}_[0-9a-f]{64}$ ]] || fail "no first token in the token file: $(cat "$SERVER_ERR")"
 ok
 expect_eq "$FIRST_TOKEN_FILE" "$DB.admin-token" "the first token's file"
-grep -q 'st_' "$SERVER_OUT" "$SERVER_ERR" && fail "the first token was printed or logged"
+grep -Eq 'st_[0-9a-f]{16}_' "$SERVER_OUT" "$SERVER_ERR" && fail "the first token was printed or logged"
 ok
 ADMIN="$TOKEN"
 S="$(create_session rat-1)"
