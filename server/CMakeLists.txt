@@ -24,6 +24,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/api/rate_limits.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/router.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/scope.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/text.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/args.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/commands.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/dataset_flags.cc
@@ -36,6 +37,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/service/admets_advisor.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/service/crypto.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/database.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/group_commit.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/migrations.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/repository.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/sqlite.cc

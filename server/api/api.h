@@ -19,6 +19,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 
@@ -31,6 +32,7 @@
 #include "server/api/scope.h"
 #include "server/service/admets_advisor.h"
 #include "server/store/database.h"
+#include "server/store/group_commit.h"
 
 namespace safetune::api {
 
@@ -148,6 +150,8 @@ class Api {
   std::int64_t dev_principal_id_ = 0;
   const service::AdmetsAdvisor* advisor_ = nullptr;
   std::atomic<int> replays_running_{0};
+  // Observation writes share commits (server/store/group_commit.h).
+  std::unique_ptr<store::GroupCommitter> committer_;
   std::vector<RouteSpec> specs_;  // parallel to router_.routes()
   RateLimiter rate_limiter_;
   AuthFailureLimiter auth_failures_;
