@@ -17,7 +17,8 @@ set(safetune_integration_tests
   storage_readonly
   storage_full
   tls
-  connections)
+  connections
+  tokens)
 
 foreach(name IN LISTS safetune_integration_tests)
   add_test(NAME integration_${name}
