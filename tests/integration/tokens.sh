@@ -215,8 +215,9 @@ expect_status 200
 
 # --- 429: too many failed authentications from one address ----------------------------------------
 BAD="st_0000000000000000_$(printf 'e%.0s' {1..64})"
+AUTH_TOKEN="$BAD"  # req sends exactly one Authorization header (a second one is a 400)
 for ((i = 0; i < 20; i++)); do
-  req GET /v1/model-types '' -H "Authorization: Bearer $BAD"
+  req GET /v1/model-types
   [[ "$STATUS" == 401 || "$STATUS" == 429 ]] || fail "bad token: HTTP $STATUS"
 done
 AUTH_TOKEN="$TOKEN"
