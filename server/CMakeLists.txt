@@ -22,6 +22,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/api/json_input.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/metrics.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/rate_limits.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/page_token.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/router.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/scope.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/text.cc
