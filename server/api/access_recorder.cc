@@ -93,9 +93,10 @@ AccessRecorder::Stats AccessRecorder::stats() const {
 }
 
 bool AccessRecorder::Write(const std::deque<Item>& batch) {
-  const auto write_one = [](store::Connection& conn, const Item& item) {
+  const auto write_one = [](store::Connection& conn, store::AuditAppender& audit,
+                            const Item& item) {
     if (item.audit) {
-      store::AppendAudit(conn, *item.audit, item.at);
+      audit.Append(*item.audit, item.at);
     } else {
       store::RecordTokenUse(conn, item.token_id, item.at);
     }
@@ -103,7 +104,8 @@ bool AccessRecorder::Write(const std::deque<Item>& batch) {
   try {
     store::Database::Lease conn = db_.Acquire();
     store::WriteTransaction tx(conn);
-    for (const Item& item : batch) write_one(*conn, item);
+    store::AuditAppender audit(*conn);
+    for (const Item& item : batch) write_one(*conn, audit, item);
     tx.Commit();
     return true;
   } catch (const store::StoreError& e) {
@@ -123,7 +125,8 @@ bool AccessRecorder::Write(const std::deque<Item>& batch) {
     try {
       store::Database::Lease conn = db_.Acquire();
       store::WriteTransaction tx(conn);
-      write_one(*conn, item);
+      store::AuditAppender audit(*conn);
+      write_one(*conn, audit, item);
       tx.Commit();
     } catch (const store::StoreError& e) {
       if (!e.IsConstraint()) return false;
@@ -149,13 +152,16 @@ void AccessRecorder::Run() {
         return stopping_ || flush_requested_ || queue_.size() >= BatchTrigger();
       });
     }
+    // The batch leaves the queue while it is written (so the queue holds at most queue_limit
+    // more) and goes back to its front if the write fails.
     const std::size_t n = std::min(queue_.size(), options_.max_batch);
-    const std::deque<Item> batch(queue_.begin(), queue_.begin() + static_cast<std::ptrdiff_t>(n));
+    const auto end = queue_.begin() + static_cast<std::ptrdiff_t>(n);
+    std::deque<Item> batch(std::make_move_iterator(queue_.begin()), std::make_move_iterator(end));
+    queue_.erase(queue_.begin(), end);
     lock.unlock();
     const bool ok = Write(batch);
     lock.lock();
     if (ok) {
-      queue_.erase(queue_.begin(), queue_.begin() + static_cast<std::ptrdiff_t>(n));
       done_seq_ += n;
       stats_.committed += n;
       ++stats_.batches;
@@ -166,6 +172,8 @@ void AccessRecorder::Run() {
       done_cv_.notify_all();
       continue;
     }
+    queue_.insert(queue_.begin(), std::make_move_iterator(batch.begin()),
+                  std::make_move_iterator(batch.end()));
     ++failures;
     if (stopping_ && failures >= 3) {
       LogError("stopping with read-audit rows that could not be written; they are lost",

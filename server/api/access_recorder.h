@@ -8,9 +8,9 @@
 // per batch instead of one per read.
 //
 // - Order: entries are committed in the order they were queued.
-// - Bounded: at most `queue_limit` entries wait. RecordAudit() waits up to `enqueue_timeout` for
-//   room and then returns false, so the caller can refuse to hand out data it cannot audit
-//   (the database is not writable, or the writer cannot keep up). TouchToken() never waits: a
+// - Bounded: at most `queue_limit` entries wait (plus the batch being written). RecordAudit()
+//   waits up to `enqueue_timeout` for room and then returns false, so the caller can refuse to
+//   hand out data it cannot audit (the database is not writable, or the writer cannot keep up). TouchToken() never waits: a
 //   last-used time is dropped when the queue is full (and retried on the token's next use).
 // - Durability: what is queued but not yet committed when the process is killed (at most about
 //   `flush_interval` worth, plus one batch being written) is lost. Flush() and Stop() (and the

@@ -360,18 +360,24 @@ std::optional<std::string> ClosePendingSuggestion(Connection& db, const std::str
   return id;
 }
 
-void AppendAudit(Connection& db, const AuditEntry& e, const std::string& now) {
-  Statement st = db.Prepare(
-      "INSERT INTO audit_log(at, principal_id, action, resource, request_id, detail) "
-      "VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
-  st.Bind(1, now);
+AuditAppender::AuditAppender(Connection& db)
+    : insert_(db.Prepare("INSERT INTO audit_log(at, principal_id, action, resource, request_id, "
+                         "detail) VALUES (?1, ?2, ?3, ?4, ?5, ?6)")) {}
+
+void AuditAppender::Append(const AuditEntry& e, const std::string& now) {
+  insert_.Reset();
+  insert_.Bind(1, now);
   if (e.principal_id) {
-    st.Bind(2, *e.principal_id);
+    insert_.Bind(2, *e.principal_id);
   } else {
-    st.BindNull(2);
+    insert_.BindNull(2);
   }
-  st.Bind(3, e.action).Bind(4, e.resource).Bind(5, e.request_id).Bind(6, e.detail_json);
-  st.Run();
+  insert_.Bind(3, e.action).Bind(4, e.resource).Bind(5, e.request_id).Bind(6, e.detail_json);
+  insert_.Run();
+}
+
+void AppendAudit(Connection& db, const AuditEntry& e, const std::string& now) {
+  AuditAppender(db).Append(e, now);
 }
 
 std::vector<AuditRow> ListAudit(Connection& db, int limit) {

@@ -151,6 +151,15 @@ struct AuditEntry {
   std::optional<std::string> detail_json;
 };
 void AppendAudit(Connection& db, const AuditEntry& entry, const std::string& now);
+// Many audit rows through one prepared statement (the batches of the read audit).
+class AuditAppender {
+ public:
+  explicit AuditAppender(Connection& db);
+  void Append(const AuditEntry& entry, const std::string& now);
+
+ private:
+  Statement insert_;
+};
 struct AuditRow {
   std::int64_t id = 0;
   std::string at;

@@ -496,7 +496,8 @@ TEST_F(AuthTest, ReadsOfASessionsDataAreAuditedWithPrincipalAndRequestId) {
 
 TEST_F(AuthTest, ReadsAreRefusedWhenTheirAuditCannotBeWritten) {
   // A file database (the writer and the handler each need a connection) whose write lock this
-  // test holds, so the writer cannot commit; with a queue of 2 the third read finds no room.
+  // test holds, so the writer cannot commit. It takes one row (a batch of 1) and blocks; two
+  // more fill the queue of 2, and the fourth read finds no room.
   const std::filesystem::path dir = std::filesystem::temp_directory_path() /
                                     ("safetune-auth-" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
@@ -507,7 +508,9 @@ TEST_F(AuthTest, ReadsAreRefusedWhenTheirAuditCannotBeWritten) {
   ASSERT_TRUE(db_) << why;
   ApiOptions o;
   o.access_recorder.queue_limit = 2;
-  o.access_recorder.enqueue_timeout = std::chrono::milliseconds(50);
+  o.access_recorder.max_batch = 1;
+  // Long enough for the writer to take its batch on a loaded machine; the refused read waits it.
+  o.access_recorder.enqueue_timeout = std::chrono::milliseconds(1000);
   o.access_recorder.last_used_granularity = std::chrono::hours(1);
   o.clock = [this] { return now_; };
   api_ = std::make_unique<Api>(*db_, registry_, metrics_, o);
@@ -516,18 +519,18 @@ TEST_F(AuthTest, ReadsAreRefusedWhenTheirAuditCannotBeWritten) {
   ASSERT_TRUE(api_->FlushAccessRecords());
   {
     std::unique_lock<std::mutex> write_lock(db_->write_mutex());
-    EXPECT_EQ(Call("GET", "/v1/sessions/" + s, token).status, 200);
-    EXPECT_EQ(Call("GET", "/v1/sessions/" + s, token).status, 200);
+    for (int i = 0; i < 3; ++i) EXPECT_EQ(Call("GET", "/v1/sessions/" + s, token).status, 200);
     ApiResponse r = Call("GET", "/v1/sessions/" + s, token);
     EXPECT_EQ(r.status, 503) << r.body;
     EXPECT_EQ(Code(r), "audit_unavailable");
     EXPECT_FALSE(HeaderOf(r, "Retry-After").empty());
   }
   ASSERT_TRUE(api_->FlushAccessRecords());
-  EXPECT_EQ(Scalar("SELECT count(*) FROM audit_log WHERE action = 'session.read'"), 2);
+  EXPECT_EQ(Scalar("SELECT count(*) FROM audit_log WHERE action = 'session.read'"), 3)
+      << "every read that was answered is audited, the refused one is not";
   EXPECT_EQ(Call("GET", "/v1/sessions/" + s, token).status, 200) << "recovers once writable";
   api_.reset();  // writes what is queued
-  EXPECT_EQ(Scalar("SELECT count(*) FROM audit_log WHERE action = 'session.read'"), 3);
+  EXPECT_EQ(Scalar("SELECT count(*) FROM audit_log WHERE action = 'session.read'"), 4);
   db_.reset();
   std::filesystem::remove_all(dir);
 }
