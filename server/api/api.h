@@ -10,6 +10,10 @@
 // session's data, the audit action; the audit row and the token's last-used time are written
 // off the request's path by an AccessRecorder (access_recorder.h).
 //
+// GET /readyz and GET /metrics run inline on the network thread and never touch the database:
+// they answer from the HealthProbe's last result (store/health_probe.h). Without an attached
+// probe /readyz is 503 and /metrics has no database gauges.
+//
 // The suggestion, posterior and replay routes need the ADMETS advisor (the trained artifacts,
 // loaded once at startup); without one they answer 503 `models_unavailable`.
 //
@@ -33,6 +37,7 @@
 #include "server/service/admets_advisor.h"
 #include "server/store/database.h"
 #include "server/store/group_commit.h"
+#include "server/store/health_probe.h"
 
 namespace safetune::api {
 
@@ -90,6 +95,9 @@ class Api {
 
   ApiResponse Handle(const ApiRequest& request);
   bool NeedsWorker(const ApiRequest& request) const;
+  // The probe /readyz and /metrics answer from, told about storage faults that requests see.
+  // Does NOT take ownership; it must outlive the Api. Attach before serving.
+  void AttachHealthProbe(store::HealthProbe* probe) { health_probe_ = probe; }
   const Router& router() const { return router_; }
   // The scope `route` (one of router().routes()) needs; std::nullopt for the public ones.
   std::optional<Scope> RequiredScope(const Route& route) const;
@@ -149,6 +157,7 @@ class Api {
   Router router_;
   std::int64_t dev_principal_id_ = 0;
   const service::AdmetsAdvisor* advisor_ = nullptr;
+  store::HealthProbe* health_probe_ = nullptr;
   std::atomic<int> replays_running_{0};
   // Observation writes share commits (server/store/group_commit.h).
   std::unique_ptr<store::GroupCommitter> committer_;

@@ -34,6 +34,8 @@ int RunToken(const std::vector<std::string>& args);        // token_command.cc (
 int RunTokenCreate(const std::vector<std::string>& args);  // token_command.cc
 int RunTokenList(const std::vector<std::string>& args);    // token_command.cc
 int RunTokenRevoke(const std::vector<std::string>& args);  // token_command.cc
+int RunBackup(const std::vector<std::string>& args);       // backup_command.cc
+int RunRestore(const std::vector<std::string>& args);      // backup_command.cc
 int RunReplay(const std::vector<std::string>& args);       // replay_command.cc
 int RunSimAircraftTrim(const std::vector<std::string>& args);   // sim_aircraft_command.cc
 int RunSimAircraftModes(const std::vector<std::string>& args);  // sim_aircraft_command.cc

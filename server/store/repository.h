@@ -23,7 +23,7 @@ struct PrincipalRow {
 };
 // Inserts a principal, or returns the existing one of that name.
 PrincipalRow UpsertPrincipal(Connection& db, const std::string& name, const std::string& now);
-// A token as stored (0001 + 0003). Times are ISO-8601 UTC text; scope is read | clinician | admin.
+// A token as stored (0001 + 0004). Times are ISO-8601 UTC text; scope is read | clinician | admin.
 struct NewToken {
   std::string token_id;
   std::int64_t principal_id = 0;

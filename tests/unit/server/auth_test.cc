@@ -393,7 +393,8 @@ TEST(AuthFailureLimiterTest, AFloodWritesABoundedLogAndASummary) {
   // 100 addresses x 100 failures in one window.
   for (int a = 0; a < 100; ++a) {
     for (int i = 0; i < 100; ++i) {
-      limiter.RecordFailure("198.51.100." + std::to_string(a), "unknown_token", {}, t);
+      limiter.RecordFailure(std::string("198.51.100.").append(std::to_string(a)), "unknown_token",
+                            {}, t);
     }
   }
   ASSERT_EQ(log.lines.size(), 5u) << "at most max_log_lines detail lines a window";
@@ -432,7 +433,7 @@ TEST(AuthFailureLimiterTest, TheFirstFailureOfAnAddressIsLoggedWithItsContextAnd
 TEST(AuthFailureLimiterTest, TrackedAddressesAreBounded) {
   AuthFailureLimiter limiter({.max_addresses = 50, .max_log_lines = 0}, nullptr);
   SteadyTime t{};
-  for (int a = 0; a < 1000; ++a) limiter.RecordFailure("a" + std::to_string(a), "x", {}, t);
+  for (int a = 0; a < 1000; ++a) limiter.RecordFailure(std::to_string(a), "x", {}, t);
   EXPECT_EQ(limiter.tracked_addresses(), 50u);
   // Addresses whose failures have left the window are forgotten.
   limiter.RecordFailure("late", "x", {}, t + seconds(61));
@@ -653,8 +654,14 @@ TEST(TokenIssuerTest, SecretFilesAre0600WhateverTheUmaskAndReplaceWhatWasThere) 
 TEST(TokenMigrationTest, TokensIssuedBeforeScopesKeepFullAccessAndNeverExpire) {
   store::Connection db = store::Connection::Open(":memory:");
   const std::vector<store::Migration>& all = store::EmbeddedMigrations();
-  ASSERT_GE(all.size(), 3u);
-  ASSERT_TRUE(store::ApplyMigrations(db, {all[0], all[1]}).IsUsable());
+  // Everything before 0004_token_lifecycle, then a token of that time, then the rest.
+  std::vector<store::Migration> before;
+  for (const store::Migration& m : all) {
+    if (std::string(m.name) == "0004_token_lifecycle") break;
+    before.push_back(m);
+  }
+  ASSERT_LT(before.size(), all.size()) << "no 0004_token_lifecycle migration";
+  ASSERT_TRUE(store::ApplyMigrations(db, before).IsUsable());
   db.Exec("INSERT INTO principals(name, created_at) VALUES ('old', '2026-01-01T00:00:00.000Z')");
   db.Exec("INSERT INTO tokens(token_id, principal_id, secret_sha256, created_at) "
           "VALUES ('00000000000000aa', 1, zeroblob(32), '2026-01-01T00:00:00.000Z')");
