@@ -1257,8 +1257,9 @@ components:
       description: |
         `unavailable`: the worker pool is full or the database is busy. Retry after
         `Retry-After` seconds.
-        `audit_unavailable`: a read of a session's data whose audit record cannot be
-        written (the audit log is not writable). Retry after `Retry-After` seconds.
+        `audit_unavailable`: a read of a session's data whose audit record cannot be written
+        (the audit log is not writable, or its writer cannot keep up); nothing was returned.
+        Retry after `Retry-After` seconds.
         `storage_unavailable`: the storage cannot serve the request, and nothing was written:
         the disk is full, the database is read-only (permissions, an immutable file, a read-only
         mount, the file replaced under the server), the disk reported an I/O error, or a

@@ -1,4 +1,4 @@
--- 0003: the token lifecycle. A token gets a human name (a label; the principal stays who it acts
+-- 0004: the token lifecycle. A token gets a human name (a label; the principal stays who it acts
 -- as), a scope, an optional expiry and the time it was last used.
 --   scope:        read (GET only) | clinician (sessions, observations, suggestions) | admin (all)
 --   expires_at:   ISO-8601 UTC like every other time column; NULL never expires

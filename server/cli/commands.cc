@@ -42,7 +42,10 @@ void PrintUsage(std::ostream& os) {
         "usage: safetune COMMAND [FLAGS]   (safetune COMMAND --help for its flags)\n\ncommands:\n";
   for (const Command& c : AllCommands()) {
     std::string name;
-    for (std::string_view p : c.path) name += (name.empty() ? "" : " ") + std::string(p);
+    for (std::string_view p : c.path) {
+      if (!name.empty()) name += ' ';
+      name += p;
+    }
     if (name.size() < 24) name.resize(24, ' ');
     os << "  " << name << " " << c.summary << "\n";
   }

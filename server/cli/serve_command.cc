@@ -259,8 +259,8 @@ int RunServe(const std::vector<std::string>& argv) {
                         {"rate_limit", *rate_limit},
                         {"rate_burst", *rate_burst}});
   server.Run();
-  api.Shutdown();  // writes the queued read audits before the database closes
   probe.Stop();
+  api.Shutdown();  // writes the queued read audits before the database closes
   db.reset();  // closes every SQLite connection (checkpointing the WAL)
   LogInfo("stopped cleanly");
   return 0;

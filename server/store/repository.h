@@ -23,7 +23,7 @@ struct PrincipalRow {
 };
 // Inserts a principal, or returns the existing one of that name.
 PrincipalRow UpsertPrincipal(Connection& db, const std::string& name, const std::string& now);
-// A token as stored (0001 + 0003). Times are ISO-8601 UTC text; scope is read | clinician | admin.
+// A token as stored (0001 + 0004). Times are ISO-8601 UTC text; scope is read | clinician | admin.
 struct NewToken {
   std::string token_id;
   std::int64_t principal_id = 0;
@@ -151,6 +151,15 @@ struct AuditEntry {
   std::optional<std::string> detail_json;
 };
 void AppendAudit(Connection& db, const AuditEntry& entry, const std::string& now);
+// Many audit rows through one prepared statement (the batches of the read audit).
+class AuditAppender {
+ public:
+  explicit AuditAppender(Connection& db);
+  void Append(const AuditEntry& entry, const std::string& now);
+
+ private:
+  Statement insert_;
+};
 struct AuditRow {
   std::int64_t id = 0;
   std::string at;

@@ -393,7 +393,8 @@ TEST(AuthFailureLimiterTest, AFloodWritesABoundedLogAndASummary) {
   // 100 addresses x 100 failures in one window.
   for (int a = 0; a < 100; ++a) {
     for (int i = 0; i < 100; ++i) {
-      limiter.RecordFailure("198.51.100." + std::to_string(a), "unknown_token", {}, t);
+      limiter.RecordFailure(std::string("198.51.100.").append(std::to_string(a)), "unknown_token",
+                            {}, t);
     }
   }
   ASSERT_EQ(log.lines.size(), 5u) << "at most max_log_lines detail lines a window";
@@ -432,7 +433,7 @@ TEST(AuthFailureLimiterTest, TheFirstFailureOfAnAddressIsLoggedWithItsContextAnd
 TEST(AuthFailureLimiterTest, TrackedAddressesAreBounded) {
   AuthFailureLimiter limiter({.max_addresses = 50, .max_log_lines = 0}, nullptr);
   SteadyTime t{};
-  for (int a = 0; a < 1000; ++a) limiter.RecordFailure("a" + std::to_string(a), "x", {}, t);
+  for (int a = 0; a < 1000; ++a) limiter.RecordFailure(std::to_string(a), "x", {}, t);
   EXPECT_EQ(limiter.tracked_addresses(), 50u);
   // Addresses whose failures have left the window are forgotten.
   limiter.RecordFailure("late", "x", {}, t + seconds(61));
@@ -496,7 +497,8 @@ TEST_F(AuthTest, ReadsOfASessionsDataAreAuditedWithPrincipalAndRequestId) {
 
 TEST_F(AuthTest, ReadsAreRefusedWhenTheirAuditCannotBeWritten) {
   // A file database (the writer and the handler each need a connection) whose write lock this
-  // test holds, so the writer cannot commit; with a queue of 2 the third read finds no room.
+  // test holds, so the writer cannot commit. It takes one row (a batch of 1) and blocks; two
+  // more fill the queue of 2, and the fourth read finds no room.
   const std::filesystem::path dir = std::filesystem::temp_directory_path() /
                                     ("safetune-auth-" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
@@ -507,7 +509,9 @@ TEST_F(AuthTest, ReadsAreRefusedWhenTheirAuditCannotBeWritten) {
   ASSERT_TRUE(db_) << why;
   ApiOptions o;
   o.access_recorder.queue_limit = 2;
-  o.access_recorder.enqueue_timeout = std::chrono::milliseconds(50);
+  o.access_recorder.max_batch = 1;
+  // Long enough for the writer to take its batch on a loaded machine; the refused read waits it.
+  o.access_recorder.enqueue_timeout = std::chrono::milliseconds(1000);
   o.access_recorder.last_used_granularity = std::chrono::hours(1);
   o.clock = [this] { return now_; };
   api_ = std::make_unique<Api>(*db_, registry_, metrics_, o);
@@ -516,18 +520,18 @@ TEST_F(AuthTest, ReadsAreRefusedWhenTheirAuditCannotBeWritten) {
   ASSERT_TRUE(api_->FlushAccessRecords());
   {
     std::unique_lock<std::mutex> write_lock(db_->write_mutex());
-    EXPECT_EQ(Call("GET", "/v1/sessions/" + s, token).status, 200);
-    EXPECT_EQ(Call("GET", "/v1/sessions/" + s, token).status, 200);
+    for (int i = 0; i < 3; ++i) EXPECT_EQ(Call("GET", "/v1/sessions/" + s, token).status, 200);
     ApiResponse r = Call("GET", "/v1/sessions/" + s, token);
     EXPECT_EQ(r.status, 503) << r.body;
     EXPECT_EQ(Code(r), "audit_unavailable");
     EXPECT_FALSE(HeaderOf(r, "Retry-After").empty());
   }
   ASSERT_TRUE(api_->FlushAccessRecords());
-  EXPECT_EQ(Scalar("SELECT count(*) FROM audit_log WHERE action = 'session.read'"), 2);
+  EXPECT_EQ(Scalar("SELECT count(*) FROM audit_log WHERE action = 'session.read'"), 3)
+      << "every read that was answered is audited, the refused one is not";
   EXPECT_EQ(Call("GET", "/v1/sessions/" + s, token).status, 200) << "recovers once writable";
   api_.reset();  // writes what is queued
-  EXPECT_EQ(Scalar("SELECT count(*) FROM audit_log WHERE action = 'session.read'"), 3);
+  EXPECT_EQ(Scalar("SELECT count(*) FROM audit_log WHERE action = 'session.read'"), 4);
   db_.reset();
   std::filesystem::remove_all(dir);
 }
@@ -650,8 +654,14 @@ TEST(TokenIssuerTest, SecretFilesAre0600WhateverTheUmaskAndReplaceWhatWasThere) 
 TEST(TokenMigrationTest, TokensIssuedBeforeScopesKeepFullAccessAndNeverExpire) {
   store::Connection db = store::Connection::Open(":memory:");
   const std::vector<store::Migration>& all = store::EmbeddedMigrations();
-  ASSERT_GE(all.size(), 3u);
-  ASSERT_TRUE(store::ApplyMigrations(db, {all[0], all[1]}).IsUsable());
+  // Everything before 0004_token_lifecycle, then a token of that time, then the rest.
+  std::vector<store::Migration> before;
+  for (const store::Migration& m : all) {
+    if (std::string(m.name) == "0004_token_lifecycle") break;
+    before.push_back(m);
+  }
+  ASSERT_LT(before.size(), all.size()) << "no 0004_token_lifecycle migration";
+  ASSERT_TRUE(store::ApplyMigrations(db, before).IsUsable());
   db.Exec("INSERT INTO principals(name, created_at) VALUES ('old', '2026-01-01T00:00:00.000Z')");
   db.Exec("INSERT INTO tokens(token_id, principal_id, secret_sha256, created_at) "
           "VALUES ('00000000000000aa', 1, zeroblob(32), '2026-01-01T00:00:00.000Z')");
