@@ -9,9 +9,12 @@ const std::vector<Command>& AllCommands() {
   static const std::vector<Command> kCommands = {
       {{"serve"}, "run the HTTP service", &RunServe},
       {{"migrate"}, "apply the database migrations and exit", &RunMigrate},
+      {{"token"}, "manage bearer tokens: create, list, revoke", &RunToken},
       {{"token", "create"}, "create a principal's bearer token (printed once)", &RunTokenCreate},
       {{"backup"}, "a consistent, verified copy of the database (the server may be running)", &RunBackup},
       {{"restore"}, "put a backup back in place (the server must be stopped)", &RunRestore},
+      {{"token", "list"}, "list the tokens: scope, expiry, last use (never a secret)", &RunTokenList},
+      {{"token", "revoke"}, "revoke a token at once", &RunTokenRevoke},
       {{"replay"}, "replay a policy on a dataset subject's simulated twin", &RunReplay},
       {{"sim", "aircraft", "trim"}, "GTM T2 level-flight trim (optionally damaged)", &RunSimAircraftTrim},
       {{"sim", "aircraft", "modes"}, "GTM T2 linear modes at a trim", &RunSimAircraftModes},
@@ -39,7 +42,10 @@ void PrintUsage(std::ostream& os) {
         "usage: safetune COMMAND [FLAGS]   (safetune COMMAND --help for its flags)\n\ncommands:\n";
   for (const Command& c : AllCommands()) {
     std::string name;
-    for (std::string_view p : c.path) name += (name.empty() ? "" : " ") + std::string(p);
+    for (std::string_view p : c.path) {
+      if (!name.empty()) name += ' ';
+      name += p;
+    }
     if (name.size() < 24) name.resize(24, ' ');
     os << "  " << name << " " << c.summary << "\n";
   }

@@ -2,6 +2,7 @@ set(server_test_sources
   api_test.cc
   args_test.cc
   backup_test.cc
+  auth_test.cc
   crypto_test.cc
   group_commit_test.cc
   faulty_vfs.cc
