@@ -11,13 +11,15 @@
 //   BODY                  (the rest of the input, any bytes)
 //
 // Placeholders make the deep paths reachable: "$TOKEN" (in a header value) is alice's valid
-// bearer token, "$BOB" bob's; "$SESSION" (target, headers, body) is alice's seeded session,
+// admin bearer token, "$READER" alice's read-scope token (403 on writes), "$BOB" bob's; "$SESSION" (target, headers, body) is alice's seeded session,
 // "$OTHER" bob's (alice must get 404), "$SUGGESTION" the seeded pending suggestion of $SESSION
 // (with an LP, so /milp answers 200). A missing field is empty (an empty method or target).
 //
 // Invariants, checked on every response (a violation aborts, libFuzzer saves the input):
 //   - the status is one of the documented set (api/openapi.yaml, README): 500 is a defect here,
-//     since an in-memory database cannot fail for reasons outside the code;
+//     since an in-memory database cannot fail for reasons outside the code; 429 cannot happen
+//     either: the per-principal and failed-auth limits are off, as their options allow for
+//     harnesses (on, every input past the first few hundred per second would be a 429);
 //   - a JSON response body parses and is an object; for status >= 400 it has the one error shape
 //     {"error": {"code": non-empty string, "message": string, ["field": string],
 //                "request_id": the request's id}};
@@ -87,6 +89,7 @@ struct World {
   std::unique_ptr<safetune::store::HealthProbe> probe;  // run by hand, no thread
   std::unique_ptr<Api> api;
   std::string alice_token;
+  std::string reader_token;
   std::string bob_token;
   std::string session;
   std::string other_session;
@@ -101,7 +104,10 @@ struct World {
       std::fprintf(stderr, "fuzz_api_handle: cannot open the database: %s\n", why.c_str());
       std::abort();
     }
-    w->api = std::make_unique<Api>(*w->db, w->registry, w->metrics, safetune::api::ApiOptions{});
+    safetune::api::ApiOptions options;
+    options.rate_limit.requests_per_second = 0.0;  // off: see the invariants above
+    options.auth_failures.max_failures = 0;
+    w->api = std::make_unique<Api>(*w->db, w->registry, w->metrics, options);
     // /readyz and /metrics answer from the probe's last result: one probe per world (a world
     // lasts far less than the probe's 5 s staleness bound, so /readyz is 200 throughout).
     w->probe = std::make_unique<safetune::store::HealthProbe>(
@@ -109,6 +115,9 @@ struct World {
     w->api->AttachHealthProbe(w->probe.get());
     w->alice_token = safetune::cli::IssueToken(*w->db, "alice", &why).value();
     w->bob_token = safetune::cli::IssueToken(*w->db, "bob", &why).value();
+    w->reader_token = safetune::cli::IssueToken(
+        *w->db, {.principal = "alice", .label = "reader", .scope = safetune::api::Scope::kRead},
+        &why).value();
     w->session = w->Seed("POST", "/v1/sessions", w->alice_token,
                          R"({"model_type":"admets","subject_id":"rat1","name":"seeded","seed":7})");
     w->other_session = w->Seed("POST", "/v1/sessions", w->bob_token,
@@ -169,6 +178,7 @@ struct World {
   std::string Expand(std::string s) const {
     s = Replace(std::move(s), "$TOKEN", alice_token);
     s = Replace(std::move(s), "$BOB", bob_token);
+    s = Replace(std::move(s), "$READER", reader_token);
     s = Replace(std::move(s), "$SESSION", session);
     s = Replace(std::move(s), "$OTHER", other_session);
     return Replace(std::move(s), "$SUGGESTION", suggestion);
@@ -211,7 +221,8 @@ bool HasHeader(const ApiResponse& r, const std::string& name) {
 }
 
 void Check(const ApiRequest& req, const ApiResponse& r) {
-  static const std::set<int> kDocumented = {200, 201, 400, 401, 404, 405, 409, 413, 415, 422, 503};
+  static const std::set<int> kDocumented = {200, 201, 400, 401, 403, 404, 405, 409, 413, 415,
+                                            422, 503};
   if (!kDocumented.count(r.status)) Fail("status outside the documented set", req, r);
   if (!HasHeader(r, "X-Request-Id")) Fail("no X-Request-Id", req, r);
   if (r.status == 405 && !HasHeader(r, "Allow")) Fail("405 without Allow", req, r);
