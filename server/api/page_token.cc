@@ -7,18 +7,6 @@
 
 namespace safetune::api {
 
-namespace {
-
-// The value of one hex digit, -1 for anything else.
-int HexValue(char c) {
-  if (c >= '0' && c <= '9') return c - '0';
-  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
-  return -1;
-}
-
-}  // namespace
-
 std::string EncodePageToken(char kind, std::int64_t position) {
   assert(position >= 0);
   const std::string raw = std::string(1, kind) + ":" + std::to_string(position);
@@ -30,8 +18,8 @@ std::optional<std::int64_t> ParsePageToken(std::string_view token, char kind) {
   if (token.size() % 2 != 0 || token.size() > 64) return std::nullopt;
   std::string raw;
   for (std::size_t i = 0; i < token.size(); i += 2) {
-    const int hi = HexValue(token[i]);
-    const int lo = HexValue(token[i + 1]);
+    const int hi = service::HexDigitValue(token[i]);
+    const int lo = service::HexDigitValue(token[i + 1]);
     if (hi < 0 || lo < 0) return std::nullopt;
     raw.push_back(static_cast<char>(hi * 16 + lo));
   }

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "server/api/text.h"
+#include "server/service/crypto.h"
 
 namespace safetune::api {
 
@@ -40,12 +41,6 @@ bool MatchPattern(const std::string& pattern, const std::vector<std::string>& pa
   return true;
 }
 
-int HexValue(char c) {
-  if (c >= '0' && c <= '9') return c - '0';
-  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
-  return -1;
-}
 
 }  // namespace
 
@@ -54,8 +49,8 @@ bool PercentDecode(const std::string& in, std::string* out) {
   for (std::size_t i = 0; i < in.size(); ++i) {
     if (in[i] == '%') {
       if (i + 2 >= in.size()) return false;
-      const int hi = HexValue(in[i + 1]);
-      const int lo = HexValue(in[i + 2]);
+      const int hi = service::HexDigitValue(in[i + 1]);
+      const int lo = service::HexDigitValue(in[i + 2]);
       if (hi < 0 || lo < 0) return false;
       out->push_back(static_cast<char>(hi * 16 + lo));
       i += 2;

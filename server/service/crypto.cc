@@ -71,4 +71,11 @@ std::optional<ParsedToken> ParseToken(std::string_view token) {
   return ParsedToken{std::string(id), Sha256(secret)};
 }
 
+int HexDigitValue(char c) {
+  if (c >= '0' && c <= '9') return c - '0';
+  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+  return -1;
+}
+
 }  // namespace safetune::service

@@ -15,6 +15,8 @@ using Digest = std::vector<unsigned char>;  // 32 bytes
 std::string RandomHex(int bytes);
 Digest Sha256(std::string_view data);
 std::string ToHex(const Digest& d);
+// The value of one hex digit (either case), -1 for anything else.
+int HexDigitValue(char c);
 bool ConstantTimeEquals(const Digest& a, const Digest& b);
 
 // A bearer token: "st_<token_id>_<secret>", token_id 64 random bits (public, the lookup key),
