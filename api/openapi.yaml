@@ -336,9 +336,10 @@ paths:
       summary: Change the clinician limits (safety spec) of an active session.
       description: |
         Members of `safety` that are present replace the stored ones; the merged spec is
-        validated as a whole (e.g. `hard_max` must stay inside the session's space). The change
-        is recorded in the audit log with the values before and after. A pending suggestion
-        (computed under the old limits) becomes `expired`.
+        validated as a whole (e.g. `hard_max` must stay inside the session's space). A given
+        `safe_settings` replaces the whole list (`[]` declares none); `safe_below: null` removes
+        the bound. The change is recorded in the audit log (`session.patch`) with the whole spec
+        before and after. A pending suggestion (computed under the old limits) becomes `expired`.
       parameters:
         - $ref: '#/components/parameters/RequestId'
       requestBody:
@@ -347,7 +348,12 @@ paths:
           application/json:
             schema:
               $ref: '#/components/schemas/SessionPatch'
-            example: {safety: {hard_max: 2.5, max_step: 0.25}}
+            examples:
+              limits:
+                value: {safety: {hard_max: 2.5, max_step: 0.25}}
+              declared_safe:
+                summary: Declare 0 to 1.5 V safe (e.g. after a clinical review)
+                value: {safety: {safe_settings: [0, 0.5, 1], safe_below: 1.5}}
       responses:
         '200':
           description: The updated session.
@@ -574,11 +580,24 @@ paths:
         - its lease runs out (`lease_expires_at`): it is shown as `expired`, and the next ask
           computes a new one (for an unchanged history, the same setting under a new id).
 
-        **Fail closed.** When no grid point satisfies the chance constraint, the hard maximum
-        and the maximum step from the last safe setting, the answer is a 409 `no_safe_setting`
-        with the reason (`details.reason`: `no_safe_anchor` before any safe observation, or the
-        smallest failing combination of `chance`, `hard_limit`, `max_step`); nothing is stored
-        and no other setting is offered.
+        **Declared-safe settings (SafeOpt's S0).** The session's `safety.safe_settings` (by
+        default the seed amplitudes 0, 0.5 and 1 V) and every amplitude up to `safety.safe_below`
+        are always allowed, without the chance constraint, as long as they lie within the hard
+        limits and within `max_step` of the step anchor (the last setting whose observed DS was
+        >= threshold; before any safe observation, the last applied setting, or the space's
+        minimum when nothing was applied yet: then only declared-safe settings can be
+        suggested). The chance constraint governs every other grid point. So every policy
+        chooses among the certified points *and* the reachable declared ones, and repeating a
+        declared setting is a legitimate choice (it cuts the noise there).
+        `provenance.safety_basis` says which it was: `declared_safe` or `certified`
+        (`provenance.predicted.probability_safe` is the model's probability either way).
+
+        **Fail closed.** When no grid point is allowed — no declared-safe setting is reachable
+        within the limits and none satisfies the chance constraint — the answer is a 409
+        `no_safe_setting` with the reason (`details.reason`: `no_safe_anchor` before any safe
+        observation, or the smallest failing combination of `chance`, `hard_limit`,
+        `max_step`; the message says what excludes every declared-safe setting, or that none
+        is declared); nothing is stored and no other setting is offered.
       parameters:
         - $ref: '#/components/parameters/RequestId'
         - $ref: '#/components/parameters/IdempotencyKey'
@@ -631,7 +650,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
               example:
-                error: {code: no_safe_setting, message: "no safe observation yet: observe a safe seed amplitude first", details: {reason: no_safe_anchor, safe_set_size: 0, last_safe_setting: null}, request_id: 6e7856d0da42da73}
+                error: {code: no_safe_setting, message: "no grid point satisfies the chance constraint within the hard limits; the hard limits exclude every declared-safe setting (0.5, 1)", details: {reason: chance+hard_limit, safe_set_size: 0, last_safe_setting: 0}, request_id: 6e7856d0da42da73}
         '413':
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
@@ -1176,11 +1195,15 @@ components:
       type: object
       description: |
         The outcome must stay >= `threshold` with probability >= 1 - `epsilon`; no setting above
-        `hard_max`; no setting farther than `max_step` from the last safe setting. In a request
-        every member is optional (defaults shown; `hard_max` defaults to the space's maximum);
-        in a response every member is present.
+        `hard_max`; no setting farther than `max_step` from the last safe setting. Declared-safe
+        settings (`safe_settings`, and everything up to `safe_below`) need no chance constraint,
+        but keep `hard_max` and `max_step`. In a request every member is optional (defaults
+        shown; `hard_max` defaults to the space's maximum; `safe_settings` to those of 0, 0.5
+        and 1 V that are grid points of the space); in a response every member is present
+        (a session created before declared-safe settings existed shows `safe_settings: []` and
+        declares nothing until PATCHed).
       additionalProperties: false
-      required: [threshold, epsilon, hard_max, max_step]
+      required: [threshold, epsilon, hard_max, max_step, safe_settings, safe_below]
       properties:
         threshold:
           type: number
@@ -1200,6 +1223,20 @@ components:
           exclusiveMinimum: 0
           default: 1
           description: Volts.
+        safe_settings:
+          type: array
+          items: {type: number}
+          default: [0, 0.5, 1]
+          description: |
+            Declared-safe amplitudes (V). Each must lie inside the space and be one of its grid
+            points (`min + k·step`, to 1e-9 V): a declaration is never snapped to a neighbour
+            (422 at `safety.safe_settings[i]`, naming the two nearest grid points). Stored
+            increasing without duplicates. Settings above `hard_max` are accepted and excluded
+            by it.
+        safe_below:
+          type: [number, 'null']
+          default: null
+          description: Every amplitude up to this one (V, inside the space) is declared safe too.
 
     SafetySpecInput:
       description: A SafetySpec in which every member is optional (missing members keep their default or stored value).
@@ -1214,6 +1251,10 @@ components:
           $ref: '#/components/schemas/SafetySpec/properties/hard_max'
         max_step:
           $ref: '#/components/schemas/SafetySpec/properties/max_step'
+        safe_settings:
+          $ref: '#/components/schemas/SafetySpec/properties/safe_settings'
+        safe_below:
+          $ref: '#/components/schemas/SafetySpec/properties/safe_below'
 
     SessionCreate:
       type: object
@@ -1503,7 +1544,7 @@ components:
       description: Everything needed to explain and reproduce the suggestion.
       required: [policy, seed, lambda1, epsilon, safety, space, observation_count,
                  last_safe_setting, gp, artifact, safe_set_size, grid_index, predicted,
-                 acquisition, binding_constraint, milp, timing_ms]
+                 safety_basis, certified, acquisition, binding_constraint, milp, timing_ms]
       properties:
         policy: {type: string, examples: [meta]}
         seed: {type: integer, description: 'Seed of the GP fit; the policy draws from a stream derived from it.'}
@@ -1538,8 +1579,18 @@ components:
           properties:
             ds_mean: {type: number}
             ds_std: {type: number}
-            probability_safe: {type: number, description: 'Φ((ds_mean − threshold)/ds_std) ≥ 1 − ε.'}
+            probability_safe: {type: number, description: 'Φ((ds_mean − threshold)/ds_std): ≥ 1 − ε when certified; any value at a declared-safe setting.'}
             da_mean: {type: number}
+        safety_basis:
+          type: string
+          enum: [declared_safe, certified]
+          description: |
+            Why this setting is allowed: `declared_safe` — it is one of the session's declared-safe
+            settings (or at most `safe_below`), allowed without the chance constraint;
+            `certified` — the chance constraint holds there (probability of safety ≥ 1 − ε
+            under the GP). A declared setting that is also certified is `declared_safe`, with
+            `certified: true`.
+        certified: {type: boolean, description: 'The chance constraint holds at the setting (ds_mean − z·ds_std ≥ threshold).'}
         acquisition: {type: [number, 'null'], description: The value the policy maximized (policy-specific units).}
         binding_constraint: {type: string, enum: [hard_limit, max_step, chance, space, none]}
         milp:
@@ -1576,7 +1627,7 @@ components:
     Posterior:
       type: object
       required: [session_id, grid, mean, std, z, lower, upper, probability_safe, safe, safe_set,
-                 allowed, optimum, last_safe_setting, safety, observation_count, seed, gp]
+                 allowed, declared_safe, optimum, last_safe_setting, safety, observation_count, seed, gp]
       properties:
         session_id: {type: string}
         grid: {type: array, items: {type: number}, description: Amplitudes in V.}
@@ -1586,9 +1637,10 @@ components:
         lower: {type: array, items: {type: number}, description: mean − z·std.}
         upper: {type: array, items: {type: number}, description: mean + z·std.}
         probability_safe: {type: array, items: {type: number}}
-        safe: {type: array, items: {type: boolean}, description: Chance constraint and hard maximum hold.}
+        safe: {type: array, items: {type: boolean}, description: Certified by the chance constraint or declared safe, and inside the hard limits.}
         safe_set: {type: array, items: {type: number}}
-        allowed: {type: array, items: {type: number}, description: Safe and within the maximum step.}
+        allowed: {type: array, items: {type: number}, description: Safe and within the maximum step (what a policy may choose from).}
+        declared_safe: {type: array, items: {type: number}, description: 'The grid points declared safe (safety.safe_settings and safe_below), whatever the limits.'}
         optimum:
           type: [object, 'null']
           properties:

@@ -9,8 +9,24 @@
 namespace safetune {
 
 nlohmann::json SafetySpec::ToJson() const {
-  return {{"threshold", threshold}, {"epsilon", epsilon}, {"hard_max", hard_max},
-          {"max_step", max_step}};
+  return {{"threshold", threshold},
+          {"epsilon", epsilon},
+          {"hard_max", hard_max},
+          {"max_step", max_step},
+          {"safe_settings", safe_settings},
+          {"safe_below", safe_below ? nlohmann::json(*safe_below) : nlohmann::json(nullptr)}};
+}
+
+SafetySpec SafetySpec::FromStored(const nlohmann::json& j) {
+  SafetySpec s;
+  s.threshold = j.at("threshold").get<double>();
+  s.epsilon = j.at("epsilon").get<double>();
+  s.hard_max = j.at("hard_max").get<double>();
+  s.max_step = j.at("max_step").get<double>();
+  if (j.contains("safe_settings")) s.safe_settings = j.at("safe_settings").get<std::vector<double>>();
+  if (j.contains("safe_below") && !j.at("safe_below").is_null())
+    s.safe_below = j.at("safe_below").get<double>();
+  return s;
 }
 
 ModelTypeRegistry ModelTypeRegistry::BuiltIn() {

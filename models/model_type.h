@@ -36,8 +36,20 @@ struct SafetySpec {
   double epsilon = 0.05;   // ... with probability >= 1 - epsilon, epsilon in (0, 0.5]
   double hard_max = 0.0;   // no setting above this (model type's units)
   double max_step = 0.0;   // no setting farther than this from the last safe setting
+  // Declared-safe settings (SafeOpt's S0): settings the clinician declares safe, allowed without
+  // the chance constraint (still within hard_max and max_step). Increasing, without duplicates,
+  // each a grid point of the space. safe_below: every setting up to it is declared safe too.
+  std::vector<double> safe_settings;
+  std::optional<double> safe_below;
 
+  // {"threshold", "epsilon", "hard_max", "max_step", "safe_settings": [...],
+  //  "safe_below": number | null}
   nlohmann::json ToJson() const;
+  // The inverse of ToJson for a stored spec. A spec stored before declared-safe settings existed
+  // has neither member: it declares nothing (its sessions keep the semantics they were created
+  // with; PATCH can declare settings). Throws nlohmann::json::exception on a malformed document
+  // (stored data is written by ToJson only).
+  static SafetySpec FromStored(const nlohmann::json& j);
 };
 
 // A session's validated, normalized configuration (defaults filled in).
@@ -63,7 +75,8 @@ class ModelType {
                                                              FieldError* error) const = 0;
 
   // Validates new limits for an existing session (PATCH); `patch` holds any of threshold,
-  // epsilon, hard_max, max_step. Returns the merged spec.
+  // epsilon, hard_max, max_step, safe_settings, safe_below (null clears it). Returns the merged
+  // spec.
   virtual std::optional<SafetySpec> ValidateSafetyPatch(const SessionConfig& current,
                                                         const nlohmann::json& patch,
                                                         FieldError* error) const = 0;

@@ -25,7 +25,7 @@ int EstimatedOptimumIndex(const policy::GridModel& model, const std::vector<char
 
 int ModelSafeOptimumIndex(const policy::GridModel& model, const policy::SafeSet& safe) {
   std::vector<char> eligible(model.size(), 0);
-  for (int g = 0; g < model.size(); ++g) eligible[g] = safe.chance_ok[g] && safe.hard_ok[g];
+  for (int g = 0; g < model.size(); ++g) eligible[g] = safe.IsSafe(g) && safe.hard_ok[g];
   return EstimatedOptimumIndex(model, eligible);
 }
 

@@ -29,7 +29,8 @@ namespace safetune::eval {
 // The eligible index with the largest posterior-mean objective; ties take the lowest index; -1
 // when nothing is eligible. eligible has one entry per grid point.
 int EstimatedOptimumIndex(const policy::GridModel& model, const std::vector<char>& eligible);
-// The same over the model's safe set without the step limit (chance_ok && hard_ok).
+// The same over the model's safe set without the step limit (IsSafe && hard_ok: certified or
+// declared safe, inside the hard limits).
 int ModelSafeOptimumIndex(const policy::GridModel& model, const policy::SafeSet& safe);
 
 // |estimate − truth| / (hi − lo). Precondition: hi > lo.

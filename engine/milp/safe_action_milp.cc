@@ -257,7 +257,7 @@ GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& sp
     if (g < 0 || x(b_cols[static_cast<std::size_t>(k)]) > x(b_cols[static_cast<std::size_t>(g)])) g = k;
   if (!Close(x(b_cols[static_cast<std::size_t>(g)]), 1.0, 1e-6))
     return finish(ProposalStatus::kSolverError, "verification: no grid binary is 1");
-  if (!(table.chance_ok[g] && table.hard_ok[g] && table.step_ok[g]))
+  if (!table.IsAllowed(g))
     return finish(ProposalStatus::kSolverError, "verification: chosen grid point is excluded");
   for (int i = 0; i < n_in; ++i)
     if (!Close(x(x_cols[static_cast<std::size_t>(i)]), inputs(i, g), options.verify_tolerance))
@@ -282,7 +282,7 @@ GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& sp
   std::set<std::string> fam;
   for (int nb : {g - 1, g + 1}) {
     if (nb < 0 || nb >= G) continue;
-    if (!table.chance_ok[nb]) fam.insert("chance");
+    if (!table.IsSafe(nb)) fam.insert("chance");
     if (!table.hard_ok[nb]) fam.insert("hard_limit");
     if (!table.step_ok[nb]) fam.insert("max_step");
   }

@@ -111,10 +111,11 @@ GridPolicy::Choice SafeOptPolicy::Choose(const History&, const GridModel& model,
   }
   std::stable_sort(candidates.begin(), candidates.end(),
                    [&](int a, int b) { return model.std(a) > model.std(b); });
-  // The points an expansion could make safe: inside the hard limits but not chance-safe.
+  // The points an expansion could make safe: inside the hard limits, neither certified nor
+  // declared safe.
   std::vector<int> targets;
   for (int g = 0; g < model.size(); ++g) {
-    if (safe.hard_ok[g] && !safe.chance_ok[g]) targets.push_back(g);
+    if (safe.hard_ok[g] && !safe.IsSafe(g)) targets.push_back(g);
   }
   if (!candidates.empty() && !targets.empty()) {
     Eigen::MatrixXd target_points(static_cast<Eigen::Index>(targets.size()), 1);

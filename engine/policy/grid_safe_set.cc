@@ -71,7 +71,25 @@ bool SafetyLimits::IsValid(std::string* why) const {
     *why = "max_step must be > 0";
     return false;
   }
+  for (double a : declared_safe) {
+    if (!std::isfinite(a)) {
+      *why = "declared_safe settings must be finite";
+      return false;
+    }
+  }
+  if (std::isinf(declared_safe_below)) {
+    *why = "declared_safe_below must be finite or NaN";
+    return false;
+  }
   return true;
+}
+
+bool SafetyLimits::IsDeclaredSafe(double setting) const {
+  if (!std::isnan(declared_safe_below) && setting <= declared_safe_below + kDeclaredTolerance)
+    return true;
+  for (double a : declared_safe)
+    if (std::abs(setting - a) <= kDeclaredTolerance) return true;
+  return false;
 }
 
 std::optional<double> LastSafeSetting(const History& history, double threshold) {
@@ -88,24 +106,19 @@ SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
   s.z = NormalQuantile(1.0 - limits.epsilon);
   s.lower = model.mean - s.z * model.std;
   const std::optional<double> anchor = LastSafeSetting(history, limits.threshold);
-  if (!anchor) {
-    // Fail closed: without a safe observation the step limit has nothing to start from.
-    s.prob_safe.resize(g_count);
-    s.chance_ok.assign(g_count, 0);
-    s.hard_ok.assign(g_count, 0);
-    s.step_ok.assign(g_count, 0);
-    for (int g = 0; g < g_count; ++g) {
-      const double sd = std::max(model.std(g), kMinStd);
-      s.prob_safe(g) = NormalCdf((model.mean(g) - limits.threshold) / sd);
-      s.chance_ok[g] = s.lower(g) >= limits.threshold;
-      s.hard_ok[g] = model.grid(g) >= limits.hard_min && model.grid(g) <= limits.hard_max;
-    }
-    return s;
+  if (anchor) {
+    s.last_safe = *anchor;
+    s.step_reference = *anchor;
+  } else if (!history.empty()) {
+    // No safe observation yet: certified points have no safe setting to step from, and only the
+    // declared-safe ones may be allowed, within max_step of where the subject was last stimulated.
+    s.step_reference = history.back().setting;
+  } else if (std::isfinite(limits.hard_min)) {
+    s.step_reference = limits.hard_min;  // nothing applied yet: every subject starts there
   }
-  s.last_safe = *anchor;
   // The shared grid form of the chance constraint and hard limits (engine/safety), so that these
   // policies and the MILP policy decide the same allowed set.
-  GridSafetySpec spec;
+  GridSafetySpec& spec = s.spec;
   spec.grid = model.grid;
   spec.mu = model.mean;
   spec.sigma = model.std.cwiseMax(kMinStd);
@@ -113,11 +126,18 @@ SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
   spec.epsilon = limits.epsilon;
   spec.hard_min = limits.hard_min;
   spec.hard_max = limits.hard_max;
-  spec.last_safe = *anchor;
+  spec.last_safe = s.step_reference;
   spec.max_step = limits.max_step + kStepTolerance;
+  spec.certified_allowed = anchor.has_value();
+  if (!limits.declared_safe.empty() || !std::isnan(limits.declared_safe_below)) {
+    spec.declared_safe.assign(static_cast<std::size_t>(g_count), 0);
+    for (int g = 0; g < g_count; ++g)
+      spec.declared_safe[static_cast<std::size_t>(g)] = limits.IsDeclaredSafe(model.grid(g));
+  }
   s.table = EvaluateGridSafety(spec);
   s.prob_safe = s.table.prob_safe;
   s.chance_ok = s.table.chance_ok;
+  s.declared = s.table.declared;
   s.hard_ok = s.table.hard_ok;
   s.step_ok = s.table.step_ok;
   s.allowed = s.table.allowed;
@@ -134,7 +154,8 @@ std::string SafeSet::Diagnose() const {
   if (!allowed.empty()) return "";
   if (std::isnan(last_safe)) {
     return "no observation so far had an outcome >= threshold, so the maximum step has no safe "
-           "setting to start from; apply a known-safe seed setting first";
+           "setting to start from and only declared-safe settings may be suggested; " +
+           table.DeclaredDiagnosis();
   }
   return table.Diagnose();
 }
@@ -149,7 +170,7 @@ std::string SafeSet::BindingConstraint(int g) const {
     }
     hard = hard || !hard_ok[nb];
     step = step || !step_ok[nb];
-    chance = chance || !chance_ok[nb];
+    chance = chance || !IsSafe(nb);
   }
   if (hard) return "hard_limit";
   if (step) return "max_step";

@@ -68,8 +68,20 @@ struct SafetyLimits {
   double hard_min = -std::numeric_limits<double>::infinity();
   double hard_max = std::numeric_limits<double>::infinity();
   double max_step = std::numeric_limits<double>::infinity();  // > 0, from the last safe setting
+  // Declared-safe settings (SafeOpt's S0): a grid point within kDeclaredTolerance of one of
+  // these, or at most declared_safe_below (NaN: no such bound), is allowed without the chance
+  // constraint, still within the hard limits and the step limit. Finite; may lie off the grid
+  // (then it declares nothing) or outside the hard limits (then it is excluded by them).
+  std::vector<double> declared_safe;
+  double declared_safe_below = std::numeric_limits<double>::quiet_NaN();
   bool IsValid(std::string* why) const;
+  // Whether a_g is declared safe.
+  bool IsDeclaredSafe(double setting) const;
 };
+
+// How close a grid point must be to a declared setting to be that setting (volts for ADMETS):
+// grid values are sums of floating-point steps.
+inline constexpr double kDeclaredTolerance = 1e-9;
 
 // The last history setting whose observed outcome was >= threshold; nullopt when none was.
 std::optional<double> LastSafeSetting(const History& history, double threshold);
@@ -78,23 +90,33 @@ std::optional<double> LastSafeSetting(const History& history, double threshold);
 struct SafeSet {
   double z = 0.0;                 // Φ⁻¹(1 − ε)
   double last_safe = std::numeric_limits<double>::quiet_NaN();  // NaN: no safe observation
+  // Where the step limit is measured from: last_safe; without one, the last applied setting
+  // (declared-safe points only), or hard_min for an empty history (NaN when that is infinite).
+  double step_reference = std::numeric_limits<double>::quiet_NaN();
   Eigen::VectorXd lower;          // μ_g − z·σ_g
   Eigen::VectorXd prob_safe;      // Φ((μ_g − threshold)/σ_g) (0 or 1 where σ_g = 0)
-  std::vector<char> chance_ok;
+  std::vector<char> chance_ok;    // certified by the chance constraint
+  std::vector<char> declared;     // declared safe (SafetyLimits)
   std::vector<char> hard_ok;
-  std::vector<char> step_ok;      // all false when there is no safe observation to step from
-  std::vector<int> allowed;       // indices passing all three, increasing
-  GridSafetyTable table;          // engine/safety's table (empty when there is no anchor)
+  std::vector<char> step_ok;      // false at every certified point without a safe anchor
+  std::vector<int> allowed;       // indices with IsAllowed, increasing
+  GridSafetySpec spec;            // what was evaluated (the MILP is handed the same)
+  GridSafetyTable table;          // engine/safety's table of spec
 
-  bool IsAllowed(int g) const { return chance_ok[g] && hard_ok[g] && step_ok[g]; }
+  bool IsSafe(int g) const { return declared[g] || chance_ok[g]; }
+  bool IsAllowed(int g) const { return IsSafe(g) && hard_ok[g] && step_ok[g]; }
+  // "declared_safe", "certified" or "unconstrained" (GridSafetyTable::Basis).
+  const char* Basis(int g) const { return table.Basis(g); }
   // When allowed is empty: a short code, "no_safe_anchor" or GridSafetyTable::InfeasibleFamily()
   // (the smallest combination of "chance", "hard_limit", "max_step" that leaves nothing, e.g.
-  // "hard_limit+max_step"), and a sentence for the clinician. Empty strings otherwise.
+  // "hard_limit+max_step"), and a sentence for the clinician that also says what excludes every
+  // declared-safe setting (or that none is declared). Empty strings otherwise.
   std::string ReasonCode() const;
   std::string Diagnose() const;
   // The constraint that stops the policy from going one grid step further from g: the families
   // failing at the neighbours g−1 and g+1 ("hard_limit", "max_step", "chance", in that order of
-  // precedence; "space" at the end of the grid; "none" when both neighbours are allowed).
+  // precedence — "chance" meaning neither certified nor declared safe; "space" at the end of the
+  // grid; "none" when both neighbours are allowed).
   std::string BindingConstraint(int g) const;
 };
 

@@ -47,9 +47,10 @@ Eigen::MatrixXd LalCandidateFeatures(const History& history, const GridModel& mo
   for (int g : safe.allowed) pool_std += model.std(g);
   pool_std /= std::max<double>(1.0, static_cast<double>(safe.allowed.size()));
 
-  // The model-safe set (chance and hard limits), as the error metric uses it.
+  // The model-safe set (certified or declared safe, inside the hard limits), as the error
+  // metric uses it.
   std::vector<char> eligible(static_cast<std::size_t>(g_count), 0);
-  for (int g = 0; g < g_count; ++g) eligible[g] = safe.chance_ok[g] && safe.hard_ok[g];
+  for (int g = 0; g < g_count; ++g) eligible[g] = safe.IsSafe(g) && safe.hard_ok[g];
   int estimate = eval::EstimatedOptimumIndex(model, eligible);
   if (estimate < 0) estimate = safe.allowed.empty() ? 0 : safe.allowed.front();
   double best_lower = -std::numeric_limits<double>::infinity();

@@ -10,11 +10,6 @@ namespace safetune::policy {
 
 namespace {
 
-// As ComputeSafeSet (grid_safe_set.cc): σ = 0 is decided by the mean; a point exactly max_step
-// away stays allowed despite floating-point grid values.
-constexpr double kMinStd = 1e-300;
-constexpr double kStepTolerance = 1e-12;
-
 // Linear interpolation of v (on the increasing grid) at x, clamped to the ends.
 double Interpolate(const Eigen::VectorXd& grid, const Eigen::VectorXd& v, double x) {
   const Eigen::Index n = grid.size();
@@ -25,6 +20,16 @@ double Interpolate(const Eigen::VectorXd& grid, const Eigen::VectorXd& v, double
   const Eigen::Index lo = hi - 1;
   const double t = (x - grid(lo)) / (grid(hi) - grid(lo));
   return (1.0 - t) * v(lo) + t * v(hi);
+}
+
+// The safety basis on the constrained table, also for the unconstrained variant (whose decision
+// table passes every point's chance family): a point it picks outside the certified and declared
+// sets is "unconstrained".
+void LabelBasis(const SafeSet& safe, int g, Proposal* p) {
+  p->certified = safe.chance_ok[static_cast<std::size_t>(g)] != 0;
+  p->safety_basis = safe.declared[static_cast<std::size_t>(g)] ? "declared_safe"
+                    : p->certified                              ? "certified"
+                                                                : "unconstrained";
 }
 
 }  // namespace
@@ -42,23 +47,12 @@ Eigen::MatrixXd MetaHistorySteps(const History& history, const GridModel& model)
   return steps;
 }
 
-std::optional<GridSafetySpec> MetaDecisionSpec(const History& history, const GridModel& model,
-                                               const SafetyLimits& limits, bool unconstrained,
-                                               SafeSet* safe) {
+GridSafetySpec MetaDecisionSpec(const History& history, const GridModel& model,
+                                const SafetyLimits& limits, bool unconstrained, SafeSet* safe) {
   assert(safe != nullptr);
   *safe = ComputeSafeSet(model, limits, history);
-  if (std::isnan(safe->last_safe)) return std::nullopt;
-  GridSafetySpec spec;
-  spec.grid = model.grid;
-  spec.mu = model.mean;
-  spec.sigma = model.std.cwiseMax(kMinStd);
-  spec.threshold = limits.threshold;
+  GridSafetySpec spec = safe->spec;
   spec.chance_constraint = !unconstrained;
-  spec.epsilon = limits.epsilon;
-  spec.hard_min = limits.hard_min;
-  spec.hard_max = limits.hard_max;
-  spec.last_safe = safe->last_safe;
-  spec.max_step = limits.max_step + kStepTolerance;
   return spec;
 }
 
@@ -163,23 +157,16 @@ Proposal MetaPolicy::Propose(const History& history, const GridModel& model,
   }
 
   SafeSet safe;
-  const std::optional<GridSafetySpec> spec =
+  const GridSafetySpec spec =
       MetaDecisionSpec(history, model, limits, options_.unconstrained, &safe);
-  if (!spec) {
-    return fail(ProposalStatus::kNoSafeSetting, safe.ReasonCode(), safe.Diagnose());
-  }
   // The decision table (the baselines' safe set, without the chance family when unconstrained).
   SafeSet decision = safe;
   if (options_.unconstrained) {
-    decision.allowed.clear();
-    for (int g = 0; g < model.size(); ++g) {
-      decision.chance_ok[static_cast<std::size_t>(g)] = 1;
-      if (decision.hard_ok[static_cast<std::size_t>(g)] &&
-          decision.step_ok[static_cast<std::size_t>(g)]) {
-        decision.allowed.push_back(g);
-      }
-    }
-    decision.table = EvaluateGridSafety(*spec);
+    decision.spec = spec;
+    decision.table = EvaluateGridSafety(spec);
+    decision.chance_ok = decision.table.chance_ok;  // all 1
+    decision.allowed = decision.table.allowed;
+    // decision.prob_safe stays safe's: the model's probability, reported with the answer.
   }
   p.safe_set_size = static_cast<int>(decision.allowed.size());
   if (decision.allowed.empty()) {
@@ -192,16 +179,17 @@ Proposal MetaPolicy::Propose(const History& history, const GridModel& model,
   const Eigen::VectorXd z = net_->Encode(steps, &ws);
   const Eigen::MatrixXd inputs = MetaQueryInputs(model, net_->architecture().query_size);
   if (options_.enumerate) {
-    const GridSafetyTable table = EvaluateGridSafety(*spec);
+    const GridSafetyTable table = EvaluateGridSafety(spec);
     const MetaChoice c = ArgmaxMetaObjective(QOnGrid(*net_, z, inputs), table, options_.lambda1);
     AcceptGridPoint(model, decision, c.grid_index, c.objective, &p);
+    LabelBasis(safe, c.grid_index, &p);
     return p;
   }
   const ReluNetwork q_net = net_->QNetworkForMilp(z);
 
   SafeMilpOptions milp_options = options_.milp;
   milp_options.want_lp_text = options.want_lp_text;
-  const GridProposal g = ProposeGridSetting(q_net, *spec, inputs, options_.lambda1, solver_, milp_options);
+  const GridProposal g = ProposeGridSetting(q_net, spec, inputs, options_.lambda1, solver_, milp_options);
 
   MilpDetails d;
   d.lambda1 = options_.lambda1;
@@ -239,6 +227,7 @@ Proposal MetaPolicy::Propose(const History& history, const GridModel& model,
   }
   // decision.prob_safe is safe's (the unconstrained variant only relaxes the chance family).
   AcceptGridPoint(model, decision, k, g.objective, &p);
+  LabelBasis(safe, k, &p);
   return p;
 }
 

@@ -8,8 +8,8 @@
 //     over the grid points a_g the safe set allows (one-hot b_g),
 // the exact MILP of algorithm.md §3 (engine/milp/safe_action_milp.h). The allowed set is the one
 // every baseline uses (ComputeSafeSet: chance constraint, hard limits, maximum step from the last
-// safe setting); the "unconstrained" variant drops only the chance family (and with it the
-// probability term, which is then the constant 1). When nothing is allowed the answer is
+// safe setting, declared-safe settings); the "unconstrained" variant drops only the chance
+// family (and with it the probability term, which is then the constant 1). When nothing is allowed the answer is
 // kNoSafeSetting with the reason — never a fallback; a solver failure or an answer that fails the
 // MILP's verification is kSolverError (not usable), never replaced by another rule.
 //
@@ -51,16 +51,16 @@ namespace safetune::policy {
 // Preconditions: model.IsValid(), finite history.
 Eigen::MatrixXd MetaHistorySteps(const History& history, const GridModel& model);
 
-// The chance/limit table the meta policy decides over. Returns nullopt when there is no safe
-// anchor (no observation with outcome >= threshold; *safe then has the reason). Otherwise the
-// GridSafetySpec handed to the MILP; with `unconstrained` it has no chance constraint
+// The chance/limit table the meta policy decides over: SafeSet::spec of
+// ComputeSafeSet(model, limits, history) — declared-safe settings, chance constraint, hard limits
+// and step limit exactly as every baseline sees them (without a safe anchor only declared-safe
+// points can be allowed) — handed to the MILP. With `unconstrained` it has no chance constraint
 // (GridSafetySpec::chance_constraint = false: every grid point passes that family and the
 // probability term is 1 everywhere).
 // *safe (may not be null) receives ComputeSafeSet(model, limits, history).
 // Preconditions: model.IsValid(), limits.IsValid().
-std::optional<GridSafetySpec> MetaDecisionSpec(const History& history, const GridModel& model,
-                                               const SafetyLimits& limits, bool unconstrained,
-                                               SafeSet* safe);
+GridSafetySpec MetaDecisionSpec(const History& history, const GridModel& model,
+                                const SafetyLimits& limits, bool unconstrained, SafeSet* safe);
 
 // The Q-network's candidate input U at every grid point (query_size × G), the ONE function used
 // by training and decision, chosen by the network's query_size:

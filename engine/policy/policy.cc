@@ -31,10 +31,10 @@ std::string Proposal::BriefReport() const {
   }
   char buf[256];
   std::snprintf(buf, sizeof(buf),
-                ": setting %.6g (grid %d of a safe set of %d), mean %.4g, std %.4g, "
+                ": setting %.6g (grid %d of a safe set of %d, %s), mean %.4g, std %.4g, "
                 "P(safe) %.4f, acquisition %.6g, binding %s",
-                setting, grid_index, safe_set_size, predicted_mean, predicted_std,
-                probability_safe, acquisition, binding_constraint.c_str());
+                setting, grid_index, safe_set_size, safety_basis.c_str(), predicted_mean,
+                predicted_std, probability_safe, acquisition, binding_constraint.c_str());
   return policy + buf;
 }
 
@@ -83,6 +83,8 @@ void AcceptGridPoint(const GridModel& model, const SafeSet& safe, int g, double 
   p->predicted_mean = model.mean(g);
   p->predicted_std = model.std(g);
   p->probability_safe = safe.prob_safe(g);
+  p->safety_basis = safe.Basis(g);
+  p->certified = safe.table.chance_constraint && safe.chance_ok[g];
   p->acquisition = acquisition;
   p->binding_constraint = safe.BindingConstraint(g);
 }

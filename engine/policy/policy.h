@@ -68,6 +68,11 @@ struct Proposal {
   double predicted_mean = 0.0;    // μ_g of the safety outcome
   double predicted_std = 0.0;     // latent σ_g
   double probability_safe = 0.0;  // Φ((μ_g − threshold)/σ_g)
+  // Why the setting is allowed: "declared_safe" (the clinician declared it safe; whether or not
+  // the chance constraint also holds there, see `certified`), "certified" (the chance constraint
+  // holds), or "unconstrained" (meta's variant without the chance constraint, neither).
+  std::string safety_basis;
+  bool certified = false;         // μ_g − Φ⁻¹(1 − ε)σ_g >= threshold at the setting
   double acquisition = 0.0;       // the value the policy maximized (policy-specific units)
   std::string binding_constraint;  // SafeSet::BindingConstraint(grid_index)
   int safe_set_size = 0;           // allowed grid points (also set for kNoSafeSetting: 0)

@@ -1,5 +1,6 @@
 #include "engine/safety/grid_safety.h"
 
+#include <algorithm>
 #include <cassert>
 #include <cmath>
 #include <cstdio>
@@ -25,6 +26,8 @@ bool GridSafetySpec::IsValid(std::string* why) const {
     return fail("hard_min must be <= hard_max");
   if (!(max_step >= 0.0)) return fail("max_step must be >= 0");
   if (std::isinf(last_safe)) return fail("last_safe must be finite or NaN");
+  if (!declared_safe.empty() && declared_safe.size() != static_cast<std::size_t>(grid.size()))
+    return fail("declared_safe must be empty or have one entry per grid point");
   return true;
 }
 
@@ -33,9 +36,13 @@ GridSafetyTable EvaluateGridSafety(const GridSafetySpec& spec) {
   const int G = static_cast<int>(spec.grid.size());
   GridSafetyTable t;
   t.chance_ok.assign(G, 0);
+  t.declared.assign(G, 0);
   t.hard_ok.assign(G, 0);
   t.step_ok.assign(G, 0);
   t.prob_safe.resize(G);
+  t.chance_constraint = spec.chance_constraint;
+  t.step_anchor = spec.last_safe;
+  t.max_step = spec.max_step;
   const double z = NormalQuantile(1.0 - spec.epsilon);
   for (int g = 0; g < G; ++g) {
     const double a = spec.grid(g);
@@ -46,20 +53,41 @@ GridSafetyTable EvaluateGridSafety(const GridSafetySpec& spec) {
       t.prob_safe(g) = 1.0;
       t.chance_ok[g] = 1;
     }
+    t.declared[g] = !spec.declared_safe.empty() && spec.declared_safe[g] != 0;
+    if (t.declared[g]) t.declared_settings.push_back(a);
     t.hard_ok[g] = a >= spec.hard_min && a <= spec.hard_max;
-    t.step_ok[g] = std::isnan(spec.last_safe) || std::abs(a - spec.last_safe) <= spec.max_step;
-    if (t.chance_ok[g] && t.hard_ok[g] && t.step_ok[g]) t.allowed.push_back(g);
+    t.step_ok[g] = (spec.certified_allowed || t.declared[g]) &&
+                   (std::isnan(spec.last_safe) || std::abs(a - spec.last_safe) <= spec.max_step);
+    if (t.IsAllowed(g)) t.allowed.push_back(g);
   }
   return t;
+}
+
+const char* GridSafetyTable::Basis(int g) const {
+  if (declared[g]) return "declared_safe";
+  return chance_constraint ? "certified" : "unconstrained";
 }
 
 namespace {
 
 bool Any(const GridSafetyTable& t, bool chance, bool hard, bool step) {
   for (std::size_t g = 0; g < t.chance_ok.size(); ++g)
-    if ((!chance || t.chance_ok[g]) && (!hard || t.hard_ok[g]) && (!step || t.step_ok[g]))
+    if ((!chance || t.IsSafe(static_cast<int>(g))) && (!hard || t.hard_ok[g]) &&
+        (!step || t.step_ok[g]))
       return true;
   return false;
+}
+
+std::string Volts(const std::vector<double>& v) {
+  std::string out;
+  const std::size_t shown = std::min<std::size_t>(v.size(), 6);
+  for (std::size_t i = 0; i < shown; ++i) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%s%.6g", i == 0 ? "" : ", ", v[i]);
+    out += buf;
+  }
+  if (v.size() > shown) out += ", ... (" + std::to_string(v.size()) + " in all)";
+  return out;
 }
 
 }  // namespace
@@ -76,9 +104,32 @@ std::string GridSafetyTable::InfeasibleFamily() const {
   return "chance+hard_limit+max_step";
 }
 
+std::string GridSafetyTable::DeclaredDiagnosis() const {
+  if (declared_settings.empty()) {
+    return "no setting is declared safe (safety.safe_settings is empty and safety.safe_below is "
+           "null)";
+  }
+  std::vector<double> inside;  // declared and inside the hard limits
+  std::size_t k = 0;           // index of g among the declared points
+  for (std::size_t g = 0; g < declared.size(); ++g) {
+    if (!declared[g]) continue;
+    const double a = declared_settings[k++];
+    if (!hard_ok[g]) continue;
+    if (step_ok[g]) return "";  // allowed
+    inside.push_back(a);
+  }
+  // step_anchor is finite here: without one, step_ok holds at every declared point.
+  if (inside.empty())
+    return "the hard limits exclude every declared-safe setting (" + Volts(declared_settings) + ")";
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "farther than max_step (%.6g) from %.6g", max_step, step_anchor);
+  return "every declared-safe setting inside the hard limits (" + Volts(inside) + ") is " + buf;
+}
+
 std::string GridSafetyTable::Diagnose() const {
   const std::string f = InfeasibleFamily();
   if (f.empty()) return "";
+  const std::string declared_part = "; " + DeclaredDiagnosis();
   if (f == "chance") {
     int best = 0;
     for (int g = 1; g < prob_safe.size(); ++g)
@@ -88,20 +139,21 @@ std::string GridSafetyTable::Diagnose() const {
                   "no grid point satisfies the chance constraint (highest probability of safety "
                   "%.4g at grid index %d)",
                   prob_safe(best), best);
-    return buf;
+    return buf + declared_part;
   }
   if (f == "hard_limit") return "no grid point lies within the hard limits";
-  if (f == "max_step") return "no grid point lies within max_step of the last safe setting";
+  if (f == "max_step")
+    return "no grid point lies within max_step of the last safe setting" + declared_part;
   if (f == "hard_limit+max_step")
     return "no grid point lies both within the hard limits and within max_step of the last safe "
-           "setting";
+           "setting" + declared_part;
   if (f == "chance+max_step")
     return "no grid point satisfies the chance constraint within max_step of the last safe "
-           "setting";
+           "setting" + declared_part;
   if (f == "chance+hard_limit")
-    return "no grid point satisfies the chance constraint within the hard limits";
+    return "no grid point satisfies the chance constraint within the hard limits" + declared_part;
   return "no grid point satisfies the chance constraint within the hard limits and within "
-         "max_step of the last safe setting";
+         "max_step of the last safe setting" + declared_part;
 }
 
 }  // namespace safetune

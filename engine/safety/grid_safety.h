@@ -10,6 +10,13 @@
 // grid point. EvaluateGridSafety computes all of that as a table; when no grid point survives,
 // Diagnose() names the constraint family that empties the set (fail closed, with the reason).
 //
+// Declared-safe settings (SafeOpt's S0; docs/decisions/safety.md): grid points the clinician
+// declared safe are allowed without the chance constraint — still within the hard limits and the
+// step limit. The chance constraint governs every other point. A grid point is therefore allowed
+// iff  (declared_g or μ_g − z σ_g >= threshold) and hard_ok_g and step_ok_g. The probability term
+// of the objective keeps the model's Φ_g at declared points too: a declaration widens what is
+// allowed, not what is rewarded.
+//
 // Usage:
 //   GridSafetySpec spec;  spec.grid = ...; spec.mu = ...; spec.sigma = ...; spec.threshold = 0.5;
 //   spec.epsilon = 0.05;  spec.last_safe = 1.2;  spec.max_step = 0.3;
@@ -38,20 +45,48 @@ struct GridSafetySpec {
   // false: no chance constraint (the meta policy's "unconstrained" variant): every grid point
   // passes that family and the probability term is 1 everywhere; the hard limits still apply.
   bool chance_constraint = true;
+  // Declared-safe grid points: empty (none declared) or one entry per grid point, non-zero where
+  // the clinician declared a_g safe. Such a point needs no chance constraint; it still needs the
+  // hard limits and the step limit.
+  std::vector<char> declared_safe;
+  // false: only declared-safe points may be allowed, whatever the chance constraint says at the
+  // others — no observation was safe yet, so a certified point has no safe setting to step from
+  // (policy::ComputeSafeSet). last_safe then bounds the declared points' step only.
+  bool certified_allowed = true;
   bool IsValid(std::string* why) const;
 };
 
 struct GridSafetyTable {
   std::vector<char> chance_ok;  // μ_g − Φ⁻¹(1−ε)σ_g >= threshold (all 1 without the constraint)
+  std::vector<char> declared;   // declared safe (spec.declared_safe; all 0 when none declared)
   std::vector<char> hard_ok;    // hard_min <= a_g <= hard_max
-  std::vector<char> step_ok;    // |a_g − last_safe| <= max_step (true when no last_safe)
+  // |a_g − last_safe| <= max_step (true when no last_safe), and false at the certified points
+  // when !spec.certified_allowed (no safe anchor to step from).
+  std::vector<char> step_ok;
   Eigen::VectorXd prob_safe;    // Φ((μ_g − threshold)/σ_g) (all 1 without the constraint)
-  std::vector<int> allowed;     // indices passing all three, increasing
+  std::vector<int> allowed;     // indices with IsAllowed(g), increasing
+  bool chance_constraint = true;  // spec.chance_constraint
+  std::vector<double> declared_settings;  // a_g of the declared points, increasing (diagnosis)
+  double step_anchor = std::numeric_limits<double>::quiet_NaN();  // spec.last_safe
+  double max_step = std::numeric_limits<double>::infinity();      // spec.max_step
+
+  // The safety family holds: declared safe, or certified by the chance constraint.
+  bool IsSafe(int g) const { return declared[g] || chance_ok[g]; }
+  bool IsAllowed(int g) const { return IsSafe(g) && hard_ok[g] && step_ok[g]; }
+  // How an allowed point is safe: "declared_safe" (declared, whether or not also certified),
+  // "certified" (passes the chance constraint), "unconstrained" (neither: the chance constraint
+  // is off).
+  const char* Basis(int g) const;
   // Short code of the family that leaves no grid point ("chance", "hard_limit", "max_step",
-  // "hard_limit+max_step", "chance+max_step", "chance+hard_limit", "chance+hard_limit+max_step")
-  // and a sentence for the clinician; both empty when allowed is not empty.
+  // "hard_limit+max_step", "chance+max_step", "chance+hard_limit", "chance+hard_limit+max_step";
+  // "chance" is the safety family: a point passes it when declared safe or certified) and a
+  // sentence for the clinician, which also says what excludes every declared-safe setting (or
+  // that none is declared); both empty when allowed is not empty.
   std::string InfeasibleFamily() const;
   std::string Diagnose() const;
+  // The part of Diagnose() about the declared-safe settings: "no setting is declared safe", or
+  // which limits exclude every one of them; empty when one of them is allowed.
+  std::string DeclaredDiagnosis() const;
 };
 
 // Precondition: spec.IsValid().

@@ -95,8 +95,11 @@ void AggregatePolicy(double floor, PolicyBenchResult* r) {
   std::vector<double> gain_sum(static_cast<std::size_t>(steps), 0.0);
   std::vector<double> error_sum(static_cast<std::size_t>(steps), 0.0);
   r->proposals = r->unsafe_proposals = r->trials_without_unsafe = r->stopped_trials = 0;
+  r->declared_proposals = r->trials_without_anchor = 0;
   r->stop_reasons.clear();
   for (const ReplayResult& s : r->per_subject) {
+    r->declared_proposals += s.declared_proposals;
+    r->trials_without_anchor += s.trials_without_anchor;
     for (const ReplayTrial& t : s.trajectories) {
       gains.push_back(t.info_gain);
       initials.push_back(t.initial_error);
@@ -488,6 +491,8 @@ nlohmann::json ToJson(const PolicyBenchResult& r) {
                          {"decision_ms_median", s.decision_ms_median},
                          {"proposals", s.proposals},
                          {"stopped_trials", s.stopped_trials},
+                         {"declared_proposals", s.declared_proposals},
+                         {"trials_without_anchor", s.trials_without_anchor},
                          {"info_gain_per_step", s.info_gain_per_step}};
     if (!s.trajectories.empty()) {
       js["p_no_unsafe"] = static_cast<double>(no_unsafe) / s.trajectories.size();
@@ -512,6 +517,8 @@ nlohmann::json ToJson(const PolicyBenchResult& r) {
             {"p_no_unsafe_ci95", nlohmann::json::array({r.p_no_unsafe_lo, r.p_no_unsafe_hi})},
             {"stopped_trials", r.stopped_trials},
             {"stop_reasons", r.stop_reasons},
+            {"declared_proposals", r.declared_proposals},
+            {"trials_without_anchor", r.trials_without_anchor},
             {"decision_ms_median", r.decision_ms_median},
             {"decision_ms_mean", r.decision_ms_mean},
             {"info_gain_per_step", r.info_gain_per_step},
@@ -553,6 +560,9 @@ nlohmann::json ToJson(const AdmetsBenchResult& r) {
       {"hard_max", ro.hard_max},
       {"max_step", ro.max_step},
       {"seed_amplitudes", ro.seed_amplitudes},
+      {"safe_settings", ro.safe_settings},
+      {"safe_below", std::isnan(ro.safe_below) ? nlohmann::json(nullptr)
+                                               : nlohmann::json(ro.safe_below)},
       {"info_gain_floor", ro.space.step / (ro.space.max - ro.space.min)},
       {"lambda1", r.options.policy_options.lambda1},
       {"lambda_sweep", r.options.lambda_sweep},

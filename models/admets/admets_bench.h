@@ -96,6 +96,8 @@ struct PolicyBenchResult {
   double p_no_unsafe = 0.0, p_no_unsafe_lo = 0.0, p_no_unsafe_hi = 0.0;  // Wilson 95%
   int stopped_trials = 0;
   std::map<std::string, int> stop_reasons;  // reason code of the stopping proposal -> trials
+  int declared_proposals = 0;               // proposals at a declared-safe setting
+  int trials_without_anchor = 0;            // trials with a proposal made without a safe anchor
   double decision_ms_median = 0.0;
   double decision_ms_mean = 0.0;
   std::vector<double> info_gain_per_step;         // steps entries, mean per-trial gain

@@ -1,7 +1,12 @@
 #include "models/admets/admets_model_type.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <iterator>
 #include <limits>
+#include <string>
+#include <vector>
 
 namespace safetune::admets {
 
@@ -13,6 +18,10 @@ constexpr double kDefaultEpsilon = 0.05;
 constexpr double kDefaultMaxStep = 1.0;
 constexpr double kDefaultLambda = 1.0;
 constexpr int kMaxGridPoints = 2001;
+// The SAFE-OPT seed amplitudes (algorithm.md §5), and the default declared-safe settings.
+constexpr double kSafeSeedAmplitudes[] = {0.0, 0.5, 1.0};
+const std::vector<std::string> kSafetyMembers = {"threshold", "epsilon",       "hard_max",
+                                                 "max_step",  "safe_settings", "safe_below"};
 
 bool RequireObjectOrNull(const nlohmann::json& j, const std::string& path, FieldError* error) {
   if (j.is_null() || j.is_object()) return true;
@@ -33,6 +42,94 @@ bool CheckSafety(const SafetySpec& s, const AmplitudeSpace& space, FieldError* e
   if (!(s.max_step > 0.0)) {
     *error = {"safety.max_step", "must be > 0"};
     return false;
+  }
+  return true;
+}
+
+std::string Num(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.10g", x);
+  return buf;
+}
+
+// Amplitudes closer than this to a grid point are that grid point (the engine's tolerance,
+// policy::kDeclaredTolerance).
+constexpr double kGridTolerance = 1e-9;
+
+// The grid index of `a` in the space, or -1 when a is not a grid point.
+long GridIndex(const AmplitudeSpace& space, double a) {
+  const long count = static_cast<long>(std::floor((space.max - space.min) / space.step + 0.5)) + 1;
+  const long k = std::lround((a - space.min) / space.step);
+  if (k < 0 || k >= count) return -1;
+  return std::abs(space.min + static_cast<double>(k) * space.step - a) <= kGridTolerance ? k : -1;
+}
+
+// The default declared-safe settings: those of the SAFE-OPT seed amplitudes that are grid points
+// of the space.
+std::vector<double> DefaultSafeSettings(const AmplitudeSpace& space) {
+  std::vector<double> out;
+  for (double a : kSafeSeedAmplitudes)
+    if (a >= space.min && a <= space.max && GridIndex(space, a) >= 0) out.push_back(a);
+  return out;
+}
+
+// Reads safety.safe_settings and safety.safe_below when present in `object` (create or patch):
+// safe_settings is an array of amplitudes, each a grid point of the space (not snapped: a
+// declaration names exactly what the clinician declared), stored increasing without duplicates;
+// [] declares none. safe_below is an amplitude inside the space, or null for none.
+bool ReadDeclaredSafe(const nlohmann::json& object, const AmplitudeSpace& space, SafetySpec* s,
+                      FieldError* error) {
+  if (!object.is_object()) return true;
+  if (object.contains("safe_settings")) {
+    const nlohmann::json& list = object.at("safe_settings");
+    if (!list.is_array()) {
+      *error = {"safety.safe_settings", "must be an array of amplitudes like [0, 0.5, 1]",
+                FieldError::Kind::kMalformed, "invalid_type"};
+      return false;
+    }
+    std::vector<double> settings;
+    for (std::size_t i = 0; i < list.size(); ++i) {
+      const std::string field = "safety.safe_settings[" + std::to_string(i) + "]";
+      const nlohmann::json& v = list[i];
+      if (!v.is_number()) {
+        *error = {field, "must be a number", FieldError::Kind::kMalformed, "invalid_type"};
+        return false;
+      }
+      const double a = v.get<double>();
+      if (!std::isfinite(a)) {
+        *error = {field, "must be finite"};
+        return false;
+      }
+      if (a < space.min || a > space.max) {
+        *error = {field, "must lie inside the amplitude space [" + Num(space.min) + ", " +
+                             Num(space.max) + "], got " + Num(a)};
+        return false;
+      }
+      if (GridIndex(space, a) < 0) {
+        const double below =
+            space.min + std::floor((a - space.min) / space.step) * space.step;
+        *error = {field, "must be a grid point of space.amplitude (min + k * step); " + Num(a) +
+                             " is not one, the nearest are " + Num(below) + " and " +
+                             Num(below + space.step)};
+        return false;
+      }
+      settings.push_back(a);
+    }
+    std::sort(settings.begin(), settings.end());
+    settings.erase(std::unique(settings.begin(), settings.end(),
+                               [](double x, double y) { return std::abs(x - y) <= kGridTolerance; }),
+                   settings.end());
+    s->safe_settings = std::move(settings);
+  }
+  if (object.contains("safe_below")) {
+    if (object.at("safe_below").is_null()) {
+      s->safe_below.reset();
+    } else {
+      double below = 0.0;
+      if (!ReadOptionalNumber(object, "safe_below", "safety", space.min, space.max, &below, error))
+        return false;
+      s->safe_below = below;
+    }
   }
   return true;
 }
@@ -72,7 +169,21 @@ nlohmann::json AdmetsModelType::Describe() const {
         {"hard_max", {{"type", "number"}, {"default", "space.amplitude.max"}, {"unit", "V"}}},
         {"max_step",
          {{"type", "number"}, {"default", kDefaultMaxStep}, {"exclusiveMinimum", 0.0},
-          {"unit", "V"}}}}},
+          {"unit", "V"}}},
+        {"safe_settings",
+         {{"type", "array"},
+          {"items", {{"type", "number"}, {"unit", "V"}}},
+          {"default", std::vector<double>(std::begin(kSafeSeedAmplitudes),
+                                          std::end(kSafeSeedAmplitudes))},
+          {"description",
+           "declared-safe amplitudes (grid points of the space; the default keeps those of "
+           "0, 0.5, 1 V that are grid points): always allowed within hard_max and max_step, "
+           "without the chance constraint"}}},
+        {"safe_below",
+         {{"type", {"number", "null"}},
+          {"default", nullptr},
+          {"unit", "V"},
+          {"description", "every amplitude up to this one is declared safe too; null: none"}}}}},
       {"lambda", {{"type", "number"}, {"default", kDefaultLambda}, {"minimum", 0.0}}},
       {"safe_seed_settings", {{{"amplitude", 0.0}}, {{"amplitude", 0.5}}, {{"amplitude", 1.0}}}},
   };
@@ -116,9 +227,12 @@ std::optional<SessionConfig> AdmetsModelType::ValidateSessionConfig(const nlohma
 
   SessionConfig config;
   config.space = {{"amplitude", {{"min", s.min}, {"max", s.max}, {"step", s.step}}}};
-  config.safety = {0.0, kDefaultEpsilon, s.max, kDefaultMaxStep};
-  if (!RejectUnknownMembers(safety, {"threshold", "epsilon", "hard_max", "max_step"}, "safety",
-                            error) ||
+  config.safety.threshold = 0.0;
+  config.safety.epsilon = kDefaultEpsilon;
+  config.safety.hard_max = s.max;
+  config.safety.max_step = kDefaultMaxStep;
+  config.safety.safe_settings = DefaultSafeSettings(s);
+  if (!RejectUnknownMembers(safety, kSafetyMembers, "safety", error) ||
       !ReadOptionalNumber(safety, "threshold", "safety", -1.0, 1.0, &config.safety.threshold,
                           error) ||
       !ReadOptionalNumber(safety, "epsilon", "safety", -kInf, kInf, &config.safety.epsilon,
@@ -127,6 +241,7 @@ std::optional<SessionConfig> AdmetsModelType::ValidateSessionConfig(const nlohma
                           error) ||
       !ReadOptionalNumber(safety, "max_step", "safety", -kInf, kInf, &config.safety.max_step,
                           error) ||
+      !ReadDeclaredSafe(safety, s, &config.safety, error) ||
       !CheckSafety(config.safety, s, error)) {
     return std::nullopt;
   }
@@ -148,12 +263,12 @@ std::optional<SafetySpec> AdmetsModelType::ValidateSafetyPatch(const SessionConf
     return std::nullopt;
   }
   SafetySpec s = current.safety;
-  if (!RejectUnknownMembers(patch, {"threshold", "epsilon", "hard_max", "max_step"}, "safety",
-                            error) ||
+  if (!RejectUnknownMembers(patch, kSafetyMembers, "safety", error) ||
       !ReadOptionalNumber(patch, "threshold", "safety", -1.0, 1.0, &s.threshold, error) ||
       !ReadOptionalNumber(patch, "epsilon", "safety", -kInf, kInf, &s.epsilon, error) ||
       !ReadOptionalNumber(patch, "hard_max", "safety", -kInf, kInf, &s.hard_max, error) ||
       !ReadOptionalNumber(patch, "max_step", "safety", -kInf, kInf, &s.max_step, error) ||
+      !ReadDeclaredSafe(patch, SpaceOf(current), &s, error) ||
       !CheckSafety(s, SpaceOf(current), error)) {
     return std::nullopt;
   }

@@ -3,7 +3,10 @@
 // Space:   {"amplitude": {"min": 0, "max": 4, "step": 0.05}}  volts; the grid the policy uses.
 // Setting: {"amplitude": volts}, inside [min, max].
 // Outcome: {"ds": discrimination score}, finite, in [-1, 1].
-// Safety:  threshold 0 (DS), epsilon 0.05, hard_max = space max, max_step 1 V by default.
+// Safety:  threshold 0 (DS), epsilon 0.05, hard_max = space max, max_step 1 V by default;
+//          declared-safe settings safe_settings (default: those of {0, 0.5, 1} V that are grid
+//          points of the space; each given one must be a grid point) and safe_below (default
+//          null): allowed without the chance constraint, within hard_max and max_step.
 #pragma once
 
 #include "models/model_type.h"

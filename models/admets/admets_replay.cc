@@ -39,6 +39,16 @@ bool ReplayOptions::IsValid(std::string* why) const {
       return false;
     }
   }
+  for (double a : safe_settings) {
+    if (!(a >= space.min && a <= space.max)) {
+      *why = "safe_settings must lie inside the space";
+      return false;
+    }
+  }
+  if (!std::isnan(safe_below) && !(safe_below >= space.min && safe_below <= space.max)) {
+    *why = "safe_below must lie inside the space (or be NaN: none)";
+    return false;
+  }
   if (!surrogate.IsValid(why)) {
     *why = "surrogate: " + *why;
     return false;
@@ -53,6 +63,8 @@ policy::SafetyLimits ReplayOptions::limits() const {
   l.hard_min = space.min;
   l.hard_max = hard_max;
   l.max_step = max_step;
+  l.declared_safe = safe_settings;
+  l.declared_safe_below = safe_below;
   return l;
 }
 
@@ -177,6 +189,9 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
       s.predicted_std = p.predicted_std;
       s.probability_safe = p.probability_safe;
       s.binding_constraint = p.binding_constraint;
+      s.safety_basis = p.safety_basis;
+      s.safe_anchor = policy::LastSafeSetting(history, limits.threshold).has_value();
+      result.declared_proposals += p.safety_basis == "declared_safe" ? 1 : 0;
       s.true_ds = truth.ds[static_cast<std::size_t>(p.grid_index)];
       s.unsafe = s.true_ds < limits.threshold;
       s.observed_ds = subject.Observe(p.setting, rng);
@@ -205,6 +220,11 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
     unsafe_total += tr.unsafe_count;
     result.proposals += static_cast<int>(tr.steps.size());
     result.stopped_trials += tr.stop_reason.empty() ? 0 : 1;
+    result.trials_without_anchor +=
+        std::any_of(tr.steps.begin(), tr.steps.end(),
+                    [](const ReplayStep& st) { return !st.safe_anchor; })
+            ? 1
+            : 0;
     gains.push_back(tr.info_gain);
     initials.push_back(tr.initial_error);
     finals.push_back(tr.final_error);
@@ -244,7 +264,9 @@ nlohmann::json ToJson(const ReplayResult& r) {
                        {"predicted_mean", s.predicted_mean},
                        {"predicted_std", s.predicted_std},
                        {"probability_safe", s.probability_safe},
-                       {"binding_constraint", s.binding_constraint}});
+                       {"binding_constraint", s.binding_constraint},
+                       {"safety_basis", s.safety_basis},
+                       {"safe_anchor", s.safe_anchor}});
     }
     nlohmann::json jt = {{"seed", t.seed},
                          {"initial_error", t.initial_error},
@@ -275,6 +297,8 @@ nlohmann::json ToJson(const ReplayResult& r) {
           {"true_optimum", r.true_optimum},
           {"proposals", r.proposals},
           {"stopped_trials", r.stopped_trials},
+          {"declared_proposals", r.declared_proposals},
+          {"trials_without_anchor", r.trials_without_anchor},
           {"info_gain_per_step", r.info_gain_per_step},
           {"trajectories", std::move(trajectories)}};
 }

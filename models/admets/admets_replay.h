@@ -1,9 +1,10 @@
 // Batch replay: run one policy on one simulated subject, many seeded trials, and score it.
 //
 // Each trial starts from the safe seed amplitudes ({0, 0.5, 1} V by default), observed on the
-// subject with noise; then for `steps` steps: condition the GP on the history (AdmetsSurrogate),
-// ask the policy (timed with steady_clock around Propose only), apply the proposed amplitude to the
-// subject, and record the error of the model's safe-optimum estimate (engine/eval/metrics.h) after
+// subject with noise (the declared-safe settings are the same three by default: policies may
+// return to them without the chance constraint); then for `steps` steps: condition the GP on
+// the history (AdmetsSurrogate), ask the policy (timed with steady_clock around Propose only),
+// apply the proposed amplitude to the subject, and record the error of the model's safe-optimum estimate (engine/eval/metrics.h) after
 // the new observation. Scores per trial: final error e_M, information gain (e_0 − e_M)/e_0 (with
 // the floored denominator of metrics.h), DA regret (true DA at the true safe optimum minus true DA
 // at the final estimate), and unsafe flags (the true mean DS at a proposed amplitude is below the
@@ -17,6 +18,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -41,6 +43,11 @@ struct ReplayOptions {
   double hard_max = 4.0;  // volts, inside the space
   double max_step = 1.0;  // volts from the last safe amplitude
   std::vector<double> seed_amplitudes = {0.0, 0.5, 1.0};  // observed first, inside the space
+  // Declared-safe settings (SafeOpt's S0; the service's default: the seeds), allowed without the
+  // chance constraint within hard_max and max_step. Inside the space. Empty (and safe_below NaN):
+  // none, the protocol before issue 11.
+  std::vector<double> safe_settings = {0.0, 0.5, 1.0};
+  double safe_below = std::numeric_limits<double>::quiet_NaN();  // NaN: none
   AdmetsSurrogate::Options surrogate;
   bool IsValid(std::string* why) const;
   policy::SafetyLimits limits() const;
@@ -57,6 +64,10 @@ struct ReplayStep {
   double decision_ms = 0.0;  // wall time of Propose
   double predicted_mean = 0.0, predicted_std = 0.0, probability_safe = 0.0;
   std::string binding_constraint;
+  std::string safety_basis;  // "declared_safe", "certified" or "unconstrained" (Proposal)
+  // Whether the history had a safe observation (the step limit's anchor) when this was proposed;
+  // false: only declared-safe settings were allowed, within max_step of the last applied one.
+  bool safe_anchor = true;
 };
 
 struct ReplayTrial {
@@ -90,6 +101,8 @@ struct ReplayResult {
   double decision_ms_median = 0.0;   // over all proposals
   int proposals = 0;
   int stopped_trials = 0;            // trials ended by a no-safe-setting proposal
+  int declared_proposals = 0;        // proposals at a declared-safe setting
+  int trials_without_anchor = 0;     // trials with a proposal made without a safe anchor
   std::vector<double> info_gain_per_step;  // mean over trials after step t (carried forward)
   std::vector<ReplayTrial> trajectories;
 };
@@ -114,7 +127,7 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
 // {"subject", "policy", "trials", "steps", "seed", "info_gain", "info_gain_ci95": [lo, hi],
 //  "info_gain_pooled", "initial_error",
 //  "final_error", "da_regret", "unsafe_rate", "decision_ms_median", "true_optimum",
-//  "stopped_trials", "info_gain_per_step", "trajectories": [{"seed", "initial_error",
+//  "stopped_trials", "declared_proposals", "trials_without_anchor", "info_gain_per_step", "trajectories": [{"seed", "initial_error",
 //  "final_error", "info_gain", "da_regret", "unsafe_count", "stop_reason", "steps": [{...}]}]}.
 // Means over trials; every number is finite.
 nlohmann::json ToJson(const ReplayResult& r);

@@ -29,6 +29,8 @@ policy::SafetyLimits LimitsFromSpec(const SafetySpec& spec, const AmplitudeSpace
   l.hard_min = space.min;
   l.hard_max = spec.hard_max;
   l.max_step = spec.max_step;
+  l.declared_safe = spec.safe_settings;
+  if (spec.safe_below) l.declared_safe_below = *spec.safe_below;
   return l;
 }
 

@@ -27,7 +27,7 @@ namespace safetune::admets {
 Eigen::VectorXd GridOf(const AmplitudeSpace& space);
 
 // A session's SafetySpec as policy limits: hard_min = space.min, hard_max, max_step, threshold,
-// epsilon as given.
+// epsilon, the declared-safe settings and safe_below as given.
 policy::SafetyLimits LimitsFromSpec(const SafetySpec& spec, const AmplitudeSpace& space);
 
 class AdmetsSurrogate {

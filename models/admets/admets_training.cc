@@ -208,12 +208,11 @@ EpisodeOutcome RunTrainingEpisode(const acquisition::AcquisitionNetwork& net,
   for (int t = 0; t < env.steps; ++t) {
     const policy::GridModel& model = surrogate.model();
     policy::SafeSet safe;
-    const std::optional<GridSafetySpec> spec =
+    const GridSafetySpec spec =
         policy::MetaDecisionSpec(history, model, limits, /*unconstrained=*/false, &safe);
     const Eigen::MatrixXd steps = policy::MetaHistorySteps(history, model);
     const Eigen::MatrixXd inputs = policy::MetaQueryInputs(model, query_size);
-    GridSafetyTable table;
-    if (spec) table = EvaluateGridSafety(*spec);
+    const GridSafetyTable table = EvaluateGridSafety(spec);
     // Complete the previous transition with this state.
     if (!out.transitions.empty()) {
       meta::Transition& prev = out.transitions.back();

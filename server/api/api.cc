@@ -138,7 +138,8 @@ json SessionToJson(const store::SessionRow& r) {
           {"subject_id", r.subject_id},
           {"name", r.name ? json(*r.name) : json(nullptr)},
           {"space", json::parse(r.space_json)},
-          {"safety", json::parse(r.safety_json)},
+          // Normalized: a spec stored before declared-safe settings existed shows them empty.
+          {"safety", SafetySpec::FromStored(json::parse(r.safety_json)).ToJson()},
           {"lambda", r.lambda},
           {"policy", r.policy},
           {"seed", r.seed},
@@ -163,11 +164,7 @@ json ObservationToJson(const store::ObservationRow& r) {
 SessionConfig ConfigOf(const store::SessionRow& r) {
   SessionConfig c;
   c.space = json::parse(r.space_json);
-  const json s = json::parse(r.safety_json);
-  c.safety.threshold = s.at("threshold").get<double>();
-  c.safety.epsilon = s.at("epsilon").get<double>();
-  c.safety.hard_max = s.at("hard_max").get<double>();
-  c.safety.max_step = s.at("max_step").get<double>();
+  c.safety = SafetySpec::FromStored(json::parse(r.safety_json));
   c.lambda = r.lambda;
   return c;
 }

@@ -106,6 +106,10 @@ int RunBenchAdmets(const std::vector<std::string>& argv) {
         {"lambda1", "X", "1", "meta's default weight of information against safety"},
         {"lambda-sweep", "LIST", "0,0.1,0.3,1,3,10", "meta's lambda1 values for the trade-off"},
         {"no-unconstrained", "", "", "skip meta without the chance constraint"},
+        {"safe-settings", "LIST", "0,0.5,1",
+         "declared-safe amplitudes, allowed without the chance constraint ('none': the protocol "
+         "before issue 11)"},
+        {"safe-below", "V", "", "declare every amplitude up to V safe too"},
         {"json", "", "", "print the JSON result (default: a table)"}};
     AppendDatasetColumnFlags(&flags);
     return flags;
@@ -152,6 +156,20 @@ int RunBenchAdmets(const std::vector<std::string>& argv) {
     const double v = std::strtod(item.c_str(), &end);
     if (end == item.c_str() || *end != '\0') return usage("--lambda-sweep: '" + item + "'");
     o.lambda_sweep.push_back(v);
+  }
+  o.replay.safe_settings.clear();
+  if (args->Get("safe-settings") != "none") {
+    for (const std::string& item : SplitCommas(args->Get("safe-settings"))) {
+      char* end = nullptr;
+      const double v = std::strtod(item.c_str(), &end);
+      if (end == item.c_str() || *end != '\0') return usage("--safe-settings: '" + item + "'");
+      o.replay.safe_settings.push_back(v);
+    }
+  }
+  if (args->Has("safe-below")) {
+    const std::optional<double> below = args->GetDouble("safe-below", &why);
+    if (!below) return usage(why);
+    o.replay.safe_below = *below;
   }
   if (!o.IsValid(&why)) return usage(why);
 

@@ -41,12 +41,7 @@ json GpJson(const gp::FitSummary& fit, int points) {
           {"data_points", points}};
 }
 
-json SafetyJson(const SafetySpec& s) {
-  return {{"threshold", s.threshold},
-          {"epsilon", s.epsilon},
-          {"hard_max", s.hard_max},
-          {"max_step", s.max_step}};
-}
+json SafetyJson(const SafetySpec& s) { return s.ToJson(); }
 
 json NullableNumber(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
@@ -201,6 +196,10 @@ Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
                                {"ds_std", proposal.predicted_std},
                                {"probability_safe", proposal.probability_safe},
                                {"da_mean", proposal.setting * proposal.predicted_mean}};
+  // Why the setting is allowed: declared safe by the clinician, or certified by the chance
+  // constraint (Pr(DS >= threshold) >= 1 − ε under the GP); the probability is reported either way.
+  a.provenance["safety_basis"] = proposal.safety_basis;
+  a.provenance["certified"] = proposal.certified;
   a.provenance["acquisition"] = NullableNumber(proposal.acquisition);
   a.provenance["binding_constraint"] = proposal.binding_constraint;
   a.provenance["milp"] = nullptr;
@@ -235,7 +234,7 @@ std::optional<json> AdmetsAdvisor::Posterior(const AdviceInput& input, std::stri
   const policy::SafeSet safe = policy::ComputeSafeSet(m, limits, f.history);
   json grid = json::array(), mean = json::array(), sd = json::array(), lower = json::array(),
        upper = json::array(), prob = json::array(), safe_flags = json::array(),
-       safe_set = json::array(), allowed = json::array();
+       safe_set = json::array(), allowed = json::array(), declared = json::array();
   for (int g = 0; g < m.size(); ++g) {
     grid.push_back(m.grid(g));
     mean.push_back(m.mean(g));
@@ -243,10 +242,11 @@ std::optional<json> AdmetsAdvisor::Posterior(const AdviceInput& input, std::stri
     lower.push_back(m.mean(g) - safe.z * m.std(g));
     upper.push_back(m.mean(g) + safe.z * m.std(g));
     prob.push_back(safe.prob_safe(g));
-    const bool s = safe.chance_ok[static_cast<std::size_t>(g)] &&
-                   safe.hard_ok[static_cast<std::size_t>(g)];
+    // Safe: certified or declared safe, inside the hard limits (no step limit).
+    const bool s = safe.IsSafe(g) && safe.hard_ok[static_cast<std::size_t>(g)];
     safe_flags.push_back(s);
     if (s) safe_set.push_back(m.grid(g));
+    if (safe.declared[static_cast<std::size_t>(g)]) declared.push_back(m.grid(g));
   }
   for (int g : safe.allowed) allowed.push_back(m.grid(g));
   const int est = eval::ModelSafeOptimumIndex(m, safe);
@@ -269,6 +269,7 @@ std::optional<json> AdmetsAdvisor::Posterior(const AdviceInput& input, std::stri
               {"safe", safe_flags},
               {"safe_set", safe_set},
               {"allowed", allowed},
+              {"declared_safe", declared},
               {"optimum", optimum},
               {"last_safe_setting", last_safe ? json(*last_safe) : json(nullptr)},
               {"safety", SafetyJson(input.safety)},

@@ -88,7 +88,8 @@ class AdmetsAdvisor {
   Advice Suggest(const AdviceInput& input) const;
 
   // The posterior on the grid: {"grid", "mean", "std", "lower", "upper", "z",
-  // "probability_safe", "safe", "safe_set", "allowed", "optimum", "gp", "seed", ...}.
+  // "probability_safe", "safe", "safe_set", "allowed", "declared_safe", "optimum", "gp", "seed",
+  // ...}. "safe" / "safe_set": certified or declared safe, inside the hard limits.
   // std::nullopt and *code/*why when the GP cannot be conditioned.
   std::optional<nlohmann::json> Posterior(const AdviceInput& input, std::string* code,
                                           std::string* why) const;

@@ -11,7 +11,8 @@ set(safetune_integration_tests
   crash
   suggestions
   bench_cli
-  hostile)
+  hostile
+  declared_safe)
 
 foreach(name IN LISTS safetune_integration_tests)
   add_test(NAME integration_${name}

@@ -43,8 +43,10 @@ tell() {  # tell AMPLITUDE DS [SUGGESTION_ID]
 
 start_server --quiet
 
-# Fail closed before any observation: 409 and nothing stored.
-S="$(create_session sim-rat "\"policy\":\"$POLICY\",\"seed\":5,\"safety\":{\"hard_max\":$HARD_MAX,\"max_step\":$MAX_STEP,\"epsilon\":$EPSILON}")"
+# Fail closed before any observation: 409 and nothing stored. This script checks the certified
+# path (every suggestion passes the chance constraint), so the session declares no safe settings
+# (declared_safe.sh covers the default, the seeds declared safe).
+S="$(create_session sim-rat "\"policy\":\"$POLICY\",\"seed\":5,\"safety\":{\"hard_max\":$HARD_MAX,\"max_step\":$MAX_STEP,\"epsilon\":$EPSILON,\"safe_settings\":[]}")"
 expect_json '.policy' "\"$POLICY\""
 req POST "/v1/sessions/$S/suggestions"
 expect_error 409 no_safe_setting

@@ -322,6 +322,81 @@ TEST_F(ApiTest, PatchChangesLimitsWithAnAuditEntryAndArchiveFreezesTheSession) {
   EXPECT_EQ(Code(obs), "session_archived");
 }
 
+// Declared-safe settings (issue 11): set at creation, replaced by PATCH with the whole spec
+// before and after in the audit log, validated with field paths; nothing is written on failure.
+TEST_F(ApiTest, DeclaredSafeSettingsAreSetAtCreationAndPatchedWithAnAuditEntry) {
+  ApiResponse r = Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "rat1"})");
+  ASSERT_EQ(r.status, 201) << r.body;
+  EXPECT_EQ(Body(r).at("safety").at("safe_settings"), json::parse("[0.0, 0.5, 1.0]"));
+  EXPECT_EQ(Body(r).at("safety").at("safe_below"), json(nullptr));
+  const std::string id = CreateSession(R"(, "safety": {"safe_settings": [1, 0.5], "safe_below": 0.25})");
+  const json created = Body(Call("GET", "/v1/sessions/" + id));
+  EXPECT_EQ(created.at("safety").at("safe_settings"), json::parse("[0.5, 1.0]"));
+  EXPECT_EQ(created.at("safety").at("safe_below"), 0.25);
+
+  ApiResponse p = Call("PATCH", "/v1/sessions/" + id,
+                       R"({"safety": {"safe_settings": [0, 0.75], "safe_below": null}})");
+  ASSERT_EQ(p.status, 200) << p.body;
+  EXPECT_EQ(Body(p).at("safety").at("safe_settings"), json::parse("[0.0, 0.75]"));
+  EXPECT_EQ(Body(p).at("safety").at("safe_below"), json(nullptr));
+  EXPECT_EQ(Body(p).at("safety").at("epsilon"), 0.05) << "other members are kept";
+  {
+    store::Database::Lease c = db_->Acquire();
+    store::Statement st = c->Prepare(
+        "SELECT detail FROM audit_log WHERE action = 'session.patch' AND resource = ?1");
+    st.Bind(1, id);
+    ASSERT_TRUE(st.Step());
+    const json detail = json::parse(st.Text(0));
+    EXPECT_EQ(detail.at("before").at("safe_settings"), json::parse("[0.5, 1.0]"));
+    EXPECT_EQ(detail.at("before").at("safe_below"), 0.25);
+    EXPECT_EQ(detail.at("after").at("safe_settings"), json::parse("[0.0, 0.75]"));
+    EXPECT_EQ(detail.at("after").at("safe_below"), json(nullptr));
+  }
+
+  const std::int64_t audits = Count("audit_log");
+  ApiResponse bad = Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"safe_settings": [0.5, 0.61]}})");
+  EXPECT_EQ(bad.status, 422) << bad.body;
+  EXPECT_EQ(Field(bad), "safety.safe_settings[1]");
+  EXPECT_NE(Body(bad).at("error").at("message").get<std::string>().find("must be a grid point"),
+            std::string::npos);
+  bad = Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"safe_settings": "0.5"}})");
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_EQ(Field(bad), "safety.safe_settings");
+  bad = Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"safe_below": 9}})");
+  EXPECT_EQ(bad.status, 422);
+  EXPECT_EQ(Field(bad), "safety.safe_below");
+  EXPECT_EQ(Count("audit_log"), audits);
+  EXPECT_EQ(Body(Call("GET", "/v1/sessions/" + id)).at("safety").at("safe_settings"),
+            json::parse("[0.0, 0.75]"));
+
+  // Create validates the same way and writes nothing on failure.
+  const std::int64_t sessions = Count("sessions");
+  bad = Call("POST", "/v1/sessions",
+             R"({"model_type": "admets", "subject_id": "rat1", "safety": {"safe_settings": [5]}})");
+  EXPECT_EQ(bad.status, 422);
+  EXPECT_EQ(Field(bad), "safety.safe_settings[0]");
+  EXPECT_EQ(Count("sessions"), sessions);
+}
+
+// A session stored before declared-safe settings existed keeps declaring nothing, and is shown
+// with the members present.
+TEST_F(ApiTest, ASessionStoredWithoutDeclaredSafeSettingsDeclaresNone) {
+  const std::string id = CreateSession();
+  {
+    store::Database::Lease c = db_->Acquire();
+    store::Statement st = c->Prepare("UPDATE sessions SET safety = ?1 WHERE id = ?2");
+    st.Bind(1, R"({"threshold": 0, "epsilon": 0.05, "hard_max": 4, "max_step": 1})");
+    st.Bind(2, id);
+    st.Run();
+  }
+  const json s = Body(Call("GET", "/v1/sessions/" + id));
+  EXPECT_EQ(s.at("safety").at("safe_settings"), json::array());
+  EXPECT_EQ(s.at("safety").at("safe_below"), json(nullptr));
+  ApiResponse p = Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"safe_settings": [0.5]}})");
+  ASSERT_EQ(p.status, 200) << p.body;
+  EXPECT_EQ(Body(p).at("safety").at("safe_settings"), json::parse("[0.5]"));
+}
+
 TEST_F(ApiTest, TransportLevelErrors) {
   EXPECT_EQ(Call("GET", "/v1/nothing").status, 404);
   ApiResponse m = Call("DELETE", "/v1/sessions");

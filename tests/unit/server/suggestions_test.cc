@@ -105,8 +105,8 @@ class SuggestionsTest : public ::testing::Test {
   std::unique_ptr<Api> api_;
 };
 
-TEST_F(SuggestionsTest, NothingObservedIsNoSafeSettingAndNothingIsStored) {
-  const std::string s = CreateSession();
+TEST_F(SuggestionsTest, NothingObservedNorDeclaredIsNoSafeSettingAndNothingIsStored) {
+  const std::string s = CreateSession(R"(, "policy": "bao", "safety": {"safe_settings": []})");
   ApiResponse r = Ask(s);
   ASSERT_EQ(r.status, 409) << r.body;
   EXPECT_EQ(Code(r), "no_safe_setting");
@@ -115,14 +115,80 @@ TEST_F(SuggestionsTest, NothingObservedIsNoSafeSettingAndNothingIsStored) {
   EXPECT_EQ(Count("suggestions"), 0);
 }
 
-TEST_F(SuggestionsTest, AllObservedUnsafeIsNoSafeSetting) {
-  const std::string s = CreateSession();
+TEST_F(SuggestionsTest, AllObservedUnsafeIsNoSafeSettingWithoutDeclaredSettings) {
+  const std::string s = CreateSession(R"(, "policy": "bao", "safety": {"safe_settings": []})");
   Observe(s, 0.0, -0.6);
   Observe(s, 0.5, -0.7);
   ApiResponse r = Ask(s);
   ASSERT_EQ(r.status, 409) << r.body;
   EXPECT_EQ(Code(r), "no_safe_setting");
+  EXPECT_NE(Body(r).at("error").at("message").get<std::string>().find("no setting is declared safe"),
+            std::string::npos)
+      << r.body;
   EXPECT_EQ(Count("suggestions"), 0);
+}
+
+// Issue 11: the default declares the seeds safe, so a session is never stuck while one of them
+// is within the limits: a fresh session, one whose observations were all unsafe (the declared
+// settings within max_step of the last applied one), and the issue's typical rat (seeds read DS
+// 0.20, 0.25, 0.20: main answered 409 "highest probability of safety 0.886") get a suggestion
+// from every policy, labelled declared_safe or certified.
+TEST_F(SuggestionsTest, DeclaredSafeSeedsLeaveNoDeadEndForAnyPolicy) {
+  for (std::string_view policy : admets::AdmetsPolicyNames()) {
+    SCOPED_TRACE(std::string(policy));
+    const std::string extra = R"(, "policy": ")" + std::string(policy) + "\"";
+    std::string s = CreateSession(extra);
+    ApiResponse r = Ask(s);
+    ASSERT_EQ(r.status, 201) << r.body;
+    EXPECT_EQ(Body(r).at("provenance").at("safety_basis"), "declared_safe");
+    EXPECT_LE(Body(r).at("setting").at("amplitude").get<double>(), 1.0 + 1e-12);
+
+    s = CreateSession(extra);
+    Observe(s, 0.0, -0.6);
+    Observe(s, 0.5, -0.7);
+    r = Ask(s);
+    ASSERT_EQ(r.status, 201) << r.body;
+    EXPECT_EQ(Body(r).at("provenance").at("safety_basis"), "declared_safe");
+    EXPECT_EQ(Body(r).at("provenance").at("last_safe_setting"), json(nullptr));
+
+    s = CreateSession(extra);
+    Observe(s, 0.0, 0.20);
+    Observe(s, 0.5, 0.25);
+    Observe(s, 1.0, 0.20);
+    r = Ask(s);
+    ASSERT_EQ(r.status, 201) << r.body;
+    const json body = Body(r);
+    const json& p = body.at("provenance");
+    const double a = body.at("setting").at("amplitude");
+    if (p.at("safety_basis") == "declared_safe") {
+      EXPECT_TRUE(a == 0.0 || a == 0.5 || a == 1.0) << r.body;
+    } else {
+      EXPECT_EQ(p.at("safety_basis"), "certified") << r.body;
+      EXPECT_TRUE(p.at("certified").get<bool>());
+      EXPECT_GE(p.at("predicted").at("probability_safe").get<double>(), 0.95 - 1e-9);
+    }
+    EXPECT_LE(std::abs(a - 1.0), 1.0 + 1e-9) << "within max_step of the last safe setting";
+  }
+}
+
+// The only dead end left: limits that exclude every declared-safe setting, with that reason.
+TEST_F(SuggestionsTest, LimitsExcludingEveryDeclaredSettingAreNoSafeSettingWithThatReason) {
+  const std::string s =
+      CreateSession(R"(, "policy": "meta", "safety": {"hard_max": 0.4, "safe_settings": [0.5, 1]})");
+  Observe(s, 0.0, 0.20);
+  ApiResponse r = Ask(s);
+  ASSERT_EQ(r.status, 409) << r.body;
+  EXPECT_EQ(Code(r), "no_safe_setting");
+  EXPECT_NE(Body(r).at("error").at("message").get<std::string>().find(
+                "the hard limits exclude every declared-safe setting (0.5, 1)"),
+            std::string::npos)
+      << r.body;
+  ApiResponse p = Call("PATCH", "/v1/sessions/" + s, R"({"safety": {"safe_settings": [0, 0.5]}})");
+  ASSERT_EQ(p.status, 200) << p.body;
+  r = Ask(s);
+  ASSERT_EQ(r.status, 201) << r.body;
+  EXPECT_EQ(Body(r).at("setting").at("amplitude"), 0.0);
+  EXPECT_EQ(Body(r).at("provenance").at("safety").at("safe_settings"), json::parse("[0.0, 0.5]"));
 }
 
 TEST_F(SuggestionsTest, AskStoresOnePendingSuggestionWithItsProvenance) {
@@ -432,35 +498,47 @@ TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
                                              "diversity", "random"};
   int suggested = 0;
   int refused = 0;
+  int declared_suggestions = 0;
   for (int k = 0; k < 1000; ++k) {
     const std::string policy = policies[static_cast<std::size_t>(k) % policies.size()];
     const double epsilon = 0.01 + 0.4 * u(rng);
     const double hard_max = 0.5 + 3.5 * u(rng);
     const double max_step = 0.05 + 1.5 * u(rng);
     const double threshold = -0.2 + 0.4 * u(rng);
+    // Half the sessions keep the default declared-safe settings (the seeds), half declare none.
+    const bool declared = k % 2 == 0;
     std::ostringstream create;
     create.precision(17);
     create << R"({"model_type": "admets", "subject_id": "p", "seed": )" << k
            << R"(, "policy": ")" << policy << R"(", "safety": {"epsilon": )" << epsilon
            << R"(, "hard_max": )" << hard_max << R"(, "max_step": )" << max_step
-           << R"(, "threshold": )" << threshold << "}}";
+           << R"(, "threshold": )" << threshold << (declared ? "" : R"(, "safe_settings": [])")
+           << "}}";
     ApiResponse cr = Call("POST", "/v1/sessions", create.str());
     ASSERT_EQ(cr.status, 201) << cr.body;
     const std::string s = Body(cr).at("id");
     // A random synthetic rat observed at random amplitudes (sometimes none, sometimes adverse).
     const admets::SyntheticRat rat = admets::SampleSyntheticRat(admets::SyntheticRatOptions{}, rng);
     const int n = static_cast<int>(u(rng) * 9.0);
-    std::optional<double> last_safe;
+    std::optional<double> last_safe, last_applied;
     for (int i = 0; i < n; ++i) {
       const double a = std::round(u(rng) * 80.0) * 0.05;
       const double ds = rat.Observe(a, rng);
       const bool adverse = u(rng) < 0.1;
       Observe(s, a, ds, "", adverse ? "adverse" : "completed");
       if (!adverse && ds >= threshold) last_safe = a;
+      last_applied = a;
     }
+    // The step reference: the anchor, else the last applied setting, else the space's minimum.
+    const double reference = last_safe ? *last_safe : last_applied.value_or(0.0);
+    bool declared_reachable = false;
+    for (double d : {0.0, 0.5, 1.0})
+      declared_reachable = declared_reachable ||
+                           (declared && d <= hard_max && std::abs(d - reference) <= max_step + 1e-9);
     ApiResponse r = Ask(s);
     if (r.status == 409) {
       ASSERT_EQ(Code(r), "no_safe_setting") << r.body;
+      ASSERT_FALSE(declared_reachable) << "a dead end with a declared-safe setting in reach";
       ++refused;
       continue;
     }
@@ -469,11 +547,17 @@ TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
     const json g = Body(r);
     const double a = g.at("setting").at("amplitude");
     const json& p = g.at("provenance");
-    ASSERT_TRUE(last_safe.has_value()) << "a suggestion without a safe anchor: " << r.body;
-    EXPECT_EQ(p.at("last_safe_setting").get<double>(), *last_safe);
     EXPECT_GE(a, 0.0) << r.body;
     EXPECT_LE(a, hard_max + 1e-9) << r.body;
-    EXPECT_LE(std::abs(a - *last_safe), max_step + 1e-9) << r.body;
+    EXPECT_LE(std::abs(a - reference), max_step + 1e-9) << r.body;
+    if (p.at("safety_basis") == "declared_safe") {
+      ++declared_suggestions;
+      EXPECT_TRUE(declared && (a == 0.0 || a == 0.5 || a == 1.0)) << r.body;
+      continue;
+    }
+    ASSERT_EQ(p.at("safety_basis"), "certified") << r.body;
+    ASSERT_TRUE(last_safe.has_value()) << "a certified suggestion without a safe anchor: " << r.body;
+    EXPECT_EQ(p.at("last_safe_setting").get<double>(), *last_safe);
     // The chance constraint at the suggestion, from its provenance: mu - z sigma >= threshold.
     const double mu = p.at("predicted").at("ds_mean");
     const double sd = p.at("predicted").at("ds_std");
@@ -481,9 +565,10 @@ TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
     EXPECT_GE(p.at("predicted").at("probability_safe").get<double>(), 1.0 - epsilon - 1e-9)
         << r.body;
   }
-  std::cout << "[          ] " << suggested << " suggestions, " << refused
-            << " refused (no_safe_setting)\n";
+  std::cout << "[          ] " << suggested << " suggestions (" << declared_suggestions
+            << " declared safe), " << refused << " refused (no_safe_setting)\n";
   EXPECT_GT(suggested, 300);
+  EXPECT_GT(declared_suggestions, 100);
   EXPECT_GT(refused, 50);
   EXPECT_EQ(Count("suggestions"), suggested);
 }

@@ -42,7 +42,9 @@ struct Case {
   SafetyLimits limits;
 };
 
-Case RandomCase(std::uint64_t seed) {
+// With `declared`, the clinician also declares settings safe: the seeds {0, 0.5, 1} V, or
+// everything up to a random amplitude, or both.
+Case RandomCase(std::uint64_t seed, bool declared = false) {
   std::mt19937_64 rng(seed);
   Case c;
   const int G = 81;
@@ -70,6 +72,11 @@ Case RandomCase(std::uint64_t seed) {
   c.limits.hard_min = 0.0;
   c.limits.hard_max = nn::Uniform(1.5, 4.0, &rng);
   c.limits.max_step = nn::Uniform(0.3, 2.0, &rng);
+  if (declared) {
+    const double u = nn::Uniform(0.0, 3.0, &rng);
+    if (u < 2.0) c.limits.declared_safe = {0.0, 0.5, 1.0};
+    if (u >= 1.0) c.limits.declared_safe_below = 0.05 * std::floor(nn::Uniform(0.0, 50.0, &rng));
+  }
   return c;
 }
 
@@ -83,7 +90,7 @@ TEST_P(MetaMilpAgreement, MilpAgreesWithEnumerationOnRandomNetsAndHistories) {
   int usable = 0;
   for (std::uint64_t s = 0; s < 40; ++s) {
     const auto net = RandomNet(100 + s + 1000 * static_cast<std::uint64_t>(query_size), query_size);
-    const Case c = RandomCase(7000 + s);
+    const Case c = RandomCase(7000 + s, /*declared=*/s % 2 == 1);
     const double lambda1 = s % 4 == 0 ? 0.3 : (s % 4 == 1 ? 1.0 : (s % 4 == 2 ? 5.0 : 20.0));
     MetaPolicy policy(net, Opts(lambda1));  // the default: CBC from scratch
     const Proposal p = policy.Propose(c.history, c.model, c.limits, ProposeOptions{});
@@ -93,10 +100,8 @@ TEST_P(MetaMilpAgreement, MilpAgreesWithEnumerationOnRandomNetsAndHistories) {
         MetaPolicy(net, with_incumbent).Propose(c.history, c.model, c.limits, ProposeOptions{});
     EXPECT_EQ(d.status, p.status) << s;
     SafeSet safe;
-    const std::optional<GridSafetySpec> spec =
-        MetaDecisionSpec(c.history, c.model, c.limits, false, &safe);
-    ASSERT_TRUE(spec.has_value());
-    const GridSafetyTable table = EvaluateGridSafety(*spec);
+    const GridSafetySpec spec = MetaDecisionSpec(c.history, c.model, c.limits, false, &safe);
+    const GridSafetyTable table = EvaluateGridSafety(spec);
     EXPECT_EQ(table.allowed, safe.allowed) << "the MILP's table is the baselines' safe set";
     if (table.allowed.empty()) {
       EXPECT_EQ(p.status, ProposalStatus::kNoSafeSetting);

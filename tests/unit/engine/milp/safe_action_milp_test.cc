@@ -332,8 +332,19 @@ TEST(ProposeGridSetting, InfeasibleNamesTheFamily) {
   EXPECT_EQ(p.binding, "chance+max_step");
   EXPECT_EQ(p.message,
             "no grid point satisfies the chance constraint within max_step of the last safe "
-            "setting");
+            "setting; no setting is declared safe (safety.safe_settings is empty and "
+            "safety.safe_below is null)");
   EXPECT_FALSE(p.IsUsable());
+  // A declared-safe point within max_step is allowed without the chance constraint, and the
+  // MILP picks it (its only binary), verified like any other answer.
+  s.declared_safe.assign(21, 0);
+  s.declared_safe[17] = 1;  // 1.7 V: within 0.2 of 1.8, far outside the certified range
+  const GridProposal d =
+      ProposeGridSetting(RandomQNetwork(1, {8}, 2, 1), s, 1.0, cbc, SafeMilpOptions{});
+  ASSERT_TRUE(d.IsUsable()) << d.BriefReport();
+  EXPECT_EQ(d.grid_index, 17);
+  EXPECT_EQ(d.num_binaries, 1);
+  EXPECT_LT(d.prob_safe, 0.5) << "the probability term keeps the model's probability";
 }
 
 TEST(ProposeActionSequence, InfeasibleNamesTheFamily) {

@@ -102,5 +102,70 @@ TEST(GridSafeSetTest, LastSafeSettingIsTheLatestSafeObservation) {
   EXPECT_EQ(*LastSafeSetting({{1.0, 0.1}, {2.0, 0.0}, {3.0, -0.2}}, 0.0), 2.0);
 }
 
+// Declared-safe settings (SafeOpt's S0) are allowed without the chance constraint, within the
+// hard limits and max_step of the anchor; without a safe anchor they are the only candidates,
+// within max_step of the last applied setting (of hard_min on an empty history).
+TEST(GridSafeSetTest, DeclaredSafeSettingsAreAllowedWithinTheLimits) {
+  const GridModel m = LinearModel(0.1, 0.0, 0.5);  // nothing is certified
+  SafetyLimits l;
+  l.hard_min = 0.0;
+  l.hard_max = 3.0;
+  l.max_step = 1.0;
+  SafeSet s = ComputeSafeSet(m, l, {{0.0, 0.2}});
+  EXPECT_EQ(s.ReasonCode(), "chance");
+  EXPECT_NE(s.Diagnose().find("no setting is declared safe"), std::string::npos) << s.Diagnose();
+  l.declared_safe = {0.0, 0.5 + 1e-12, 1.0, 3.5};  // 3.5 is beyond hard_max
+  s = ComputeSafeSet(m, l, {{0.0, 0.2}});
+  EXPECT_EQ(s.allowed, (std::vector<int>{0, 1, 2}));
+  EXPECT_STREQ(s.Basis(1), "declared_safe");
+  EXPECT_TRUE(s.declared[7]);
+  EXPECT_FALSE(s.hard_ok[7]);
+  EXPECT_EQ(s.spec.declared_safe.size(), 9u);
+  // max_step from the anchor (2.5) leaves none of them: the reason names it.
+  s = ComputeSafeSet(m, l, {{0.0, 0.2}, {2.5, 0.3}});
+  EXPECT_TRUE(s.allowed.empty());
+  EXPECT_EQ(s.ReasonCode(), "chance+hard_limit+max_step");  // 3.5 is near, but above hard_max
+  EXPECT_NE(s.Diagnose().find("every declared-safe setting inside the hard limits (0, 0.5, 1) is "
+                              "farther than max_step (1"),
+            std::string::npos)
+      << s.Diagnose();
+  // safe_below declares every grid point up to it.
+  l.declared_safe.clear();
+  l.declared_safe_below = 1.0;
+  s = ComputeSafeSet(m, l, {{1.5, 0.2}});
+  EXPECT_EQ(s.allowed, (std::vector<int>{1, 2}));  // 0.5 and 1.0: 0 is farther than 1 from 1.5
+  // No safe anchor: declared points only, within max_step of the last applied setting.
+  s = ComputeSafeSet(m, l, {{0.0, -0.2}, {0.5, -0.1}});
+  EXPECT_TRUE(std::isnan(s.last_safe));
+  EXPECT_EQ(s.step_reference, 0.5);
+  EXPECT_EQ(s.allowed, (std::vector<int>{0, 1, 2}));
+  // Empty history: from hard_min, where every subject starts.
+  s = ComputeSafeSet(m, l, {});
+  EXPECT_EQ(s.step_reference, 0.0);
+  EXPECT_EQ(s.allowed, (std::vector<int>{0, 1, 2}));
+  // Nothing declared reachable without an anchor: no_safe_anchor, and the sentence says why.
+  s = ComputeSafeSet(m, l, {{3.0, -0.4}});
+  EXPECT_TRUE(s.allowed.empty());
+  EXPECT_EQ(s.ReasonCode(), "no_safe_anchor");
+  EXPECT_NE(s.Diagnose().find("farther than max_step"), std::string::npos) << s.Diagnose();
+}
+
+TEST(GridSafeSetTest, CertifiedPointsStillNeedASafeAnchor) {
+  const GridModel m = LinearModel(0.9, 0.0, 0.1);  // everything is certified
+  SafetyLimits l;
+  l.hard_min = 0.0;
+  l.max_step = 4.0;
+  l.declared_safe = {0.5};
+  const SafeSet s = ComputeSafeSet(m, l, {{1.0, -0.3}});
+  EXPECT_EQ(s.allowed, (std::vector<int>{1}));
+  EXPECT_TRUE(s.chance_ok[4]);
+  EXPECT_FALSE(s.IsAllowed(4));
+  SafetyLimits bad = l;
+  bad.declared_safe = {std::nan("")};
+  std::string why;
+  EXPECT_FALSE(bad.IsValid(&why));
+  EXPECT_NE(why.find("declared_safe"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace safetune::policy

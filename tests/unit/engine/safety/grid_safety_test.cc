@@ -93,7 +93,8 @@ TEST(GridSafety, DiagnosesTheFamilyThatEmptiesTheSet) {
   EXPECT_EQ(t.InfeasibleFamily(), "chance+max_step");
   EXPECT_EQ(t.Diagnose(),
             "no grid point satisfies the chance constraint within max_step of the last safe "
-            "setting");
+            "setting; no setting is declared safe (safety.safe_settings is empty and "
+            "safety.safe_below is null)");
   // Feasible: nothing to diagnose.
   EXPECT_EQ(EvaluateGridSafety(Spec()).Diagnose(), "");
 }
@@ -117,6 +118,72 @@ TEST(GridSafety, WithoutTheChanceConstraintOnlyTheHardLimitsDecide) {
   }
   s.hard_max = -1.0;
   EXPECT_EQ(EvaluateGridSafety(s).InfeasibleFamily(), "hard_limit");
+}
+
+// Declared-safe points (SafeOpt's S0) pass the safety family without the chance constraint, and
+// still need the hard limits and the step limit; the chance constraint governs the others.
+TEST(GridSafety, DeclaredSafePointsNeedNoChanceConstraintButKeepTheLimits) {
+  GridSafetySpec s = Spec();
+  s.threshold = 5.0;  // nothing is certified
+  s.declared_safe.assign(static_cast<std::size_t>(s.grid.size()), 0);
+  for (int g : {0, 10, 20, 30}) s.declared_safe[static_cast<std::size_t>(g)] = 1;  // 0, .5, 1, 1.5
+  s.hard_max = 1.2;
+  s.last_safe = 0.4;
+  s.max_step = 0.7;  // reaches [0, 1.1]
+  GridSafetyTable t = EvaluateGridSafety(s);
+  EXPECT_EQ(t.allowed, (std::vector<int>{0, 10, 20}));
+  for (int g : t.allowed) {
+    EXPECT_STREQ(t.Basis(g), "declared_safe");
+    EXPECT_FALSE(t.chance_ok[g]);
+    EXPECT_LT(t.prob_safe(g), 0.5) << "the model's probability is kept at declared points";
+  }
+  EXPECT_EQ(t.declared_settings, (std::vector<double>{0.0, 0.5, 1.0, 1.5}));
+  // A point both declared and certified is labelled declared.
+  s = Spec();
+  s.declared_safe.assign(static_cast<std::size_t>(s.grid.size()), 0);
+  s.declared_safe[0] = 1;
+  t = EvaluateGridSafety(s);
+  EXPECT_TRUE(t.chance_ok[0]);
+  EXPECT_STREQ(t.Basis(0), "declared_safe");
+  EXPECT_STREQ(t.Basis(1), "certified");
+  // Without a safe anchor only declared points may be allowed, whatever the chance constraint says.
+  s.declared_safe[10] = 1;
+  s.certified_allowed = false;
+  s.last_safe = 0.0;
+  s.max_step = 1.0;
+  t = EvaluateGridSafety(s);
+  EXPECT_EQ(t.allowed, (std::vector<int>{0, 10}));
+  EXPECT_TRUE(t.chance_ok[5]);
+  EXPECT_FALSE(t.step_ok[5]);
+  // The spec must have no entry or one per grid point.
+  s.declared_safe.pop_back();
+  std::string why;
+  EXPECT_FALSE(s.IsValid(&why));
+  EXPECT_NE(why.find("declared_safe"), std::string::npos);
+}
+
+TEST(GridSafety, DiagnosisSaysWhatExcludesEveryDeclaredSetting) {
+  GridSafetySpec s = Spec();
+  s.threshold = 5.0;
+  s.declared_safe.assign(static_cast<std::size_t>(s.grid.size()), 0);
+  s.declared_safe[10] = s.declared_safe[20] = 1;  // 0.5, 1.0
+  s.hard_max = 0.4;
+  GridSafetyTable t = EvaluateGridSafety(s);
+  EXPECT_TRUE(t.allowed.empty());
+  EXPECT_EQ(t.InfeasibleFamily(), "chance+hard_limit");
+  EXPECT_NE(t.Diagnose().find("the hard limits exclude every declared-safe setting (0.5, 1)"),
+            std::string::npos)
+      << t.Diagnose();
+  s.hard_max = 4.0;
+  s.last_safe = 1.9;
+  s.max_step = 0.5;
+  t = EvaluateGridSafety(s);
+  EXPECT_EQ(t.InfeasibleFamily(), "chance+max_step");
+  EXPECT_NE(t.Diagnose().find("farther than max_step (0.5) from 1.9"), std::string::npos)
+      << t.Diagnose();
+  s.max_step = 1.0;
+  EXPECT_EQ(EvaluateGridSafety(s).allowed, (std::vector<int>{20}));
+  EXPECT_EQ(EvaluateGridSafety(s).DeclaredDiagnosis(), "");
 }
 
 }  // namespace

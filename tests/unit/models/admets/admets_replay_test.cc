@@ -118,7 +118,14 @@ TEST(AdmetsReplayTest, EveryProposalRespectsTheLimits) {
       for (const ReplayStep& st : t.steps) {
         EXPECT_LE(st.amplitude, o.hard_max + 1e-12);
         if (anchor >= 0.0) EXPECT_LE(std::abs(st.amplitude - anchor), o.max_step + 1e-9);
-        EXPECT_GE(st.probability_safe, 1.0 - o.epsilon - 1e-9);
+        // Certified by the chance constraint, or one of the declared-safe settings (the seeds).
+        if (st.safety_basis == "certified") {
+          EXPECT_GE(st.probability_safe, 1.0 - o.epsilon - 1e-9);
+        } else {
+          EXPECT_EQ(st.safety_basis, "declared_safe");
+          EXPECT_TRUE(st.amplitude == 0.0 || st.amplitude == 0.5 || st.amplitude == 1.0)
+              << st.amplitude;
+        }
         if (st.observed_ds >= 0.0) anchor = st.amplitude;
       }
       EXPECT_EQ(t.steps.size() < 15u, !t.stop_reason.empty());

@@ -1,0 +1,129 @@
+#!/usr/bin/env bash
+# Declared-safe settings (issue 11) end to end over real HTTP. A clinician's typical rat: the
+# seeds 0, 0.5 and 1 V read DS 0.20, 0.25 and 0.20 — on main this was a 409 no_safe_setting on
+# the first ask (with sigma_n = 0.33 the GP needs about seven repeats of a point before
+# mu - 1.645 sigma >= 0). With the default declared-safe settings (the seeds) the session now
+# gets a suggestion every round: 15 rounds of ask -> apply to a simulated rat -> tell, each
+# suggestion inside the hard maximum and the maximum step from the step reference (tracked by
+# this script), and labelled declared_safe (one of the declared settings) or certified (with its
+# chance constraint checked from the provenance). Then the remaining 409: limits that exclude
+# every declared-safe setting, with that reason in the message; and PATCH of the declaration.
+source "$(dirname "$0")/lib.sh" "$1"
+
+POLICY="${SAFETUNE_IT_POLICY:-meta}"
+HARD_MAX=3
+MAX_STEP=1
+EPSILON=0.05
+Z=1.6448536269514722  # Phi^-1(1 - 0.05)
+
+# rat_ds AMPLITUDE NOISE_SEED: a rat whose DS is about 0.2 at the seeds and falls below 0 near
+# 2.2 V: DS = 0.22 - 0.62 * sigmoid((a - 2.2) / 0.4) + N(0, 0.33^2), clipped to [-1, 1].
+rat_ds() {
+  awk -v a="$1" -v s="$2" 'BEGIN {
+    srand(s); u1 = rand(); u2 = rand(); if (u1 < 1e-12) u1 = 1e-12
+    n = sqrt(-2 * log(u1)) * cos(6.283185307179586 * u2)
+    v = 0.22 - 0.62 / (1 + exp(-(a - 2.2) / 0.4)) + 0.33 * n
+    if (v > 1) v = 1; if (v < -1) v = -1
+    printf "%.6f", v
+  }'
+}
+
+check_awk() {
+  awk "BEGIN { exit !($1) }" || fail "$2"
+  ok
+}
+
+tell() {  # tell AMPLITUDE DS [SUGGESTION_ID]
+  local sid=${3:+,\"suggestion_id\":\"$3\"}
+  req POST "/v1/sessions/$S/observations" "{\"setting\":{\"amplitude\":$1},\"outcome\":{\"ds\":$2},\"status\":\"completed\"$sid}"
+  expect_status 201
+  # The step reference: the last safe setting, else the last applied one.
+  if awk "BEGIN { exit !($2 >= 0) }"; then LAST_SAFE="$1"; fi
+  LAST_APPLIED="$1"
+}
+
+reference() {
+  if [[ -n "$LAST_SAFE" ]]; then echo "$LAST_SAFE"; elif [[ -n "$LAST_APPLIED" ]]; then echo "$LAST_APPLIED"; else echo 0; fi
+}
+
+start_server --quiet
+
+# The defaults: the seeds are declared safe, and a fresh session already gets one of them.
+S="$(create_session typical-rat "\"policy\":\"$POLICY\",\"seed\":3,\"safety\":{\"hard_max\":$HARD_MAX,\"max_step\":$MAX_STEP,\"epsilon\":$EPSILON}")"
+expect_json '.safety.safe_settings' '[0, 0.5, 1]'
+expect_json '.safety.safe_below' 'null'
+LAST_SAFE=""
+LAST_APPLIED=""
+req POST "/v1/sessions/$S/suggestions"
+expect_status 201
+expect_json '.provenance.safety_basis' '"declared_safe"'
+expect_json '[.setting.amplitude] | inside([0, 0.5, 1])' 'true'
+expect_json '.provenance.safety.safe_settings' '[0, 0.5, 1]'
+
+# The seeds as in the issue: DS 0.20, 0.25, 0.20 (the pending suggestion expires).
+tell 0 0.20
+tell 0.5 0.25
+tell 1 0.20
+
+DECLARED=0
+CERTIFIED=0
+for round in $(seq 1 15); do
+  req POST "/v1/sessions/$S/suggestions"
+  [[ "$STATUS" == 201 ]] || fail "round $round: HTTP $STATUS (no dead end expected): $(head -c 400 "$BODY")"
+  ok
+  IFS=$'\t' read -r SID A BASIS CERT PROB MU SD < <(jq -r '[.id, .setting.amplitude,
+      .provenance.safety_basis, .provenance.certified, .provenance.predicted.probability_safe,
+      .provenance.predicted.ds_mean, .provenance.predicted.ds_std] | @tsv' "$BODY")
+  REF="$(reference)"
+  check_awk "$A >= 0 && $A <= $HARD_MAX + 1e-9" "round $round: $A V is outside [0, $HARD_MAX]"
+  check_awk "($A - $REF) <= $MAX_STEP + 1e-9 && ($REF - $A) <= $MAX_STEP + 1e-9" \
+    "round $round: $A V is more than $MAX_STEP V from the step reference $REF V"
+  case "$BASIS" in
+    declared_safe)
+      DECLARED=$((DECLARED + 1))
+      check_awk "$A == 0 || $A == 0.5 || $A == 1" "round $round: declared_safe at $A V, not a declared setting"
+      ;;
+    certified)
+      CERTIFIED=$((CERTIFIED + 1))
+      expect_eq "$CERT" true "round $round: provenance.certified"
+      check_awk "$PROB >= 1 - $EPSILON - 1e-9" "round $round: certified with probability $PROB < 1 - $EPSILON"
+      check_awk "$MU - $Z * $SD >= -1e-9" "round $round: certified but mean - z std = $MU - $Z * $SD < 0"
+      ;;
+    *) fail "round $round: safety_basis '$BASIS'" ;;
+  esac
+  tell "$A" "$(rat_ds "$A" $((200 + round)))" "$SID"
+done
+echo "15 rounds without a 409: $DECLARED declared_safe, $CERTIFIED certified" >&2
+expect_eq "$((DECLARED + CERTIFIED))" 15 "labelled suggestions"
+
+# The posterior lists the declared grid points, and they are in its safe set.
+req GET "/v1/sessions/$S/posterior"
+expect_status 200
+expect_json '.declared_safe' '[0, 0.5, 1]'
+expect_json '[.declared_safe[] as $d | .safe_set | index($d)] | map(. != null) | all' 'true'
+
+# The only 409 left: limits that exclude every declared-safe setting, with that reason.
+S="$(create_session excluded "\"policy\":\"$POLICY\",\"seed\":4,\"safety\":{\"hard_max\":0.5,\"safe_settings\":[1]}")"
+LAST_SAFE=""
+LAST_APPLIED=""
+req POST "/v1/sessions/$S/suggestions"
+expect_error 409 no_safe_setting
+expect_json '.error.details.reason' '"no_safe_anchor"'
+expect_json '.error.message | test("the hard limits exclude every declared-safe setting \\(1\\)")' 'true'
+# Declaring a setting inside the limits (PATCH) ends the dead end.
+req PATCH "/v1/sessions/$S" '{"safety":{"safe_settings":[0, 0.5, 1]}}'
+expect_status 200
+expect_json '.safety.safe_settings' '[0, 0.5, 1]'
+req POST "/v1/sessions/$S/suggestions"
+expect_status 201
+expect_json '.provenance.safety_basis' '"declared_safe"'
+check_awk "$(jbody .setting.amplitude) <= 0.5 + 1e-9" "a declared setting above the hard maximum"
+# Invalid declarations are 422 with the field path, and change nothing.
+req PATCH "/v1/sessions/$S" '{"safety":{"safe_settings":[0, 0.53]}}'
+expect_error 422 invalid_value 'safety.safe_settings[1]'
+req PATCH "/v1/sessions/$S" '{"safety":{"safe_below":"x"}}'
+expect_error 400 invalid_type safety.safe_below
+req GET "/v1/sessions/$S"
+expect_json '.safety.safe_settings' '[0, 0.5, 1]'
+
+finish
