@@ -109,6 +109,8 @@ SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
   if (anchor) {
     s.last_safe = *anchor;
     s.step_reference = *anchor;
+    // Declared-safe points may also be reached from where the subject is now.
+    s.declared_step_from = history.back().setting;
   } else if (!history.empty()) {
     // No safe observation yet: certified points have no safe setting to step from, and only the
     // declared-safe ones may be allowed, within max_step of where the subject was last stimulated.
@@ -127,6 +129,7 @@ SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
   spec.hard_min = limits.hard_min;
   spec.hard_max = limits.hard_max;
   spec.last_safe = s.step_reference;
+  spec.declared_step_from = s.declared_step_from;
   spec.max_step = limits.max_step + kStepTolerance;
   spec.certified_allowed = anchor.has_value();
   if (!limits.declared_safe.empty() || !std::isnan(limits.declared_safe_below)) {

@@ -6,12 +6,21 @@
 // posterior mean μ_g and latent std σ_g of the safety outcome f (ADMETS: DS); the objective the
 // optimizing policies chase is objective_scale_g · f(a_g) (ADMETS: DA = a·DS, so the scale is the
 // grid itself), which keeps this folder free of any model type. A grid point is allowed when
-//   chance:      μ_g − Φ⁻¹(1 − ε)·σ_g >= threshold        (Pr(f(a_g) >= threshold) >= 1 − ε)
+//   safety:      declared safe by the clinician (SafetyLimits::declared_safe, declared_safe_below:
+//                SafeOpt's S0), or certified by the chance constraint
+//                μ_g − Φ⁻¹(1 − ε)·σ_g >= threshold       (Pr(f(a_g) >= threshold) >= 1 − ε)
 //   hard limit:  hard_min <= a_g <= hard_max
-//   max step:    |a_g − a_last_safe| <= max_step, a_last_safe = the last history setting whose
-//                observed outcome was >= threshold
-// and the allowed set is the same for every policy, so that they differ only in how they pick
-// inside it. When it is empty the policy fails closed (SafeSet::Diagnose gives the reason).
+//   max step:    |a_g − a_ref| <= max_step, a_ref = the last history setting whose observed
+//                outcome was >= threshold (the anchor). A declared-safe point may also be within
+//                max_step of the last applied setting (history.back(): where the subject is
+//                now). Before any observation was safe there is no anchor: then only
+//                declared-safe points may be allowed, within max_step of the last applied
+//                setting (of hard_min when the history is empty, where every subject starts) —
+//                docs/decisions/safety.md, "The max-step anchor".
+// and the allowed set is the same for every policy (and for the MILP, which is handed
+// SafeSet::spec), so that they differ only in how they pick inside it. Repeating a declared-safe
+// setting is a legitimate, informative choice. When the set is empty the policy fails closed
+// (SafeSet::Diagnose gives the reason, including what excludes every declared-safe setting).
 //
 // Usage:
 //   GridModel model = MakeGridModel(gp, grid_predictor.Update(gp), grid, /*objective_scale=*/grid);
@@ -93,6 +102,9 @@ struct SafeSet {
   // Where the step limit is measured from: last_safe; without one, the last applied setting
   // (declared-safe points only), or hard_min for an empty history (NaN when that is infinite).
   double step_reference = std::numeric_limits<double>::quiet_NaN();
+  // With an anchor: the last applied setting, from which declared-safe points may also be
+  // reached (GridSafetySpec::declared_step_from). NaN otherwise.
+  double declared_step_from = std::numeric_limits<double>::quiet_NaN();
   Eigen::VectorXd lower;          // μ_g − z·σ_g
   Eigen::VectorXd prob_safe;      // Φ((μ_g − threshold)/σ_g) (0 or 1 where σ_g = 0)
   std::vector<char> chance_ok;    // certified by the chance constraint

@@ -26,6 +26,7 @@ bool GridSafetySpec::IsValid(std::string* why) const {
     return fail("hard_min must be <= hard_max");
   if (!(max_step >= 0.0)) return fail("max_step must be >= 0");
   if (std::isinf(last_safe)) return fail("last_safe must be finite or NaN");
+  if (std::isinf(declared_step_from)) return fail("declared_step_from must be finite or NaN");
   if (!declared_safe.empty() && declared_safe.size() != static_cast<std::size_t>(grid.size()))
     return fail("declared_safe must be empty or have one entry per grid point");
   return true;
@@ -42,7 +43,11 @@ GridSafetyTable EvaluateGridSafety(const GridSafetySpec& spec) {
   t.prob_safe.resize(G);
   t.chance_constraint = spec.chance_constraint;
   t.step_anchor = spec.last_safe;
+  t.declared_step_from = spec.declared_step_from;
   t.max_step = spec.max_step;
+  auto within = [&](double a, double from) {
+    return !std::isnan(from) && std::abs(a - from) <= spec.max_step;
+  };
   const double z = NormalQuantile(1.0 - spec.epsilon);
   for (int g = 0; g < G; ++g) {
     const double a = spec.grid(g);
@@ -57,7 +62,8 @@ GridSafetyTable EvaluateGridSafety(const GridSafetySpec& spec) {
     if (t.declared[g]) t.declared_settings.push_back(a);
     t.hard_ok[g] = a >= spec.hard_min && a <= spec.hard_max;
     t.step_ok[g] = (spec.certified_allowed || t.declared[g]) &&
-                   (std::isnan(spec.last_safe) || std::abs(a - spec.last_safe) <= spec.max_step);
+                   (std::isnan(spec.last_safe) || within(a, spec.last_safe) ||
+                    (t.declared[g] && within(a, spec.declared_step_from)));
     if (t.IsAllowed(g)) t.allowed.push_back(g);
   }
   return t;
@@ -121,8 +127,15 @@ std::string GridSafetyTable::DeclaredDiagnosis() const {
   // step_anchor is finite here: without one, step_ok holds at every declared point.
   if (inside.empty())
     return "the hard limits exclude every declared-safe setting (" + Volts(declared_settings) + ")";
-  char buf[160];
-  std::snprintf(buf, sizeof buf, "farther than max_step (%.6g) from %.6g", max_step, step_anchor);
+  char buf[200];
+  if (std::isnan(declared_step_from) || declared_step_from == step_anchor) {
+    std::snprintf(buf, sizeof buf, "farther than max_step (%.6g) from %.6g", max_step, step_anchor);
+  } else {
+    std::snprintf(buf, sizeof buf,
+                  "farther than max_step (%.6g) from both the last safe setting %.6g and the last "
+                  "applied setting %.6g",
+                  max_step, step_anchor, declared_step_from);
+  }
   return "every declared-safe setting inside the hard limits (" + Volts(inside) + ") is " + buf;
 }
 

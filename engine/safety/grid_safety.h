@@ -53,6 +53,10 @@ struct GridSafetySpec {
   // others — no observation was safe yet, so a certified point has no safe setting to step from
   // (policy::ComputeSafeSet). last_safe then bounds the declared points' step only.
   bool certified_allowed = true;
+  // A second point the declared-safe points' step limit is measured from (the last applied
+  // setting, where the subject is now): a declared point passes the step family when within
+  // max_step of last_safe or of this one. NaN: none. Certified points only step from last_safe.
+  double declared_step_from = std::numeric_limits<double>::quiet_NaN();
   bool IsValid(std::string* why) const;
 };
 
@@ -60,14 +64,16 @@ struct GridSafetyTable {
   std::vector<char> chance_ok;  // μ_g − Φ⁻¹(1−ε)σ_g >= threshold (all 1 without the constraint)
   std::vector<char> declared;   // declared safe (spec.declared_safe; all 0 when none declared)
   std::vector<char> hard_ok;    // hard_min <= a_g <= hard_max
-  // |a_g − last_safe| <= max_step (true when no last_safe), and false at the certified points
-  // when !spec.certified_allowed (no safe anchor to step from).
+  // |a_g − last_safe| <= max_step (true when no last_safe; at declared points also true within
+  // max_step of spec.declared_step_from), and false at the certified points when
+  // !spec.certified_allowed (no safe anchor to step from).
   std::vector<char> step_ok;
   Eigen::VectorXd prob_safe;    // Φ((μ_g − threshold)/σ_g) (all 1 without the constraint)
   std::vector<int> allowed;     // indices with IsAllowed(g), increasing
   bool chance_constraint = true;  // spec.chance_constraint
   std::vector<double> declared_settings;  // a_g of the declared points, increasing (diagnosis)
   double step_anchor = std::numeric_limits<double>::quiet_NaN();  // spec.last_safe
+  double declared_step_from = std::numeric_limits<double>::quiet_NaN();  // spec's
   double max_step = std::numeric_limits<double>::infinity();      // spec.max_step
 
   // The safety family holds: declared safe, or certified by the chance constraint.

@@ -531,10 +531,14 @@ TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
     }
     // The step reference: the anchor, else the last applied setting, else the space's minimum.
     const double reference = last_safe ? *last_safe : last_applied.value_or(0.0);
+    // A declared point may also step from the last applied setting (where the subject is now).
+    const double applied = last_applied.value_or(reference);
+    auto reachable = [&](double d) {
+      return d <= hard_max && (std::abs(d - reference) <= max_step + 1e-9 ||
+                               std::abs(d - applied) <= max_step + 1e-9);
+    };
     bool declared_reachable = false;
-    for (double d : {0.0, 0.5, 1.0})
-      declared_reachable = declared_reachable ||
-                           (declared && d <= hard_max && std::abs(d - reference) <= max_step + 1e-9);
+    for (double d : {0.0, 0.5, 1.0}) declared_reachable = declared_reachable || (declared && reachable(d));
     ApiResponse r = Ask(s);
     if (r.status == 409) {
       ASSERT_EQ(Code(r), "no_safe_setting") << r.body;
@@ -549,12 +553,13 @@ TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
     const json& p = g.at("provenance");
     EXPECT_GE(a, 0.0) << r.body;
     EXPECT_LE(a, hard_max + 1e-9) << r.body;
-    EXPECT_LE(std::abs(a - reference), max_step + 1e-9) << r.body;
     if (p.at("safety_basis") == "declared_safe") {
       ++declared_suggestions;
       EXPECT_TRUE(declared && (a == 0.0 || a == 0.5 || a == 1.0)) << r.body;
+      EXPECT_TRUE(reachable(a)) << r.body;
       continue;
     }
+    EXPECT_LE(std::abs(a - reference), max_step + 1e-9) << r.body;
     ASSERT_EQ(p.at("safety_basis"), "certified") << r.body;
     ASSERT_TRUE(last_safe.has_value()) << "a certified suggestion without a safe anchor: " << r.body;
     EXPECT_EQ(p.at("last_safe_setting").get<double>(), *last_safe);

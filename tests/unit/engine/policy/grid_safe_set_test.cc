@@ -129,6 +129,18 @@ TEST(GridSafeSetTest, DeclaredSafeSettingsAreAllowedWithinTheLimits) {
                               "farther than max_step (1"),
             std::string::npos)
       << s.Diagnose();
+  // Declared points may also be reached from where the subject is now (the last applied
+  // setting), not only from the anchor: the bench's dead end on ARN055 (docs/decisions/safety.md).
+  s = ComputeSafeSet(m, l, {{1.0, 1.0}, {2.0, 0.16}, {2.0, -0.51}, {1.5, -0.37}});
+  EXPECT_EQ(s.last_safe, 2.0);
+  EXPECT_EQ(s.declared_step_from, 1.5);
+  EXPECT_EQ(s.allowed, (std::vector<int>{1, 2}));  // 0.5 and 1.0, within 1 V of 1.5; 0 is not
+  EXPECT_FALSE(s.step_ok[0]);
+  s = ComputeSafeSet(m, l, {{1.0, 1.0}, {2.5, 0.16}, {3.0, -0.51}});
+  EXPECT_TRUE(s.allowed.empty());
+  EXPECT_NE(s.Diagnose().find("from both the last safe setting 2.5 and the last applied setting 3"),
+            std::string::npos)
+      << s.Diagnose();
   // safe_below declares every grid point up to it.
   l.declared_safe.clear();
   l.declared_safe_below = 1.0;

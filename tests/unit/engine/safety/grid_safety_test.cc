@@ -184,6 +184,16 @@ TEST(GridSafety, DiagnosisSaysWhatExcludesEveryDeclaredSetting) {
   s.max_step = 1.0;
   EXPECT_EQ(EvaluateGridSafety(s).allowed, (std::vector<int>{20}));
   EXPECT_EQ(EvaluateGridSafety(s).DeclaredDiagnosis(), "");
+  // A second reference reaches declared points only: 0.5 V is within 0.5 of 0.9, and the
+  // certified points near 0.9 stay excluded (they step from last_safe only).
+  s.threshold = 0.4;
+  s.max_step = 0.5;
+  s.declared_step_from = 0.9;
+  const GridSafetyTable t2 = EvaluateGridSafety(s);
+  EXPECT_TRUE(t2.step_ok[10]);
+  EXPECT_TRUE(t2.step_ok[20]);
+  EXPECT_FALSE(t2.step_ok[18]) << "0.9 V is certified but 1.0 from last_safe 1.9";
+  EXPECT_TRUE(t2.chance_ok[18]);
 }
 
 }  // namespace

@@ -1,8 +1,9 @@
 // Declared-safe settings (issue 11) over random sessions, for every ADMETS policy built by the
 // factory with the shipped artifacts: a declared-safe setting inside the limits is always allowed
 // (so no policy reports "no safe setting" while one is reachable), and no policy ever proposes a
-// setting outside the hard limits or farther than max_step from the step reference. The expected
-// sets are computed by brute force here, independently of ComputeSafeSet.
+// setting outside the hard limits or farther than max_step from its step reference (the anchor,
+// or for a declared point also the last applied setting). The expected sets are computed by
+// brute force here, independently of ComputeSafeSet.
 #include <algorithm>
 #include <cmath>
 #include <random>
@@ -85,6 +86,8 @@ TEST(DeclaredSafeProperty, DeclaredSettingsInsideTheLimitsAreAlwaysAllowedForEve
       if (o.outcome >= s.spec.threshold) anchor = o.setting;
     const double reference =
         anchor ? *anchor : (s.history.empty() ? s.space.min : s.history.back().setting);
+    // Declared points may also step from the last applied setting (where the subject is now).
+    const double applied = s.history.empty() ? reference : s.history.back().setting;
     const double z = NormalQuantile(1.0 - s.spec.epsilon);
     std::vector<char> in_limits(static_cast<std::size_t>(m.size())),
         declared(static_cast<std::size_t>(m.size())), certified(static_cast<std::size_t>(m.size()));
@@ -92,12 +95,15 @@ TEST(DeclaredSafeProperty, DeclaredSettingsInsideTheLimitsAreAlwaysAllowedForEve
     for (int g = 0; g < m.size(); ++g) {
       const double a = m.grid(g);
       const std::size_t k = static_cast<std::size_t>(g);
-      in_limits[k] = a >= s.space.min && a <= s.spec.hard_max &&
-                     std::abs(a - reference) <= s.spec.max_step + 1e-9;
       declared[k] = (s.spec.safe_below && a <= *s.spec.safe_below + 1e-9) ||
                     std::any_of(s.spec.safe_settings.begin(), s.spec.safe_settings.end(),
                                 [&](double d) { return std::abs(d - a) <= 1e-9; });
-      certified[k] = anchor.has_value() && m.mean(g) - z * m.std(g) >= s.spec.threshold;
+      in_limits[k] = a >= s.space.min && a <= s.spec.hard_max &&
+                     (std::abs(a - reference) <= s.spec.max_step + 1e-9 ||
+                      (declared[k] && std::abs(a - applied) <= s.spec.max_step + 1e-9));
+      // Certified points step from the anchor only.
+      certified[k] = anchor.has_value() && m.mean(g) - z * m.std(g) >= s.spec.threshold &&
+                     std::abs(a - reference) <= s.spec.max_step + 1e-9;
       any_declared = any_declared || (in_limits[k] && declared[k]);
       any_certified = any_certified || (in_limits[k] && certified[k]);
     }
