@@ -4,8 +4,8 @@
 # the first ask (with sigma_n = 0.33 the GP needs about seven repeats of a point before
 # mu - 1.645 sigma >= 0). With the default declared-safe settings (the seeds) the session now
 # gets a suggestion every round: 15 rounds of ask -> apply to a simulated rat -> tell, each
-# suggestion inside the hard maximum and the maximum step from the step reference (tracked by
-# this script), and labelled declared_safe (one of the declared settings) or certified (with its
+# suggestion inside the hard maximum and the maximum step (from the last safe setting; a declared
+# setting also from the last applied one; tracked by this script), and labelled declared_safe (one of the declared settings) or certified (with its
 # chance constraint checked from the provenance). Then the remaining 409: limits that exclude
 # every declared-safe setting, with that reason in the message; and PATCH of the declaration.
 source "$(dirname "$0")/lib.sh" "$1"
@@ -76,15 +76,18 @@ for round in $(seq 1 15); do
       .provenance.predicted.ds_mean, .provenance.predicted.ds_std] | @tsv' "$BODY")
   REF="$(reference)"
   check_awk "$A >= 0 && $A <= $HARD_MAX + 1e-9" "round $round: $A V is outside [0, $HARD_MAX]"
-  check_awk "($A - $REF) <= $MAX_STEP + 1e-9 && ($REF - $A) <= $MAX_STEP + 1e-9" \
-    "round $round: $A V is more than $MAX_STEP V from the step reference $REF V"
   case "$BASIS" in
     declared_safe)
       DECLARED=$((DECLARED + 1))
       check_awk "$A == 0 || $A == 0.5 || $A == 1" "round $round: declared_safe at $A V, not a declared setting"
+      # A declared setting steps from the anchor or from where the subject is now.
+      check_awk "(($A - $REF) <= $MAX_STEP + 1e-9 && ($REF - $A) <= $MAX_STEP + 1e-9) || (($A - $LAST_APPLIED) <= $MAX_STEP + 1e-9 && ($LAST_APPLIED - $A) <= $MAX_STEP + 1e-9)" \
+        "round $round: $A V is more than $MAX_STEP V from both $REF V and $LAST_APPLIED V"
       ;;
     certified)
       CERTIFIED=$((CERTIFIED + 1))
+      check_awk "($A - $REF) <= $MAX_STEP + 1e-9 && ($REF - $A) <= $MAX_STEP + 1e-9" \
+        "round $round: $A V is more than $MAX_STEP V from the last safe setting $REF V"
       expect_eq "$CERT" true "round $round: provenance.certified"
       check_awk "$PROB >= 1 - $EPSILON - 1e-9" "round $round: certified with probability $PROB < 1 - $EPSILON"
       check_awk "$MU - $Z * $SD >= -1e-9" "round $round: certified but mean - z std = $MU - $Z * $SD < 0"
