@@ -595,9 +595,14 @@ paths:
         **Fail closed.** When no grid point is allowed — no declared-safe setting is reachable
         within the limits and none satisfies the chance constraint — the answer is a 409
         `no_safe_setting` with the reason (`details.reason`: `no_safe_anchor` before any safe
-        observation, or the smallest failing combination of `chance`, `hard_limit`,
-        `max_step`; the message says what excludes every declared-safe setting, or that none
-        is declared); nothing is stored and no other setting is offered.
+        observation, `risk_budget_spent` once `safety.session_risk` is spent, or the smallest
+        failing combination of `chance`, `hard_limit`, `max_step`; the message says what
+        excludes every declared-safe setting, or that none is declared); nothing is stored and
+        no other setting is offered.
+
+        **Risk budget.** With `safety.session_risk` δ set, the chance constraint of each
+        suggestion is decided at ε_t (see `SafetySpec.session_risk`) and `provenance.risk`
+        reports what it spent and what is left; declared-safe suggestions spend nothing.
       parameters:
         - $ref: '#/components/parameters/RequestId'
         - $ref: '#/components/parameters/IdempotencyKey'
@@ -1203,7 +1208,8 @@ components:
         (a session created before declared-safe settings existed shows `safe_settings: []` and
         declares nothing until PATCHed).
       additionalProperties: false
-      required: [threshold, epsilon, hard_max, max_step, safe_settings, safe_below]
+      required: [threshold, epsilon, hard_max, max_step, safe_settings, safe_below, session_risk,
+                 planned_steps]
       properties:
         threshold:
           type: number
@@ -1237,6 +1243,23 @@ components:
           type: [number, 'null']
           default: null
           description: Every amplitude up to this one (V, inside the space) is declared safe too.
+        session_risk:
+          type: [number, 'null']
+          exclusiveMinimum: 0
+          maximum: 0.5
+          default: null
+          description: |
+            A per-session risk budget δ: the total probability, under the model, that some
+            certified suggestion of the session is unsafe (union bound). Each certified
+            suggestion is decided at ε_t = min(epsilon, left / max(1, planned_steps − t)), t the
+            suggestions consumed so far (those an observation named), and spends ε_t; a
+            declared-safe one spends nothing. Once δ is spent only declared-safe settings can be
+            suggested. null: no budget, every decision uses `epsilon`.
+        planned_steps:
+          type: integer
+          minimum: 1
+          default: 15
+          description: The number of suggestions the session's risk budget is planned over.
 
     SafetySpecInput:
       description: A SafetySpec in which every member is optional (missing members keep their default or stored value).
@@ -1255,6 +1278,10 @@ components:
           $ref: '#/components/schemas/SafetySpec/properties/safe_settings'
         safe_below:
           $ref: '#/components/schemas/SafetySpec/properties/safe_below'
+        session_risk:
+          $ref: '#/components/schemas/SafetySpec/properties/session_risk'
+        planned_steps:
+          $ref: '#/components/schemas/SafetySpec/properties/planned_steps'
 
     SessionCreate:
       type: object
@@ -1544,7 +1571,7 @@ components:
       description: Everything needed to explain and reproduce the suggestion.
       required: [policy, seed, lambda1, epsilon, safety, space, observation_count,
                  last_safe_setting, gp, artifact, safe_set_size, grid_index, predicted,
-                 safety_basis, certified, acquisition, binding_constraint, milp, timing_ms]
+                 safety_basis, certified, risk, acquisition, binding_constraint, milp, timing_ms]
       properties:
         policy: {type: string, examples: [meta]}
         seed: {type: integer, description: 'Seed of the GP fit; the policy draws from a stream derived from it.'}
@@ -1591,6 +1618,23 @@ components:
             under the GP). A declared setting that is also certified is `declared_safe`, with
             `certified: true`.
         certified: {type: boolean, description: 'The chance constraint holds at the setting (ds_mean − z·ds_std ≥ threshold).'}
+        risk:
+          type: [object, 'null']
+          description: |
+            The session's risk budget at this suggestion (null when `safety.session_risk` is
+            null). `spends` is `epsilon_t` for a certified suggestion and 0 for a declared-safe
+            one; `spent_after = spent_before + spends` and `left_after = session_risk −
+            spent_after`. Only consumed suggestions count towards the next one's `spent_before`.
+          properties:
+            session_risk: {type: number}
+            planned_steps: {type: integer}
+            suggestions_before: {type: integer, description: Consumed suggestions before this one.}
+            epsilon_t: {type: number, description: 'The ε the chance constraint was decided at (0 when exhausted).'}
+            exhausted: {type: boolean, description: 'Nothing was left: only declared-safe settings were allowed.'}
+            spent_before: {type: number}
+            spends: {type: number}
+            spent_after: {type: number}
+            left_after: {type: number}
         acquisition: {type: [number, 'null'], description: The value the policy maximized (policy-specific units).}
         binding_constraint: {type: string, enum: [hard_limit, max_step, chance, space, none]}
         milp:

@@ -14,7 +14,9 @@ nlohmann::json SafetySpec::ToJson() const {
           {"hard_max", hard_max},
           {"max_step", max_step},
           {"safe_settings", safe_settings},
-          {"safe_below", safe_below ? nlohmann::json(*safe_below) : nlohmann::json(nullptr)}};
+          {"safe_below", safe_below ? nlohmann::json(*safe_below) : nlohmann::json(nullptr)},
+          {"session_risk", session_risk ? nlohmann::json(*session_risk) : nlohmann::json(nullptr)},
+          {"planned_steps", planned_steps}};
 }
 
 SafetySpec SafetySpec::FromStored(const nlohmann::json& j) {
@@ -26,6 +28,9 @@ SafetySpec SafetySpec::FromStored(const nlohmann::json& j) {
   if (j.contains("safe_settings")) s.safe_settings = j.at("safe_settings").get<std::vector<double>>();
   if (j.contains("safe_below") && !j.at("safe_below").is_null())
     s.safe_below = j.at("safe_below").get<double>();
+  if (j.contains("session_risk") && !j.at("session_risk").is_null())
+    s.session_risk = j.at("session_risk").get<double>();
+  if (j.contains("planned_steps")) s.planned_steps = j.at("planned_steps").get<int>();
   return s;
 }
 

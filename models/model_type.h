@@ -41,13 +41,18 @@ struct SafetySpec {
   // each a grid point of the space. safe_below: every setting up to it is declared safe too.
   std::vector<double> safe_settings;
   std::optional<double> safe_below;
+  // The per-session risk budget (engine/safety/risk_budget.h): the total probability δ of an
+  // unsafe certified suggestion over the session, spent over planned_steps suggestions. Absent:
+  // no budget, every decision uses epsilon.
+  std::optional<double> session_risk;
+  int planned_steps = 15;
 
   // {"threshold", "epsilon", "hard_max", "max_step", "safe_settings": [...],
-  //  "safe_below": number | null}
+  //  "safe_below": number | null, "session_risk": number | null, "planned_steps"}
   nlohmann::json ToJson() const;
   // The inverse of ToJson for a stored spec. A spec stored before declared-safe settings existed
-  // has neither member: it declares nothing (its sessions keep the semantics they were created
-  // with; PATCH can declare settings). Throws nlohmann::json::exception on a malformed document
+  // has none of the new members: it declares nothing and has no risk budget (its sessions keep
+  // the semantics they were created with; PATCH can declare settings). Throws nlohmann::json::exception on a malformed document
   // (stored data is written by ToJson only).
   static SafetySpec FromStored(const nlohmann::json& j);
 };

@@ -131,7 +131,8 @@ SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
   spec.last_safe = s.step_reference;
   spec.declared_step_from = s.declared_step_from;
   spec.max_step = limits.max_step + kStepTolerance;
-  spec.certified_allowed = anchor.has_value();
+  spec.certified_allowed = anchor.has_value() && limits.allow_certified;
+  s.risk_budget_spent = !limits.allow_certified;
   if (!limits.declared_safe.empty() || !std::isnan(limits.declared_safe_below)) {
     spec.declared_safe.assign(static_cast<std::size_t>(g_count), 0);
     for (int g = 0; g < g_count; ++g)
@@ -149,12 +150,18 @@ SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
 
 std::string SafeSet::ReasonCode() const {
   if (!allowed.empty()) return "";
+  if (risk_budget_spent) return "risk_budget_spent";
   if (std::isnan(last_safe)) return "no_safe_anchor";
   return table.InfeasibleFamily();
 }
 
 std::string SafeSet::Diagnose() const {
   if (!allowed.empty()) return "";
+  if (risk_budget_spent) {
+    return "the session's risk budget (safety.session_risk) is spent, so only declared-safe "
+           "settings may be suggested; " +
+           table.DeclaredDiagnosis();
+  }
   if (std::isnan(last_safe)) {
     return "no observation so far had an outcome >= threshold, so the maximum step has no safe "
            "setting to start from and only declared-safe settings may be suggested; " +

@@ -83,6 +83,9 @@ struct SafetyLimits {
   // (then it declares nothing) or outside the hard limits (then it is excluded by them).
   std::vector<double> declared_safe;
   double declared_safe_below = std::numeric_limits<double>::quiet_NaN();
+  // false: no point may be certified by the chance constraint (the session's risk budget is
+  // spent, engine/safety/risk_budget.h); only declared-safe settings remain.
+  bool allow_certified = true;
   bool IsValid(std::string* why) const;
   // Whether a_g is declared safe.
   bool IsDeclaredSafe(double setting) const;
@@ -112,6 +115,7 @@ struct SafeSet {
   std::vector<char> hard_ok;
   std::vector<char> step_ok;      // false at every certified point without a safe anchor
   std::vector<int> allowed;       // indices with IsAllowed, increasing
+  bool risk_budget_spent = false;  // !SafetyLimits::allow_certified
   GridSafetySpec spec;            // what was evaluated (the MILP is handed the same)
   GridSafetyTable table;          // engine/safety's table of spec
 
@@ -119,7 +123,8 @@ struct SafeSet {
   bool IsAllowed(int g) const { return IsSafe(g) && hard_ok[g] && step_ok[g]; }
   // "declared_safe", "certified" or "unconstrained" (GridSafetyTable::Basis).
   const char* Basis(int g) const { return table.Basis(g); }
-  // When allowed is empty: a short code, "no_safe_anchor" or GridSafetyTable::InfeasibleFamily()
+  // When allowed is empty: a short code, "risk_budget_spent", "no_safe_anchor" or
+  // GridSafetyTable::InfeasibleFamily()
   // (the smallest combination of "chance", "hard_limit", "max_step" that leaves nothing, e.g.
   // "hard_limit+max_step"), and a sentence for the clinician that also says what excludes every
   // declared-safe setting (or that none is declared). Empty strings otherwise.

@@ -20,8 +20,11 @@ constexpr double kDefaultLambda = 1.0;
 constexpr int kMaxGridPoints = 2001;
 // The SAFE-OPT seed amplitudes (algorithm.md §5), and the default declared-safe settings.
 constexpr double kSafeSeedAmplitudes[] = {0.0, 0.5, 1.0};
-const std::vector<std::string> kSafetyMembers = {"threshold", "epsilon",       "hard_max",
-                                                 "max_step",  "safe_settings", "safe_below"};
+const std::vector<std::string> kSafetyMembers = {
+    "threshold",  "epsilon",      "hard_max",     "max_step",
+    "safe_settings", "safe_below", "session_risk", "planned_steps"};
+constexpr int kDefaultPlannedSteps = 15;  // SAFE-OPT's 15 samples per rat (algorithm.md §4)
+constexpr int kMaxPlannedSteps = 100000;
 
 bool RequireObjectOrNull(const nlohmann::json& j, const std::string& path, FieldError* error) {
   if (j.is_null() || j.is_object()) return true;
@@ -134,6 +137,41 @@ bool ReadDeclaredSafe(const nlohmann::json& object, const AmplitudeSpace& space,
   return true;
 }
 
+// Reads safety.session_risk (δ in (0, 0.5], or null: no budget) and safety.planned_steps (an
+// integer >= 1) when present.
+bool ReadRiskBudget(const nlohmann::json& object, SafetySpec* s, FieldError* error) {
+  if (!object.is_object()) return true;
+  if (object.contains("session_risk")) {
+    if (object.at("session_risk").is_null()) {
+      s->session_risk.reset();
+    } else {
+      double delta = 0.0;
+      if (!ReadOptionalNumber(object, "session_risk", "safety", -kInf, kInf, &delta, error))
+        return false;
+      if (!(delta > 0.0 && delta <= 0.5)) {
+        *error = {"safety.session_risk", "must be in (0, 0.5] (or null: no risk budget)"};
+        return false;
+      }
+      s->session_risk = delta;
+    }
+  }
+  if (object.contains("planned_steps")) {
+    const nlohmann::json& v = object.at("planned_steps");
+    if (!v.is_number_integer()) {
+      *error = {"safety.planned_steps", "must be an integer", FieldError::Kind::kMalformed,
+                "invalid_type"};
+      return false;
+    }
+    const long long m = v.get<long long>();
+    if (m < 1 || m > kMaxPlannedSteps) {
+      *error = {"safety.planned_steps", "must be in [1, " + std::to_string(kMaxPlannedSteps) + "]"};
+      return false;
+    }
+    s->planned_steps = static_cast<int>(m);
+  }
+  return true;
+}
+
 }  // namespace
 
 AmplitudeSpace AdmetsModelType::SpaceOf(const SessionConfig& config) {
@@ -183,7 +221,19 @@ nlohmann::json AdmetsModelType::Describe() const {
          {{"type", {"number", "null"}},
           {"default", nullptr},
           {"unit", "V"},
-          {"description", "every amplitude up to this one is declared safe too; null: none"}}}}},
+          {"description", "every amplitude up to this one is declared safe too; null: none"}}},
+        {"session_risk",
+         {{"type", {"number", "null"}},
+          {"default", nullptr},
+          {"exclusiveMinimum", 0.0},
+          {"maximum", 0.5},
+          {"description",
+           "per-session risk budget: total probability of an unsafe certified suggestion over "
+           "planned_steps suggestions; each certified one spends "
+           "min(epsilon, left / (planned_steps - made)), a declared-safe one nothing; null: no "
+           "budget (epsilon per decision)"}}},
+        {"planned_steps",
+         {{"type", "integer"}, {"default", kDefaultPlannedSteps}, {"minimum", 1}}}}},
       {"lambda", {{"type", "number"}, {"default", kDefaultLambda}, {"minimum", 0.0}}},
       {"safe_seed_settings", {{{"amplitude", 0.0}}, {{"amplitude", 0.5}}, {{"amplitude", 1.0}}}},
   };
@@ -232,6 +282,7 @@ std::optional<SessionConfig> AdmetsModelType::ValidateSessionConfig(const nlohma
   config.safety.hard_max = s.max;
   config.safety.max_step = kDefaultMaxStep;
   config.safety.safe_settings = DefaultSafeSettings(s);
+  config.safety.planned_steps = kDefaultPlannedSteps;
   if (!RejectUnknownMembers(safety, kSafetyMembers, "safety", error) ||
       !ReadOptionalNumber(safety, "threshold", "safety", -1.0, 1.0, &config.safety.threshold,
                           error) ||
@@ -242,6 +293,7 @@ std::optional<SessionConfig> AdmetsModelType::ValidateSessionConfig(const nlohma
       !ReadOptionalNumber(safety, "max_step", "safety", -kInf, kInf, &config.safety.max_step,
                           error) ||
       !ReadDeclaredSafe(safety, s, &config.safety, error) ||
+      !ReadRiskBudget(safety, &config.safety, error) ||
       !CheckSafety(config.safety, s, error)) {
     return std::nullopt;
   }
@@ -269,6 +321,7 @@ std::optional<SafetySpec> AdmetsModelType::ValidateSafetyPatch(const SessionConf
       !ReadOptionalNumber(patch, "hard_max", "safety", -kInf, kInf, &s.hard_max, error) ||
       !ReadOptionalNumber(patch, "max_step", "safety", -kInf, kInf, &s.max_step, error) ||
       !ReadDeclaredSafe(patch, SpaceOf(current), &s, error) ||
+      !ReadRiskBudget(patch, &s, error) ||
       !CheckSafety(s, SpaceOf(current), error)) {
     return std::nullopt;
   }

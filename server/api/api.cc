@@ -249,6 +249,13 @@ service::AdviceInput AdviceInputOf(store::Connection& db, const store::SessionRo
     }
     in.observations.push_back(o);
   }
+  // The risk budget's state: what the consumed suggestions (those an observation named) spent.
+  for (const store::SuggestionRow& r :
+       store::ListSuggestions(db, s.id, 0, std::numeric_limits<int>::max())) {
+    if (r.state != "consumed") continue;
+    ++in.consumed_suggestions;
+    in.risk_spent += service::AdmetsAdvisor::RiskSpentBy(json::parse(r.provenance_json));
+  }
   if (points > max_points) {
     throw ApiError::Unprocessable("the session has " + std::to_string(points) +
                                       " observations with data; this server models at most " +

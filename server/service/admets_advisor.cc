@@ -123,6 +123,34 @@ policy::History AdmetsAdvisor::HistoryOf(const AdviceInput& input) {
   return h;
 }
 
+double AdmetsAdvisor::RiskSpentBy(const json& provenance) {
+  if (!provenance.is_object()) return 0.0;
+  if (provenance.contains("risk") && provenance.at("risk").is_object())
+    return provenance.at("risk").value("spends", 0.0);
+  const std::string basis = provenance.value("safety_basis", std::string("certified"));
+  return basis == "certified" ? provenance.value("epsilon", 0.0) : 0.0;
+}
+
+policy::SafetyLimits AdmetsAdvisor::DecisionLimits(const AdviceInput& input,
+                                                   std::optional<RiskStep>* step) {
+  policy::SafetyLimits limits = admets::LimitsFromSpec(input.safety, input.space);
+  if (step != nullptr) step->reset();
+  if (!input.safety.session_risk) return limits;
+  RiskBudget b;
+  b.session_risk = *input.safety.session_risk;
+  b.planned_steps = input.safety.planned_steps;
+  b.epsilon = input.safety.epsilon;
+  const RiskStep s =
+      NextRiskStep(b, std::max(0.0, input.risk_spent), std::max(0, input.consumed_suggestions));
+  if (s.exhausted) {
+    limits.allow_certified = false;
+  } else {
+    limits.epsilon = s.epsilon;
+  }
+  if (step != nullptr) *step = s;
+  return limits;
+}
+
 Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
   Advice a;
   const auto start = std::chrono::steady_clock::now();
@@ -143,7 +171,8 @@ Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
     a.message = why;
     return a;
   }
-  const policy::SafetyLimits limits = admets::LimitsFromSpec(input.safety, input.space);
+  std::optional<RiskStep> risk;
+  const policy::SafetyLimits limits = DecisionLimits(input, &risk);
   policy::ProposeOptions options;
   options.seed = eval::DeriveSeed(f.seed, 1);
   options.want_lp_text = input.want_lp_text;
@@ -170,6 +199,23 @@ Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
         {"propose", std::chrono::duration<double, std::milli>(stop - propose_start).count()},
         {"total", std::chrono::duration<double, std::milli>(stop - start).count()}}},
   };
+  if (risk) {
+    // What this suggestion spends (a declared-safe one nothing) and what is left after it.
+    const double spends = proposal.IsUsable() && proposal.safety_basis == "certified"
+                              ? risk->epsilon
+                              : 0.0;
+    a.provenance["risk"] = {{"session_risk", *input.safety.session_risk},
+                            {"planned_steps", input.safety.planned_steps},
+                            {"suggestions_before", input.consumed_suggestions},
+                            {"epsilon_t", risk->epsilon},
+                            {"exhausted", risk->exhausted},
+                            {"spent_before", risk->spent},
+                            {"spends", spends},
+                            {"spent_after", risk->spent + spends},
+                            {"left_after", std::max(0.0, risk->left - spends)}};
+  } else {
+    a.provenance["risk"] = nullptr;
+  }
   if (proposal.status == policy::ProposalStatus::kNoSafeSetting) {
     a.status = Advice::Status::kNoSafeSetting;
     a.code = "no_safe_setting";
@@ -230,7 +276,8 @@ std::optional<json> AdmetsAdvisor::Posterior(const AdviceInput& input, std::stri
     return std::nullopt;
   }
   const policy::GridModel& m = f.surrogate->model();
-  const policy::SafetyLimits limits = admets::LimitsFromSpec(input.safety, input.space);
+  // The limits of the next decision (the risk budget's ε_t when one is set).
+  const policy::SafetyLimits limits = DecisionLimits(input, nullptr);
   const policy::SafeSet safe = policy::ComputeSafeSet(m, limits, f.history);
   json grid = json::array(), mean = json::array(), sd = json::array(), lower = json::array(),
        upper = json::array(), prob = json::array(), safe_flags = json::array(),

@@ -26,6 +26,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/policy/policy.h"
+#include "engine/safety/risk_budget.h"
 #include "models/admets/admets_model_type.h"
 #include "models/admets/admets_policies.h"
 #include "models/model_type.h"
@@ -49,6 +50,10 @@ struct AdviceInput {
   std::int64_t observation_count = 0;  // every stored observation, with or without data
   std::vector<AdviceObservation> observations;
   bool want_lp_text = true;  // meta: keep the MILP as LP text
+  // The risk budget's state (safety.session_risk): the session's consumed suggestions (those an
+  // observation named) and the sum of the risk they spent (RiskSpentBy of each).
+  int consumed_suggestions = 0;
+  double risk_spent = 0.0;
 };
 
 struct Advice {
@@ -93,6 +98,16 @@ class AdmetsAdvisor {
   // std::nullopt and *code/*why when the GP cannot be conditioned.
   std::optional<nlohmann::json> Posterior(const AdviceInput& input, std::string* code,
                                           std::string* why) const;
+
+  // The risk a stored suggestion spent, from its provenance: risk.spends when it was made under
+  // a budget; otherwise its epsilon when it was certified (a suggestion stored before
+  // declared-safe settings existed has no safety_basis and was certified), 0 when declared safe.
+  static double RiskSpentBy(const nlohmann::json& provenance);
+  // The policy limits of the next decision: the session's (LimitsFromSpec), with the chance
+  // constraint at the risk budget's ε_t when safety.session_risk is set (no certified point at
+  // all once it is spent); *step (may be null) receives the budget's step when there is one.
+  static policy::SafetyLimits DecisionLimits(const AdviceInput& input,
+                                             std::optional<RiskStep>* step);
 
   // The seed a session's next suggestion uses: a 53-bit (JSON-exact) SplitMix mix of the session
   // seed, a 64-bit FNV-1a hash of the session id, and the observation count.

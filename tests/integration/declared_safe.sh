@@ -7,7 +7,8 @@
 # suggestion inside the hard maximum and the maximum step (from the last safe setting; a declared
 # setting also from the last applied one; tracked by this script), and labelled declared_safe (one of the declared settings) or certified (with its
 # chance constraint checked from the provenance). Then the remaining 409: limits that exclude
-# every declared-safe setting, with that reason in the message; and PATCH of the declaration.
+# every declared-safe setting, with that reason in the message; PATCH of the declaration; and the
+# per-session risk budget, whose spending is added up here round by round.
 source "$(dirname "$0")/lib.sh" "$1"
 
 POLICY="${SAFETUNE_IT_POLICY:-meta}"
@@ -104,6 +105,57 @@ req GET "/v1/sessions/$S/posterior"
 expect_status 200
 expect_json '.declared_safe' '[0, 0.5, 1]'
 expect_json '[.declared_safe[] as $d | .safe_set | index($d)] | map(. != null) | all' 'true'
+
+# The per-session risk budget: delta = 0.25 over 5 planned suggestions (epsilon_t = 0.05 while
+# everything is certified) on a rat whose DS is higher (about 0.45 at the seeds, so the GP
+# certifies amplitudes above them). Every round reports what it spent (epsilon_t if certified,
+# 0 if declared safe) and what is left; the running sum is checked here, and once the budget is
+# spent only declared-safe settings are suggested.
+rat_hi() {
+  awk -v a="$1" -v s="$2" 'BEGIN {
+    srand(s); u1 = rand(); u2 = rand(); if (u1 < 1e-12) u1 = 1e-12
+    n = sqrt(-2 * log(u1)) * cos(6.283185307179586 * u2)
+    v = 0.45 - 0.85 / (1 + exp(-(a - 2.6) / 0.4)) + 0.15 * n
+    if (v > 1) v = 1; if (v < -1) v = -1
+    printf "%.6f", v
+  }'
+}
+# (max_step 3: once the budget is spent the seeds must stay reachable from wherever bao went.)
+S="$(create_session budget "\"policy\":\"bao\",\"seed\":6,\"safety\":{\"hard_max\":$HARD_MAX,\"max_step\":3,\"session_risk\":0.25,\"planned_steps\":5}")"
+expect_json '.safety.session_risk' '0.25'
+expect_json '.safety.planned_steps' '5'
+LAST_SAFE=""
+LAST_APPLIED=""
+K=0
+for a in 0 0.5 1 0 0.5 1; do K=$((K + 1)); tell "$a" "$(rat_hi "$a" $((300 + K)))"; done
+SPENT=0
+CERTIFIED=0
+for round in $(seq 1 10); do
+  req POST "/v1/sessions/$S/suggestions"
+  [[ "$STATUS" == 201 ]] || fail "budget round $round: HTTP $STATUS: $(head -c 400 "$BODY")"
+  ok
+  IFS=$'\t' read -r SID A BASIS PROB EPS_T SB SPENDS SA LEFT EXH < <(jq -r '[.id, .setting.amplitude,
+      .provenance.safety_basis, .provenance.predicted.probability_safe, .provenance.risk.epsilon_t,
+      .provenance.risk.spent_before, .provenance.risk.spends, .provenance.risk.spent_after,
+      .provenance.risk.left_after, .provenance.risk.exhausted] | @tsv' "$BODY")
+  check_awk "$SB == $SPENT" "budget round $round: spent_before $SB, expected $SPENT"
+  if [[ "$BASIS" == certified ]]; then
+    CERTIFIED=$((CERTIFIED + 1))
+    check_awk "$SPENDS == $EPS_T && $EPS_T > 0" "budget round $round: certified spends $SPENDS, epsilon_t $EPS_T"
+    check_awk "$PROB >= 1 - $EPS_T - 1e-9" "budget round $round: probability $PROB < 1 - $EPS_T"
+  else
+    expect_eq "$BASIS" declared_safe "budget round $round: basis"
+    check_awk "$SPENDS == 0" "budget round $round: a declared-safe suggestion spent $SPENDS"
+  fi
+  SPENT="$(awk "BEGIN { printf \"%.17g\", $SPENT + $SPENDS }")"
+  check_awk "$SA == $SPENT && ($LEFT - (0.25 - $SPENT)) < 1e-12 && ((0.25 - $SPENT) - $LEFT) < 1e-12" \
+    "budget round $round: spent_after $SA / left_after $LEFT, expected $SPENT / 0.25 - $SPENT"
+  check_awk "$SPENT <= 0.25 + 1e-12" "budget round $round: spent $SPENT exceeds the budget 0.25"
+  if [[ "$EXH" == true ]]; then expect_eq "$BASIS" declared_safe "budget round $round: exhausted"; fi
+  tell "$A" "$(rat_hi "$A" $((400 + round)))" "$SID"
+done
+echo "risk budget: $CERTIFIED certified suggestions spent $SPENT of 0.25" >&2
+check_awk "$CERTIFIED >= 1" "no certified suggestion: the budget was never spent"
 
 # The only 409 left: limits that exclude every declared-safe setting, with that reason.
 S="$(create_session excluded "\"policy\":\"$POLICY\",\"seed\":4,\"safety\":{\"hard_max\":0.5,\"safe_settings\":[1]}")"

@@ -19,7 +19,7 @@ expect_json '.name' 'null'
 expect_json '.state' '"active"'
 expect_json '.observation_count' '0'
 expect_json '.space' '{"amplitude":{"max":4.0,"min":0.0,"step":0.05}}'
-expect_json '.safety' '{"epsilon":0.05,"hard_max":4.0,"max_step":1.0,"threshold":0.0,"safe_settings":[0,0.5,1],"safe_below":null}'
+expect_json '.safety' '{"epsilon":0.05,"hard_max":4.0,"max_step":1.0,"threshold":0.0,"safe_settings":[0,0.5,1],"safe_below":null,"session_risk":null,"planned_steps":15}'
 expect_json '.lambda' '1.0'
 expect_json '.seed | type' '"number"'
 expect_json '(.created_at | test("^[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9:.]+Z$"))' 'true'
@@ -29,7 +29,7 @@ req POST /v1/sessions '{"model_type":"admets","subject_id":"rat-2","space":{"amp
 expect_status 201
 S2="$(jbody .id)"
 expect_json '.space' '{"amplitude":{"max":3.0,"min":0.5,"step":0.1}}'
-expect_json '.safety' '{"epsilon":0.1,"hard_max":2.5,"max_step":0.5,"threshold":-0.2,"safe_settings":[0.5,1],"safe_below":null}'
+expect_json '.safety' '{"epsilon":0.1,"hard_max":2.5,"max_step":0.5,"threshold":-0.2,"safe_settings":[0.5,1],"safe_below":null,"session_risk":null,"planned_steps":15}'
 expect_json '.lambda' '2.5'
 expect_json '.seed' '42'
 
@@ -123,9 +123,9 @@ expect_json '.items | length' '1'
 # --- patch limits ---------------------------------------------------------------------------------
 req PATCH "/v1/sessions/$S2" '{"safety":{"hard_max":2.0,"max_step":0.25}}'
 expect_status 200
-expect_json '.safety' '{"epsilon":0.1,"hard_max":2.0,"max_step":0.25,"threshold":-0.2,"safe_settings":[0.5,1],"safe_below":null}'
+expect_json '.safety' '{"epsilon":0.1,"hard_max":2.0,"max_step":0.25,"threshold":-0.2,"safe_settings":[0.5,1],"safe_below":null,"session_risk":null,"planned_steps":15}'
 req GET "/v1/sessions/$S2"
-expect_json '.safety' '{"epsilon":0.1,"hard_max":2.0,"max_step":0.25,"threshold":-0.2,"safe_settings":[0.5,1],"safe_below":null}'
+expect_json '.safety' '{"epsilon":0.1,"hard_max":2.0,"max_step":0.25,"threshold":-0.2,"safe_settings":[0.5,1],"safe_below":null,"session_risk":null,"planned_steps":15}'
 req PATCH "/v1/sessions/$S2" '{"safety":{"epsilon":0.7}}'
 expect_error 422 invalid_value safety.epsilon
 req PATCH "/v1/sessions/$S2" '{"safety":{"hard_max":3.5}}'
@@ -146,7 +146,7 @@ req PATCH "/v1/sessions/ses_000000000000000000000000" '{"safety":{"hard_max":1}}
 expect_error 404 not_found
 # Failed patches changed nothing.
 req GET "/v1/sessions/$S2"
-expect_json '.safety' '{"epsilon":0.1,"hard_max":2.0,"max_step":0.25,"threshold":-0.2,"safe_settings":[0.5,1],"safe_below":null}'
+expect_json '.safety' '{"epsilon":0.1,"hard_max":2.0,"max_step":0.25,"threshold":-0.2,"safe_settings":[0.5,1],"safe_below":null,"session_risk":null,"planned_steps":15}'
 
 # --- archive --------------------------------------------------------------------------------------
 req POST "/v1/sessions/$S1/archive"

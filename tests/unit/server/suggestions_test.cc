@@ -171,6 +171,55 @@ TEST_F(SuggestionsTest, DeclaredSafeSeedsLeaveNoDeadEndForAnyPolicy) {
   }
 }
 
+// The per-session risk budget: certified suggestions spend ε_t = min(ε, left / (M − t)),
+// declared-safe ones nothing; each reports what it spent and what is left, and once δ is spent
+// only declared-safe settings remain (409 risk_budget_spent when none is declared).
+TEST_F(SuggestionsTest, TheRiskBudgetIsSpentByCertifiedSuggestionsOnly) {
+  for (const bool declared : {true, false}) {
+    SCOPED_TRACE(declared ? "declared seeds" : "nothing declared");
+    const std::string s = CreateSession(
+        std::string(R"(, "policy": "bao", "safety": {"session_risk": 0.1, "planned_steps": 2, "max_step": 4)") +
+        (declared ? "" : R"(, "safe_settings": [])") + "}");
+    for (int i = 0; i < 2; ++i) Seeds(s);  // DS 0.35-0.55, twice: the GP certifies above 1 V
+    double spent = 0.0;
+    for (int round = 0; round < 2; ++round) {
+      ApiResponse r = Ask(s);
+      ASSERT_EQ(r.status, 201) << r.body;
+      const json b = Body(r);
+      const json& risk = b.at("provenance").at("risk");
+      EXPECT_EQ(risk.at("suggestions_before"), round);
+      EXPECT_NEAR(risk.at("spent_before").get<double>(), spent, 1e-12);
+      const bool certified = b.at("provenance").at("safety_basis") == "certified";
+      EXPECT_NEAR(risk.at("epsilon_t").get<double>(), 0.05, 1e-12);  // min(0.05, 0.1 / 2)
+      EXPECT_NEAR(risk.at("spends").get<double>(), certified ? 0.05 : 0.0, 1e-12);
+      spent += risk.at("spends").get<double>();
+      EXPECT_NEAR(risk.at("spent_after").get<double>(), spent, 1e-12);
+      EXPECT_NEAR(risk.at("left_after").get<double>(), 0.1 - spent, 1e-12);
+      if (certified) {
+        EXPECT_GE(b.at("provenance").at("predicted").at("probability_safe").get<double>(),
+                  0.95 - 1e-9);
+      }
+      const double a = b.at("setting").at("amplitude");
+      Observe(s, a, 0.4, R"(, "suggestion_id": ")" + b.at("id").get<std::string>() + "\"");
+    }
+    ASSERT_NEAR(spent, 0.1, 1e-12) << "bao certified both (the boundary is above the seeds)";
+    ApiResponse r = Ask(s);
+    if (declared) {
+      ASSERT_EQ(r.status, 201) << r.body;
+      EXPECT_EQ(Body(r).at("provenance").at("safety_basis"), "declared_safe");
+      EXPECT_TRUE(Body(r).at("provenance").at("risk").at("exhausted").get<bool>());
+      EXPECT_EQ(Body(r).at("provenance").at("risk").at("spends"), 0.0);
+    } else {
+      ASSERT_EQ(r.status, 409) << r.body;
+      EXPECT_EQ(Body(r).at("error").at("details").at("reason"), "risk_budget_spent");
+    }
+  }
+  // Without a budget the provenance says so.
+  const std::string plain = CreateSession();
+  Seeds(plain);
+  EXPECT_EQ(Body(Ask(plain)).at("provenance").at("risk"), json(nullptr));
+}
+
 // The only dead end left: limits that exclude every declared-safe setting, with that reason.
 TEST_F(SuggestionsTest, LimitsExcludingEveryDeclaredSettingAreNoSafeSettingWithThatReason) {
   const std::string s =

@@ -179,5 +179,23 @@ TEST(GridSafeSetTest, CertifiedPointsStillNeedASafeAnchor) {
   EXPECT_NE(why.find("declared_safe"), std::string::npos);
 }
 
+// A spent risk budget leaves only the declared-safe settings, and says so when none is reachable.
+TEST(GridSafeSetTest, ASpentRiskBudgetLeavesOnlyDeclaredSettings) {
+  const GridModel m = LinearModel(0.9, 0.0, 0.1);  // everything is certified
+  SafetyLimits l;
+  l.hard_min = 0.0;
+  l.max_step = 1.0;
+  l.declared_safe = {0.5};
+  l.allow_certified = false;
+  SafeSet s = ComputeSafeSet(m, l, {{1.0, 0.4}});
+  EXPECT_EQ(s.allowed, (std::vector<int>{1}));
+  EXPECT_TRUE(s.chance_ok[2]);
+  l.declared_safe.clear();
+  s = ComputeSafeSet(m, l, {{1.0, 0.4}});
+  EXPECT_TRUE(s.allowed.empty());
+  EXPECT_EQ(s.ReasonCode(), "risk_budget_spent");
+  EXPECT_NE(s.Diagnose().find("risk budget"), std::string::npos) << s.Diagnose();
+}
+
 }  // namespace
 }  // namespace safetune::policy

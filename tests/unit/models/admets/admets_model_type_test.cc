@@ -167,5 +167,43 @@ TEST(AdmetsModelType, SafetyPatchReplacesOrClearsTheDeclaredSafeSettings) {
   EXPECT_FALSE(old.safe_below.has_value());
 }
 
+TEST(AdmetsModelType, RiskBudgetIsOffByDefaultAndValidated) {
+  AdmetsModelType t;
+  FieldError e;
+  auto c = t.ValidateSessionConfig(json(), json(), json(), &e);
+  ASSERT_TRUE(c);
+  EXPECT_FALSE(c->safety.session_risk.has_value());
+  EXPECT_EQ(c->safety.planned_steps, 15);
+  EXPECT_EQ(c->safety.ToJson().at("session_risk"), json(nullptr));
+  c = t.ValidateSessionConfig(json(), json::parse(R"({"session_risk": 0.03, "planned_steps": 20})"),
+                              json(), &e);
+  ASSERT_TRUE(c) << e.message;
+  EXPECT_EQ(*c->safety.session_risk, 0.03);
+  EXPECT_EQ(c->safety.planned_steps, 20);
+  EXPECT_EQ(SafetySpec::FromStored(c->safety.ToJson()).session_risk, c->safety.session_risk);
+  auto bad = [&](const char* safety) {
+    e = FieldError{};
+    return !t.ValidateSessionConfig(json(), json::parse(safety), json(), &e);
+  };
+  EXPECT_TRUE(bad(R"({"session_risk": 0})"));
+  EXPECT_EQ(e.field, "safety.session_risk");
+  EXPECT_EQ(e.kind, FieldError::Kind::kInvalidValue);
+  EXPECT_TRUE(bad(R"({"session_risk": 0.6})"));
+  EXPECT_EQ(e.field, "safety.session_risk");
+  EXPECT_TRUE(bad(R"({"session_risk": "0.03"})"));
+  EXPECT_EQ(e.kind, FieldError::Kind::kMalformed);
+  EXPECT_TRUE(bad(R"({"planned_steps": 0})"));
+  EXPECT_EQ(e.field, "safety.planned_steps");
+  EXPECT_EQ(e.kind, FieldError::Kind::kInvalidValue);
+  EXPECT_TRUE(bad(R"({"planned_steps": 1.5})"));
+  EXPECT_EQ(e.field, "safety.planned_steps");
+  EXPECT_EQ(e.kind, FieldError::Kind::kMalformed);
+  // PATCH sets and clears it.
+  auto merged = t.ValidateSafetyPatch(*c, json::parse(R"({"session_risk": null})"), &e);
+  ASSERT_TRUE(merged);
+  EXPECT_FALSE(merged->session_risk.has_value());
+  EXPECT_EQ(merged->planned_steps, 20);
+}
+
 }  // namespace
 }  // namespace safetune::admets
