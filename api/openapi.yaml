@@ -32,13 +32,29 @@ info:
     - Paths the router does not know are a 404 (`not_found`); a known path with another method
       is a 405 (`method_not_allowed`) with an `Allow` header listing the methods it supports.
     - A full worker pool or a busy database is a 503 (`unavailable`) with `Retry-After`.
+    - **Tokens and scopes.** A token has a scope: `read` (GET only), `clinician` (also creating
+      and changing sessions, observations and suggestions) or `admin` (also `POST
+      /v1/replays`); each operation's `security` names the scope it needs. A token without it
+      gets a 403 `insufficient_scope` naming the scope needed. Tokens may expire; expired and
+      revoked tokens are a 401.
+    - **Limits.** Each principal has a request rate (a token bucket; `safetune serve
+      --rate-limit`, default 200 per second in bursts of 400); beyond it a 429 `rate_limited`
+      with `Retry-After`. A client address that presented 20 bad credentials within a minute
+      gets a 429 `too_many_requests` with `Retry-After` for every authenticated request, before
+      its token is looked at, until the oldest of those failures is a minute old.
+    - **Audit.** Every successful read of a session's data (the session, its list, its
+      observations, suggestions, a suggestion, its MILP, the posterior) is recorded in the
+      audit log with the principal and the request id. A read whose audit record cannot be
+      written is refused (503 `audit_unavailable`).
   license:
     name: Proprietary
 servers:
   - url: http://127.0.0.1:8080
     description: "`safetune serve` defaults (--listen 127.0.0.1:8080)"
+# Every operation names the token scope it needs (read < clinician < admin); the public
+# operations say `security: []`.
 security:
-  - bearerAuth: []
+  - bearerAuth: [read]
 tags:
   - name: operations
     description: Health, readiness and metrics (no authentication).
@@ -84,8 +100,20 @@ paths:
     get:
       tags: [operations]
       operationId: getReadyz
-      summary: Readiness (the database is writable).
-      description: Takes and releases the SQLite write lock (BEGIN IMMEDIATE; ROLLBACK).
+      summary: Readiness (the database can take writes now).
+      description: |
+        Answered on the network thread from the storage probe's last result; it never waits
+        for the database and never takes a worker, so a flood of it cannot starve clinical
+        requests. A background probe runs about once a second: it checks that the database
+        file, its `-wal`/`-shm` and its directory are writable by the server, that the file
+        system has at least 4 MiB free, and commits a one-row write (BEGIN IMMEDIATE, UPDATE,
+        COMMIT: the lock, a WAL append and its sync). 200 means the last probe succeeded and
+        finished less than 5 s ago. 503 `storage_unavailable`: the probe found a full disk, a
+        read-only or immutable file, directory or mount, an I/O error, a missing file, or a
+        request met a damaged file (then without `Retry-After`, until a restore and restart),
+        or the probe has not finished for 5 s (a hung disk). 503 `unavailable`: the probe could
+        not take the write lock within 1 s (another process, or this server's writers), or has
+        not run yet. The message says what is wrong; it never names files.
       security: []
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -109,7 +137,21 @@ paths:
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
         '503':
-          $ref: '#/components/responses/Unavailable'
+          description: Not ready; `error.code` is `storage_unavailable` or `unavailable` (see above).
+          headers:
+            Retry-After:
+              $ref: '#/components/headers/Retry-After'
+            X-Request-Id:
+              $ref: '#/components/headers/X-Request-Id'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+              example:
+                error:
+                  code: storage_unavailable
+                  message: the database disk is nearly full (0 bytes free, at least 4194304 needed)
+                  request_id: 3f2a9c1e5b7d4a60
 
   /metrics:
     get:
@@ -123,6 +165,14 @@ paths:
         - `safetune_http_rejected_total{reason}` (counter; `body_too_large`,
           `header_too_large`, `bad_http`, `pool_full`)
         - `safetune_open_sessions` (gauge; sessions in state `active`, all principals)
+        - `safetune_pending_leases` (gauge; pending suggestions whose lease has not expired)
+        - `safetune_ready` (gauge; 1 when /readyz would answer 200)
+        - `safetune_storage_probe_age_seconds`, `safetune_storage_probe_duration_seconds`,
+          `safetune_storage_free_bytes` (gauges of the storage probe)
+
+        Answered on the network thread, never from the database: the session and lease gauges
+        are those of the last storage probe (about once a second), so they lag by up to a
+        second or so.
       security: []
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -156,6 +206,7 @@ paths:
     get:
       tags: [model-types]
       operationId: listModelTypes
+      security: [{bearerAuth: [read]}]
       summary: The model types this server can run, with their parameter schemas and defaults.
       description: Takes no query parameters (any is a 400 `unknown_parameter`); never paginated.
       parameters:
@@ -174,12 +225,16 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
         '413':
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
 
@@ -187,6 +242,7 @@ paths:
     post:
       tags: [sessions]
       operationId: createSession
+      security: [{bearerAuth: [clinician]}]
       summary: Create a session (or get it back by its client-supplied name).
       description: |
         Validates every field against the model type's schema (`GET /v1/model-types`) and fills
@@ -238,6 +294,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
         '409':
@@ -257,11 +315,14 @@ paths:
           $ref: '#/components/responses/UnsupportedMediaType'
         '422':
           $ref: '#/components/responses/Unprocessable'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
     get:
       tags: [sessions]
       operationId: listSessions
+      security: [{bearerAuth: [read]}]
       summary: The caller's sessions, oldest first, optionally for one subject.
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -287,12 +348,16 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
         '413':
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
 
@@ -302,6 +367,7 @@ paths:
     get:
       tags: [sessions]
       operationId: getSession
+      security: [{bearerAuth: [read]}]
       summary: One session.
       description: Takes no query parameters (any is a 400 `unknown_parameter`).
       parameters:
@@ -320,6 +386,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -328,11 +396,14 @@ paths:
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
     patch:
       tags: [sessions]
       operationId: patchSession
+      security: [{bearerAuth: [clinician]}]
       summary: Change the clinician limits (safety spec) of an active session.
       description: |
         Members of `safety` that are present replace the stored ones; the merged spec is
@@ -368,6 +439,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -387,6 +460,8 @@ paths:
           $ref: '#/components/responses/UnsupportedMediaType'
         '422':
           $ref: '#/components/responses/Unprocessable'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
 
@@ -396,6 +471,7 @@ paths:
     post:
       tags: [sessions]
       operationId: archiveSession
+      security: [{bearerAuth: [clinician]}]
       summary: Archive a session (sessions are never deleted).
       description: |
         Idempotent: archiving an archived session returns it unchanged with 200. An archived
@@ -417,6 +493,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -425,6 +503,8 @@ paths:
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
 
@@ -434,6 +514,7 @@ paths:
     post:
       tags: [observations]
       operationId: createObservation
+      security: [{bearerAuth: [clinician]}]
       summary: Tell the outcome of a setting actually applied to the subject.
       description: |
         One durable transaction: the observation gets the next `seq` of the session.
@@ -487,6 +568,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -510,11 +593,14 @@ paths:
           $ref: '#/components/responses/UnsupportedMediaType'
         '422':
           $ref: '#/components/responses/Unprocessable'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
     get:
       tags: [observations]
       operationId: listObservations
+      security: [{bearerAuth: [read]}]
       summary: The session's observations in `seq` order.
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -534,6 +620,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -542,6 +630,8 @@ paths:
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
           $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
 
@@ -551,6 +641,7 @@ paths:
     post:
       tags: [suggestions]
       operationId: createSuggestion
+      security: [{bearerAuth: [clinician]}]
       summary: Ask for the next safe setting (ADMETS sessions).
       description: |
         Fits the session's GP to its stored observations (`completed` and `adverse`; an adverse
@@ -638,6 +729,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -673,13 +766,17 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Error'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           description: |
             `models_unavailable`: the server has no trained models loaded;
             `policy_unavailable` (`field`: `policy`): the session's policy needs an artifact the
             server did not load (e.g. `meta` without `acquisition.json` under `--models`);
             `solver_failure`: the MILP solver failed or its answer did not verify (fail closed);
-            `unavailable`: pool full or database busy (`Retry-After`).
+            `unavailable`: pool full or database busy (`Retry-After`);
+            `storage_unavailable`: the storage cannot take the write (see the Unavailable
+            response).
           headers:
             X-Request-Id:
               $ref: '#/components/headers/X-Request-Id'
@@ -690,6 +787,7 @@ paths:
     get:
       tags: [suggestions]
       operationId: listSuggestions
+      security: [{bearerAuth: [read]}]
       summary: The session's suggestions in `seq` order (without their LP text).
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -709,8 +807,12 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
   /v1/sessions/{id}/suggestions/{sid}:
@@ -720,6 +822,7 @@ paths:
     get:
       tags: [suggestions]
       operationId: getSuggestion
+      security: [{bearerAuth: [read]}]
       summary: One suggestion with its provenance.
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -735,8 +838,12 @@ paths:
                 $ref: '#/components/schemas/Suggestion'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
   /v1/sessions/{id}/suggestions/{sid}/milp:
@@ -746,6 +853,7 @@ paths:
     get:
       tags: [suggestions]
       operationId: getSuggestionMilp
+      security: [{bearerAuth: [read]}]
       summary: The MILP a suggestion was computed from, in CPLEX LP format.
       description: Stored with the suggestion (policy `meta` only), so it can be re-solved offline with any LP-format solver.
       parameters:
@@ -762,6 +870,8 @@ paths:
                 type: string
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           description: '`not_found`: no such session or suggestion. `no_milp`: the suggestion was not computed by a MILP (a baseline policy).'
           headers:
@@ -771,6 +881,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Error'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
   /v1/sessions/{id}/posterior:
@@ -779,6 +891,7 @@ paths:
     get:
       tags: [suggestions]
       operationId: getPosterior
+      security: [{bearerAuth: [read]}]
       summary: The session's model on the grid, for plots (ADMETS sessions).
       description: |
         The same GP fit (same data, same seed) the next suggestion uses: per grid amplitude the
@@ -803,16 +916,21 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '404':
           $ref: '#/components/responses/NotFound'
         '422':
           $ref: '#/components/responses/Unprocessable'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           $ref: '#/components/responses/Unavailable'
   /v1/replays:
     post:
       tags: [replays]
       operationId: createReplay
+      security: [{bearerAuth: [admin]}]
       summary: Batch replay of a policy on a dataset subject's GP twin (the `safetune replay --json` object).
       description: |
         The same computation as `safetune replay --model-type admets --json`: the twin of
@@ -862,6 +980,8 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
         '413':
@@ -896,6 +1016,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Error'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
         '503':
           description: '`replay_busy` (another replay is running), `policy_unavailable` (its artifact is not loaded), `models_unavailable`, `unavailable`.'
           headers:
@@ -913,10 +1035,16 @@ components:
       scheme: bearer
       bearerFormat: st_<16 hex token id>_<64 hex secret>
       description: |
-        `Authorization: Bearer st_...`. Tokens are issued by `safetune token create --name NAME`
-        (and once by `safetune serve` on an empty database, for principal `admin`); only a hash
-        of the secret is stored. `safetune serve --auth none` disables authentication for local
-        development (every request acts as principal `local-dev`).
+        `Authorization: Bearer st_...`. Tokens are issued by `safetune token create --name NAME
+        [--scope read|clinician|admin] [--expires 90d|12h|never]` (default scope `clinician`,
+        default lifetime 90 days), listed by `safetune token list` and revoked at once by
+        `safetune token revoke ID`. On an empty database `safetune serve` issues one `admin`
+        token for principal `admin` and writes it to a file readable only by its owner
+        (`<db>.admin-token`, or `--first-token-file`), never to its output unless
+        `--print-first-token`. Only a hash of the secret is stored. Every token of a principal
+        sees that principal's sessions; the scope limits what it may do (see each operation's
+        `security`). `safetune serve --auth none` disables authentication for local development
+        (every request acts as principal `local-dev` with scope `admin`).
 
   parameters:
     SessionId:
@@ -981,7 +1109,7 @@ components:
 
   headers:
     X-Request-Id:
-      description: The request's id (the client's `X-Request-Id` when valid, else generated).
+      description: The request's id (the client's `X-Request-Id` when valid, else generated), on every response, 413 and 431 included.
       schema:
         type: string
     Location:
@@ -997,7 +1125,7 @@ components:
       schema:
         type: integer
     WWW-Authenticate:
-      description: Always `Bearer`.
+      description: '`Bearer` on a 401; `Bearer error="insufficient_scope", scope="clinician"` (the scope needed) on a 403.'
       schema:
         type: string
 
@@ -1015,8 +1143,12 @@ components:
         `invalid_page_token`, `invalid_idempotency_key`, `invalid_query` (a malformed
         %-escape in the query string), `invalid_encoding` (a target, query parameter or CSV
         body that is not UTF-8), `duplicate_key` (a key twice in one JSON object; `field` is
-        its path), `json_too_deep` (more than 64 nested arrays/objects), `bad_http` (not a valid HTTP/1.1 message; the connection
-        is closed). `field` names the member, parameter or header.
+        its path), `json_too_deep` (more than 64 nested arrays/objects), `bad_http` (not a
+        valid HTTP/1.1 message; the connection is closed), `duplicate_header`
+        (`Authorization`, `Content-Type`, `Host`, `Idempotency-Key` or `X-Request-Id` sent more
+        than once; `field` names it; the connection is closed), `missing_host` (an HTTP/1.1
+        request without `Host`; the connection is closed). `field` names the member, parameter
+        or header.
       headers:
         X-Request-Id:
           $ref: '#/components/headers/X-Request-Id'
@@ -1027,7 +1159,11 @@ components:
           example:
             error: {code: unknown_field, message: "unknown field 'subjet_id'", field: subjet_id, request_id: d89b92a36c8ab6fd}
     Unauthorized:
-      description: '`unauthenticated`: no `Authorization` header, a scheme other than Bearer, or an unknown, malformed or revoked token.'
+      description: |
+        `unauthenticated`: no `Authorization` header, a scheme other than Bearer, or an
+        unknown, malformed, expired or revoked token (an unknown token and a wrong secret get
+        the same message; an expired or revoked one says so). Every presented credential that
+        fails counts against the client's address (see `TooManyRequests`).
       headers:
         WWW-Authenticate:
           $ref: '#/components/headers/WWW-Authenticate'
@@ -1053,6 +1189,41 @@ components:
             $ref: '#/components/schemas/Error'
           example:
             error: {code: not_found, message: "no session 'ses_000000000000000000000000'", request_id: 91cb33d715abbf6f}
+    Forbidden:
+      description: |
+        `insufficient_scope`: the token is valid but its scope does not allow this operation
+        (a `read` token on anything but GET, a `clinician` token on `POST /v1/replays`).
+        `details` has `required_scope` and `token_scope`; nothing was written.
+      headers:
+        WWW-Authenticate:
+          $ref: '#/components/headers/WWW-Authenticate'
+        X-Request-Id:
+          $ref: '#/components/headers/X-Request-Id'
+      content:
+        application/json:
+          schema:
+            $ref: '#/components/schemas/Error'
+          example:
+            error: {code: insufficient_scope, message: "this request needs a token with scope 'clinician'; this token's scope is 'read'", details: {required_scope: clinician, token_scope: read}, request_id: 5f0d0c3a2b1e4d6c}
+    TooManyRequests:
+      description: |
+        Retry after `Retry-After` seconds; nothing was done. `code` is one of:
+        `rate_limited` (the principal is over its request rate: `safetune serve --rate-limit`
+        per second in bursts of `--rate-burst`, default 200 and 400, shared by all its tokens),
+        `too_many_requests` (this client address presented 20 bad credentials within the last
+        minute; every authenticated request from it is refused, even with a valid token, until
+        the oldest of them is a minute old).
+      headers:
+        Retry-After:
+          $ref: '#/components/headers/Retry-After'
+        X-Request-Id:
+          $ref: '#/components/headers/X-Request-Id'
+      content:
+        application/json:
+          schema:
+            $ref: '#/components/schemas/Error'
+          example:
+            error: {code: rate_limited, message: "principal 'dr-a' is over its request rate (200 per second, bursts of 400); retry after 1 s", request_id: 0b4c7d1e9f2a3b5c}
     MethodNotAllowed:
       description: '`method_not_allowed`: the path exists, but not with the method used; `Allow` lists the methods it has.'
       headers:
@@ -1079,7 +1250,10 @@ components:
           schema:
             $ref: '#/components/schemas/Error'
     UnsupportedMediaType:
-      description: '`unsupported_media_type`: a non-empty body whose Content-Type is not `application/json` (parameters such as `charset` are allowed).'
+      description: |
+        `unsupported_media_type`: a non-empty body whose Content-Type is not `application/json`
+        (parameters such as `charset` are allowed). `unsupported_encoding`: a `Content-Encoding`
+        other than `identity` (bodies are never decompressed); the connection is closed.
       headers:
         X-Request-Id:
           $ref: '#/components/headers/X-Request-Id'
@@ -1104,7 +1278,18 @@ components:
           example:
             error: {code: invalid_value, message: "safety.epsilon must be in (0, 0.5]", field: safety.epsilon, request_id: 8b11a0ec4cb046b2}
     Unavailable:
-      description: '`unavailable`: the worker pool is full or the database is busy (or, for /readyz, not writable). Retry after `Retry-After` seconds.'
+      description: |
+        `unavailable`: the worker pool is full or the database is busy. Retry after
+        `Retry-After` seconds.
+        `audit_unavailable`: a read of a session's data whose audit record cannot be written
+        (the audit log is not writable, or its writer cannot keep up); nothing was returned.
+        Retry after `Retry-After` seconds.
+        `storage_unavailable`: the storage cannot serve the request, and nothing was written:
+        the disk is full, the database is read-only (permissions, an immutable file, a read-only
+        mount, the file replaced under the server), the disk reported an I/O error, or a
+        database file cannot be opened. Retry after `Retry-After` seconds; an operator has to
+        act (free space, restore permissions). A damaged database file is the same code
+        without `Retry-After`: no retry succeeds before it is restored from a backup.
       headers:
         Retry-After:
           $ref: '#/components/headers/Retry-After'
@@ -1132,13 +1317,17 @@ components:
                 Stable, machine-readable (append only): invalid_json, invalid_argument,
                 non_finite_number, unknown_field, missing_field, invalid_type,
                 unknown_parameter, invalid_page_token, invalid_idempotency_key, invalid_query,
-                invalid_encoding, duplicate_key, json_too_deep, bad_http, unauthenticated, not_found, method_not_allowed, name_conflict,
+                invalid_encoding, duplicate_key, json_too_deep, bad_http, duplicate_header,
+                missing_host, unsupported_encoding, unauthenticated, not_found,
+                method_not_allowed, name_conflict,
                 idempotency_conflict, session_archived, payload_too_large,
                 unsupported_media_type, invalid_value, headers_too_large (431), unavailable,
                 internal (500), no_safe_setting, history_changed, model_failure,
                 policy_unavailable, models_unavailable, solver_failure, no_milp,
                 too_many_rows, replay_too_large, replay_busy, invalid_dataset,
-                invalid_subject, no_true_safe_optimum, policy_failure.
+                invalid_subject, no_true_safe_optimum, policy_failure,
+                storage_unavailable (503), insufficient_scope (403), rate_limited (429),
+                too_many_requests (429), audit_unavailable (503).
               examples: [invalid_value]
             message:
               type: string
@@ -1152,7 +1341,7 @@ components:
               description: Equal to the `X-Request-Id` response header.
             details:
               type: object
-              description: Machine-readable detail of some codes (`no_safe_setting`).
+              description: Machine-readable detail of some codes (`no_safe_setting`, `insufficient_scope`).
 
     Status:
       type: object

@@ -8,7 +8,7 @@ target_compile_definitions(safetune_server PRIVATE
   SAFETUNE_VERSION="${PROJECT_VERSION}"
   SAFETUNE_MODELS_DIR="${SAFETUNE_MODELS_DIR}")
 target_link_libraries(safetune_server
-  PUBLIC safetune_models Boost::headers SQLite::SQLite3 OpenSSL::Crypto Threads::Threads
+  PUBLIC safetune_models Boost::headers SQLite::SQLite3 OpenSSL::SSL OpenSSL::Crypto Threads::Threads
   PRIVATE safetune_warnings safetune_sanitizers)
 
 include(${PROJECT_SOURCE_DIR}/cmake/embed_migrations.cmake)
@@ -16,11 +16,15 @@ safetune_embed_migrations(${CMAKE_CURRENT_BINARY_DIR}/generated/migrations_embed
 
 target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_BINARY_DIR}/generated/migrations_embedded.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/access_recorder.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/api.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/api_types.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/json_input.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/metrics.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/rate_limits.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/page_token.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/router.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/scope.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/text.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/args.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/commands.cc
@@ -33,8 +37,10 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/log.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/service/admets_advisor.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/service/crypto.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/backup.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/database.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/group_commit.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/health_probe.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/migrations.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/repository.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/sqlite.cc
@@ -47,6 +53,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/train_lal_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/train_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/bench_admets_command.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/backup_command.cc
 )
 
 add_executable(safetune ${CMAKE_CURRENT_SOURCE_DIR}/main.cc)

@@ -1,4 +1,7 @@
 // `safetune serve`: the HTTP service on an embedded SQLite file.
+#include <sys/resource.h>
+
+#include <algorithm>
 #include <iostream>
 
 #include "server/api/api.h"
@@ -10,6 +13,7 @@
 #include "server/log.h"
 #include "server/service/admets_advisor.h"
 #include "server/store/database.h"
+#include "server/store/health_probe.h"
 
 namespace safetune::cli {
 
@@ -24,9 +28,19 @@ const std::vector<FlagSpec> kServeFlags = {
     {"queue-limit", "N", "64", "requests waiting or running on the workers before 503"},
     {"max-body", "BYTES", "1048576", "request body limit (413 beyond it)"},
     {"read-timeout-ms", "MS", "30000", "per-request read timeout and keep-alive idle limit"},
+    {"max-connections", "N", "512", "open connections in total; more are closed at once"},
+    {"max-connections-per-client", "N", "64", "open connections per client address"},
+    {"tls-cert", "PEM", "", "serve HTTPS with this certificate (chain) file; SIGHUP reloads it"},
+    {"tls-key", "PEM", "", "the certificate's private key (unencrypted PEM)"},
     {"auth", "token|none", "token", "bearer tokens, or none (local development only)"},
     {"models", "DIR", "", "directory of the trained models (default: the shipped ones)"},
     {"quiet", "", "", "no access log lines (warnings and errors are still logged)"},
+    {"first-token-file", "PATH", "",
+     "where the first admin token of an empty database is written, mode 0600 (default: "
+     "<db>.admin-token)"},
+    {"print-first-token", "", "", "print the first admin token on stdout instead (it ends up in logs)"},
+    {"rate-limit", "RPS", "200", "requests per second per principal, 429 beyond (0: no limit)"},
+    {"rate-burst", "N", "400", "requests a principal may send at once"},
 };
 
 bool ParseListen(const std::string& s, std::string* host, unsigned short* port, std::string* why) {
@@ -61,6 +75,32 @@ bool ParseListen(const std::string& s, std::string* host, unsigned short* port, 
   return true;
 }
 
+// Descriptors kept apart from connections: the database files, the log, the event loop.
+constexpr rlim_t kReservedDescriptors = 64;
+
+// Raises the soft open-file limit to the hard one (idle sockets are cheap, running out of
+// descriptors is not) and lowers *max_connections, with a warning, when the limit cannot hold
+// that many connections next to the reserved descriptors.
+void FitConnectionsToFileLimit(int* max_connections) {
+  rlimit lim{};
+  if (getrlimit(RLIMIT_NOFILE, &lim) != 0) return;
+  if (lim.rlim_cur < lim.rlim_max) {
+    rlimit raised = lim;
+    raised.rlim_cur = lim.rlim_max;
+    if (setrlimit(RLIMIT_NOFILE, &raised) == 0) lim = raised;
+  }
+  if (lim.rlim_cur == RLIM_INFINITY) return;
+  const rlim_t usable = lim.rlim_cur > 2 * kReservedDescriptors ? lim.rlim_cur - kReservedDescriptors
+                                                                 : lim.rlim_cur / 2;
+  if (static_cast<rlim_t>(*max_connections) > usable) {
+    LogWarn("--max-connections lowered to fit the open-file limit",
+            {{"requested", *max_connections},
+             {"max_connections", static_cast<int>(usable)},
+             {"nofile", static_cast<std::uint64_t>(lim.rlim_cur)}});
+    *max_connections = static_cast<int>(usable);
+  }
+}
+
 }  // namespace
 
 int RunServe(const std::vector<std::string>& argv) {
@@ -84,7 +124,12 @@ int RunServe(const std::vector<std::string>& argv) {
   auto queue_limit = workers ? args->GetInt("queue-limit", &why) : std::nullopt;
   auto max_body = queue_limit ? args->GetInt("max-body", &why) : std::nullopt;
   auto read_timeout = max_body ? args->GetInt("read-timeout-ms", &why) : std::nullopt;
-  if (!read_timeout) {
+  auto max_connections = read_timeout ? args->GetInt("max-connections", &why) : std::nullopt;
+  auto max_per_client =
+      max_connections ? args->GetInt("max-connections-per-client", &why) : std::nullopt;
+  auto rate_limit = max_per_client ? args->GetDouble("rate-limit", &why) : std::nullopt;
+  auto rate_burst = rate_limit ? args->GetInt("rate-burst", &why) : std::nullopt;
+  if (!rate_burst) {
     std::cerr << "safetune serve: " << why << "\n";
     return 2;
   }
@@ -97,12 +142,34 @@ int RunServe(const std::vector<std::string>& argv) {
   server_options.max_body_bytes = static_cast<std::size_t>(std::max<long long>(0, *max_body));
   server_options.read_timeout = std::chrono::milliseconds(*read_timeout);
   server_options.access_log = !args->Has("quiet");
+  server_options.max_connections = static_cast<int>(std::clamp<long long>(*max_connections, 0, 1 << 30));
+  server_options.max_connections_per_client =
+      static_cast<int>(std::clamp<long long>(*max_per_client, 0, 1 << 30));
+  server_options.tls_cert_file = args->Get("tls-cert");
+  server_options.tls_key_file = args->Get("tls-key");
   http::WorkerPool::Options pool_options{static_cast<int>(*workers),
                                          static_cast<int>(*queue_limit)};
-  if (!server_options.IsValid(&why) || !pool_options.IsValid(&why)) {
+  api::ApiOptions api_options;
+  api_options.auth = auth == "none" ? api::AuthMode::kNone : api::AuthMode::kToken;
+  api_options.rate_limit.requests_per_second = *rate_limit;
+  api_options.rate_limit.burst = static_cast<int>(std::clamp<long long>(*rate_burst, 0, 1 << 30));
+  if (args->Has("print-first-token") && args->Has("first-token-file")) {
+    std::cerr << "safetune serve: give --first-token-file or --print-first-token, not both\n";
+    return 2;
+  }
+  if (!server_options.IsValid(&why) || !pool_options.IsValid(&why) ||
+      !api_options.IsValid(&why)) {
     std::cerr << "safetune serve: " << why << "\n";
     return 2;
   }
+  if (!http::CheckTlsFiles(server_options, &why)) {
+    LogError("cannot use the TLS certificate", {{"error", why}});
+    std::cerr << "safetune serve: " << why << "\n";
+    return 1;
+  }
+  FitConnectionsToFileLimit(&server_options.max_connections);
+  server_options.max_connections_per_client =
+      std::min(server_options.max_connections_per_client, server_options.max_connections);
 
   store::Database::Options db_options;
   db_options.path = args->Get("db");
@@ -117,15 +184,30 @@ int RunServe(const std::vector<std::string>& argv) {
   LogInfo("database ready", {{"db", db_options.path}, {"schema", migrations.BriefReport()}});
 
   if (auth == "token") {
-    std::optional<std::string> first = IssueFirstTokenIfNone(*db, "admin", &why);
-    if (!why.empty()) {
-      std::cerr << "safetune serve: " << why << "\n";
+    // The first token never goes to stdout unless asked: stdout ends up in container logs.
+    const bool print = args->Has("print-first-token");
+    const std::string token_file = args->Has("first-token-file")
+                                       ? args->Get("first-token-file")
+                                       : db_options.path + ".admin-token";
+    const FirstTokenSummary first = IssueFirstTokenIfNone(
+        *db, "admin", [&](const std::string& token, std::string* deliver_why) {
+          if (print) {
+            std::cout << "First access token for principal 'admin' (shown once, store it now):\n"
+                      << token << "\n"
+                      << std::flush;
+            return true;
+          }
+          return WriteSecretFile(token_file, token + "\n", deliver_why);
+        });
+    if (first.status == FirstTokenStatus::kFailed) {
+      LogError("cannot issue the first access token", {{"error", first.message}});
+      std::cerr << "safetune serve: " << first.message << "\n";
       return 1;
     }
-    if (first) {
-      std::cout << "First access token for principal 'admin' (shown once, store it now):\n"
-                << *first << "\n"
-                << std::flush;
+    if (first.status == FirstTokenStatus::kIssued && !print) {
+      LogInfo("first access token written",
+              {{"path", token_file}, {"principal", "admin"}, {"scope", "admin"},
+               {"hint", "read it, store it elsewhere, delete the file"}});
     }
   } else {
     LogWarn("AUTHENTICATION IS DISABLED (--auth none): every request acts as principal "
@@ -154,9 +236,11 @@ int RunServe(const std::vector<std::string>& argv) {
 
   const ModelTypeRegistry registry = ModelTypeRegistry::BuiltIn();
   api::Metrics metrics;
-  api::ApiOptions api_options;
-  api_options.auth = auth == "none" ? api::AuthMode::kNone : api::AuthMode::kToken;
   api::Api api(*db, registry, metrics, api_options, &advisor);
+  // Readiness and the database gauges, probed off the request path (store/health_probe.h).
+  store::HealthProbe probe(*db, {});
+  probe.Start();
+  api.AttachHealthProbe(&probe);
   http::WorkerPool pool(pool_options);
   http::HttpServer server(server_options, api, pool, metrics);
   if (!server.Listen(&why)) {
@@ -168,8 +252,15 @@ int RunServe(const std::vector<std::string>& argv) {
                         {"port", server.port()},
                         {"workers", pool_options.threads},
                         {"io_threads", server_options.io_threads},
-                        {"auth", auth}});
+                        {"tls", server_options.tls()},
+                        {"max_connections", server_options.max_connections},
+                        {"max_connections_per_client", server_options.max_connections_per_client},
+                        {"auth", auth},
+                        {"rate_limit", *rate_limit},
+                        {"rate_burst", *rate_burst}});
   server.Run();
+  probe.Stop();
+  api.Shutdown();  // writes the queued read audits before the database closes
   db.reset();  // closes every SQLite connection (checkpointing the WAL)
   LogInfo("stopped cleanly");
   return 0;

@@ -40,8 +40,10 @@ trap cleanup EXIT
 "$SAFETUNE" migrate --db "$WORK/bench.db" >/dev/null
 export SAFETUNE_TOKEN="$("$SAFETUNE" token create --db "$WORK/bench.db" --name bench | grep '^st_' | head -n 1)"
 [[ "$SAFETUNE_TOKEN" == st_* ]] || { echo "could not create a token" >&2; exit 1; }
+# --rate-limit 0: the benchmark measures the server's capacity from one principal, far above the
+# default per-principal rate (200/s); SERVER_FLAGS may set another.
 # shellcheck disable=SC2086
-"$SAFETUNE" serve --db "$WORK/bench.db" --listen 127.0.0.1:0 --quiet $SERVER_FLAGS \
+"$SAFETUNE" serve --db "$WORK/bench.db" --listen 127.0.0.1:0 --quiet --rate-limit 0 $SERVER_FLAGS \
   >"$WORK/server.out" 2>"$WORK/server.err" &
 SERVER_PID=$!
 PORT=""
@@ -116,7 +118,7 @@ CPU="$(lscpu | awk -F': *' '/^Model name/ {print $2; exit}')"
   echo "Measured by \`tests/bench/server/load.sh\` on $(date -u +%Y-%m-%d) (UTC)."
   echo
   echo "- Machine: $(nproc) vCPU ($CPU), $(awk '/MemTotal/ {printf "%.0f GiB", $2 / 1048576}' /proc/meminfo) RAM, Debian $(cat /etc/debian_version), $(g++ --version | head -n 1), Release build."
-  echo "- Server: \`safetune serve --quiet${SERVER_FLAGS:+ $SERVER_FLAGS}\` $SERVER_CONFIG, SQLite WAL with synchronous=FULL, on the same 2 vCPUs as wrk."
+  echo "- Server: \`safetune serve --quiet --rate-limit 0${SERVER_FLAGS:+ $SERVER_FLAGS}\` $SERVER_CONFIG, SQLite WAL with synchronous=FULL, on the same 2 vCPUs as wrk."
   echo "- Load average before the run: $LOAD_BEFORE (other work on the machine skews the numbers)."
   echo "- Load: wrk $WRK_THREADS thread(s), $CONNECTIONS keep-alive connections, $DURATION per scenario, one session."
   echo "- Targets (issue 2): >= 3000 GET/s, >= 500 observation POSTs/s, p99 < 20 ms."

@@ -415,6 +415,9 @@ TEST_F(SuggestionsTest, MetricsCountStagesAndPendingLeases) {
   const std::string s = CreateSession(R"(, "policy": "meta")");
   Seeds(s);
   ASSERT_EQ(Ask(s).status, 201);
+  store::HealthProbe probe(*db_, {});  // the gauges come from the probe
+  api_->AttachHealthProbe(&probe);
+  probe.RunOnce();
   const std::string text = Call("GET", "/metrics").body;
   EXPECT_NE(text.find("safetune_suggestion_stage_seconds_count{stage=\"gp_fit\"} 1\n"),
             std::string::npos) << text;
@@ -422,6 +425,7 @@ TEST_F(SuggestionsTest, MetricsCountStagesAndPendingLeases) {
             std::string::npos);
   EXPECT_NE(text.find("safetune_pending_leases 1\n"), std::string::npos);
   Sql("UPDATE suggestions SET lease_expires_at = '2000-01-01T00:00:00.000Z'");
+  probe.RunOnce();
   EXPECT_NE(Call("GET", "/metrics").body.find("safetune_pending_leases 0\n"), std::string::npos);
 }
 
@@ -541,6 +545,8 @@ TEST_F(SuggestionsTest, RestartReproducesTheNextSuggestion) {
 // ---- property: 1000 random sessions and histories -------------------------------------------
 
 TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
+  // About 6000 requests as fast as the machine allows: no per-principal rate limit here.
+  Open(":memory:", {.auth = AuthMode::kNone, .rate_limit = {.requests_per_second = 0.0}});
   std::mt19937_64 rng(20261213);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   const std::vector<std::string> policies = {"meta", "bao", "safeopt", "uncertainty",
