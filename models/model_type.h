@@ -36,8 +36,25 @@ struct SafetySpec {
   double epsilon = 0.05;   // ... with probability >= 1 - epsilon, epsilon in (0, 0.5]
   double hard_max = 0.0;   // no setting above this (model type's units)
   double max_step = 0.0;   // no setting farther than this from the last safe setting
+  // Declared-safe settings (SafeOpt's S0): settings the clinician declares safe, allowed without
+  // the chance constraint (still within hard_max and max_step). Increasing, without duplicates,
+  // each a grid point of the space. safe_below: every setting up to it is declared safe too.
+  std::vector<double> safe_settings;
+  std::optional<double> safe_below;
+  // The per-session risk budget (engine/safety/risk_budget.h): the total probability δ of an
+  // unsafe certified suggestion over the session, spent over planned_steps suggestions. Absent:
+  // no budget, every decision uses epsilon.
+  std::optional<double> session_risk;
+  int planned_steps = 15;
 
+  // {"threshold", "epsilon", "hard_max", "max_step", "safe_settings": [...],
+  //  "safe_below": number | null, "session_risk": number | null, "planned_steps"}
   nlohmann::json ToJson() const;
+  // The inverse of ToJson for a stored spec. A spec stored before declared-safe settings existed
+  // has none of the new members: it declares nothing and has no risk budget (its sessions keep
+  // the semantics they were created with; PATCH can declare settings). Throws nlohmann::json::exception on a malformed document
+  // (stored data is written by ToJson only).
+  static SafetySpec FromStored(const nlohmann::json& j);
 };
 
 // A session's validated, normalized configuration (defaults filled in).
@@ -63,7 +80,8 @@ class ModelType {
                                                              FieldError* error) const = 0;
 
   // Validates new limits for an existing session (PATCH); `patch` holds any of threshold,
-  // epsilon, hard_max, max_step. Returns the merged spec.
+  // epsilon, hard_max, max_step, safe_settings, safe_below (null clears it). Returns the merged
+  // spec.
   virtual std::optional<SafetySpec> ValidateSafetyPatch(const SessionConfig& current,
                                                         const nlohmann::json& patch,
                                                         FieldError* error) const = 0;

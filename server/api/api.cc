@@ -123,7 +123,8 @@ json SessionToJson(const store::SessionRow& r) {
           {"subject_id", r.subject_id},
           {"name", r.name ? json(*r.name) : json(nullptr)},
           {"space", json::parse(r.space_json)},
-          {"safety", json::parse(r.safety_json)},
+          // Normalized: a spec stored before declared-safe settings existed shows them empty.
+          {"safety", SafetySpec::FromStored(json::parse(r.safety_json)).ToJson()},
           {"lambda", r.lambda},
           {"policy", r.policy},
           {"seed", r.seed},
@@ -148,11 +149,7 @@ json ObservationToJson(const store::ObservationRow& r) {
 SessionConfig ConfigOf(const store::SessionRow& r) {
   SessionConfig c;
   c.space = json::parse(r.space_json);
-  const json s = json::parse(r.safety_json);
-  c.safety.threshold = s.at("threshold").get<double>();
-  c.safety.epsilon = s.at("epsilon").get<double>();
-  c.safety.hard_max = s.at("hard_max").get<double>();
-  c.safety.max_step = s.at("max_step").get<double>();
+  c.safety = SafetySpec::FromStored(json::parse(r.safety_json));
   c.lambda = r.lambda;
   return c;
 }
@@ -236,6 +233,13 @@ service::AdviceInput AdviceInputOf(store::Connection& db, const store::SessionRo
       ++points;
     }
     in.observations.push_back(o);
+  }
+  // The risk budget's state: what the consumed suggestions (those an observation named) spent.
+  for (const store::SuggestionRow& r :
+       store::ListSuggestions(db, s.id, 0, std::numeric_limits<int>::max())) {
+    if (r.state != "consumed") continue;
+    ++in.consumed_suggestions;
+    in.risk_spent += service::AdmetsAdvisor::RiskSpentBy(json::parse(r.provenance_json));
   }
   if (points > max_points) {
     throw ApiError::Unprocessable("the session has " + std::to_string(points) +

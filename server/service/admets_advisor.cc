@@ -41,12 +41,7 @@ json GpJson(const gp::FitSummary& fit, int points) {
           {"data_points", points}};
 }
 
-json SafetyJson(const SafetySpec& s) {
-  return {{"threshold", s.threshold},
-          {"epsilon", s.epsilon},
-          {"hard_max", s.hard_max},
-          {"max_step", s.max_step}};
-}
+json SafetyJson(const SafetySpec& s) { return s.ToJson(); }
 
 json NullableNumber(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
@@ -128,6 +123,34 @@ policy::History AdmetsAdvisor::HistoryOf(const AdviceInput& input) {
   return h;
 }
 
+double AdmetsAdvisor::RiskSpentBy(const json& provenance) {
+  if (!provenance.is_object()) return 0.0;
+  if (provenance.contains("risk") && provenance.at("risk").is_object())
+    return provenance.at("risk").value("spends", 0.0);
+  const std::string basis = provenance.value("safety_basis", std::string("certified"));
+  return basis == "certified" ? provenance.value("epsilon", 0.0) : 0.0;
+}
+
+policy::SafetyLimits AdmetsAdvisor::DecisionLimits(const AdviceInput& input,
+                                                   std::optional<RiskStep>* step) {
+  policy::SafetyLimits limits = admets::LimitsFromSpec(input.safety, input.space);
+  if (step != nullptr) step->reset();
+  if (!input.safety.session_risk) return limits;
+  RiskBudget b;
+  b.session_risk = *input.safety.session_risk;
+  b.planned_steps = input.safety.planned_steps;
+  b.epsilon = input.safety.epsilon;
+  const RiskStep s =
+      NextRiskStep(b, std::max(0.0, input.risk_spent), std::max(0, input.consumed_suggestions));
+  if (s.exhausted) {
+    limits.allow_certified = false;
+  } else {
+    limits.epsilon = s.epsilon;
+  }
+  if (step != nullptr) *step = s;
+  return limits;
+}
+
 Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
   Advice a;
   const auto start = std::chrono::steady_clock::now();
@@ -148,7 +171,8 @@ Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
     a.message = why;
     return a;
   }
-  const policy::SafetyLimits limits = admets::LimitsFromSpec(input.safety, input.space);
+  std::optional<RiskStep> risk;
+  const policy::SafetyLimits limits = DecisionLimits(input, &risk);
   policy::ProposeOptions options;
   options.seed = eval::DeriveSeed(f.seed, 1);
   options.want_lp_text = input.want_lp_text;
@@ -175,6 +199,23 @@ Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
         {"propose", std::chrono::duration<double, std::milli>(stop - propose_start).count()},
         {"total", std::chrono::duration<double, std::milli>(stop - start).count()}}},
   };
+  if (risk) {
+    // What this suggestion spends (a declared-safe one nothing) and what is left after it.
+    const double spends = proposal.IsUsable() && proposal.safety_basis == "certified"
+                              ? risk->epsilon
+                              : 0.0;
+    a.provenance["risk"] = {{"session_risk", *input.safety.session_risk},
+                            {"planned_steps", input.safety.planned_steps},
+                            {"suggestions_before", input.consumed_suggestions},
+                            {"epsilon_t", risk->epsilon},
+                            {"exhausted", risk->exhausted},
+                            {"spent_before", risk->spent},
+                            {"spends", spends},
+                            {"spent_after", risk->spent + spends},
+                            {"left_after", std::max(0.0, risk->left - spends)}};
+  } else {
+    a.provenance["risk"] = nullptr;
+  }
   if (proposal.status == policy::ProposalStatus::kNoSafeSetting) {
     a.status = Advice::Status::kNoSafeSetting;
     a.code = "no_safe_setting";
@@ -201,6 +242,10 @@ Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
                                {"ds_std", proposal.predicted_std},
                                {"probability_safe", proposal.probability_safe},
                                {"da_mean", proposal.setting * proposal.predicted_mean}};
+  // Why the setting is allowed: declared safe by the clinician, or certified by the chance
+  // constraint (Pr(DS >= threshold) >= 1 − ε under the GP); the probability is reported either way.
+  a.provenance["safety_basis"] = proposal.safety_basis;
+  a.provenance["certified"] = proposal.certified;
   a.provenance["acquisition"] = NullableNumber(proposal.acquisition);
   a.provenance["binding_constraint"] = proposal.binding_constraint;
   a.provenance["milp"] = nullptr;
@@ -231,11 +276,12 @@ std::optional<json> AdmetsAdvisor::Posterior(const AdviceInput& input, std::stri
     return std::nullopt;
   }
   const policy::GridModel& m = f.surrogate->model();
-  const policy::SafetyLimits limits = admets::LimitsFromSpec(input.safety, input.space);
+  // The limits of the next decision (the risk budget's ε_t when one is set).
+  const policy::SafetyLimits limits = DecisionLimits(input, nullptr);
   const policy::SafeSet safe = policy::ComputeSafeSet(m, limits, f.history);
   json grid = json::array(), mean = json::array(), sd = json::array(), lower = json::array(),
        upper = json::array(), prob = json::array(), safe_flags = json::array(),
-       safe_set = json::array(), allowed = json::array();
+       safe_set = json::array(), allowed = json::array(), declared = json::array();
   for (int g = 0; g < m.size(); ++g) {
     grid.push_back(m.grid(g));
     mean.push_back(m.mean(g));
@@ -243,10 +289,11 @@ std::optional<json> AdmetsAdvisor::Posterior(const AdviceInput& input, std::stri
     lower.push_back(m.mean(g) - safe.z * m.std(g));
     upper.push_back(m.mean(g) + safe.z * m.std(g));
     prob.push_back(safe.prob_safe(g));
-    const bool s = safe.chance_ok[static_cast<std::size_t>(g)] &&
-                   safe.hard_ok[static_cast<std::size_t>(g)];
+    // Safe: certified or declared safe, inside the hard limits (no step limit).
+    const bool s = safe.IsSafe(g) && safe.hard_ok[static_cast<std::size_t>(g)];
     safe_flags.push_back(s);
     if (s) safe_set.push_back(m.grid(g));
+    if (safe.declared[static_cast<std::size_t>(g)]) declared.push_back(m.grid(g));
   }
   for (int g : safe.allowed) allowed.push_back(m.grid(g));
   const int est = eval::ModelSafeOptimumIndex(m, safe);
@@ -269,6 +316,7 @@ std::optional<json> AdmetsAdvisor::Posterior(const AdviceInput& input, std::stri
               {"safe", safe_flags},
               {"safe_set", safe_set},
               {"allowed", allowed},
+              {"declared_safe", declared},
               {"optimum", optimum},
               {"last_safe_setting", last_safe ? json(*last_safe) : json(nullptr)},
               {"safety", SafetyJson(input.safety)},

@@ -18,7 +18,8 @@ set(safetune_integration_tests
   storage_full
   tls
   connections
-  tokens)
+  tokens
+  declared_safe)
 
 foreach(name IN LISTS safetune_integration_tests)
   add_test(NAME integration_${name}
