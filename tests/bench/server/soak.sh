@@ -40,8 +40,10 @@ DB="$WORK/soak.db"
 export SAFETUNE_TOKEN="$("$SAFETUNE" token create --db "$DB" --name soak | grep '^st_' | head -n 1)"
 [[ "$SAFETUNE_TOKEN" == st_* ]] || { echo "could not create a token" >&2; exit 1; }
 
+# --rate-limit 0: all 32 clients share one token, and the soak measures the server under their
+# whole load, far above the default per-principal rate (200/s); SERVER_FLAGS may set another.
 # shellcheck disable=SC2086
-"$SAFETUNE" serve --db "$DB" --listen 127.0.0.1:0 --quiet $SERVER_FLAGS \
+"$SAFETUNE" serve --db "$DB" --listen 127.0.0.1:0 --quiet --rate-limit 0 $SERVER_FLAGS \
   >"$WORK/server.out" 2>"$WORK/server.err" &
 SERVER_PID=$!
 PORT=""
@@ -114,7 +116,7 @@ if [[ -n "$OUT" ]]; then
     echo "# Soak benchmark"
     echo
     echo "Measured by \`tests/bench/server/soak.sh\` on $(date -u +%Y-%m-%d) (UTC): $CONNECTIONS keep-alive"
-    echo "clients, $DURATION, $SESSIONS sessions, serve flags \`${SERVER_FLAGS:-none}\`, wrk on the same cores."
+    echo "clients, $DURATION, $SESSIONS sessions, serve flags \`--rate-limit 0${SERVER_FLAGS:+ $SERVER_FLAGS}\`, wrk on the same cores."
     echo
     echo '```json'
     echo "$SUMMARY" | jq .
