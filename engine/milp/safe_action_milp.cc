@@ -325,6 +325,13 @@ std::string DiagnoseSequence(const ActionLimits& limits, const LinearizedChanceS
     *message = "the hard limits (box, rate limits, max step, linear rows) admit no action";
     return "hard_limit";
   }
+  if (chance != nullptr && chance->norm == SafeRegionNorm::kL1) {
+    // One joint row: the dimensions do not separate.
+    *message = "no action satisfies the L1 sphere-of-safety chance constraint (" +
+               std::to_string(chance->num_constrained()) +
+               " dimensions, union bound) within the hard limits";
+    return "chance";
+  }
   if (chance != nullptr) {
     // Per dimension, at the weakest level.
     std::string dims;

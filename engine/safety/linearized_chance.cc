@@ -9,6 +9,24 @@
 
 namespace safetune {
 
+const char* ToString(SafeRegionNorm norm) {
+  switch (norm) {
+    case SafeRegionNorm::kBox: return "box";
+    case SafeRegionNorm::kL1: return "l1";
+  }
+  return "unknown";
+}
+
+bool FromString(const std::string& text, SafeRegionNorm* norm) {
+  for (SafeRegionNorm v : {SafeRegionNorm::kBox, SafeRegionNorm::kL1}) {
+    if (text == ToString(v)) {
+      *norm = v;
+      return true;
+    }
+  }
+  return false;
+}
+
 bool LinearizedChanceSpec::IsValid(int n_u, std::string* why) const {
   auto fail = [&](const char* msg) {
     if (why) *why = msg;
@@ -22,6 +40,12 @@ bool LinearizedChanceSpec::IsValid(int n_u, std::string* why) const {
   if (sigma_B.rows() != nx || sigma_B.cols() != n_u) return fail("sigma_B must be n_x × n_u");
   if (x_ref.size() != nx || radius.size() != nx || epsilon.size() != nx)
     return fail("x_ref, radius and epsilon must have size n_x");
+  if (c_bar.size() != 0 && c_bar.size() != nx) return fail("c_bar must be empty or size n_x");
+  if (sigma_c.size() != 0 && sigma_c.size() != nx) return fail("sigma_c must be empty or size n_x");
+  if (!c_bar.allFinite() || !sigma_c.allFinite()) return fail("c_bar and sigma_c must be finite");
+  if (sigma_c.size() != 0 && sigma_c.minCoeff() < 0.0) return fail("sigma_c must be >= 0");
+  if (norm != SafeRegionNorm::kBox && norm != SafeRegionNorm::kL1)
+    return fail("norm must be box or l1");
   if (!A_bar.allFinite() || !B_bar.allFinite() || !sigma_A.allFinite() || !sigma_B.allFinite() ||
       !x_t.allFinite() || !x_ref.allFinite())
     return fail("matrices and vectors must be finite");
@@ -38,16 +62,52 @@ bool LinearizedChanceSpec::IsValid(int n_u, std::string* why) const {
   return true;
 }
 
+int LinearizedChanceSpec::num_constrained() const {
+  int n = 0;
+  for (Eigen::Index d = 0; d < radius.size(); ++d) n += std::isinf(radius(d)) ? 0 : 1;
+  return n;
+}
+
 double LinearizedChanceSpec::ZScore(int d, double p) const {
+  if (norm == SafeRegionNorm::kL1) {
+    const double alpha = std::min((1.0 - p) / std::max(1, num_constrained()), epsilon(d));
+    return NormalQuantile(1.0 - alpha / 2.0);
+  }
   const double q = std::max(p, 1.0 - epsilon(d));
   return NormalQuantile(1.0 - (1.0 - q) / 2.0);
 }
 
+Eigen::VectorXd LinearizedChanceSpec::MeanDeviation(const Eigen::VectorXd& U) const {
+  Eigen::VectorXd m = A_bar * x_t + B_bar * U - x_ref;
+  if (c_bar.size() != 0) m += c_bar;
+  return m;
+}
+
+Eigen::VectorXd LinearizedChanceSpec::SpreadBound(const Eigen::VectorXd& U) const {
+  Eigen::VectorXd s = sigma_A * x_t.cwiseAbs() + sigma_B * U.cwiseAbs();
+  if (sigma_c.size() != 0) s += sigma_c;
+  return s;
+}
+
 double LinearizedChanceSpec::Margin(const Eigen::VectorXd& U, double p, int* worst_dim) const {
-  const Eigen::VectorXd mean = A_bar * x_t + B_bar * U - x_ref;
-  const Eigen::VectorXd s = sigma_A * x_t.cwiseAbs() + sigma_B * U.cwiseAbs();
-  double worst = std::numeric_limits<double>::infinity();
+  const Eigen::VectorXd mean = MeanDeviation(U);
+  const Eigen::VectorXd s = SpreadBound(U);
   if (worst_dim) *worst_dim = -1;
+  if (norm == SafeRegionNorm::kL1) {
+    double total = 0.0, largest = -1.0;
+    for (Eigen::Index d = 0; d < x_t.size(); ++d) {
+      if (std::isinf(radius(d))) continue;
+      const double term =
+          (std::abs(mean(d)) + ZScore(static_cast<int>(d), p) * s(d)) / radius(d);
+      total += term;
+      if (term > largest) {
+        largest = term;
+        if (worst_dim) *worst_dim = static_cast<int>(d);
+      }
+    }
+    return largest < 0.0 ? std::numeric_limits<double>::infinity() : 1.0 - total;
+  }
+  double worst = std::numeric_limits<double>::infinity();
   for (Eigen::Index d = 0; d < x_t.size(); ++d) {
     if (std::isinf(radius(d))) continue;
     const double margin = radius(d) - (std::abs(mean(d)) + ZScore(static_cast<int>(d), p) * s(d));
@@ -60,9 +120,10 @@ double LinearizedChanceSpec::Margin(const Eigen::VectorXd& U, double p, int* wor
 }
 
 double LinearizedChanceSpec::GaussianProbability(const Eigen::VectorXd& U, int d) const {
-  const double mean = (A_bar * x_t + B_bar * U - x_ref)(d);
-  const double var = sigma_A.row(d).cwiseAbs2().dot(x_t.cwiseAbs2()) +
-                     sigma_B.row(d).cwiseAbs2().dot(U.cwiseAbs2());
+  const double mean = MeanDeviation(U)(d);
+  double var = sigma_A.row(d).cwiseAbs2().dot(x_t.cwiseAbs2()) +
+               sigma_B.row(d).cwiseAbs2().dot(U.cwiseAbs2());
+  if (sigma_c.size() != 0) var += sigma_c(d) * sigma_c(d);
   const double sd = std::sqrt(var);
   if (sd == 0.0) return std::abs(mean) <= radius(d) ? 1.0 : 0.0;
   return NormalCdf((radius(d) - mean) / sd) - NormalCdf((-radius(d) - mean) / sd);
@@ -100,19 +161,78 @@ void AddLinearizedChanceConstraints(const LinearizedChanceSpec& spec,
   }
   model->AddRow(one, 1.0, 1.0, "level_onehot");
 
-  const Eigen::VectorXd m0 = spec.A_bar * spec.x_t - spec.x_ref;
-  const Eigen::VectorXd sx = spec.sigma_A * spec.x_t.cwiseAbs();
+  const Eigen::VectorXd m0 = spec.MeanDeviation(Eigen::VectorXd::Zero(nu));
+  const Eigen::VectorXd sx = spec.SpreadBound(Eigen::VectorXd::Zero(nu));
+  // IA bounds of B̄_d U and of σ_U,d (U⁺ + U⁻) over the column bounds.
+  auto row_bounds = [&](Eigen::Index d, double* bu_min, double* bu_max, double* s_max) {
+    *bu_max = *bu_min = *s_max = 0.0;
+    for (int j = 0; j < nu; ++j) {
+      const double b = spec.B_bar(d, j);
+      *bu_max += std::max(b * lo(j), b * hi(j));
+      *bu_min += std::min(b * lo(j), b * hi(j));
+      *s_max += spec.sigma_B(d, j) * (pos_hi(j) + neg_hi(j));
+    }
+  };
+  // Terms of sign·B̄_d U + z σ_U,d (U⁺ + U⁻), scaled by `w`.
+  auto append_terms = [&](Eigen::Index d, double sign, double z, double w,
+                          std::vector<std::pair<int, double>>* t) {
+    for (int j = 0; j < nu; ++j) {
+      const double b = spec.B_bar(d, j), sb = spec.sigma_B(d, j);
+      if (b != 0.0 && sign != 0.0) t->push_back({u[j], w * sign * b});
+      if (sb != 0.0 && z != 0.0) {
+        t->push_back({enc->pos_columns[j], w * z * sb});
+        t->push_back({enc->neg_columns[j], w * z * sb});
+      }
+    }
+  };
+
+  if (spec.norm == SafeRegionNorm::kL1) {
+    // t_d >= ±m_d(U); per level: Σ_d (t_d + z_dk s_d(U)) / r_d <= 1 + M_k (1 − c_k).
+    enc->abs_columns.assign(static_cast<std::size_t>(spec.x_t.size()), -1);
+    std::vector<double> t_max(static_cast<std::size_t>(spec.x_t.size()), 0.0);
+    std::vector<double> s_max(static_cast<std::size_t>(spec.x_t.size()), 0.0);
+    for (Eigen::Index d = 0; d < spec.x_t.size(); ++d) {
+      if (std::isinf(spec.radius(d))) continue;
+      double bu_min, bu_max, sm;
+      row_bounds(d, &bu_min, &bu_max, &sm);
+      t_max[d] = std::max(std::abs(m0(d) + bu_max), std::abs(m0(d) + bu_min));
+      s_max[d] = sx(d) + sm;
+      const int td = model->AddVariable(0.0, t_max[d], false, "absm" + std::to_string(d));
+      enc->abs_columns[d] = td;
+      for (double sign : {+1.0, -1.0}) {
+        // sign·(m0 + B̄U) − t <= 0
+        std::vector<std::pair<int, double>> t;
+        append_terms(d, sign, 0.0, 1.0, &t);
+        t.push_back({td, -1.0});
+        model->AddRow(t, -kMilpInfinity, -sign * m0(d),
+                      std::string("abs") + (sign > 0 ? "p" : "m") + std::to_string(d));
+      }
+    }
+    for (int k = 0; k < K; ++k) {
+      const double pk = spec.confidence_levels[k];
+      double lhs_max = 0.0, constant = 0.0;
+      std::vector<std::pair<int, double>> t;
+      for (Eigen::Index d = 0; d < spec.x_t.size(); ++d) {
+        if (std::isinf(spec.radius(d))) continue;
+        const double z = spec.ZScore(static_cast<int>(d), pk);
+        const double w = 1.0 / spec.radius(d);
+        lhs_max += w * (t_max[d] + z * s_max[d]);
+        constant += w * z * sx(d);
+        t.push_back({enc->abs_columns[d], w});
+        append_terms(d, 0.0, z, w, &t);
+      }
+      const double M = lhs_max - 1.0;
+      if (M <= 0.0) continue;  // always satisfied over the box
+      t.push_back({enc->level_columns[k], M});
+      model->AddRow(t, -kMilpInfinity, 1.0 - constant + M, "ccl1_" + std::to_string(k));
+    }
+    return;
+  }
+
   for (Eigen::Index d = 0; d < spec.x_t.size(); ++d) {
     if (std::isinf(spec.radius(d))) continue;
-    const Eigen::RowVectorXd b = spec.B_bar.row(d);
-    const Eigen::RowVectorXd sb = spec.sigma_B.row(d);
-    // IA bounds of ±B̄U and of σ_U·(U⁺ + U⁻) over the column bounds.
-    double bu_max = 0.0, bu_min = 0.0, s_max = 0.0;
-    for (int j = 0; j < nu; ++j) {
-      bu_max += std::max(b(j) * lo(j), b(j) * hi(j));
-      bu_min += std::min(b(j) * lo(j), b(j) * hi(j));
-      s_max += sb(j) * (pos_hi(j) + neg_hi(j));
-    }
+    double bu_min, bu_max, s_max;
+    row_bounds(d, &bu_min, &bu_max, &s_max);
     for (int k = 0; k < K; ++k) {
       const double z = spec.ZScore(static_cast<int>(d), spec.confidence_levels[k]);
       for (int sign : {+1, -1}) {
@@ -122,13 +242,7 @@ void AddLinearizedChanceConstraints(const LinearizedChanceSpec& spec,
         const double M = lhs_max - spec.radius(d);
         if (M <= 0.0) continue;  // always satisfied over the box
         std::vector<std::pair<int, double>> t;
-        for (int j = 0; j < nu; ++j) {
-          if (b(j) != 0.0) t.push_back({u[j], sign * b(j)});
-          if (sb(j) != 0.0) {
-            t.push_back({enc->pos_columns[j], z * sb(j)});
-            t.push_back({enc->neg_columns[j], z * sb(j)});
-          }
-        }
+        append_terms(d, sign, z, 1.0, &t);
         t.push_back({enc->level_columns[k], M});
         const double rhs = spec.radius(d) - sign * m0(d) - z * sx(d) + M;
         model->AddRow(t, -kMilpInfinity, rhs,
