@@ -60,12 +60,30 @@ bool MakeTransitionData(const Eigen::MatrixXd& states, const Eigen::MatrixXd& ac
 
 bool Linearize(const Ensemble& ensemble, const Eigen::VectorXd& x, const Eigen::VectorXd& u,
                LinearizedDynamics* out, std::string* why) {
+  NominalStep identity;
+  identity.value = x;
+  identity.state = Eigen::MatrixXd::Identity(x.size(), x.size());
+  identity.action = Eigen::MatrixXd::Zero(x.size(), u.size());
+  return LinearizeResidual(ensemble, x, u, identity, out, why);
+}
+
+bool LinearizeResidual(const Ensemble& ensemble, const Eigen::VectorXd& x,
+                       const Eigen::VectorXd& u, const NominalStep& nominal,
+                       LinearizedDynamics* out, std::string* why) {
   if (ensemble.num_members() == 0) return Fail(why, "the ensemble is empty (not fitted)");
   if (ensemble.input_size() != x.size() + u.size() || ensemble.output_size() != x.size()) {
     return Fail(why, "ensemble sizes " + std::to_string(ensemble.input_size()) + "->" +
                          std::to_string(ensemble.output_size()) +
                          " do not fit a state of size " + std::to_string(x.size()) +
                          " and an action of size " + std::to_string(u.size()));
+  }
+  if (nominal.value.size() != x.size() || nominal.state.rows() != x.size() ||
+      nominal.state.cols() != x.size() || nominal.action.rows() != x.size() ||
+      nominal.action.cols() != u.size()) {
+    return Fail(why, "the nominal step's shapes do not fit the state and action sizes");
+  }
+  if (!nominal.value.allFinite() || !nominal.state.allFinite() || !nominal.action.allFinite()) {
+    return Fail(why, "the nominal step must be finite");
   }
   const int n = static_cast<int>(x.size());
   Eigen::VectorXd z(x.size() + u.size());
@@ -74,12 +92,12 @@ bool Linearize(const Ensemble& ensemble, const Eigen::VectorXd& x, const Eigen::
   for (int k = 0; k < ensemble.num_members(); ++k) {
     const Eigen::MatrixXd jac = ensemble.MemberJacobian(k, z);
     const JacobianBlocks blocks = SplitJacobian(jac, n);
-    Eigen::MatrixXd a = blocks.state;
-    a.diagonal().array() += 1.0;
-    const Eigen::VectorXd delta = ensemble.MemberPredict(k, z);
-    Eigen::VectorXd c = x + delta - a * x - blocks.action * u;
+    Eigen::MatrixXd a = nominal.state + blocks.state;
+    Eigen::MatrixXd b = nominal.action + blocks.action;
+    const Eigen::VectorXd residual = ensemble.MemberPredict(k, z);
+    Eigen::VectorXd c = nominal.value + residual - a * x - b * u;
     lin.a_members.push_back(std::move(a));
-    lin.b_members.push_back(blocks.action);
+    lin.b_members.push_back(std::move(b));
     lin.c_members.push_back(std::move(c));
   }
   SummarizeAll(&lin);

@@ -59,6 +59,24 @@ struct LinearizedDynamics {
 bool Linearize(const Ensemble& ensemble, const Eigen::VectorXd& x, const Eigen::VectorXd& u,
                LinearizedDynamics* out, std::string* why);
 
+// A known model of the next state ("nominal", e.g. the undamaged aircraft) about (x0, u0):
+// x' ≈ value + state (x − x0) + action (u − u0). value: n, state: n x n, action: n x m.
+struct NominalStep {
+  Eigen::VectorXd value;
+  Eigen::MatrixXd state;
+  Eigen::MatrixXd action;
+};
+
+// "Learn the difference": the ensemble models the residual r = x' − nominal(x, u), so member k
+// predicts x' ≈ nominal(x, u) + f_k(x, u) and, about (x, u),
+//   A_k = nominal.state + ∂f_k/∂x,  B_k = nominal.action + ∂f_k/∂u,
+//   c_k = nominal.value + f_k(x, u) − A_k x − B_k u.
+// Linearize() is the case nominal = (x, I, 0). False (and *why) as Linearize, or when the nominal
+// step's shapes do not fit.
+bool LinearizeResidual(const Ensemble& ensemble, const Eigen::VectorXd& x,
+                       const Eigen::VectorXd& u, const NominalStep& nominal,
+                       LinearizedDynamics* out, std::string* why);
+
 // T-step propagation of a one-step linearization (one.horizon must be 1), horizon >= 1.
 bool Propagate(const LinearizedDynamics& one_step, int horizon, LinearizedDynamics* out,
                std::string* why);

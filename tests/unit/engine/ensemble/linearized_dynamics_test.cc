@@ -209,6 +209,64 @@ TEST(Linearize, MemberMatricesAreTheFiniteDifferenceLinearizationOfEachMember) {
   }
 }
 
+// Residual form: x' ≈ g(x, u) + f_k(x, u) with a known nonlinear nominal g. The member matrices
+// must be the finite-difference linearization of g + f_k (so the nominal Jacobian handed in and the
+// members' are added correctly), and the affine model must reproduce g + f_k at the point.
+TEST(LinearizeResidual, MemberMatricesAreTheFiniteDifferenceLinearizationOfNominalPlusMember) {
+  const TransitionData data = Simulate(TrueSystem(), 60, 0.05, 9);
+  TransitionData bent = data;
+  bent.outputs.col(2) += 0.2 * data.inputs.col(3).array().cos().matrix();
+  Ensemble::Options options;
+  options.hidden_sizes = {8};
+  options.adam.max_epochs = 80;
+  Ensemble ensemble;
+  ASSERT_TRUE(Ensemble::Fit(bent.inputs, bent.outputs, options, &ensemble).IsUsable());
+  auto nominal = [](const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
+    Eigen::VectorXd g(3);
+    g << std::sin(x(0)) + 0.5 * u(0), x(1) * x(2) + u(1) * u(1), x(2) + 0.1 * std::cos(u(0));
+    return g;
+  };
+  Eigen::VectorXd x0(3), u0(2);
+  x0 << 0.4, 0.7, -0.5;
+  u0 << 0.1, 0.9;
+  NominalStep nom;
+  nom.value = nominal(x0, u0);
+  nom.state.resize(3, 3);
+  nom.state << std::cos(x0(0)), 0, 0, 0, x0(2), x0(1), 0, 0, 1;
+  nom.action.resize(3, 2);
+  nom.action << 0.5, 0, 0, 2 * u0(1), -0.1 * std::sin(u0(0)), 0;
+  LinearizedDynamics lin;
+  std::string why;
+  ASSERT_TRUE(LinearizeResidual(ensemble, x0, u0, nom, &lin, &why)) << why;
+  const double h = 1e-6;
+  for (int k = 0; k < ensemble.num_members(); ++k) {
+    auto next = [&](const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
+      Eigen::VectorXd z(5);
+      z << x, u;
+      return Eigen::VectorXd(nominal(x, u) + ensemble.MemberPredict(k, z));
+    };
+    const Eigen::VectorXd at = lin.a_members[k] * x0 + lin.b_members[k] * u0 + lin.c_members[k];
+    EXPECT_LT((at - next(x0, u0)).cwiseAbs().maxCoeff(), 1e-12);
+    for (int d = 0; d < 3; ++d) {
+      Eigen::VectorXd xp = x0, xm = x0;
+      xp(d) += h;
+      xm(d) -= h;
+      const Eigen::VectorXd fd = (next(xp, u0) - next(xm, u0)) / (2 * h);
+      EXPECT_LT((lin.a_members[k].col(d) - fd).cwiseAbs().maxCoeff(), 1e-6) << k << " " << d;
+    }
+    for (int d = 0; d < 2; ++d) {
+      Eigen::VectorXd up = u0, um = u0;
+      up(d) += h;
+      um(d) -= h;
+      const Eigen::VectorXd fd = (next(x0, up) - next(x0, um)) / (2 * h);
+      EXPECT_LT((lin.b_members[k].col(d) - fd).cwiseAbs().maxCoeff(), 1e-6) << k << " " << d;
+    }
+  }
+  NominalStep wrong = nom;
+  wrong.action.resize(3, 3);
+  EXPECT_FALSE(LinearizeResidual(ensemble, x0, u0, wrong, &lin, &why));
+}
+
 TEST(Propagate, TwoStepsEqualComposingEachMemberTwice) {
   const TransitionData data = Simulate(TrueSystem(), 40, 0.1, 9);
   Ensemble::Options options;
