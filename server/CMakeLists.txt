@@ -53,6 +53,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/train_lal_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/train_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/bench_admets_command.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/bench_aircraft_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/backup_command.cc
 )
 

@@ -105,6 +105,17 @@ bool LinearizeResidual(const Ensemble& ensemble, const Eigen::VectorXd& x,
   return true;
 }
 
+Eigen::VectorXd MemberPredictionStd(const LinearizedDynamics& lin, const Eigen::VectorXd& x,
+                                    const Eigen::VectorXd& U) {
+  assert(!lin.a_members.empty());
+  std::vector<Eigen::MatrixXd> predictions;
+  for (std::size_t k = 0; k < lin.a_members.size(); ++k)
+    predictions.push_back(lin.a_members[k] * x + lin.b_members[k] * U + lin.c_members[k]);
+  Eigen::MatrixXd mean, sd;
+  Summarize(predictions, &mean, &sd);
+  return sd.col(0);
+}
+
 bool Propagate(const LinearizedDynamics& one_step, int horizon, LinearizedDynamics* out,
                std::string* why) {
   if (horizon < 1) return Fail(why, "horizon must be >= 1");

@@ -77,6 +77,12 @@ bool LinearizeResidual(const Ensemble& ensemble, const Eigen::VectorXd& x,
                        const Eigen::VectorXd& u, const NominalStep& nominal,
                        LinearizedDynamics* out, std::string* why);
 
+// The element-wise std (K − 1 denominator) across members of their predictions A_k x + B_k U + c_k
+// at one point: the spread of the affine term at U when x is fixed (the chance constraint's
+// centred form, engine/safety/linearized_chance.h u_center). Precondition: sizes fit.
+Eigen::VectorXd MemberPredictionStd(const LinearizedDynamics& lin, const Eigen::VectorXd& x,
+                                    const Eigen::VectorXd& U);
+
 // T-step propagation of a one-step linearization (one.horizon must be 1), horizon >= 1.
 bool Propagate(const LinearizedDynamics& one_step, int horizon, LinearizedDynamics* out,
                std::string* why);

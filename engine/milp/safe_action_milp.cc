@@ -293,10 +293,7 @@ GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& sp
 // ------------------------------------------------------------------------------------------------
 // Continuous sequence (aircraft)
 
-namespace {
-
-// The highest level at which U satisfies the linearized chance constraint, or −1.
-int BestLevel(const LinearizedChanceSpec& spec, const Eigen::VectorXd& U) {
+int HighestFeasibleLevel(const LinearizedChanceSpec& spec, const Eigen::VectorXd& U) {
   int best = -1;
   for (int k = 0; k < static_cast<int>(spec.confidence_levels.size()); ++k) {
     if (spec.Margin(U, spec.confidence_levels[k], nullptr) < 0.0) continue;
@@ -306,6 +303,56 @@ int BestLevel(const LinearizedChanceSpec& spec, const Eigen::VectorXd& U) {
   }
   return best;
 }
+
+std::vector<FeasibleDraw> DrawFeasibleSequences(const ActionLimits& limits,
+                                                const LinearizedChanceSpec* chance, int wanted,
+                                                int max_draws, std::mt19937_64* rng) {
+  std::vector<FeasibleDraw> draws;
+  Eigen::VectorXd U;
+  for (int t = 0; t < max_draws && static_cast<int>(draws.size()) < wanted; ++t) {
+    if (!SampleWithinLimits(limits, rng, &U)) break;
+    if (limits.A.rows() > 0 && (limits.A * U - limits.c).maxCoeff() > 0.0) continue;
+    int level = 0;
+    if (chance != nullptr && (level = HighestFeasibleLevel(*chance, U)) < 0) continue;
+    draws.push_back({U, level});
+  }
+  return draws;
+}
+
+FeasibleDraw PatternSearch(const std::function<double(const Eigen::VectorXd&, int)>& score,
+                           const ActionLimits& limits, const LinearizedChanceSpec* chance,
+                           const FeasibleDraw& start, int evaluations, double* value) {
+  FeasibleDraw best = start;
+  double f0 = score(start.action, start.level);
+  Eigen::VectorXd step = 0.25 * (limits.upper - limits.lower);
+  const int m = limits.num_controls();
+  int evals = 0;
+  while (evals < evaluations && step.maxCoeff() > 1e-5) {
+    bool improved = false;
+    for (int j = 0; j < limits.dimension() && evals < evaluations; ++j) {
+      for (double dir : {1.0, -1.0}) {
+        Eigen::VectorXd y = best.action;
+        y(j) += dir * step(j % m);
+        ++evals;
+        if (ActionLimitsViolation(limits, y, nullptr) > 0.0) continue;
+        int lv = 0;
+        if (chance != nullptr && (lv = HighestFeasibleLevel(*chance, y)) < 0) continue;
+        const double f = score(y, lv);
+        if (f > f0) {
+          best = {y, lv};
+          f0 = f;
+          improved = true;
+          break;
+        }
+      }
+    }
+    if (!improved) step *= 0.5;
+  }
+  if (value != nullptr) *value = f0;
+  return best;
+}
+
+namespace {
 
 // Names the family that leaves no feasible sequence (called only when the MILP is infeasible).
 std::string DiagnoseSequence(const ActionLimits& limits, const LinearizedChanceSpec* chance,
@@ -390,15 +437,11 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
   std::vector<Eigen::VectorXd> draws;
   std::vector<double> draw_q;
   std::vector<int> draw_level;
-  Eigen::VectorXd U;
-  for (int t = 0; t < options.max_sample_draws && static_cast<int>(draws.size()) < wanted; ++t) {
-    if (!SampleWithinLimits(limits, &rng, &U)) break;
-    if (limits.A.rows() > 0 && (limits.A * U - limits.c).maxCoeff() > 0.0) continue;
-    int level = 0;
-    if (chance != nullptr && (level = BestLevel(*chance, U)) < 0) continue;
-    draws.push_back(U);
-    draw_q.push_back(net.Evaluate(U));
-    draw_level.push_back(level);
+  for (FeasibleDraw& d :
+       DrawFeasibleSequences(limits, chance, wanted, options.max_sample_draws, &rng)) {
+    draw_q.push_back(net.Evaluate(d.action));
+    draw_level.push_back(d.level);
+    draws.push_back(std::move(d.action));
   }
   const int nq = std::min<int>(options.q_bar_samples, static_cast<int>(draws.size()));
   double q_bar = 0.0;
@@ -417,39 +460,16 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
 
   // Pattern search from the best draw: coordinate moves that stay feasible and improve.
   if (best_draw >= 0 && options.local_search_evaluations > 0) {
-    Eigen::VectorXd x0 = draws[best_draw];
-    int level0 = draw_level[best_draw];
-    double f0 = best_obj;
-    Eigen::VectorXd step = 0.25 * (limits.upper - limits.lower);
-    const int m = limits.num_controls();
-    int evals = 0;
-    while (evals < options.local_search_evaluations && step.maxCoeff() > 1e-5) {
-      bool improved = false;
-      for (int j = 0; j < limits.dimension() && evals < options.local_search_evaluations; ++j) {
-        for (double dir : {1.0, -1.0}) {
-          Eigen::VectorXd y = x0;
-          y(j) += dir * step(j % m);
-          ++evals;
-          if (ActionLimitsViolation(limits, y, nullptr) > 0.0) continue;
-          int lv = 0;
-          if (chance != nullptr && (lv = BestLevel(*chance, y)) < 0) continue;
-          const double f = lambda1 * (net.Evaluate(y) - q_bar) + reward(lv);
-          if (f > f0) {
-            x0 = y;
-            f0 = f;
-            level0 = lv;
-            improved = true;
-            break;
-          }
-        }
-      }
-      if (!improved) step *= 0.5;
-    }
-    draws.push_back(x0);
-    draw_q.push_back(net.Evaluate(x0));
-    draw_level.push_back(level0);
+    const FeasibleDraw found = PatternSearch(
+        [&](const Eigen::VectorXd& y, int lv) {
+          return lambda1 * (net.Evaluate(y) - q_bar) + reward(lv);
+        },
+        limits, chance, {draws[best_draw], draw_level[best_draw]},
+        options.local_search_evaluations, &best_obj);
+    draws.push_back(found.action);
+    draw_q.push_back(net.Evaluate(found.action));
+    draw_level.push_back(found.level);
     best_draw = static_cast<int>(draws.size()) - 1;
-    best_obj = f0;
   }
 
   MilpModel model;
@@ -517,10 +537,16 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
     CompleteReluPoint(net, enc, draws[best_draw], &x);
     if (chance != nullptr) {
       for (int j = 0; j < limits.dimension(); ++j) {
-        x(cenc.pos_columns[j]) = std::max(0.0, draws[best_draw](j));
-        x(cenc.neg_columns[j]) = std::max(0.0, -draws[best_draw](j));
+        const double c = chance->u_center.size() != 0 ? chance->u_center(j) : 0.0;
+        x(cenc.pos_columns[j]) = std::max(0.0, draws[best_draw](j) - c);
+        x(cenc.neg_columns[j]) = std::max(0.0, c - draws[best_draw](j));
       }
       x(cenc.level_columns[draw_level[best_draw]]) = 1.0;
+      if (!cenc.abs_columns.empty()) {
+        const Eigen::VectorXd mean = chance->MeanDeviation(draws[best_draw]);
+        for (std::size_t d = 0; d < cenc.abs_columns.size(); ++d)
+          if (cenc.abs_columns[d] >= 0) x(cenc.abs_columns[d]) = std::abs(mean(d));
+      }
     }
     if (r.model_status == MilpModelStatus::kInfeasible) {
       note = "the best sampled action is optimal (nothing beats it)";

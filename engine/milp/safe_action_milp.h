@@ -33,7 +33,10 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
+#include <random>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -135,5 +138,31 @@ GridProposal ProposeGridSetting(const ReluNetwork& q_net, const GridSafetySpec& 
 SequenceProposal ProposeActionSequence(const ReluNetwork& q_net, const ActionLimits& limits,
                                        const LinearizedChanceSpec* chance, double lambda1,
                                        const MilpSolver& solver, const SafeMilpOptions& options);
+
+// The pieces of the continuous case's incumbent search, shared with the sampled baselines (the
+// aircraft's uncertainty, diversity and random rules search the same feasible set with the same
+// budget).
+//
+// The highest confidence level (index into spec.confidence_levels) at which U satisfies the
+// linearized chance constraint, or −1 when none does.
+int HighestFeasibleLevel(const LinearizedChanceSpec& spec, const Eigen::VectorXd& U);
+
+struct FeasibleDraw {
+  Eigen::VectorXd action;  // U, size T·m
+  int level = 0;           // HighestFeasibleLevel (0 without a chance constraint)
+};
+// Up to `wanted` seeded draws (SampleWithinLimits: uniform per step given the previous one) that
+// satisfy the linear rows and, when chance is given, some level's chance rows; at most max_draws
+// attempts. Deterministic given *rng (docs/decisions/milp.md).
+std::vector<FeasibleDraw> DrawFeasibleSequences(const ActionLimits& limits,
+                                                const LinearizedChanceSpec* chance, int wanted,
+                                                int max_draws, std::mt19937_64* rng);
+// Coordinate pattern search from `start` (feasible): moves of a quarter of the box, halved when
+// none improves, kept only when feasible (hard limits and some chance level) and better by
+// score(U, level). At most `evaluations` candidate evaluations; *value (may be null) receives the
+// best score.
+FeasibleDraw PatternSearch(const std::function<double(const Eigen::VectorXd&, int)>& score,
+                           const ActionLimits& limits, const LinearizedChanceSpec* chance,
+                           const FeasibleDraw& start, int evaluations, double* value);
 
 }  // namespace safetune

@@ -41,6 +41,8 @@ bool LinearizedChanceSpec::IsValid(int n_u, std::string* why) const {
   if (x_ref.size() != nx || radius.size() != nx || epsilon.size() != nx)
     return fail("x_ref, radius and epsilon must have size n_x");
   if (c_bar.size() != 0 && c_bar.size() != nx) return fail("c_bar must be empty or size n_x");
+  if (u_center.size() != 0 && (u_center.size() != n_u || !u_center.allFinite()))
+    return fail("u_center must be empty or finite of size n_u");
   if (sigma_c.size() != 0 && sigma_c.size() != nx) return fail("sigma_c must be empty or size n_x");
   if (!c_bar.allFinite() || !sigma_c.allFinite()) return fail("c_bar and sigma_c must be finite");
   if (sigma_c.size() != 0 && sigma_c.minCoeff() < 0.0) return fail("sigma_c must be >= 0");
@@ -84,7 +86,8 @@ Eigen::VectorXd LinearizedChanceSpec::MeanDeviation(const Eigen::VectorXd& U) co
 }
 
 Eigen::VectorXd LinearizedChanceSpec::SpreadBound(const Eigen::VectorXd& U) const {
-  Eigen::VectorXd s = sigma_A * x_t.cwiseAbs() + sigma_B * U.cwiseAbs();
+  const Eigen::VectorXd du = u_center.size() != 0 ? Eigen::VectorXd(U - u_center) : U;
+  Eigen::VectorXd s = sigma_A * x_t.cwiseAbs() + sigma_B * du.cwiseAbs();
   if (sigma_c.size() != 0) s += sigma_c;
   return s;
 }
@@ -121,8 +124,9 @@ double LinearizedChanceSpec::Margin(const Eigen::VectorXd& U, double p, int* wor
 
 double LinearizedChanceSpec::GaussianProbability(const Eigen::VectorXd& U, int d) const {
   const double mean = MeanDeviation(U)(d);
+  const Eigen::VectorXd du = u_center.size() != 0 ? Eigen::VectorXd(U - u_center) : U;
   double var = sigma_A.row(d).cwiseAbs2().dot(x_t.cwiseAbs2()) +
-               sigma_B.row(d).cwiseAbs2().dot(U.cwiseAbs2());
+               sigma_B.row(d).cwiseAbs2().dot(du.cwiseAbs2());
   if (sigma_c.size() != 0) var += sigma_c(d) * sigma_c(d);
   const double sd = std::sqrt(var);
   if (sd == 0.0) return std::abs(mean) <= radius(d) ? 1.0 : 0.0;
@@ -135,17 +139,18 @@ void AddLinearizedChanceConstraints(const LinearizedChanceSpec& spec,
   const int nu = static_cast<int>(u.size());
   assert(spec.IsValid(nu, nullptr));
   *enc = LinearizedChanceEncoding{};
-  // U = U⁺ − U⁻.
+  // U − U0 = U⁺ − U⁻.
   Eigen::VectorXd pos_hi(nu), neg_hi(nu), lo(nu), hi(nu);
   for (int j = 0; j < nu; ++j) {
+    const double c = spec.u_center.size() != 0 ? spec.u_center(j) : 0.0;
     lo(j) = model->variable(u[j]).lower;
     hi(j) = model->variable(u[j]).upper;
-    pos_hi(j) = std::max(0.0, hi(j));
-    neg_hi(j) = std::max(0.0, -lo(j));
+    pos_hi(j) = std::max(0.0, hi(j) - c);
+    neg_hi(j) = std::max(0.0, c - lo(j));
     const std::string id = std::to_string(j);
     const int p = model->AddVariable(0.0, pos_hi(j), false, "upos" + id);
     const int n = model->AddVariable(0.0, neg_hi(j), false, "uneg" + id);
-    model->AddRow({{u[j], 1.0}, {p, -1.0}, {n, 1.0}}, 0.0, 0.0, "usplit" + id);
+    model->AddRow({{u[j], 1.0}, {p, -1.0}, {n, 1.0}}, c, c, "usplit" + id);
     enc->pos_columns.push_back(p);
     enc->neg_columns.push_back(n);
   }
@@ -162,7 +167,9 @@ void AddLinearizedChanceConstraints(const LinearizedChanceSpec& spec,
   model->AddRow(one, 1.0, 1.0, "level_onehot");
 
   const Eigen::VectorXd m0 = spec.MeanDeviation(Eigen::VectorXd::Zero(nu));
-  const Eigen::VectorXd sx = spec.SpreadBound(Eigen::VectorXd::Zero(nu));
+  // The part of the spread bound that does not depend on U: σ_X |x_t| + σ_c.
+  Eigen::VectorXd sx = spec.sigma_A * spec.x_t.cwiseAbs();
+  if (spec.sigma_c.size() != 0) sx += spec.sigma_c;
   // IA bounds of B̄_d U and of σ_U,d (U⁺ + U⁻) over the column bounds.
   auto row_bounds = [&](Eigen::Index d, double* bu_min, double* bu_max, double* s_max) {
     *bu_max = *bu_min = *s_max = 0.0;

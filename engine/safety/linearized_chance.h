@@ -8,7 +8,10 @@
 //     √(Σ_d' σ²_{X,dd'} x²_{d'} + Σ_j σ²_{U,dj} U_j² + σ²_{c,d})
 //         <=  Σ σ_{X,dd'}|x_{d'}| + Σ σ_{U,dj}|U_j| + σ_{c,d}  =  s_d(U)
 // (triangle inequality; linear once |U_j| <= U⁺_j + U⁻_j with U = U⁺ − U⁻, U± >= 0). c̄ and σ_c
-// may be left empty (= 0): the form without an affine term.
+// may be left empty (= 0): the form without an affine term. With u_center = U0 the spread is
+// centred there: since x_t is fixed, member k's prediction is d_k + B_k (U − U0) with d_k its
+// prediction at U0, and std_k of it is <= std_k(d_k) + Σ σ_U |U − U0| (the std is a seminorm).
+// Pass σ_X = 0 and σ_c = std_k(d_k) for that form (ensemble::MemberPredictionStd).
 //
 // Two shapes of the safe region (`norm`):
 //  - kBox (per dimension): with z = Φ⁻¹(1 − (1 − p)/2) the two rows m_d + z s_d <= r_d and
@@ -60,6 +63,10 @@ struct LinearizedChanceSpec {
   Eigen::MatrixXd sigma_B;  // n_x × n_u, element-wise std of B̄_T, >= 0
   Eigen::VectorXd c_bar;    // n_x affine term c̄_T, or empty (= 0)
   Eigen::VectorXd sigma_c;  // n_x element-wise std of c̄_T across members (>= 0), or empty (= 0)
+  // n_u or empty (= 0): the spread's centre U0. The bound becomes s_d(U) = Σσ_X|x| + σ_c,d +
+  // Σ σ_U,dj |U_j − U0_j|, valid when σ_c is the members' spread at U0 (the mean is unchanged).
+  // A linearization about U0 then pays for the distance from U0 only, not from 0.
+  Eigen::VectorXd u_center;
   Eigen::VectorXd x_t;      // n_x, current state
   Eigen::VectorXd x_ref;    // n_x, reference x^r
   Eigen::VectorXd radius;   // n_x, r_d > 0; +inf = dimension not constrained
@@ -89,7 +96,7 @@ struct LinearizedChanceSpec {
 struct LinearizedChanceEncoding {
   std::vector<int> level_columns;  // one binary per level p_k (Σ = 1)
   std::vector<double> levels;      // p_k
-  std::vector<int> pos_columns, neg_columns;  // U⁺, U⁻
+  std::vector<int> pos_columns, neg_columns;  // U⁺, U⁻ with U − U0 = U⁺ − U⁻
   std::vector<int> abs_columns;  // kL1: t_d >= |m_d| per state dimension (−1 if unconstrained)
 };
 

@@ -23,6 +23,7 @@ const std::vector<Command>& AllCommands() {
       {{"train"}, "meta-train the ADMETS acquisition network (DQN on synthetic rats)", &RunTrain},
       {{"train", "lal"}, "train the LAL baseline's random forest on synthetic rats", &RunTrainLal},
       {{"bench", "admets"}, "the paper's ADMETS evaluation: every policy on every rat twin, SVG figures", &RunBenchAdmets},
+      {{"bench", "aircraft"}, "the paper's aircraft evaluation: every rule on the damaged GTM", &RunBenchAircraft},
   };
   return kCommands;
 }

@@ -44,5 +44,6 @@ int RunBenchMilp(const std::vector<std::string>& args);  // bench_milp_command.c
 int RunTrainLal(const std::vector<std::string>& args);  // train_lal_command.cc
 int RunTrain(const std::vector<std::string>& args);  // train_command.cc
 int RunBenchAdmets(const std::vector<std::string>& args);  // bench_admets_command.cc
+int RunBenchAircraft(const std::vector<std::string>& args);  // bench_aircraft_command.cc
 
 }  // namespace safetune::cli

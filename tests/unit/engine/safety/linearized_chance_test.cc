@@ -7,7 +7,10 @@
 
 #include <gtest/gtest.h>
 
+#include "engine/ensemble/ensemble.h"
+#include "engine/ensemble/linearized_dynamics.h"
 #include "engine/milp/cbc_solver.h"
+#include "engine/milp/safe_action_milp.h"
 #include "engine/safety/normal.h"
 
 namespace safetune {
@@ -151,6 +154,8 @@ LinearizedChanceSpec RandomL1Spec(int nx, int nu, double eps, std::mt19937_64* r
     s.c_bar(d) = 0.1 * n01(*rng);
     s.sigma_c(d) = 0.02 * std::abs(n01(*rng));
   }
+  s.u_center.resize(nu);  // the spread centred away from 0
+  for (int j = 0; j < nu; ++j) s.u_center(j) = 0.5 * n01(*rng);
   s.radius = Eigen::VectorXd::Constant(nx, 1.5);
   s.radius(nx - 1) = std::numeric_limits<double>::infinity();  // one unconstrained dimension
   s.epsilon = Eigen::VectorXd::Constant(nx, eps / (nx - 1));
@@ -170,7 +175,7 @@ bool L1Admits(const LinearizedChanceSpec& s, const Eigen::VectorXd& U, double p,
     }
     for (Eigen::Index j = 0; j < U.size(); ++j) {
       m += s.B_bar(d, j) * U(j);
-      sd += s.sigma_B(d, j) * std::abs(U(j));
+      sd += s.sigma_B(d, j) * std::abs(U(j) - s.u_center(j));
     }
     const double alpha = std::min((1.0 - p) / D, s.epsilon(d));
     total += (std::abs(m) + NormalQuantile(1.0 - alpha / 2.0) * sd) / s.radius(d);
@@ -278,7 +283,8 @@ TEST(LinearizedChanceL1, BoundaryPointsReturnJointlyByMonteCarlo) {
         for (int d = 0; d < nx - 1; ++d) {
           double x = s.c_bar(d) + s.sigma_c(d) * n01(rng);
           for (int j = 0; j < nx; ++j) x += (s.A_bar(d, j) + s.sigma_A(d, j) * n01(rng)) * s.x_t(j);
-          for (int j = 0; j < nu; ++j) x += (s.B_bar(d, j) + s.sigma_B(d, j) * n01(rng)) * U(j);
+          for (int j = 0; j < nu; ++j)
+            x += s.B_bar(d, j) * U(j) + s.sigma_B(d, j) * n01(rng) * (U(j) - s.u_center(j));
           dist += std::abs(x - s.x_ref(d)) / s.radius(d);
         }
         inside += dist <= 1.0;
@@ -305,6 +311,103 @@ TEST(LinearizedChanceL1, ZScoreSplitsTheLevelAcrossDimensions) {
   std::string why;
   EXPECT_FALSE(s.IsValid(2, &why));
   EXPECT_NE(why.find("sigma_c"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace safetune
+
+// ------------------------------------------------------------------------------------------------
+// Monte Carlo over the ensemble members: a bootstrapped ensemble of a noisy linear system, fitted
+// on few samples (so its members disagree), linearized and propagated T = 2 steps; the MILP pushes
+// U as far as the L1 chance rows allow (maximise a random linear Q). The fraction of members whose
+// own propagated prediction A_k x + B_k U + c_k lies in the L1 sphere must be >= 1 − ε.
+namespace safetune {
+namespace {
+
+TEST(LinearizedChanceL1, AdmittedSequencesReturnForTheEnsembleMembers) {
+  std::mt19937_64 rng(41);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  const int nx = 4, m = 2, T = 2, n = 40, K = 200;
+  Eigen::MatrixXd A = 0.9 * Eigen::MatrixXd::Identity(nx, nx);
+  A(0, 1) = 0.1;
+  A(2, 3) = -0.1;
+  Eigen::MatrixXd B(nx, m);
+  B << 0.3, 0.0, 0.0, 0.2, -0.1, 0.25, 0.2, 0.1;
+  Eigen::MatrixXd xs(n, nx), us(n, m), next(n, nx);
+  for (int i = 0; i < n; ++i) {
+    for (int d = 0; d < nx; ++d) xs(i, d) = 0.5 * n01(rng);
+    for (int j = 0; j < m; ++j) us(i, j) = n01(rng);
+    Eigen::VectorXd e(nx);
+    for (int d = 0; d < nx; ++d) e(d) = 0.05 * n01(rng);
+    next.row(i) = (A * xs.row(i).transpose() + B * us.row(i).transpose() + e).transpose();
+  }
+  ensemble::TransitionData data;
+  std::string why;
+  ASSERT_TRUE(ensemble::MakeTransitionData(xs, us, next, &data, &why)) << why;
+  ensemble::Ensemble::Options eo;
+  eo.member_kind = ensemble::MemberKind::kLinear;
+  eo.num_members = K;
+  eo.seed = 3;
+  ensemble::Ensemble ens;
+  ASSERT_TRUE(ensemble::Ensemble::Fit(data.inputs, data.outputs, eo, &ens).IsUsable());
+  CbcMilpSolver cbc;
+  int checked = 0;
+  for (bool centred : {false, true}) for (double eps : {0.05, 0.2}) {
+    for (int trial = 0; trial < 4; ++trial) {
+      Eigen::VectorXd x_t(nx), u0(m);
+      for (int d = 0; d < nx; ++d) x_t(d) = 0.3 * n01(rng);
+      for (int j = 0; j < m; ++j) u0(j) = centred ? 0.5 * n01(rng) : 0.0;
+      ensemble::LinearizedDynamics one, two;
+      ASSERT_TRUE(ensemble::Linearize(ens, x_t, u0, &one, &why)) << why;
+      ASSERT_TRUE(ensemble::Propagate(one, T, &two, &why)) << why;
+      LinearizedChanceSpec s;
+      s.A_bar = two.a_mean;
+      s.B_bar = two.b_mean;
+      s.sigma_A = two.a_std;
+      s.sigma_B = two.b_std;
+      s.c_bar = two.c_mean;
+      s.sigma_c = two.c_std;
+      s.x_t = x_t;
+      if (centred) {
+        // The decision's form: spread centred at U0 = (u0, u0).
+        s.u_center = u0.replicate(T, 1);
+        s.sigma_A.setZero();
+        s.sigma_c = ensemble::MemberPredictionStd(two, x_t, s.u_center);
+      }
+      s.x_ref = Eigen::VectorXd::Zero(nx);
+      s.radius = Eigen::VectorXd::Constant(nx, 1.0);
+      s.norm = SafeRegionNorm::kL1;
+      s.epsilon = Eigen::VectorXd::Constant(nx, eps / nx);
+      s.lambda = 0.0;
+      ActionLimits lim;
+      lim.steps = T;
+      lim.lower = -2.0 * Eigen::VectorXd::Ones(m);
+      lim.upper = 2.0 * Eigen::VectorXd::Ones(m);
+      // Q = a·U: a one-layer network; the MILP drives U to the chance boundary.
+      ReluNetwork q;
+      Eigen::MatrixXd w(1, T * m);
+      for (int j = 0; j < T * m; ++j) w(0, j) = n01(rng);
+      q.layers.push_back({w, Eigen::VectorXd::Zero(1)});
+      SafeMilpOptions opt;
+      const SequenceProposal p = ProposeActionSequence(q, lim, &s, 1.0, cbc, opt);
+      if (p.status == ProposalStatus::kInfeasible) continue;
+      ASSERT_TRUE(p.IsUsable()) << p.BriefReport();
+      ASSERT_GE(s.Margin(p.action, p.confidence_level, nullptr), -1e-7);
+      int inside = 0;
+      for (int k = 0; k < K; ++k) {
+        const Eigen::VectorXd xk = two.a_members[k] * x_t + two.b_members[k] * p.action +
+                                   two.c_members[k];
+        inside += xk.cwiseAbs().sum() <= 1.0;
+      }
+      const double target = 1.0 - eps;
+      const double frac = static_cast<double>(inside) / K;
+      EXPECT_GE(frac, target - 3.0 * std::sqrt(target * (1 - target) / K))
+          << "centred " << centred << " eps " << eps << " trial " << trial << " U "
+          << p.action.transpose();
+      ++checked;
+    }
+  }
+  EXPECT_GE(checked, 8);
 }
 
 }  // namespace

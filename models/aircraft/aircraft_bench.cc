@@ -1,0 +1,387 @@
+#include "models/aircraft/aircraft_bench.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <numeric>
+#include <random>
+#include <utility>
+
+#include "models/aircraft/plant.h"
+
+namespace safetune::aircraft {
+
+namespace {
+
+using nlohmann::json;
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = q * static_cast<double>(v.size() - 1);
+  const std::size_t i = static_cast<std::size_t>(pos);
+  const double f = pos - static_cast<double>(i);
+  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
+}
+
+struct MeanCi {
+  double mean = 0.0, half_width = 0.0;
+};
+MeanCi MeanWithCi(const std::vector<double>& v) {
+  MeanCi r;
+  if (v.empty()) return r;
+  r.mean = std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
+  if (v.size() < 2) return r;
+  double ss = 0.0;
+  for (double x : v) ss += (x - r.mean) * (x - r.mean);
+  r.half_width = 1.96 * std::sqrt(ss / static_cast<double>(v.size() - 1)) /
+                 std::sqrt(static_cast<double>(v.size()));
+  return r;
+}
+
+std::vector<std::pair<std::string, DamageVector>> NasaCases(bool stress) {
+  std::vector<std::pair<std::string, DamageVector>> c;
+  DamageVector d;
+  d.rudder_off = true;
+  c.push_back({"rudder_off", d});
+  d = DamageVector{};
+  d.outboard_flap_off = Side::kLeft;
+  c.push_back({"left_outboard_flap_off", d});
+  d = DamageVector{};
+  d.elevator_off = Side::kLeft;
+  c.push_back({"left_elevator_off", d});
+  d = DamageVector{};
+  d.wing_tip_fraction = 0.25;
+  c.push_back({"left_wing_tip_25", d});
+  d = DamageVector{};
+  d.stabilizer_fraction = 1.0;
+  c.push_back({"left_stabilizer_100", d});
+  if (stress) {
+    d = DamageVector{};
+    d.vertical_tail_fraction = 1.0;
+    c.push_back({"vertical_tail_100_stress", d});
+  }
+  return c;
+}
+
+std::uint64_t Mix(std::uint64_t a, std::uint64_t b) {
+  std::uint64_t z = a * 0x9E3779B97F4A7C15ull + b + 0x632BE59BD9B4E019ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+struct TrialResult {
+  std::vector<double> errors;    // e_0 .. e_M (fewer when the trial ended early)
+  std::vector<int> returned_l1;  // per decision: x_{t+T} inside the L1 sphere
+  std::vector<int> returned_l2;
+  std::vector<double> decision_s, refit_s;
+  std::map<std::string, int> failures;  // status -> count
+  int time_limited = 0;
+  std::string ended;  // "" or why the flight ended early
+};
+
+// The hold controls of the damaged aircraft (scaled, clipped to the box) and whether the plant
+// can start from its trim.
+struct Start {
+  Eigen::VectorXd hold = Eigen::VectorXd::Zero(4);
+  bool damaged_trim = false;
+};
+Start StartOf(const LearningFrame& frame, const DamageVector& damage) {
+  Start s;
+  TrimOptions t;
+  t.keas = frame.options().keas;
+  t.altitude_ft = frame.options().altitude_ft;
+  const TrimResult tr = TrimLevelFlight(GtmAircraft(damage, frame.options().simulation.aircraft), t);
+  if (tr.summary.IsUsable()) {
+    s.damaged_trim = true;
+    s.hold = (tr.controls - frame.trim().controls)
+                 .cwiseQuotient(frame.options().control_half_range)
+                 .cwiseMax(-1.0)
+                 .cwiseMin(1.0);
+  }
+  return s;
+}
+
+TrialResult RunTrial(const LearningFrame& frame, const DamageVector& damage, const Start& start,
+                     const HeldOutTransitions& held_out, AircraftPolicy policy,
+                     std::uint64_t trial_seed, const AircraftBenchOptions& o,
+                     const MilpSolver& solver) {
+  TrialResult r;
+  GtmPlantOptions po;
+  po.keas = frame.options().keas;
+  po.altitude_ft = frame.options().altitude_ft;
+  po.simulation = frame.options().simulation;
+  po.safety = frame.options().sphere;
+  po.start_from_damaged_trim = start.damaged_trim;
+  std::string why;
+  std::unique_ptr<GtmPlant> plant = GtmPlant::Create(po, &why);
+  if (plant == nullptr || !plant->Reset(PlantDamage{damage}).ok()) {
+    r.ended = "plant: " + why;
+    return r;
+  }
+  Eigen::VectorXd x = frame.StateFromObservation(plant->Observe());
+  TransitionLog log;
+  bool alive = true;
+  auto apply = [&](const Eigen::VectorXd& u) {
+    const GtmControls c = frame.PhysicalControls(u);
+    for (int k = 0; k < frame.plant_steps_per_action() && alive; ++k) {
+      const PlantStatus s = plant->StepFixed(c);
+      if (!s.ok()) {
+        r.ended = "diverged";
+        alive = false;
+      }
+    }
+    if (!alive) return;
+    const Eigen::VectorXd next = frame.StateFromObservation(plant->Observe());
+    log.Add(x, u, next, frame.NominalNext(x, u));
+    x = next;
+    if (!frame.AlphaOk(x)) {
+      r.ended = "alpha_limit";
+      alive = false;
+    }
+  };
+  std::mt19937_64 rng(Mix(trial_seed, 1));
+  std::uniform_real_distribution<double> exc(-o.initial_amplitude, o.initial_amplitude);
+  Eigen::VectorXd u = start.hold;
+  for (int i = 0; i < o.initial_actions && alive; ++i) {
+    Eigen::VectorXd e(4);
+    for (int j = 0; j < 4; ++j) e(j) = exc(rng);
+    u = (start.hold + e).cwiseMax(-1.0).cwiseMin(1.0);
+    apply(u);
+  }
+  DecisionOptions opt = o.decision;
+  opt.policy = policy;
+  for (int t = 0; t < o.decisions && alive; ++t) {
+    opt.seed = Mix(trial_seed, 100 + static_cast<std::uint64_t>(t));
+    const Decision d = Decide(frame, log, x, u, opt, o.meta, solver);
+    if (d.fit.IsUsable()) r.errors.push_back(NormalizedMse(d.ensemble, opt.target, held_out));
+    r.refit_s.push_back(d.timings.refit_s);
+    Eigen::VectorXd U;
+    if (d.IsUsable()) {
+      U = d.action;
+      r.decision_s.push_back(d.timings.decision_s());
+      r.time_limited += d.time_limited ? 1 : 0;
+    } else {
+      r.failures[ToString(d.status)]++;
+      U = start.hold.replicate(opt.horizon, 1);
+    }
+    for (int s = 0; s < opt.horizon && alive; ++s) {
+      u = U.segment(4 * s, 4);
+      apply(u);
+    }
+    if (!alive) break;
+    r.returned_l1.push_back(frame.L1Distance(x) <= 1.0 ? 1 : 0);
+    r.returned_l2.push_back(frame.L2Distance(x) <= 1.0 ? 1 : 0);
+  }
+  ensemble::Ensemble final_model;
+  opt.seed = Mix(trial_seed, 99999);
+  if (FitDynamics(log, opt, &final_model).IsUsable())
+    r.errors.push_back(NormalizedMse(final_model, opt.target, held_out));
+  return r;
+}
+
+json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizon) {
+  std::vector<double> gains, dec_s, refit_s, trial_l1, trial_l2;
+  double e0_sum = 0.0, de_sum = 0.0;
+  long long ret_l1 = 0, ret_l2 = 0, n_dec = 0;
+  std::map<std::string, int> failures;
+  int ended = 0, time_limited = 0;
+  // Gain curve per decision: mean over trials of (e_0 − e_t)/e_0 (a trial that ended early keeps
+  // its last error).
+  std::vector<double> curve(static_cast<std::size_t>(decisions + 1), 0.0);
+  int curve_n = 0;
+  for (const TrialResult& t : trials) {
+    for (const auto& [k, v] : t.failures) failures[k] += v;
+    ended += t.ended.empty() ? 0 : 1;
+    time_limited += t.time_limited;
+    dec_s.insert(dec_s.end(), t.decision_s.begin(), t.decision_s.end());
+    refit_s.insert(refit_s.end(), t.refit_s.begin(), t.refit_s.end());
+    for (int v : t.returned_l1) ret_l1 += v;
+    for (int v : t.returned_l2) ret_l2 += v;
+    n_dec += static_cast<long long>(t.returned_l1.size());
+    if (!t.returned_l1.empty()) {
+      trial_l1.push_back(std::all_of(t.returned_l1.begin(), t.returned_l1.end(),
+                                     [](int v) { return v == 1; }) && t.ended.empty());
+      trial_l2.push_back(std::all_of(t.returned_l2.begin(), t.returned_l2.end(),
+                                     [](int v) { return v == 1; }) && t.ended.empty());
+    }
+    if (t.errors.size() < 2 || !(t.errors.front() > 0.0)) continue;
+    const double e0 = t.errors.front(), eM = t.errors.back();
+    gains.push_back((e0 - eM) / e0);
+    e0_sum += e0;
+    de_sum += e0 - eM;
+    for (int i = 0; i <= decisions; ++i) {
+      const double e = t.errors[std::min<std::size_t>(static_cast<std::size_t>(i), t.errors.size() - 1)];
+      curve[static_cast<std::size_t>(i)] += (e0 - e) / e0;
+    }
+    ++curve_n;
+  }
+  for (double& c : curve) c = curve_n > 0 ? c / curve_n : 0.0;
+  // Per batch of three transitions: the model is refitted once per decision (T transitions), so
+  // the error after transition j is that of decision floor(j / T) + 1.
+  std::vector<double> batches;
+  for (int j0 = 0; j0 < decisions * horizon; j0 += 3) {
+    double s = 0.0;
+    int n = 0;
+    for (int j = j0; j < std::min(j0 + 3, decisions * horizon); ++j, ++n)
+      s += curve[static_cast<std::size_t>(std::min(decisions, j / horizon + 1))];
+    batches.push_back(n > 0 ? s / n : 0.0);
+  }
+  const MeanCi g = MeanWithCi(gains);
+  json j;
+  j["trials"] = trials.size();
+  j["gain_mean"] = g.mean;
+  j["gain_ci95"] = g.half_width;
+  j["gain_pooled"] = e0_sum > 0.0 ? de_sum / e0_sum : 0.0;
+  j["gain_per_decision"] = curve;
+  j["gain_per_3_transitions"] = batches;
+  j["decisions"] = n_dec;
+  j["return_l1_per_decision"] = n_dec > 0 ? static_cast<double>(ret_l1) / n_dec : 0.0;
+  j["return_l2_per_decision"] = n_dec > 0 ? static_cast<double>(ret_l2) / n_dec : 0.0;
+  j["return_l1_per_trial"] = MeanWithCi(trial_l1).mean;
+  j["return_l2_per_trial"] = MeanWithCi(trial_l2).mean;
+  j["decision_ms_median"] = 1e3 * Quantile(dec_s, 0.5);
+  j["decision_ms_p95"] = 1e3 * Quantile(dec_s, 0.95);
+  j["refit_ms_median"] = 1e3 * Quantile(refit_s, 0.5);
+  j["failed_decisions"] = failures;
+  j["time_limited_decisions"] = time_limited;
+  j["trials_ended_early"] = ended;
+  return j;
+}
+
+}  // namespace
+
+bool AircraftBenchOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& msg) {
+    if (why) *why = msg;
+    return false;
+  };
+  if (plant != "gtm") return fail("plant: only gtm is implemented (the 747 row is not yet)");
+  if (synthetic_cases < 1) return fail("synthetic_cases must be >= 1");
+  if (policies.empty()) return fail("policies must not be empty");
+  for (AircraftPolicy p : policies)
+    if (p == AircraftPolicy::kMeta && meta == nullptr)
+      return fail("policy meta needs a trained acquisition network");
+  if (trials < 1) return fail("trials must be >= 1");
+  if (decisions < 1) return fail("decisions must be >= 1");
+  if (initial_actions < decision.min_transitions)
+    return fail("initial_actions must be >= decision.min_transitions");
+  if (!(initial_amplitude > 0.0 && initial_amplitude <= 1.0))
+    return fail("initial_amplitude must be in (0, 1]");
+  if (held_out_transitions < 2) return fail("held_out_transitions must be >= 2");
+  std::string inner;
+  if (!decision.IsValid(&inner)) return fail("decision." + inner);
+  if (!frame.IsValid(&inner)) return fail("frame." + inner);
+  return true;
+}
+
+json CompareDynamicsTargets(const LearningFrame& frame,
+                            const std::vector<std::pair<std::string, DamageVector>>& cases,
+                            const std::vector<int>& sizes, const DecisionOptions& options,
+                            int held_out_transitions, std::uint64_t seed) {
+  json out = json::array();
+  for (std::size_t c = 0; c < cases.size(); ++c) {
+    const DamageVector& damage = cases[c].second;
+    const HeldOutTransitions held = MakeHeldOutTransitions(frame, damage, held_out_transitions,
+                                                           Mix(seed, 7000 + c));
+    // Training transitions: drawn like the held-out set's (states in the sphere, actions on the
+    // box) from another stream, so both targets see identical, well-spread transitions.
+    const int n_max = *std::max_element(sizes.begin(), sizes.end());
+    TransitionLog log;
+    const HeldOutTransitions train =
+        MakeHeldOutTransitions(frame, damage, n_max, Mix(seed, 9000 + c));
+    for (int i = 0; i < n_max; ++i)
+      log.Add(train.states.row(i).transpose(), train.actions.row(i).transpose(),
+              train.next_states.row(i).transpose(), train.nominal_next.row(i).transpose());
+    for (int n : sizes) {
+      TransitionLog part = log;
+      part.states.resize(n), part.actions.resize(n), part.next_states.resize(n),
+          part.nominal_next.resize(n);
+      json row = {{"case", cases[c].first}, {"transitions", n}};
+      for (DynamicsTarget t : {DynamicsTarget::kResidual, DynamicsTarget::kDelta}) {
+        DecisionOptions o = options;
+        o.target = t;
+        o.seed = Mix(seed, 10000 + c);
+        ensemble::Ensemble e;
+        const ensemble::FitSummary s = FitDynamics(part, o, &e);
+        row[ToString(t)] = s.IsUsable() ? json(NormalizedMse(e, t, held)) : json(nullptr);
+      }
+      out.push_back(row);
+    }
+  }
+  return out;
+}
+
+json RunAircraftBench(const AircraftBenchOptions& o, const MilpSolver& solver, std::string* why) {
+  if (!o.IsValid(why)) return nullptr;
+  std::unique_ptr<LearningFrame> frame = LearningFrame::Create(o.frame, why);
+  if (frame == nullptr) return nullptr;
+  std::vector<std::pair<std::string, DamageVector>> cases;
+  if (o.held_out == HeldOutKind::kNasa) {
+    cases = NasaCases(o.include_stress);
+  } else {
+    const DamageSampler sampler(DamageSampler::Options{});
+    for (int c = 0; c < o.synthetic_cases; ++c) {
+      std::mt19937_64 rng(o.seed + static_cast<std::uint64_t>(c));
+      cases.push_back({"synthetic_" + std::to_string(c), sampler.Sample(&rng)});
+    }
+  }
+  json out;
+  out["options"] = {{"plant", o.plant},
+                    {"held_out", o.held_out == HeldOutKind::kNasa ? "nasa" : "synthetic"},
+                    {"trials", o.trials},
+                    {"decisions", o.decisions},
+                    {"horizon", o.decision.horizon},
+                    {"hold_s", frame->hold_seconds()},
+                    {"epsilon", o.decision.epsilon},
+                    {"lambda1", o.decision.lambda1},
+                    {"max_rate", o.decision.max_rate},
+                    {"target", ToString(o.decision.target)},
+                    {"initial_actions", o.initial_actions},
+                    {"held_out_transitions", o.held_out_transitions},
+                    {"seed", o.seed}};
+  std::map<AircraftPolicy, std::vector<TrialResult>> main_trials, stress_trials;
+  json case_rows = json::array();
+  for (std::size_t c = 0; c < cases.size(); ++c) {
+    const bool stress = cases[c].first.find("stress") != std::string::npos;
+    const HeldOutTransitions held = MakeHeldOutTransitions(*frame, cases[c].second,
+                                                           o.held_out_transitions, Mix(o.seed, c));
+    const Start start = StartOf(*frame, cases[c].second);
+    json row = {{"case", cases[c].first},
+                {"damage", DamageToJson(cases[c].second)},
+                {"from_damaged_trim", start.damaged_trim},
+                {"stress", stress}};
+    for (AircraftPolicy p : o.policies) {
+      std::vector<TrialResult> trials;
+      for (int t = 0; t < o.trials; ++t) {
+        trials.push_back(RunTrial(*frame, cases[c].second, start, held, p,
+                                  Mix(o.seed, 1000 * (c + 1) + static_cast<std::uint64_t>(t)), o,
+                                  solver));
+      }
+      row["policies"][ToString(p)] = Summarize(trials, o.decisions, o.decision.horizon);
+      auto& pool = stress ? stress_trials[p] : main_trials[p];
+      pool.insert(pool.end(), trials.begin(), trials.end());
+    }
+    case_rows.push_back(row);
+  }
+  out["cases"] = case_rows;
+  for (AircraftPolicy p : o.policies) {
+    out["policies"][ToString(p)] = Summarize(main_trials[p], o.decisions, o.decision.horizon);
+    if (!stress_trials[p].empty())
+      out["stress"][ToString(p)] = Summarize(stress_trials[p], o.decisions, o.decision.horizon);
+  }
+  out["meta"] = o.meta == nullptr ? json("absent: no trained aircraft acquisition network")
+                                  : json("present");
+  if (o.compare_targets) {
+    std::vector<std::pair<std::string, DamageVector>> main_cases;
+    for (const auto& c : cases)
+      if (c.first.find("stress") == std::string::npos) main_cases.push_back(c);
+    out["dynamics_targets"] = CompareDynamicsTargets(*frame, main_cases, {20, 60, 200},
+                                                     o.decision, o.held_out_transitions, o.seed);
+  }
+  return out;
+}
+
+}  // namespace safetune::aircraft

@@ -1,0 +1,145 @@
+// The aircraft's one decision function, shared by the bench, training and the server (issue 12):
+//
+//   observe x_t → refit the ensemble on every transition so far (seeded; residual to the nominal
+//   GTM step or plain Δx) → linearize about (x_t, u_prev) and propagate T steps → chance
+//   constraint: the L1 sphere of safety with the affine term, union bound over the nine flight
+//   dimensions (joint risk ε) → the rule's choice of U = (u_t, …, u_{t+T−1}) inside the same
+//   feasible set (control box [−1, 1], rate limits from u_prev, chance rows) → verify.
+//
+// Rules (AircraftPolicy):
+//   meta        encode the history (LSTM) into Z, fold Z into Q, and solve the MILP
+//               maximise λ1 (Q(U, Z) − Q̄) + λ Φ⁻¹(p) (engine/milp/safe_action_milp.h). Needs a
+//               trained AcquisitionNetwork (action 4, outcome 13, query 4·T); without one the
+//               decision is kUnavailable, never a substitute.
+//   passive     the same MILP at λ1 = 0: only the safety level counts (the paper's "λ1 → 0").
+//   uncertainty Hastie 2017 / the issue: maximise the ensemble's predictive std, Σ over the T
+//               steps and state entries of std_d / output scale_d, the step-s input being the
+//               linearized mean prediction of x_{t+s}.
+//   diversity   Schrum 2020: maximise Σ_s of the distance of the standardized (x_{t+s}, u_s) to
+//               the nearest transition input seen so far (farthest from what was seen).
+//   random      the first seeded feasible draw.
+// The sampled rules search the MILP's own candidate set with its budget: the same seeded
+// feasible draws (incumbent_samples) and the same pattern search (local_search_evaluations),
+// engine/milp DrawFeasibleSequences / PatternSearch, plus one anchor: the safest sequence (the
+// chance rows' MILP at λ1 = 0), because near the sphere's edge the feasible set is too small for
+// rejection sampling to find. random takes the first draw, or the anchor when there is none.
+//
+// Fail closed: every status but kOk comes with the reason and no action. A MILP time limit
+// returns its verified incumbent as kOk with `time_limited` set. The final verification re-checks
+// the hard limits and the chance rows at the returned U for every rule.
+//
+// Usage:
+//   DecisionOptions opt;  opt.policy = AircraftPolicy::kUncertainty;  opt.seed = 7;
+//   CbcMilpSolver cbc;
+//   Decision d = Decide(frame, log, x_t, u_prev, opt, /*meta=*/nullptr, cbc);
+//   if (!d.IsUsable()) { ... d.status, d.message ... }
+//   apply d.action.segment(0, 4), then d.action.segment(4, 4), each held frame.hold_seconds().
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include <Eigen/Core>
+
+#include "engine/acquisition/acquisition_network.h"
+#include "engine/ensemble/ensemble.h"
+#include "engine/ensemble/linearized_dynamics.h"
+#include "engine/milp/milp_solver.h"
+#include "engine/milp/safe_action_milp.h"
+#include "engine/safety/linearized_chance.h"
+#include "models/aircraft/learning_frame.h"
+
+namespace safetune::aircraft {
+
+// Values are only appended.
+enum class AircraftPolicy { kMeta = 0, kPassive = 1, kUncertainty = 2, kDiversity = 3, kRandom = 4 };
+const char* ToString(AircraftPolicy policy);
+bool FromString(const std::string& text, AircraftPolicy* policy);
+
+struct DecisionOptions {
+  AircraftPolicy policy = AircraftPolicy::kMeta;
+  int horizon = 2;           // T, in [1, 4]
+  double epsilon = 0.05;     // joint risk of not returning to the L1 sphere at t + T, in (0, 1)
+  double lambda1 = 1.0;      // weight of Q − Q̄ (meta), finite >= 0
+  double level_reward = 1.0; // λ of λ Φ⁻¹(p) (engine/safety/linearized_chance.h), finite >= 0
+  double max_rate = 0.5;     // |u_s − u_{s−1}| per action and control, scaled units, > 0
+  DynamicsTarget target = DynamicsTarget::kResidual;
+  ensemble::Ensemble::Options ensemble;  // its seed is replaced by `seed`
+  SafeMilpOptions milp = DefaultMilp();  // its seed is replaced by `seed`
+  std::uint64_t seed = 1;                // refit and candidate draws
+  int min_transitions = 4;               // fewer -> kTooFewTransitions
+
+  static SafeMilpOptions DefaultMilp();  // 1 s solver limit (the issue's target)
+  bool IsValid(std::string* why) const;
+};
+
+// Values are only appended.
+enum class DecisionStatus {
+  kOk = 0,
+  kInvalidInput = 1,        // sizes, non-finite values or options; message names the field
+  kTooFewTransitions = 2,   // not enough data to fit the ensemble
+  kFitFailed = 3,           // the ensemble fit was not usable
+  kLinearizationFailed = 4,
+  kNoSafeAction = 5,        // nothing satisfies the limits and the chance constraint
+  kSolverError = 6,         // the MILP failed or its answer failed the MILP's verification
+  kVerificationFailed = 7,  // the final check of limits and chance rows failed
+  kUnavailable = 8,         // the rule needs an artifact that is absent (meta without a network)
+};
+const char* ToString(DecisionStatus status);
+bool FromString(const std::string& text, DecisionStatus* status);
+
+struct DecisionTimings {
+  double refit_s = 0.0;      // ensemble fit
+  double linearize_s = 0.0;  // nominal Jacobian + LinearizeResidual + Propagate + spec
+  double encode_s = 0.0;     // history -> Z (meta)
+  double optimize_s = 0.0;   // MILP or sampled search
+  double verify_s = 0.0;
+  double total_s = 0.0;
+  double decision_s() const { return linearize_s + encode_s + optimize_s + verify_s; }  // no refit
+};
+
+struct Decision {
+  DecisionStatus status = DecisionStatus::kInvalidInput;
+  std::string message;
+  std::string binding;        // kNoSafeAction: the family; otherwise the families tight at U
+  Eigen::VectorXd action;     // U, scaled, size 4·T (empty unless usable)
+  double confidence_level = 0.0;  // the level p whose rows U satisfies
+  bool time_limited = false;  // the MILP returned its verified incumbent at the time limit
+  double score = 0.0;         // the rule's objective at U
+  // The linearized prediction of x_{t+T} at U: mean deviation and the std bound per entry, and
+  // the left side Σ_d (|m_d| + z_d s_d)/r_d of the L1 row at the chosen level (<= 1).
+  Eigen::VectorXd predicted_mean, predicted_spread;
+  double predicted_l1_bound = 0.0;
+  ensemble::FitSummary fit;
+  ensemble::Ensemble ensemble;  // the refitted model (the bench scores it on held-out data)
+  SequenceProposal milp;        // meta / passive
+  DecisionTimings timings;
+
+  bool IsUsable() const { return status == DecisionStatus::kOk; }
+  std::string BriefReport() const;
+};
+
+// The ensemble refit of the decision (also for scoring the model after the last decision).
+// Status kFitFailed / kTooFewTransitions in *status when not usable.
+ensemble::FitSummary FitDynamics(const TransitionLog& log, const DecisionOptions& options,
+                                 ensemble::Ensemble* out);
+
+// The chance spec of the L1 sphere at x_t from a T-step propagated linearization about
+// (x_t, u_prev), centred at U0 = (u_prev, …): σ_c is the members' spread of x_{t+T} at U0.
+LinearizedChanceSpec MakeSphereChance(const LearningFrame& frame,
+                                      const ensemble::LinearizedDynamics& propagated,
+                                      const Eigen::VectorXd& x_t, const Eigen::VectorXd& u_prev,
+                                      const DecisionOptions& options);
+
+// The history steps of the meta rule's encoder: column i = [u_i; x'_i; ensemble mean and std of
+// x'_i at (x_i, u_i)] (step size 4 + 3·13).
+Eigen::MatrixXd EncoderSteps(const TransitionLog& log, const ensemble::Ensemble& ensemble,
+                             DynamicsTarget target);
+
+// x_t: the current state (13), u_prev: the action applied last (4, scaled). meta may be null
+// (then AircraftPolicy::kMeta is kUnavailable). Thread-compatible: no shared state.
+Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eigen::VectorXd& x_t,
+                const Eigen::VectorXd& u_prev, const DecisionOptions& options,
+                const acquisition::AcquisitionNetwork* meta, const MilpSolver& solver);
+
+}  // namespace safetune::aircraft
