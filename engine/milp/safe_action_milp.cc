@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <optional>
 #include <random>
 #include <set>
 
@@ -293,27 +294,49 @@ GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& sp
 // ------------------------------------------------------------------------------------------------
 // Continuous sequence (aircraft)
 
-int HighestFeasibleLevel(const LinearizedChanceSpec& spec, const Eigen::VectorXd& U) {
-  int best = -1;
-  for (int k = 0; k < static_cast<int>(spec.confidence_levels.size()); ++k) {
-    if (spec.Margin(U, spec.confidence_levels[k], nullptr) < 0.0) continue;
-    if (best < 0 || NormalQuantile(spec.confidence_levels[k]) >
-                        NormalQuantile(spec.confidence_levels[best]))
-      best = k;
+namespace {
+
+// HighestFeasibleLevel for many U of one spec: z-scores once, levels from the most rewarded down.
+class LevelChecker {
+ public:
+  explicit LevelChecker(const LinearizedChanceSpec& spec) : spec_(spec), z_(spec.ZScores()) {
+    for (int k = 0; k < static_cast<int>(spec.confidence_levels.size()); ++k) order_.push_back(k);
+    std::stable_sort(order_.begin(), order_.end(), [&](int a, int b) {
+      return NormalQuantile(spec.confidence_levels[a]) > NormalQuantile(spec.confidence_levels[b]);
+    });
   }
-  return best;
+  int Highest(const Eigen::VectorXd& U) const {
+    const Eigen::VectorXd mean = spec_.MeanDeviation(U);
+    const Eigen::VectorXd spread = spec_.SpreadBound(U);
+    for (int k : order_)
+      if (spec_.MarginFrom(mean, spread, z_.col(k), nullptr) >= 0.0) return k;
+    return -1;
+  }
+
+ private:
+  const LinearizedChanceSpec& spec_;
+  Eigen::MatrixXd z_;
+  std::vector<int> order_;
+};
+
+}  // namespace
+
+int HighestFeasibleLevel(const LinearizedChanceSpec& spec, const Eigen::VectorXd& U) {
+  return LevelChecker(spec).Highest(U);
 }
 
 std::vector<FeasibleDraw> DrawFeasibleSequences(const ActionLimits& limits,
                                                 const LinearizedChanceSpec* chance, int wanted,
                                                 int max_draws, std::mt19937_64* rng) {
   std::vector<FeasibleDraw> draws;
+  std::optional<LevelChecker> checker;
+  if (chance != nullptr) checker.emplace(*chance);
   Eigen::VectorXd U;
   for (int t = 0; t < max_draws && static_cast<int>(draws.size()) < wanted; ++t) {
     if (!SampleWithinLimits(limits, rng, &U)) break;
     if (limits.A.rows() > 0 && (limits.A * U - limits.c).maxCoeff() > 0.0) continue;
     int level = 0;
-    if (chance != nullptr && (level = HighestFeasibleLevel(*chance, U)) < 0) continue;
+    if (checker && (level = checker->Highest(U)) < 0) continue;
     draws.push_back({U, level});
   }
   return draws;
@@ -323,6 +346,8 @@ FeasibleDraw PatternSearch(const std::function<double(const Eigen::VectorXd&, in
                            const ActionLimits& limits, const LinearizedChanceSpec* chance,
                            const FeasibleDraw& start, int evaluations, double* value) {
   FeasibleDraw best = start;
+  std::optional<LevelChecker> checker;
+  if (chance != nullptr) checker.emplace(*chance);
   double f0 = score(start.action, start.level);
   Eigen::VectorXd step = 0.25 * (limits.upper - limits.lower);
   const int m = limits.num_controls();
@@ -336,7 +361,7 @@ FeasibleDraw PatternSearch(const std::function<double(const Eigen::VectorXd&, in
         ++evals;
         if (ActionLimitsViolation(limits, y, nullptr) > 0.0) continue;
         int lv = 0;
-        if (chance != nullptr && (lv = HighestFeasibleLevel(*chance, y)) < 0) continue;
+        if (checker && (lv = checker->Highest(y)) < 0) continue;
         const double f = score(y, lv);
         if (f > f0) {
           best = {y, lv};

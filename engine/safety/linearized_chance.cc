@@ -92,16 +92,29 @@ Eigen::VectorXd LinearizedChanceSpec::SpreadBound(const Eigen::VectorXd& U) cons
   return s;
 }
 
+Eigen::MatrixXd LinearizedChanceSpec::ZScores() const {
+  Eigen::MatrixXd z(x_t.size(), static_cast<Eigen::Index>(confidence_levels.size()));
+  for (Eigen::Index k = 0; k < z.cols(); ++k)
+    for (Eigen::Index d = 0; d < z.rows(); ++d)
+      z(d, k) = std::isinf(radius(d)) ? 0.0 : ZScore(static_cast<int>(d), confidence_levels[k]);
+  return z;
+}
+
 double LinearizedChanceSpec::Margin(const Eigen::VectorXd& U, double p, int* worst_dim) const {
-  const Eigen::VectorXd mean = MeanDeviation(U);
-  const Eigen::VectorXd s = SpreadBound(U);
+  Eigen::VectorXd z(x_t.size());
+  for (Eigen::Index d = 0; d < z.size(); ++d)
+    z(d) = std::isinf(radius(d)) ? 0.0 : ZScore(static_cast<int>(d), p);
+  return MarginFrom(MeanDeviation(U), SpreadBound(U), z, worst_dim);
+}
+
+double LinearizedChanceSpec::MarginFrom(const Eigen::VectorXd& mean, const Eigen::VectorXd& s,
+                                        const Eigen::VectorXd& z, int* worst_dim) const {
   if (worst_dim) *worst_dim = -1;
   if (norm == SafeRegionNorm::kL1) {
     double total = 0.0, largest = -1.0;
     for (Eigen::Index d = 0; d < x_t.size(); ++d) {
       if (std::isinf(radius(d))) continue;
-      const double term =
-          (std::abs(mean(d)) + ZScore(static_cast<int>(d), p) * s(d)) / radius(d);
+      const double term = (std::abs(mean(d)) + z(d) * s(d)) / radius(d);
       total += term;
       if (term > largest) {
         largest = term;
@@ -113,7 +126,7 @@ double LinearizedChanceSpec::Margin(const Eigen::VectorXd& U, double p, int* wor
   double worst = std::numeric_limits<double>::infinity();
   for (Eigen::Index d = 0; d < x_t.size(); ++d) {
     if (std::isinf(radius(d))) continue;
-    const double margin = radius(d) - (std::abs(mean(d)) + ZScore(static_cast<int>(d), p) * s(d));
+    const double margin = radius(d) - (std::abs(mean(d)) + z(d) * s(d));
     if (margin < worst) {
       worst = margin;
       if (worst_dim) *worst_dim = static_cast<int>(d);

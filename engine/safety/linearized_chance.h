@@ -89,6 +89,12 @@ struct LinearizedChanceSpec {
   // 1 − Σ_d (|m_d| + z_d s_d)/r_d (a fraction of the sphere), and *worst_dim the dimension with
   // the largest term.
   double Margin(const Eigen::VectorXd& U, double p, int* worst_dim) const;
+  // The same from a precomputed mean deviation, spread bound and the column of z_d at the level
+  // (for checking many levels of one U: ZScore is the expensive part).
+  double MarginFrom(const Eigen::VectorXd& mean, const Eigen::VectorXd& spread,
+                    const Eigen::VectorXd& z, int* worst_dim) const;
+  // z_d for every dimension (rows) and confidence level (columns).
+  Eigen::MatrixXd ZScores() const;
   // The exact Gaussian probability Pr{|x_{t+T,d} − x^r_d| <= r_d} (with the √ std, not its bound).
   double GaussianProbability(const Eigen::VectorXd& U, int d) const;
 };

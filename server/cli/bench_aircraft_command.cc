@@ -34,6 +34,9 @@ int RunBenchAircraft(const std::vector<std::string>& argv) {
       {"held-out-transitions", "N", "1000", "size of each damage case's held-out set"},
       {"seed", "S", "9001", "held-out damage and trial streams (never used in training)"},
       {"compare-targets", "", "", "also compare the residual and plain delta-x ensembles"},
+      {"members", "mlp|linear", "mlp", "ensemble member kind"},
+      {"target", "residual|delta", "residual", "what the ensemble regresses on"},
+      {"weight-decay", "L", "0.001", "ensemble ridge / weight decay (standardized units)"},
       {"models", "DIR", "", "models directory (default: the build's)"},
       {"json", "", "", "print the JSON object (default: one line per policy)"},
       {"out", "DIR", "", "write DIR/aircraft_bench.json"}};
@@ -72,7 +75,9 @@ int RunBenchAircraft(const std::vector<std::string>& argv) {
   const std::optional<long long> nheld =
       initial ? args->GetInt("held-out-transitions", &why) : std::nullopt;
   const std::optional<long long> seed = nheld ? args->GetInt("seed", &why) : std::nullopt;
-  if (!seed) return usage(why);
+  const std::optional<double> decay = seed ? args->GetDouble("weight-decay", &why) : std::nullopt;
+  if (!decay) return usage(why);
+  o.decision.ensemble.weight_decay = *decay;
   o.trials = static_cast<int>(*trials);
   o.decisions = static_cast<int>(*decisions);
   o.decision.epsilon = *eps;
@@ -82,6 +87,10 @@ int RunBenchAircraft(const std::vector<std::string>& argv) {
   o.held_out_transitions = static_cast<int>(*nheld);
   o.seed = static_cast<std::uint64_t>(*seed);
   o.compare_targets = args->Has("compare-targets");
+  if (!ensemble::FromString(args->Get("members"), &o.decision.ensemble.member_kind))
+    return usage("--members must be mlp or linear");
+  if (!aircraft::FromString(args->Get("target"), &o.decision.target))
+    return usage("--target must be residual or delta");
 
   // meta only with a trained artifact.
   const std::filesystem::path models_dir =
