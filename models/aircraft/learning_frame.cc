@@ -264,7 +264,12 @@ double NormalizedMse(const ensemble::Ensemble& ensemble, DynamicsTarget target,
       target == DynamicsTarget::kResidual ? set.nominal_next : set.states;
   const Eigen::MatrixXd err = base + p.mean - set.next_states;
   const Eigen::VectorXd mse = (err.array().square().colwise().sum() / set.size()).transpose();
-  return mse.cwiseQuotient(set.delta_variance).mean();
+  // The nine flight entries only (docs/decisions/aircraft.md: the servo and engine entries follow
+  // known, undamaged actuator models, and the engine's unobserved lag rate makes their flight
+  // residual a quantity the held-out set cannot contain).
+  return mse.head(LearningFrame::kSphereDims)
+      .cwiseQuotient(set.delta_variance.head(LearningFrame::kSphereDims))
+      .mean();
 }
 
 }  // namespace safetune::aircraft

@@ -148,9 +148,13 @@ struct HeldOutTransitions {
 HeldOutTransitions MakeHeldOutTransitions(const LearningFrame& frame, const DamageVector& damage,
                                           int n, std::uint64_t seed);
 
-// The information-gain metric's error: mean over state entries of the ensemble mean's MSE in
-// predicting x' on the set, each divided by that entry's variance of x' − x over the set (so 1 is
-// the error of predicting x + the set's mean change). Precondition: a fitted ensemble 17 -> 13.
+// The information-gain metric's error: mean over the nine flight entries (0–8) of the ensemble
+// mean's MSE in predicting x' on the set, each divided by that entry's variance of x' − x over the
+// set (so 1 is the error of predicting x + the set's mean change). The servo and engine entries
+// are left out: their models are the known actuators, and in flight the engine entry's residual
+// depends on the lag's rate state, which the observation lacks and the held-out set (rate 0)
+// cannot contain; with them the metric measured that mismatch (docs/decisions/aircraft.md).
+// Precondition: a fitted ensemble 17 -> 13.
 double NormalizedMse(const ensemble::Ensemble& ensemble, DynamicsTarget target,
                      const HeldOutTransitions& set);
 
