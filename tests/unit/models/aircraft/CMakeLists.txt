@@ -1,5 +1,6 @@
 safetune_add_gtest(models_aircraft_test
   SOURCES
+    aircraft_bench_test.cc
     aircraft_decision_test.cc
     damage_test.cc
     gtm_aero_test.cc
