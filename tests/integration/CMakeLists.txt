@@ -27,11 +27,12 @@ foreach(name IN LISTS safetune_integration_tests)
   set_tests_properties(integration_${name} PROPERTIES
     TIMEOUT 180
     # A missing curl / jq / sqlite3 exits 2 with a message, and that is a failure, not a skip:
-    # the suite must not pass on a machine that cannot run it.
+    # the suite must not pass on a machine that cannot run it. 77 (lib.sh `skip`) is a skip:
+    # the shared data is absent (bench_cli), or root is needed (storage_readonly, storage_full:
+    # chattr +i, mount -t tmpfs; the same faults are covered without root by the unit tests'
+    # injecting VFS, ApiStorageFaultTest).
+    SKIP_RETURN_CODE 77
+    # lib.sh's shared_data_path falls back to this when SAFETUNE_SHARED_DIR is not set.
+    ENVIRONMENT "SAFETUNE_SHARED_DIR_DEFAULT=${SAFETUNE_SHARED_DIR}"
     LABELS integration)
 endforeach()
-
-# These need root (chattr +i, mount -t tmpfs) and exit 77 where they cannot run: a skip, since the
-# same faults are covered without root by the unit tests' injecting VFS (ApiStorageFaultTest).
-set_tests_properties(integration_storage_readonly integration_storage_full PROPERTIES
-  SKIP_RETURN_CODE 77)

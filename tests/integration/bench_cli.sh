@@ -2,10 +2,11 @@
 # `safetune bench admets` from the command line: held-out synthetic rats (--synthetic) run with a
 # seed per rat (AdmetsBenchOptions::seed_per_subject, unit-tested in admets_bench_test) and write
 # bench.json plus the figures; --dataset and --synthetic exclude each
-# other; a run on the six rat twins names them. Small runs only (a few seconds).
+# other; a run on the six rat twins names them (skipped, exit 77, when the shared dataset is
+# absent). Small runs only (a few seconds).
 source "$(dirname "$0")/lib.sh" "$1"
 
-SHARED_DATA="$(cd "$(dirname "$0")/../../.." && pwd)/shared/data/rats/amplitude_ds_6rats.csv"
+SHARED_DATA="$(shared_data_path data/rats/amplitude_ds_6rats.csv)"
 
 OUT="$WORK/synthetic"
 "$SAFETUNE" bench admets --synthetic 3 --synthetic-seed 5 --trials 2 --steps 3 \
@@ -40,15 +41,12 @@ ok
 expect_eq "$rc_none" 2 "neither --dataset nor --synthetic"
 expect_eq "$rc_zero" 2 "--synthetic 0"
 
-# The twins: one of the six rats, shared seeds (the paper's protocol).
-if [[ -f "$SHARED_DATA" ]]; then
-  "$SAFETUNE" bench admets --dataset "$SHARED_DATA" --subjects ARN052 --trials 1 --steps 2 \
-    --policies bao --lambda-sweep "" --no-unconstrained --json >"$WORK/twin.json" 2>/dev/null \
-    || fail "bench --dataset exited $?"
-  ok
-  expect_eq "$(jq -c .subjects "$WORK/twin.json")" '["ARN052"]' "twin subjects"
-  expect_eq "$(jq .options.seed_per_subject "$WORK/twin.json")" false "twins share seeds"
-else
-  fail "dataset missing: $SHARED_DATA"
-fi
+# The twins: one of the six rats, shared seeds (the paper's protocol). Needs the shared data.
+[[ -f "$SHARED_DATA" ]] || skip "shared data absent: $SHARED_DATA (set SAFETUNE_SHARED_DIR)"
+"$SAFETUNE" bench admets --dataset "$SHARED_DATA" --subjects ARN052 --trials 1 --steps 2 \
+  --policies bao --lambda-sweep "" --no-unconstrained --json >"$WORK/twin.json" 2>/dev/null \
+  || fail "bench --dataset exited $?"
+ok
+expect_eq "$(jq -c .subjects "$WORK/twin.json")" '["ARN052"]' "twin subjects"
+expect_eq "$(jq .options.seed_per_subject "$WORK/twin.json")" false "twins share seeds"
 finish

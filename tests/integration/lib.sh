@@ -35,7 +35,7 @@ _cleanup() {
   for pid in "${ALL_PIDS[@]:-}"; do
     if [[ -n "$pid" ]] && kill -9 "$pid" 2>/dev/null; then wait "$pid" 2>/dev/null || true; fi
   done
-  if [[ $rc -ne 0 ]]; then
+  if [[ $rc -ne 0 && $rc -ne 77 ]]; then  # 77 is skip: nothing went wrong
     echo "---- last response: HTTP $STATUS" >&2
     [[ -f "$HEADERS" ]] && tr -d '\r' <"$HEADERS" >&2 || true
     [[ -f "$BODY" ]] && head -c 2000 "$BODY" >&2 && echo >&2 || true
@@ -63,6 +63,21 @@ ok() {
 finish() {
   echo "ok: $CHECKS checks passed ($(basename "$0"))"
   exit 0
+}
+
+# skip REASON: ends the script with 77, which ctest reports as skipped (SKIP_RETURN_CODE).
+skip() {
+  echo "SKIP: $* ($CHECKS checks passed before, $(basename "$0"))"
+  exit 77
+}
+
+# shared_data_path REL: REL under the read-only shared data folder, found as the unit tests find
+# it (tests/shared_data.h): $SAFETUNE_SHARED_DIR, else the configured default that ctest passes in
+# SAFETUNE_SHARED_DIR_DEFAULT, else ../shared beside the checkout.
+shared_data_path() {
+  local dir="${SAFETUNE_SHARED_DIR:-${SAFETUNE_SHARED_DIR_DEFAULT:-}}"
+  [[ -n "$dir" ]] || dir="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)/../shared"
+  echo "$dir/$1"
 }
 
 # start_server [extra serve flags...]

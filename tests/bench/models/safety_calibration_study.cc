@@ -15,10 +15,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <fstream>
 #include <memory>
 #include <random>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -29,6 +27,7 @@
 #include "models/admets/rat_twin.h"
 #include "models/admets/subject.h"
 #include "models/admets/synthetic_rat.h"
+#include "tests/shared_data.h"
 
 namespace {
 
@@ -72,7 +71,7 @@ int main(int argc, char** argv) {
   double epsilon = 0.05;
   int rats = 700, twin_trials = 30;
   bool refit = false;
-  std::string dataset = std::string(SAFETUNE_SHARED_DIR) + "/data/rats/amplitude_ds_6rats.csv";
+  std::string dataset = shared_data::SixRatsCsvPath();
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     const char* v = argv[i + 1];
@@ -86,11 +85,13 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  std::ifstream in(dataset);
-  std::stringstream text;
-  text << in.rdbuf();
+  const std::optional<std::string> text = shared_data::ReadFile(dataset);
+  if (!text) {
+    std::fprintf(stderr, "%s (or pass --dataset FILE)\n", shared_data::Absent(dataset).c_str());
+    return 1;
+  }
   DatasetSummary ds;
-  const std::optional<Dataset> data = ParseDatasetCsv(text.str(), DatasetOptions{}, &ds);
+  const std::optional<Dataset> data = ParseDatasetCsv(*text, DatasetOptions{}, &ds);
   if (!data) {
     std::fprintf(stderr, "%s: %s\n", dataset.c_str(), ds.message.c_str());
     return 1;

@@ -13,6 +13,7 @@
 #include "models/admets/synthetic_rat.h"
 #include "server/api/api.h"
 #include "server/service/admets_advisor.h"
+#include "tests/shared_data.h"
 
 namespace safetune::api {
 namespace {
@@ -635,16 +636,10 @@ TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
 
 // ---- batch replay -----------------------------------------------------------------------------
 
-std::string RatsCsv() {
-  std::ifstream in(std::string(SAFETUNE_SHARED_DIR) + "/data/rats/amplitude_ds_6rats.csv");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 TEST_F(SuggestionsTest, ReplayOverCsvAndJsonRowsGivesTheCliObject) {
-  const std::string csv = RatsCsv();
-  if (csv.empty()) GTEST_SKIP() << "../shared/data/rats is absent";
+  const std::optional<std::string> rats = shared_data::SixRatsCsv();
+  if (!rats) GTEST_SKIP() << shared_data::Absent(shared_data::SixRatsCsvPath());
+  const std::string& csv = *rats;
   ApiResponse r = Call("POST", "/v1/replays?subject=ARN052&policy=bao&steps=5&trials=3&seed=0",
                        csv, {{"content-type", "text/csv"}});
   ASSERT_EQ(r.status, 200) << r.body.substr(0, 500);
@@ -689,7 +684,8 @@ TEST_F(SuggestionsTest, ReplayOverCsvAndJsonRowsGivesTheCliObject) {
 
 TEST_F(SuggestionsTest, ReplayErrorsSayWhatIsWrong) {
   Open(":memory:", {.auth = AuthMode::kNone, .max_replay_rows = 10});
-  const std::string csv = RatsCsv();
+  std::string csv = "rat_id,amplitude_v,ds\n";  // 11 rows, one over the limit
+  for (int i = 0; i <= 10; ++i) csv += "ARN052," + std::to_string(0.1 * i) + ",0.2\n";
   auto post_csv = [&](const std::string& q, const std::string& text) {
     return Call("POST", "/v1/replays" + q, text, {{"content-type", "text/csv"}});
   };

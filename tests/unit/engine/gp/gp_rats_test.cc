@@ -1,8 +1,8 @@
 // The SAFE-OPT GP on the six-rat dataset reproduces the thresholds and safe optima quoted in
 // algorithm.md §5 (ARN082: threshold ≈ 1.45 V, optimum ≈ 0.8 V; ARN083: threshold above 5 V,
-// optimum ≈ 3.7 V). Reads ../shared/data/rats (test-only I/O).
-#include <fstream>
+// optimum ≈ 3.7 V). Reads ../shared/data/rats (test-only I/O); skips when it is absent.
 #include <map>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include "engine/gp/gaussian_process.h"
+#include "tests/shared_data.h"
 
 namespace safetune::gp {
 namespace {
@@ -18,9 +19,9 @@ struct RatData {
   std::vector<double> amplitude, ds;
 };
 
-std::map<std::string, RatData> LoadRats() {
+std::map<std::string, RatData> ParseRats(const std::string& csv) {
   std::map<std::string, RatData> rats;
-  std::ifstream in(std::string(SAFETUNE_SHARED_DIR) + "/data/rats/amplitude_ds_6rats.csv");
+  std::istringstream in(csv);
   std::string line;
   std::getline(in, line);  // header rat_id,amplitude_v,ds
   while (std::getline(in, line)) {
@@ -67,8 +68,10 @@ Landmarks FitRat(const RatData& rat, FitSummary* fit) {
 }
 
 TEST(GpRats, SafeOptGpReproducesPublishedLandmarks) {
-  const std::map<std::string, RatData> rats = LoadRats();
-  ASSERT_EQ(rats.size(), 6u) << "expected six rats in " << SAFETUNE_SHARED_DIR;
+  const std::optional<std::string> csv = shared_data::SixRatsCsv();
+  if (!csv) GTEST_SKIP() << shared_data::Absent(shared_data::SixRatsCsvPath());
+  const std::map<std::string, RatData> rats = ParseRats(*csv);
+  ASSERT_EQ(rats.size(), 6u) << "expected six rats in " << shared_data::SixRatsCsvPath();
   for (const auto& [id, rat] : rats) {
     FitSummary fit;
     const Landmarks l = FitRat(rat, &fit);

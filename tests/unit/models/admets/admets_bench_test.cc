@@ -2,9 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 #include <random>
-#include <sstream>
+#include <utility>
 
 #include <gtest/gtest.h>
 
@@ -181,17 +180,12 @@ TEST(AdmetsBenchTest, RelativePercentAndThePaperComparisons) {
   }
 }
 
-RatTwin LoadTwin(const std::string& id) {
-  std::ifstream in(std::string(SAFETUNE_SHARED_DIR) + "/data/rats/amplitude_ds_6rats.csv");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  DatasetSummary ds;
-  std::optional<Dataset> d = ParseDatasetCsv(ss.str(), DatasetOptions{}, &ds);
-  EXPECT_TRUE(d.has_value()) << ds.message;
-  RatTwinSummary ts;
-  std::optional<RatTwin> t = RatTwin::FromDataset(d.value_or(Dataset{}), id, RatTwinOptions{}, &ts);
-  EXPECT_TRUE(t.has_value()) << ts.BriefReport();
-  return std::move(*t);
+// Two synthetic rats made here: the bench's mechanics need no shared data.
+std::pair<SyntheticSubject, SyntheticSubject> TwoSyntheticRats() {
+  std::mt19937_64 rng(7);
+  SyntheticRat a = SampleSyntheticRat(SyntheticRatOptions{}, rng);
+  SyntheticRat b = SampleSyntheticRat(SyntheticRatOptions{}, rng);
+  return {SyntheticSubject("synthetic-a", a), SyntheticSubject("synthetic-b", b)};
 }
 
 // Drops every wall-clock field so that two runs can be compared exactly.
@@ -208,8 +202,7 @@ void StripTimings(nlohmann::json* j) {
 }
 
 TEST(AdmetsBenchTest, DeterministicForAnyWorkerCountAndEqualToTheReplay) {
-  const RatTwin a = LoadTwin("ARN052");
-  const RatTwin b = LoadTwin("ARN082");
+  const auto [a, b] = TwoSyntheticRats();
   const std::vector<const Subject*> subjects = {&a, &b};
   std::string why;
   const std::optional<AdmetsArtifacts> art =
@@ -319,7 +312,7 @@ TEST(AdmetsBenchTest, SeedPerSubjectGivesEachSubjectItsOwnStreams) {
 }
 
 TEST(AdmetsBenchTest, RefusedPoliciesAreSkippedWithTheFactoryReason) {
-  const RatTwin a = LoadTwin("ARN052");
+  const SyntheticSubject a = TwoSyntheticRats().first;
   AdmetsBenchOptions o;
   o.replay.trials = 1;
   o.replay.steps = 2;

@@ -1,27 +1,29 @@
 #include "models/admets/admets_replay.h"
 
-#include <fstream>
-#include <sstream>
+#include <optional>
+#include <stdexcept>
 
 #include <gtest/gtest.h>
 
 #include "engine/policy/baselines.h"
 #include "models/admets/rat_twin.h"
+#include "tests/shared_data.h"
 
 namespace safetune::admets {
 namespace {
 
-RatTwin LoadTwin(const std::string& id) {
-  std::ifstream in(std::string(SAFETUNE_SHARED_DIR) + "/data/rats/amplitude_ds_6rats.csv");
-  std::stringstream ss;
-  ss << in.rdbuf();
+// The twin of one of the six rats, or nullopt when the shared data is absent (the caller skips).
+std::optional<RatTwin> LoadTwin(const std::string& id) {
+  const std::optional<std::string> csv = shared_data::SixRatsCsv();
+  if (!csv) return std::nullopt;
   DatasetSummary ds;
-  std::optional<Dataset> d = ParseDatasetCsv(ss.str(), DatasetOptions{}, &ds);
-  EXPECT_TRUE(d.has_value()) << ds.message;
+  std::optional<Dataset> d = ParseDatasetCsv(*csv, DatasetOptions{}, &ds);
   RatTwinSummary ts;
-  std::optional<RatTwin> t = RatTwin::FromDataset(d.value_or(Dataset{}), id, RatTwinOptions{}, &ts);
-  EXPECT_TRUE(t.has_value()) << ts.BriefReport();
-  return std::move(*t);
+  std::optional<RatTwin> t;
+  if (d) t = RatTwin::FromDataset(*d, id, RatTwinOptions{}, &ts);
+  // The data is there but broken: fail with the reason, never skip and never dereference.
+  if (!t) throw std::runtime_error(id + ": " + (d ? ts.BriefReport() : ds.message));
+  return t;
 }
 
 ReplayOptions Small(int trials, int steps) {
@@ -33,7 +35,9 @@ ReplayOptions Small(int trials, int steps) {
 }
 
 TEST(AdmetsReplayTest, JsonHasTheIssueShapeAndSaneValues) {
-  const RatTwin twin = LoadTwin("ARN052");
+  const std::optional<RatTwin> loaded = LoadTwin("ARN052");
+  if (!loaded) GTEST_SKIP() << shared_data::Absent(shared_data::SixRatsCsvPath());
+  const RatTwin& twin = *loaded;
   ReplaySummary s;
   const std::optional<ReplayResult> r =
       RunReplay(twin, *policy::MakeBaselinePolicy("bao"), Small(3, 6), &s);
@@ -82,8 +86,9 @@ nlohmann::json WithoutTimes(nlohmann::json j) {
   return j;
 }
 
+// Determinism is the replay's, whatever the subject: a synthetic rat made here (no shared data).
 TEST(AdmetsReplayTest, DeterministicForAFixedSeed) {
-  const RatTwin twin = LoadTwin("ARN056");
+  const SyntheticSubject twin("synthetic", SyntheticRat{});
   for (std::string_view name : policy::BaselinePolicyNames()) {
     SCOPED_TRACE(std::string(name));
     ReplaySummary s;
@@ -102,7 +107,9 @@ TEST(AdmetsReplayTest, DeterministicForAFixedSeed) {
 }
 
 TEST(AdmetsReplayTest, EveryProposalRespectsTheLimits) {
-  const RatTwin twin = LoadTwin("ARN082");  // the lowest threshold, 1.45 V
+  const std::optional<RatTwin> loaded = LoadTwin("ARN082");  // the lowest threshold, 1.45 V
+  if (!loaded) GTEST_SKIP() << shared_data::Absent(shared_data::SixRatsCsvPath());
+  const RatTwin& twin = *loaded;
   ReplayOptions o = Small(4, 15);
   o.max_step = 0.5;
   o.hard_max = 3.0;
@@ -117,7 +124,9 @@ TEST(AdmetsReplayTest, EveryProposalRespectsTheLimits) {
       double anchor = -1.0;
       for (const ReplayStep& st : t.steps) {
         EXPECT_LE(st.amplitude, o.hard_max + 1e-12);
-        if (anchor >= 0.0) EXPECT_LE(std::abs(st.amplitude - anchor), o.max_step + 1e-9);
+        if (anchor >= 0.0) {
+          EXPECT_LE(std::abs(st.amplitude - anchor), o.max_step + 1e-9);
+        }
         // Certified by the chance constraint, or one of the declared-safe settings (the seeds).
         if (st.safety_basis == "certified") {
           EXPECT_GE(st.probability_safe, 1.0 - o.epsilon - 1e-9);
@@ -163,7 +172,9 @@ namespace {
 // Measured over base seeds 1–8 (12 trials each) on ARN052: uncertainty and bao beat random on the
 // mean and the pooled information gain and on the final error in every one, by >= 0.15 pooled.
 TEST(AdmetsReplayTest, UncertaintyAndBaoBeatRandomOnArn052) {
-  const RatTwin twin = LoadTwin("ARN052");
+  const std::optional<RatTwin> loaded = LoadTwin("ARN052");
+  if (!loaded) GTEST_SKIP() << shared_data::Absent(shared_data::SixRatsCsvPath());
+  const RatTwin& twin = *loaded;
   ReplayOptions o;
   o.trials = 12;
   o.steps = 15;

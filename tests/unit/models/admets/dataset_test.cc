@@ -1,25 +1,20 @@
 #include "models/admets/dataset.h"
 
-#include <fstream>
-#include <sstream>
+#include <optional>
+#include <string>
 
 #include <gtest/gtest.h>
+
+#include "tests/shared_data.h"
 
 namespace safetune::admets {
 namespace {
 
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 TEST(Dataset, ReadsTheSixRatDataset) {
-  const std::string text = ReadFile(std::string(SAFETUNE_SHARED_DIR) + "/data/rats/amplitude_ds_6rats.csv");
-  ASSERT_FALSE(text.empty()) << "the shared six-rat dataset is missing";
+  const std::optional<std::string> text = shared_data::SixRatsCsv();
+  if (!text) GTEST_SKIP() << shared_data::Absent(shared_data::SixRatsCsvPath());
   DatasetSummary summary;
-  std::optional<Dataset> d = ParseDatasetCsv(text, {}, &summary);
+  std::optional<Dataset> d = ParseDatasetCsv(*text, {}, &summary);
   ASSERT_TRUE(d) << summary.message << " at line " << summary.line;
   EXPECT_EQ(d->rows(), 163);
   EXPECT_EQ(d->subjects.size(), 6u);

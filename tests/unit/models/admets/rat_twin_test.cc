@@ -1,22 +1,34 @@
 #include "models/admets/rat_twin.h"
 
-#include <fstream>
+#include <optional>
 #include <random>
-#include <sstream>
 #include <stdexcept>
 
 #include <gtest/gtest.h>
 
+#include "tests/shared_data.h"
+
 namespace safetune::admets {
 namespace {
 
-Dataset LoadSixRats() {
-  std::ifstream in(std::string(SAFETUNE_SHARED_DIR) + "/data/rats/amplitude_ds_6rats.csv");
-  EXPECT_TRUE(in.good()) << "the six-rat dataset is read from SAFETUNE_SHARED_DIR";
-  std::stringstream ss;
-  ss << in.rdbuf();
+// The six-rat dataset, or nullopt when the shared data is absent (the caller skips).
+std::optional<Dataset> LoadSixRats() {
+  const std::optional<std::string> csv = shared_data::SixRatsCsv();
+  if (!csv) return std::nullopt;
   DatasetSummary summary;
-  std::optional<Dataset> d = ParseDatasetCsv(ss.str(), DatasetOptions{}, &summary);
+  std::optional<Dataset> d = ParseDatasetCsv(*csv, DatasetOptions{}, &summary);
+  EXPECT_TRUE(d.has_value()) << summary.message;
+  return d.value_or(Dataset{});
+}
+
+// A small dataset made here (DS near 0.4 at 1 V, unsafe above 3 V) for the tests that are about
+// the twin's mechanics rather than about the six rats.
+Dataset SmallDataset() {
+  DatasetSummary summary;
+  std::optional<Dataset> d = ParseDatasetCsv(
+      "rat_id,amplitude_v,ds\nARN052,0,0.1\nARN052,1,0.4\nARN052,1.2,0.45\nARN052,2,0.3\n"
+      "ARN052,3,-0.1\nARN055,1,0.2\n",
+      DatasetOptions{}, &summary);
   EXPECT_TRUE(d.has_value()) << summary.message;
   return d.value_or(Dataset{});
 }
@@ -24,8 +36,8 @@ Dataset LoadSixRats() {
 RatTwin Twin(const Dataset& d, const std::string& id) {
   RatTwinSummary s;
   std::optional<RatTwin> t = RatTwin::FromDataset(d, id, RatTwinOptions{}, &s);
-  // Without the dataset (SAFETUNE_SHARED_DIR unset or elsewhere) there is no twin: fail this test
-  // with the reason instead of dereferencing an empty optional (gtest reports the exception).
+  // A subject the dataset lacks: fail this test with the reason instead of dereferencing an
+  // empty optional (gtest reports the exception).
   if (!t) throw std::runtime_error("no twin for " + id + ": " + s.BriefReport());
   return std::move(*t);
 }
@@ -39,7 +51,9 @@ struct RatFact {
 };
 
 TEST(RatTwinTest, ReproducesTheReadmeFacts) {
-  const Dataset d = LoadSixRats();
+  const std::optional<Dataset> six = LoadSixRats();
+  if (!six) GTEST_SKIP() << shared_data::Absent(shared_data::SixRatsCsvPath());
+  const Dataset& d = *six;
   const RatFact facts[] = {{"ARN052", 2.40, 1.15}, {"ARN055", -1, 1.55}, {"ARN056", 3.80, 1.85},
                            {"ARN081", -1, 4.0},    {"ARN082", 1.45, 0.80}, {"ARN083", 5.6, 3.65}};
   const std::vector<double> wide = AmplitudeGrid(0.0, 7.0, 0.05);
@@ -62,7 +76,7 @@ TEST(RatTwinTest, ReproducesTheReadmeFacts) {
 }
 
 TEST(RatTwinTest, ObservationsAreNoisyClippedAndSeeded) {
-  const Dataset d = LoadSixRats();
+  const Dataset d = SmallDataset();
   const RatTwin twin = Twin(d, "ARN052");
   EXPECT_NEAR(twin.noise_std(), std::exp(-1.109), 1e-12);
   std::mt19937_64 a(3), b(3);
@@ -84,7 +98,7 @@ TEST(RatTwinTest, ObservationsAreNoisyClippedAndSeeded) {
 }
 
 TEST(RatTwinTest, ReportsUnknownSubjectsAndEmptySamples) {
-  const Dataset d = LoadSixRats();
+  const Dataset d = SmallDataset();
   RatTwinSummary s;
   EXPECT_FALSE(RatTwin::FromDataset(d, "ARN999", RatTwinOptions{}, &s).has_value());
   EXPECT_EQ(s.status, RatTwinStatus::kUnknownSubject);
@@ -106,7 +120,9 @@ TEST(RatTwinTest, SyntheticSubjectMatchesItsRat) {
   EXPECT_EQ(s.Observe(2.2, a), rat.Observe(2.2, b));
   const std::vector<double> grid = AmplitudeGrid(0.0, 7.0, 0.05);
   const std::optional<double> thr = FirstUnsafeAmplitude(s, grid, 0.0);
-  if (thr) EXPECT_LT(rat.MeanDs(*thr), 0.0);
+  if (thr) {
+    EXPECT_LT(rat.MeanDs(*thr), 0.0);
+  }
 }
 
 }  // namespace
