@@ -18,6 +18,7 @@ option(SAFETUNE_BUILD_BENCHMARKS "Build the Google Benchmark programs under test
 option(SAFETUNE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(SAFETUNE_TSAN "Build with ThreadSanitizer" OFF)
 option(SAFETUNE_FUZZ "Build the libFuzzer harnesses under tests/fuzz (clang; ASan + UBSan)" OFF)
+option(SAFETUNE_WERROR "Treat every compiler warning as an error (on in the release preset)" OFF)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)

@@ -4,6 +4,16 @@ add_library(safetune_warnings INTERFACE)
 target_compile_options(safetune_warnings INTERFACE
   -Wall -Wextra -Wpedantic $<$<CXX_COMPILER_ID:GNU>:-Wshadow=local> -Wnon-virtual-dtor
   -Wno-unused-parameter)
+# GCC 12 only (Debian 12's compiler): its -Wrestrict fires inside libstdc++ on
+# `"literal" + std::string&&` (operator+ inlines basic_string::insert at 0, and the middle end
+# then "sees" a memcpy of 2^63 bytes that may overlap). A known false positive (GCC bugs 105329
+# and 105651, fixed after 12.2); seven product files hit it. No other warning is turned off.
+target_compile_options(safetune_warnings INTERFACE
+  $<$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_GREATER_EQUAL:$<CXX_COMPILER_VERSION>,12>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>:-Wno-restrict>)
+# SAFETUNE_WERROR (the release preset, which CI uses, turns it on): every warning is an error.
+if(SAFETUNE_WERROR)
+  target_compile_options(safetune_warnings INTERFACE -Werror)
+endif()
 
 add_library(safetune_sanitizers INTERFACE)
 if(SAFETUNE_SANITIZE)

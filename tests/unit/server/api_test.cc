@@ -200,7 +200,9 @@ TEST_F(ApiTest, PageTokensThisServerNeverIssuedAreRefused) {
                           "733a3031"}) {                                  // s:01
     ApiResponse r = Call("GET", std::string("/v1/sessions?page_token=") + hex);
     EXPECT_EQ(r.status, 400) << hex << " " << r.body;
-    if (r.status == 400) EXPECT_EQ(Code(r), "invalid_page_token");
+    if (r.status == 400) {
+      EXPECT_EQ(Code(r), "invalid_page_token");
+    }
   }
 }
 

@@ -257,8 +257,11 @@ TEST_F(SuggestionsTest, AskStoresOnePendingSuggestionWithItsProvenance) {
   EXPECT_EQ(p.at("policy"), "bao");
   EXPECT_EQ(p.at("observation_count"), 3);
   EXPECT_EQ(p.at("last_safe_setting"), 1.0);
-  EXPECT_EQ(p.at("seed"), service::AdmetsAdvisor::SeedFor(
-                              {.session_id = s, .session_seed = 11, .observation_count = 3}));
+  service::AdviceInput seed_input;
+  seed_input.session_id = s;
+  seed_input.session_seed = 11;
+  seed_input.observation_count = 3;
+  EXPECT_EQ(p.at("seed"), service::AdmetsAdvisor::SeedFor(seed_input));
   EXPECT_GE(p.at("predicted").at("probability_safe").get<double>(), 0.95 - 1e-12);
   EXPECT_GT(p.at("predicted").at("ds_std").get<double>(), 0.0);
   EXPECT_TRUE(p.at("gp").at("hyperparameters").at("length_scale").is_number());
@@ -654,7 +657,9 @@ TEST_F(SuggestionsTest, ReplayOverCsvAndJsonRowsGivesTheCliObject) {
   std::size_t proposals = 0;
   for (const json& t : j.at("trajectories")) {
     const json& why = t.at("stop_reason");
-    if (why.is_null() || why == "") EXPECT_EQ(t.at("steps").size(), 5u);
+    if (why.is_null() || why == "") {
+      EXPECT_EQ(t.at("steps").size(), 5u);
+    }
     proposals += t.at("steps").size();
   }
   EXPECT_GT(proposals, 0u);

@@ -20,7 +20,7 @@ TEST(MilpBenchmark, ReportsEveryCaseWithFullAgreement) {
     for (const char* k : {"name", "action_dims", "hidden", "solves", "median_ms", "p95_ms",
                           "optimal_rate", "agree_rate"})
       EXPECT_TRUE(c.contains(k)) << k;
-    EXPECT_EQ(c["hidden"], "2x32");
+    EXPECT_EQ(c["hidden"].get<std::string>(), "2x32");
     EXPECT_DOUBLE_EQ(c["agree_rate"].get<double>(), 1.0) << c.dump();
   }
 }

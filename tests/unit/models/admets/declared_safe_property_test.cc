@@ -76,7 +76,9 @@ TEST(DeclaredSafeProperty, DeclaredSettingsInsideTheLimitsAreAlwaysAllowedForEve
     SCOPED_TRACE("trial " + std::to_string(trial));
     const RandomSession s = MakeSession(rng, rats[static_cast<std::size_t>(trial) % rats.size()]);
     AdmetsSurrogate surrogate(s.space, AdmetsSurrogate::Options{});
-    if (!s.history.empty()) ASSERT_TRUE(surrogate.Update(s.history, nullptr));
+    if (!s.history.empty()) {
+      ASSERT_TRUE(surrogate.Update(s.history, nullptr));
+    }
     const policy::GridModel& m = surrogate.model();
     const policy::SafetyLimits limits = LimitsFromSpec(s.spec, s.space);
 

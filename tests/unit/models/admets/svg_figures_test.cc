@@ -128,7 +128,7 @@ TEST(SvgFiguresTest, EveryFigureIsWellFormedFiniteAndNamesEverySeries) {
     EXPECT_EQ(svg.find("odd <name>"), std::string::npos);  // escaped, never raw
     EXPECT_EQ(svg.find("skipped_policy"), std::string::npos);
   }
-  for (const std::string& label : {"meta", "bao", "meta unconstrained"}) {
+  for (const std::string label : {"meta", "bao", "meta unconstrained"}) {
     for (int f : {0, 1, 2, 3}) {
       EXPECT_NE(figures[f].second.find("data-name=\"" + label + "\""), std::string::npos)
           << label << " in " << figures[f].first;
