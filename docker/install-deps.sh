@@ -14,7 +14,7 @@ build_packages=(
   coinor-libcbc-dev libdlib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev
-  curl jq sqlite3 openssl glpk-utils wrk
+  curl jq sqlite3 openssl glpk-utils wrk python3 python3-yaml
 )
 
 if [[ "${1:-}" == "--runtime" ]]; then
@@ -30,10 +30,26 @@ missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+updated=0
 if (( ${#missing[@]} == 0 )); then
   echo "install-deps: all ${#packages[@]} packages already installed"
-  exit 0
+else
+  echo "install-deps: installing ${missing[*]}"
+  $SUDO apt-get update -qq
+  updated=1
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
-echo "install-deps: installing ${missing[*]}"
-$SUDO apt-get update -qq
-DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+
+# promtool (tests/integration/ops.sh runs `promtool check metrics` on /metrics), from Debian 12's
+# `prometheus` package, unpacked rather than installed: installing it would also start a
+# Prometheus server (its init script) listening on every address. Only the promtool binary
+# (static, no dependencies) goes to /usr/local/bin.
+if [[ "${1:-}" != "--runtime" ]] && ! command -v promtool >/dev/null; then
+  echo "install-deps: unpacking promtool from Debian's prometheus package"
+  (( updated )) || $SUDO apt-get update -qq
+  tmp="$(mktemp -d)"
+  (cd "$tmp" && $SUDO apt-get download -qq prometheus)
+  dpkg-deb --fsys-tarfile "$tmp"/prometheus_*.deb | tar -x -C "$tmp" ./usr/bin/promtool
+  $SUDO install -m 0755 "$tmp/usr/bin/promtool" /usr/local/bin/promtool
+  rm -rf "$tmp"
+fi

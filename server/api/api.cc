@@ -657,22 +657,32 @@ ApiResponse Api::Readyz(const Call& call) {
 }
 
 ApiResponse Api::MetricsText(const Call&) {
-  std::vector<std::pair<std::string, double>> gauges;
+  std::vector<Gauge> gauges;
   if (health_probe_ != nullptr) {
     const auto now = std::chrono::steady_clock::now();
     const store::ProbeSummary last = health_probe_->Latest();
     if (last.gauges_known) {
-      gauges.push_back({"safetune_open_sessions", static_cast<double>(last.open_sessions)});
-      gauges.push_back({"safetune_pending_leases", static_cast<double>(last.pending_leases)});
+      gauges.push_back({"safetune_open_sessions",
+                        "Active (not archived) sessions, as counted by the last storage probe.",
+                        static_cast<double>(last.open_sessions)});
+      gauges.push_back({"safetune_pending_leases",
+                        "Pending suggestions whose lease has not expired, as counted by the "
+                        "last storage probe.",
+                        static_cast<double>(last.pending_leases)});
     }
-    gauges.push_back({"safetune_ready", health_probe_->Check(now).ready ? 1.0 : 0.0});
+    gauges.push_back({"safetune_ready", "1 when /readyz answers 200, else 0.",
+                      health_probe_->Check(now).ready ? 1.0 : 0.0});
     if (last.status != store::ProbeStatus::kNotRun) {
       gauges.push_back({"safetune_storage_probe_age_seconds",
+                        "Time since the last storage probe finished.",
                         std::chrono::duration<double>(now - last.finished_at).count()});
-      gauges.push_back({"safetune_storage_probe_duration_seconds", last.seconds});
+      gauges.push_back({"safetune_storage_probe_duration_seconds",
+                        "How long the last storage probe took.", last.seconds});
     }
     if (last.free_bytes >= 0) {
-      gauges.push_back({"safetune_storage_free_bytes", static_cast<double>(last.free_bytes)});
+      gauges.push_back({"safetune_storage_free_bytes",
+                        "Free bytes on the file system that holds the database.",
+                        static_cast<double>(last.free_bytes)});
     }
   }
   ApiResponse r;

@@ -42,7 +42,7 @@ void Metrics::RecordRejected(const std::string& reason) {
   ++rejected_[reason];
 }
 
-std::string Metrics::Render(const std::vector<std::pair<std::string, double>>& gauges) const {
+std::string Metrics::Render(const std::vector<Gauge>& gauges) const {
   std::lock_guard<std::mutex> lock(mu_);
   std::ostringstream os;
   os << "# HELP safetune_http_requests_total HTTP requests by method, route and status.\n"
@@ -68,8 +68,10 @@ std::string Metrics::Render(const std::vector<std::pair<std::string, double>>& g
   for (const auto& [stage, h] : stages_) {
     h.Render("safetune_suggestion_stage_seconds", "stage=\"" + stage + "\"", os);
   }
-  for (const auto& [name, value] : gauges) {
-    os << "# TYPE " << name << " gauge\n" << name << " " << value << "\n";
+  for (const Gauge& g : gauges) {
+    os << "# HELP " << g.name << " " << g.help << "\n"
+       << "# TYPE " << g.name << " gauge\n"
+       << g.name << " " << g.value << "\n";
   }
   return os.str();
 }

@@ -13,6 +13,14 @@
 
 namespace safetune::api {
 
+// A gauge sampled by the caller at scrape time. `help` is its HELP text (one line, no '\\' or
+// newline), which the Prometheus format requires for every metric (`promtool check metrics`).
+struct Gauge {
+  std::string name;
+  std::string help;
+  double value = 0.0;
+};
+
 class Metrics {
  public:
   static constexpr std::array<double, 14> kBuckets = {0.0005, 0.001, 0.0025, 0.005, 0.01,
@@ -26,8 +34,8 @@ class Metrics {
   // "milp_solve" (the solver call alone). `stage` must come from that fixed set.
   void RecordSuggestionStage(const std::string& stage, double seconds);
 
-  // Renders every metric; `gauges` are name -> value pairs sampled by the caller.
-  std::string Render(const std::vector<std::pair<std::string, double>>& gauges) const;
+  // Renders every metric, `gauges` last (each with its HELP and TYPE lines).
+  std::string Render(const std::vector<Gauge>& gauges) const;
 
  private:
   struct Histogram {

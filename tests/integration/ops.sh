@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Operations: /healthz, /readyz (also 503 while another process holds the write lock, answered
 # at once on the network thread while the worker pool is full),
-# /metrics in the Prometheus text format, graceful shutdown on SIGTERM / SIGINT (an in-flight
+# /metrics in the Prometheus text format (and as promtool checks it), graceful shutdown on SIGTERM / SIGINT (an in-flight
 # request is answered first), a bind failure, `safetune migrate` on a fresh database and its
 # refusal of a database newer than the binary.
 source "$(dirname "$0")/lib.sh" "$1"
 command -v sqlite3 >/dev/null || { echo "sqlite3 (CLI) is required" >&2; exit 2; }
+command -v promtool >/dev/null || { echo "promtool is required (docker/install-deps.sh)" >&2; exit 2; }
 
 # --- migrate ----------------------------------------------------------------------------------
 FRESH="$WORK/fresh.db"
@@ -102,6 +103,10 @@ ok
 sample='^[a-zA-Z_:][a-zA-Z0-9_:]*(\{([a-zA-Z_][a-zA-Z0-9_]*="[^"]*",?)*\})? ([-+0-9.eE]+|[+-]?Inf|NaN)$'
 bad="$(grep -v '^#' "$BODY" | grep -Ev "$sample" || true)"
 [[ -z "$bad" ]] || fail "malformed metric lines: $bad"
+ok
+# Prometheus's own checker: every metric has HELP and TYPE, names and values are well formed.
+promtool check metrics <"$BODY" >"$WORK/promtool.out" 2>&1 ||
+  fail "promtool check metrics: $(cat "$WORK/promtool.out")"
 ok
 
 # The audit log recorded who did what.

@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <sstream>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -586,6 +588,20 @@ TEST_F(ApiTest, MetricsCountRequestsByRouteAndReportOpenSessions) {
   EXPECT_NE(m.body.find("safetune_ready 1\n"), std::string::npos) << m.body;
   EXPECT_NE(m.body.find("safetune_storage_probe_age_seconds "), std::string::npos);
   EXPECT_NE(m.body.find("safetune_http_request_duration_seconds_bucket"), std::string::npos);
+  // The Prometheus format wants HELP for every metric (promtool check metrics): each TYPE line
+  // follows the HELP line of the same metric, gauges included.
+  std::istringstream lines(m.body);
+  std::string line, previous;
+  int types = 0;
+  while (std::getline(lines, line)) {
+    if (line.rfind("# TYPE ", 0) == 0) {
+      ++types;
+      const std::string name = line.substr(7, line.find(' ', 7) - 7);
+      EXPECT_EQ(previous.rfind("# HELP " + name + " ", 0), 0u) << name << " has no HELP";
+    }
+    previous = line;
+  }
+  EXPECT_GE(types, 9);  // 4 request/stage metrics + 5 probe gauges
 }
 
 TEST_F(ApiTest, OperationsRoutesRunInlineAndNeverWaitForTheDatabase) {
