@@ -48,6 +48,7 @@ info:
       written is refused (503 `audit_unavailable`).
   license:
     name: Proprietary
+    identifier: LicenseRef-Proprietary
 servers:
   - url: http://127.0.0.1:8080
     description: "`safetune serve` defaults (--listen 127.0.0.1:8080)"
@@ -59,8 +60,11 @@ tags:
   - name: operations
     description: Health, readiness and metrics (no authentication).
   - name: model-types
+    description: What the server can tune, with each model type's schemas and defaults.
   - name: sessions
+    description: One subject's tuning run, its safety limits and its lifecycle.
   - name: observations
+    description: The outcomes of the settings applied to a session's subject.
   - name: suggestions
     description: Ask for the next safe setting; the posterior; the MILP of a suggestion.
   - name: replays
@@ -1870,7 +1874,7 @@ components:
         lower: {type: array, items: {type: number}, description: mean − z·std.}
         upper: {type: array, items: {type: number}, description: mean + z·std.}
         probability_safe: {type: array, items: {type: number}}
-        safe: {type: array, items: {type: boolean}, description: Certified by the chance constraint or declared safe, and inside the hard limits.}
+        safe: {type: array, items: {type: boolean}, description: "Certified by the chance constraint or declared safe, and inside the hard limits."}
         safe_set: {type: array, items: {type: number}}
         allowed: {type: array, items: {type: number}, description: Safe and within the maximum step (what a policy may choose from).}
         declared_safe: {type: array, items: {type: number}, description: 'The grid points declared safe (safety.safe_settings and safe_below), whatever the limits.'}
@@ -1925,7 +1929,7 @@ components:
         trials: {type: integer}
         steps: {type: integer}
         seed: {type: integer}
-        info_gain: {type: number, description: Mean over trials, a fraction.}
+        info_gain: {type: number, description: "Mean over trials, a fraction."}
         info_gain_ci95: {type: array, items: {type: number}}
         info_gain_pooled: {type: number}
         final_error: {type: number}

@@ -36,3 +36,10 @@ foreach(name IN LISTS safetune_integration_tests)
     ENVIRONMENT "SAFETUNE_SHARED_DIR_DEFAULT=${SAFETUNE_SHARED_DIR}"
     LABELS integration)
 endforeach()
+
+# api/openapi.yaml as an OpenAPI linter sees it (the router contract test checks only the
+# routes): strict YAML, and only known keywords in every Schema Object. python3-yaml.
+add_test(NAME openapi_lint
+         COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/openapi_lint.py
+                 ${PROJECT_SOURCE_DIR}/api/openapi.yaml)
+set_tests_properties(openapi_lint PROPERTIES TIMEOUT 60 LABELS contract)
