@@ -91,8 +91,9 @@ grep -Eq '^safetune_http_request_duration_seconds_count\{method="POST",route="/v
 ok
 grep -q '^# TYPE safetune_open_sessions gauge$' "$BODY" || fail "no open sessions gauge"
 ok
-# The gauges come from the storage probe (about once a second), not from the scrape.
-for ((i = 0; i < 50; i++)); do
+# The gauges come from the storage probe (about once a second), not from the scrape: wait for
+# the first probe after the archive (bounded generously: a loaded disk makes probes slow).
+for ((i = 0; i < 300; i++)); do
   grep -Eq '^safetune_open_sessions 1$' "$BODY" && break
   sleep 0.1
   req GET /metrics
@@ -114,60 +115,51 @@ expect_eq "$(sqlite3 "$DB" "SELECT count(*) FROM audit_log WHERE action = 'sessi
 expect_eq "$(sqlite3 "$DB" "SELECT count(*) FROM audit_log WHERE action = 'session.archive' AND resource = '$S'")" 1 "audited archive"
 
 # --- another process holds the write lock: a write waits on the only worker and fills the pool;
-# /readyz, answered on the network thread from the storage probe, turns 503 within seconds -----
-mkfifo "$WORK/lock.fifo"
-sqlite3 "$DB" <"$WORK/lock.fifo" >/dev/null 2>&1 &
+# /readyz, answered on the network thread from the storage probe, turns 503 within seconds.
+# Every step waits for an event, never for a lucky interleaving:
+#  1. the sqlite3 CLI takes the lock and says so. Its BEGIN IMMEDIATE may meet the server's own
+#     short writes (the probe commits once a second, the access recorder in batches), so it has
+#     a busy timeout, and -bail ends it on any error instead of carrying on without the lock;
+#  2. one write is sent, with nothing else in flight, so it is the request the only worker runs
+#     (no GET can race it for the worker and have it refused);
+#  3. /readyz (no worker) reports the probe's finding that the server's own writers hold the
+#     write lock: the write is on the worker, inside its 5 s busy timeout;
+#  4. only then a worker route is asked for, and the full pool must answer 503 at once. -------
+mkfifo "$WORK/lock.fifo" "$WORK/lock.out"
+sqlite3 -bail -cmd '.timeout 30000' "$DB" <"$WORK/lock.fifo" >"$WORK/lock.out" 2>"$WORK/lock.err" &
 lock_pid=$!
 ALL_PIDS+=("$lock_pid")
-exec 9>"$WORK/lock.fifo"
-echo 'BEGIN IMMEDIATE; SELECT 1;' >&9
-# Bounded wait until the lock is really held (another writer is refused at once).
-for ((i = 0; i < 100; i++)); do
-  sqlite3 -cmd '.timeout 0' "$DB" 'BEGIN IMMEDIATE; ROLLBACK;' >/dev/null 2>&1 || break
-  sleep 0.05
-done
-[[ $i -lt 100 ]] || fail "the sqlite3 CLI did not take the write lock"
+exec 9>"$WORK/lock.fifo" 10<"$WORK/lock.out"
+echo "BEGIN IMMEDIATE; SELECT 'locked';" >&9
+IFS= read -r -t 60 line <&10 || true
+[[ "$line" == locked ]] || fail "the sqlite3 CLI did not take the write lock: $(cat "$WORK/lock.err")"
+ok
 # A write waits for the lock (busy timeout, 5 s) on the only worker...
-start_write() {
-  curl -sS -o "$WORK/write.body" -w '%{http_code}' --max-time 20 -H "Authorization: Bearer $TOKEN" \
-    -H 'Content-Type: application/json' -d '{"model_type":"admets","subject_id":"locked"}' \
-    "$BASE/v1/sessions" >"$WORK/write.status" &
-  write_pid=$!
-}
-start_write
-# ...so worker routes are refused with 503 + Retry-After (bounded wait for the pool to fill).
-# The write is sent again if it lost the race for the worker to one of these GETs.
-full=0
-for ((i = 0; i < 100; i++)); do
-  if ! kill -0 "$write_pid" 2>/dev/null; then
-    wait "$write_pid" || true
-    start_write
-    sleep 0.1
-    continue
-  fi
-  req GET /v1/model-types
-  if [[ "$STATUS" == 503 ]]; then full=1; break; fi
-  sleep 0.05
-done
-[[ $full == 1 ]] || fail "a full worker pool did not answer 503"
-ok
-expect_error 503 unavailable
-[[ -n "$(header Retry-After)" ]] || fail "pool-full 503 without Retry-After"
-ok
-# ...while /healthz and /readyz still answer: /readyz says 503 once the probe gives up waiting.
-req GET /healthz
-expect_status 200
-ready=""
-for ((i = 0; i < 100; i++)); do
+curl -sS -o "$WORK/write.body" -w '%{http_code}' --max-time 20 -H "Authorization: Bearer $TOKEN" \
+  -H 'Content-Type: application/json' -d '{"model_type":"admets","subject_id":"locked"}' \
+  "$BASE/v1/sessions" >"$WORK/write.status" &
+write_pid=$!
+# ...which the probe sees within about two of its cycles (1 s apart, 1 s wait for the mutex).
+writers='the server.s writers held the write lock'
+for ((i = 0; i < 300; i++)); do
   req GET /readyz
-  ready="$STATUS"
-  [[ "$ready" == 503 ]] && break
+  [[ "$STATUS" == 503 ]] && grep -q "$writers" "$BODY" && break
+  kill -0 "$write_pid" 2>/dev/null || fail "the write ended before the probe saw it wait: HTTP $(cat "$WORK/write.status")"
   sleep 0.1
 done
-expect_eq "$ready" 503 "/readyz while the database is locked"
+grep -q "$writers" "$BODY" || fail "the probe never saw the write wait for the lock: $(cat "$BODY")"
+ok
 expect_error 503 unavailable
 [[ -n "$(header Retry-After)" ]] || fail "/readyz 503 without Retry-After"
 ok
+# ...so a worker route is refused with 503 + Retry-After (the pool of one is full)...
+req GET /v1/model-types
+expect_error 503 unavailable
+[[ -n "$(header Retry-After)" ]] || fail "pool-full 503 without Retry-After"
+ok
+# ...while /healthz, /readyz and /metrics, on the network thread, still answer.
+req GET /healthz
+expect_status 200
 req GET /metrics
 expect_status 200
 grep -Eq '^safetune_ready 0$' "$BODY" || fail "safetune_ready is not 0 while locked"
@@ -176,17 +168,19 @@ set +e
 wait "$write_pid"
 set -e
 expect_eq "$(cat "$WORK/write.status")" 503 "a write that waited out the busy timeout"
+expect_eq "$(jq -r .error.code "$WORK/write.body")" unavailable "the waited-out write's error code"
 echo 'ROLLBACK;' >&9
-exec 9>&-
+exec 9>&- 10<&-
 wait_exit "$lock_pid" 5
-for ((i = 0; i < 100; i++)); do
+# The next probe that can write makes the server ready again (a cycle is about a second).
+for ((i = 0; i < 300; i++)); do
   req GET /readyz
   [[ "$STATUS" == 200 ]] && break
   sleep 0.1
 done
 expect_status 200
 req GET /metrics
-grep -Eq '^safetune_http_rejected_total\{reason="pool_full"\} [1-9]' "$BODY" || fail "pool_full not counted"
+grep -Eq '^safetune_http_rejected_total\{reason="pool_full"\} 1$' "$BODY" || fail "pool_full not counted once"
 ok
 
 # --- bind failure -----------------------------------------------------------------------------
