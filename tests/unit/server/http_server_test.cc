@@ -5,6 +5,7 @@
 // tests/integration/tls.sh.
 #include "server/http/server.h"
 
+#include <chrono>
 #include <future>
 #include <stdexcept>
 #include <thread>
@@ -87,6 +88,17 @@ class HttpServerTest : public ::testing::Test {
       runner_.join();
     }
     SetQuietLogging(false);
+  }
+
+  // Waits (bounded) until the worker pool has nothing queued or running. A worker route's
+  // answer is posted to its connection before the task returns, so a client can hold the answer
+  // while the pool still counts that task: a test that fills the pool right after such an
+  // exchange must wait for the slot to come back first.
+  void WaitUntilPoolIdle() {
+    for (int i = 0; i < 10000 && pool_->in_flight() > 0; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    ASSERT_EQ(pool_->in_flight(), 0u) << "the worker pool did not drain";
   }
 
   // A connection from `from` (any 127.0.0.0/8 address is loopback on Linux).
@@ -389,6 +401,7 @@ TEST_F(HttpServerTest, EveryResponseCarriesNosniff) {
   responses.push_back(Exchange("GARBAGE\r\n\r\n"));                                       // bad_http
   std::promise<void> release;
   std::shared_future<void> gate = release.get_future().share();
+  ASSERT_NO_FATAL_FAILURE(WaitUntilPoolIdle());  // the 404's and 400's tasks may still count
   ASSERT_TRUE(pool_->TrySubmit([gate] { gate.wait(); }));
   responses.push_back(Exchange("GET /v1/sessions HTTP/1.1\r\nHost: x\r\n\r\n"));          // 503
   release.set_value();
