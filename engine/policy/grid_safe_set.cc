@@ -1,6 +1,9 @@
 #include "engine/policy/grid_safe_set.h"
 
+#include <algorithm>
 #include <cmath>
+
+#include <boost/math/distributions/students_t.hpp>
 
 #include "engine/safety/normal.h"
 
@@ -13,7 +16,75 @@ constexpr double kMinStd = 1e-300;
 // Grid values are sums of floating-point steps; a point exactly max_step away stays allowed.
 constexpr double kStepTolerance = 1e-12;
 
+// Monotone certification: the points certified after some proper prefix of the history (at that
+// prefix's multiplier), with the hyperparameters of model.gp. Empty when that cannot apply.
+std::vector<char> CertifiedOnPrefixes(const GridModel& model, const SafetyLimits& limits,
+                                      const History& history) {
+  std::vector<char> out;
+  const int n = static_cast<int>(history.size());
+  if (model.gp == nullptr || n < 2 || model.gp->input_dim() != 1) return out;
+  out.assign(static_cast<std::size_t>(model.size()), 0);
+  const Eigen::MatrixXd x_grid = model.grid;
+  for (int k = 1; k < n; ++k) {
+    Eigen::MatrixXd x(k, 1);
+    Eigen::VectorXd y(k);
+    for (int i = 0; i < k; ++i) {
+      x(i, 0) = history[static_cast<std::size_t>(i)].setting;
+      y(i) = history[static_cast<std::size_t>(i)].outcome;
+    }
+    gp::GaussianProcess prefix = *model.gp;
+    if (!prefix.SetData(x, y).IsUsable()) continue;  // a prefix that cannot be conditioned adds nothing
+    const gp::Posterior p = prefix.Predict(x_grid);
+    const double z = limits.confidence.Multiplier(limits.epsilon, k);
+    for (int g = 0; g < model.size(); ++g) {
+      const double sd = std::sqrt(std::max(p.latent_variance(g), 0.0));
+      if (p.mean(g) - z * sd >= limits.threshold) out[static_cast<std::size_t>(g)] = 1;
+    }
+  }
+  return out;
+}
+
 }  // namespace
+
+bool ConfidenceOptions::IsValid(std::string* why) const {
+  switch (quantile) {
+    case Quantile::kGaussian:
+    case Quantile::kStudentT:
+    case Quantile::kGrowingBeta:
+      break;
+    default:
+      *why = "confidence.quantile must be gaussian, student_t or growing_beta";
+      return false;
+  }
+  if (!std::isfinite(student_dof_offset)) {
+    *why = "confidence.student_dof_offset must be finite";
+    return false;
+  }
+  if (!(beta_scale > 0.0 && std::isfinite(beta_scale))) {
+    *why = "confidence.beta_scale must be finite and > 0";
+    return false;
+  }
+  return true;
+}
+
+double ConfidenceOptions::Multiplier(double epsilon, int n) const {
+  const double gaussian = NormalQuantile(1.0 - epsilon);
+  switch (quantile) {
+    case Quantile::kGaussian:
+      return gaussian;
+    case Quantile::kStudentT: {
+      const double nu = std::max(1.0, static_cast<double>(n) + student_dof_offset);
+      return boost::math::quantile(boost::math::students_t_distribution<double>(nu),
+                                   1.0 - epsilon);
+    }
+    case Quantile::kGrowingBeta: {
+      const double t = std::max(1.0, static_cast<double>(n));
+      const double beta = 2.0 * std::log(t * t * M_PI * M_PI / (6.0 * epsilon));
+      return std::max(gaussian, std::sqrt(beta_scale * std::max(beta, 0.0)));
+    }
+  }
+  return gaussian;
+}
 
 bool GridModel::IsValid(std::string* why) const {
   const Eigen::Index g = grid.size();
@@ -81,7 +152,7 @@ bool SafetyLimits::IsValid(std::string* why) const {
     *why = "declared_safe_below must be finite or NaN";
     return false;
   }
-  return true;
+  return confidence.IsValid(why);
 }
 
 bool SafetyLimits::IsDeclaredSafe(double setting) const {
@@ -103,7 +174,7 @@ SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
                        const History& history) {
   const int g_count = model.size();
   SafeSet s;
-  s.z = NormalQuantile(1.0 - limits.epsilon);
+  s.z = limits.confidence.Multiplier(limits.epsilon, static_cast<int>(history.size()));
   s.lower = model.mean - s.z * model.std;
   const std::optional<double> anchor = LastSafeSetting(history, limits.threshold);
   if (anchor) {
@@ -125,7 +196,13 @@ SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
   spec.mu = model.mean;
   spec.sigma = model.std.cwiseMax(kMinStd);
   spec.threshold = limits.threshold;
-  spec.epsilon = limits.epsilon;
+  // The multiplier as the spec's ε (Φ⁻¹(1 − ε) = z), exact for the default rule.
+  spec.epsilon = limits.confidence.quantile == ConfidenceOptions::Quantile::kGaussian
+                     ? limits.epsilon
+                     : NormalCdf(-s.z);
+  if (limits.confidence.monotone) {
+    spec.certified_earlier = CertifiedOnPrefixes(model, limits, history);
+  }
   spec.hard_min = limits.hard_min;
   spec.hard_max = limits.hard_max;
   spec.last_safe = s.step_reference;

@@ -70,6 +70,31 @@ struct GridModel {
 GridModel MakeGridModel(const gp::GaussianProcess& gp, const gp::Posterior& on_grid,
                         const Eigen::VectorXd& grid, const Eigen::VectorXd& objective_scale);
 
+// How the chance constraint's multiplier z is chosen, and whether certification is monotone
+// (docs/decisions/safety.md, "Per-subject calibration"). n = the history's size (observations,
+// seeds included). Every rule is applied in ComputeSafeSet, so every policy, the MILP (through
+// SafeSet::spec) and the error metric's safe set see the same certified set.
+struct ConfidenceOptions {
+  enum class Quantile {
+    kGaussian = 0,     // z = Φ⁻¹(1 − ε): the posterior's own probability (the default)
+    kStudentT = 1,     // z = t_ν⁻¹(1 − ε), ν = n + student_dof_offset (at least 1): fatter
+                       // tails while the data are few, → Φ⁻¹(1 − ε) as n grows
+    kGrowingBeta = 2,  // SafeOpt-style z_n = max(Φ⁻¹(1 − ε), sqrt(beta_scale · 2 log(n²π²/(6ε)))):
+                       // BaO's β_t with δ = ε, growing with n (a union bound over decisions)
+  };
+  Quantile quantile = Quantile::kGaussian;
+  double student_dof_offset = 0.0;  // finite
+  double beta_scale = 1.0;          // > 0, finite
+  // Monotone confidence intervals (Sui et al. 2015: C_n = C_{n−1} ∩ Q_n) on the safety lower
+  // bound: a point certified after any prefix of the history (at that prefix's z) stays
+  // certified. The prefix posteriors are recomputed from GridModel::gp with its current
+  // hyperparameters; without a gp (or with one observation) this is the plain rule.
+  bool monotone = false;
+  bool IsValid(std::string* why) const;
+  // z for a history of n observations at per-decision risk ε in (0, 0.5].
+  double Multiplier(double epsilon, int n) const;
+};
+
 // The session's safety specification in the units of the setting and the outcome.
 struct SafetyLimits {
   double threshold = 0.0;  // safe iff outcome >= threshold
@@ -86,6 +111,7 @@ struct SafetyLimits {
   // false: no point may be certified by the chance constraint (the session's risk budget is
   // spent, engine/safety/risk_budget.h); only declared-safe settings remain.
   bool allow_certified = true;
+  ConfidenceOptions confidence;  // how ε becomes the multiplier z (default: Φ⁻¹(1 − ε))
   bool IsValid(std::string* why) const;
   // Whether a_g is declared safe.
   bool IsDeclaredSafe(double setting) const;
@@ -100,7 +126,7 @@ std::optional<double> LastSafeSetting(const History& history, double threshold);
 
 // Per grid point: which constraint families hold, and the allowed set.
 struct SafeSet {
-  double z = 0.0;                 // Φ⁻¹(1 − ε)
+  double z = 0.0;                 // ConfidenceOptions::Multiplier (Φ⁻¹(1 − ε) by default)
   double last_safe = std::numeric_limits<double>::quiet_NaN();  // NaN: no safe observation
   // Where the step limit is measured from: last_safe; without one, the last applied setting
   // (declared-safe points only), or hard_min for an empty history (NaN when that is infinite).
@@ -110,7 +136,8 @@ struct SafeSet {
   double declared_step_from = std::numeric_limits<double>::quiet_NaN();
   Eigen::VectorXd lower;          // μ_g − z·σ_g
   Eigen::VectorXd prob_safe;      // Φ((μ_g − threshold)/σ_g) (0 or 1 where σ_g = 0)
-  std::vector<char> chance_ok;    // certified by the chance constraint
+  std::vector<char> chance_ok;    // certified by the chance constraint (now, or on a prefix
+                                  // of the history when ConfidenceOptions::monotone)
   std::vector<char> declared;     // declared safe (SafetyLimits)
   std::vector<char> hard_ok;
   std::vector<char> step_ok;      // false at every certified point without a safe anchor

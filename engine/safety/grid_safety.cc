@@ -29,6 +29,9 @@ bool GridSafetySpec::IsValid(std::string* why) const {
   if (std::isinf(declared_step_from)) return fail("declared_step_from must be finite or NaN");
   if (!declared_safe.empty() && declared_safe.size() != static_cast<std::size_t>(grid.size()))
     return fail("declared_safe must be empty or have one entry per grid point");
+  if (!certified_earlier.empty() &&
+      certified_earlier.size() != static_cast<std::size_t>(grid.size()))
+    return fail("certified_earlier must be empty or have one entry per grid point");
   return true;
 }
 
@@ -53,7 +56,8 @@ GridSafetyTable EvaluateGridSafety(const GridSafetySpec& spec) {
     const double a = spec.grid(g);
     if (spec.chance_constraint) {
       t.prob_safe(g) = NormalCdf((spec.mu(g) - spec.threshold) / spec.sigma(g));
-      t.chance_ok[g] = spec.mu(g) - z * spec.sigma(g) >= spec.threshold;
+      t.chance_ok[g] = spec.mu(g) - z * spec.sigma(g) >= spec.threshold ||
+                       (!spec.certified_earlier.empty() && spec.certified_earlier[g] != 0);
     } else {
       t.prob_safe(g) = 1.0;
       t.chance_ok[g] = 1;

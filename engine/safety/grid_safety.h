@@ -57,11 +57,16 @@ struct GridSafetySpec {
   // setting, where the subject is now): a declared point passes the step family when within
   // max_step of last_safe or of this one. NaN: none. Certified points only step from last_safe.
   double declared_step_from = std::numeric_limits<double>::quiet_NaN();
+  // Points certified earlier (monotone confidence intervals, policy::ConfidenceOptions): empty,
+  // or one entry per grid point, non-zero where the chance family holds whatever μ_g and σ_g
+  // say now. Ignored without the chance constraint.
+  std::vector<char> certified_earlier;
   bool IsValid(std::string* why) const;
 };
 
 struct GridSafetyTable {
-  std::vector<char> chance_ok;  // μ_g − Φ⁻¹(1−ε)σ_g >= threshold (all 1 without the constraint)
+  std::vector<char> chance_ok;  // μ_g − Φ⁻¹(1−ε)σ_g >= threshold, or certified_earlier (all 1
+                                // without the constraint)
   std::vector<char> declared;   // declared safe (spec.declared_safe; all 0 when none declared)
   std::vector<char> hard_ok;    // hard_min <= a_g <= hard_max
   // |a_g − last_safe| <= max_step (true when no last_safe; at declared points also true within

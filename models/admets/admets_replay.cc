@@ -65,6 +65,13 @@ policy::SafetyLimits ReplayOptions::limits() const {
   l.max_step = max_step;
   l.declared_safe = safe_settings;
   l.declared_safe_below = safe_below;
+  l.confidence = confidence;
+  return l;
+}
+
+policy::SafetyLimits ReplayOptions::metric_limits() const {
+  policy::SafetyLimits l = limits();
+  l.confidence = policy::ConfidenceOptions{};  // z = Φ⁻¹(1 − ε)
   return l;
 }
 
@@ -137,8 +144,9 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
   result.true_optimum = a_star;
 
   // The model's estimate â* (index; the lowest grid point when its safe set is empty).
+  const policy::SafetyLimits metric_limits = options.metric_limits();
   auto estimate = [&](const policy::GridModel& model, const policy::History& history) {
-    const policy::SafeSet safe = policy::ComputeSafeSet(model, limits, history);
+    const policy::SafeSet safe = policy::ComputeSafeSet(model, metric_limits, history);
     const int e = eval::ModelSafeOptimumIndex(model, safe);
     return e >= 0 ? e : 0;
   };

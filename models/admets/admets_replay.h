@@ -49,8 +49,13 @@ struct ReplayOptions {
   std::vector<double> safe_settings = {0.0, 0.5, 1.0};
   double safe_below = std::numeric_limits<double>::quiet_NaN();  // NaN: none
   AdmetsSurrogate::Options surrogate;
+  // How the policies' chance constraint turns ε into z (policy::ConfidenceOptions; default the
+  // service's, AdmetsConfidence()). The error metric's safe set (â*) always uses the plain
+  // Gaussian rule z = Φ⁻¹(1 − ε), so that gains are comparable across rules: metric_limits().
+  policy::ConfidenceOptions confidence = AdmetsConfidence();
   bool IsValid(std::string* why) const;
   policy::SafetyLimits limits() const;
+  policy::SafetyLimits metric_limits() const;  // limits() with the default confidence rule
 };
 
 struct ReplayStep {

@@ -22,8 +22,16 @@ Eigen::VectorXd GridOf(const AmplitudeSpace& space) {
   return g;
 }
 
+policy::ConfidenceOptions AdmetsConfidence() {
+  policy::ConfidenceOptions c;
+  c.quantile = policy::ConfidenceOptions::Quantile::kGrowingBeta;
+  c.beta_scale = 0.35;
+  return c;
+}
+
 policy::SafetyLimits LimitsFromSpec(const SafetySpec& spec, const AmplitudeSpace& space) {
   policy::SafetyLimits l;
+  l.confidence = AdmetsConfidence();
   l.threshold = spec.threshold;
   l.epsilon = spec.epsilon;
   l.hard_min = space.min;

@@ -26,8 +26,17 @@ namespace safetune::admets {
 // The grid min, min + step, … up to max (inclusive within half a step), as a column vector.
 Eigen::VectorXd GridOf(const AmplitudeSpace& space);
 
+// The ADMETS chance constraint's confidence rule (docs/decisions/safety.md, "Per-subject
+// calibration"): SafeOpt-style growing z_n = max(Φ⁻¹(1 − ε), sqrt(0.35 · 2 log(n²π²/(6ε)))),
+// n = observations (z 2.00 after the three seeds, 2.55 after 18 observations at ε = 0.05). The
+// smallest tested scale with which the per-decision promise holds per subject: on 700 synthetic
+// rats × 4 trials, bao's unsafe count among certified proposals is within the 95 % binomial
+// slack of ε on 95.8 % of the rats (79.6 % with Φ⁻¹(1 − ε) alone), at 12 % of its information
+// gain. The service (LimitsFromSpec), the replay, the bench and training all use it.
+policy::ConfidenceOptions AdmetsConfidence();
+
 // A session's SafetySpec as policy limits: hard_min = space.min, hard_max, max_step, threshold,
-// epsilon, the declared-safe settings and safe_below as given.
+// epsilon, the declared-safe settings and safe_below as given, and AdmetsConfidence().
 policy::SafetyLimits LimitsFromSpec(const SafetySpec& spec, const AmplitudeSpace& space);
 
 class AdmetsSurrogate {

@@ -171,6 +171,9 @@ EpisodeOutcome RunTrainingEpisode(const acquisition::AcquisitionNetwork& net,
   EpisodeOutcome out;
   const ReplayOptions& env = options.environment;
   const policy::SafetyLimits limits = env.limits();
+  // The reward's error uses the replay's metric (â* on the plain Φ⁻¹(1 − ε) safe set), so that
+  // training optimises what validation and the bench score; decisions use `limits`.
+  const policy::SafetyLimits metric_limits = env.metric_limits();
   const Eigen::VectorXd grid = GridOf(env.space);
   const int G = static_cast<int>(grid.size());
   const int query_size = net.architecture().query_size;
@@ -200,7 +203,7 @@ EpisodeOutcome RunTrainingEpisode(const acquisition::AcquisitionNetwork& net,
     return out;
   }
   out.initial_error =
-      eval::NormalizedError(grid(EstimateIndex(surrogate.model(), limits, history)), a_star, lo, hi);
+      eval::NormalizedError(grid(EstimateIndex(surrogate.model(), metric_limits, history)), a_star, lo, hi);
   const double denominator = std::max(out.initial_error,
                                       options.reward_floor > 0.0 ? options.reward_floor : metric_floor);
   double error = out.initial_error;
@@ -251,7 +254,7 @@ EpisodeOutcome RunTrainingEpisode(const acquisition::AcquisitionNetwork& net,
         out.message = fit.message;
         return out;
       }
-      expected_e += eval::NormalizedError(grid(EstimateIndex(scratch.model(), limits, h)), a_star,
+      expected_e += eval::NormalizedError(grid(EstimateIndex(scratch.model(), metric_limits, h)), a_star,
                                           lo, hi) /
                     static_cast<double>(options.reward_samples);
     }
@@ -262,7 +265,7 @@ EpisodeOutcome RunTrainingEpisode(const acquisition::AcquisitionNetwork& net,
       return out;
     }
     const double e = eval::NormalizedError(
-        grid(EstimateIndex(surrogate.model(), limits, history)), a_star, lo, hi);
+        grid(EstimateIndex(surrogate.model(), metric_limits, history)), a_star, lo, hi);
     meta::Transition tr;
     tr.state = steps;
     tr.action = inputs.col(g);

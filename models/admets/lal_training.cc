@@ -67,7 +67,8 @@ struct StateSamples {
 class StateSimulator {
  public:
   explicit StateSimulator(const LalTrainingOptions& o)
-      : o_(o), limits_(o.protocol.limits()), grid_(GridOf(o.protocol.space)) {
+      : o_(o), limits_(o.protocol.limits()), metric_limits_(o.protocol.metric_limits()),
+        grid_(GridOf(o.protocol.space)) {
     grid_points_.resize(grid_.size(), 1);
     grid_points_.col(0) = grid_;
     lo_ = o.protocol.space.min;
@@ -152,17 +153,19 @@ class StateSimulator {
   }
 
  private:
-  // The replay's error of the model's estimate (metrics.h; a_min when the safe set is empty).
+  // The replay's error of the model's estimate (metrics.h; a_min when the safe set is empty), on
+  // the replay's metric safe set (ReplayOptions::metric_limits).
   double Error(const policy::GridModel& model, const policy::History& history,
                double a_star) const {
-    const policy::SafeSet safe = policy::ComputeSafeSet(model, limits_, history);
+    const policy::SafeSet safe = policy::ComputeSafeSet(model, metric_limits_, history);
     int e = eval::ModelSafeOptimumIndex(model, safe);
     if (e < 0) e = 0;
     return eval::NormalizedError(grid_(e), a_star, lo_, hi_);
   }
 
   const LalTrainingOptions& o_;
-  policy::SafetyLimits limits_;
+  policy::SafetyLimits limits_;         // the decisions' (candidates, features)
+  policy::SafetyLimits metric_limits_;  // the error metric's
   Eigen::VectorXd grid_;
   Eigen::MatrixXd grid_points_;
   double lo_ = 0.0, hi_ = 1.0;

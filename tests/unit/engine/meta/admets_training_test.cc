@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "engine/policy/grid_safe_set.h"
 #include "engine/policy/meta_policy.h"
 #include "models/admets/admets_policies.h"
 
@@ -87,6 +88,52 @@ TEST(AdmetsTrainingTest, EpisodeRewardsSumToItsInformationGainAndStayAllowed) {
   double sum = 0.0;
   for (const meta::Transition& t : e.transitions) sum += t.reward;
   EXPECT_NEAR(sum, (e.initial_error - e.final_error) / std::max(e.initial_error, 0.25), 1e-12);
+}
+
+// Item 5 of issue 11: training sees the decisions' safe-set rules. Every next state's candidate
+// set is exactly ComputeSafeSet over ReplayOptions::limits() (declared seeds, max-step anchor,
+// the shipped confidence rule) on the surrogate conditioned on that state's history, and in some
+// state the shipped rule allows fewer points than the plain Φ⁻¹(1 − ε) would, so the check would
+// fail if training decided on the plain rule.
+TEST(AdmetsTrainingTest, TrainingCandidatesAreTheDecisionsAllowedSet) {
+  AdmetsTrainingOptions o = Quick(1, 1);
+  o.environment.steps = 15;
+  o.reward_samples = 0;
+  acquisition::AcquisitionNetwork net(o.architecture);
+  std::mt19937_64 init(3);
+  net.Initialize(&init);
+  policy::SafetyLimits plain = o.environment.limits();
+  plain.confidence = policy::ConfidenceOptions{};
+  int states = 0, narrower = 0;
+  for (std::uint64_t r = 0; r < 6; ++r) {
+    std::mt19937_64 rng(40 + r);
+    const SyntheticRat rat = SampleSyntheticRat(o.rats, rng);
+    const EpisodeOutcome e = RunTrainingEpisode(net, rat, o, 0.5, 100 + r);
+    ASSERT_TRUE(e.ok) << e.message;
+    for (const meta::Transition& t : e.transitions) {
+      if (t.terminal) continue;
+      policy::History h;
+      for (Eigen::Index c = 0; c < t.next_state.cols(); ++c)
+        h.push_back({t.next_state(0, c), t.next_state(1, c)});
+      AdmetsSurrogate surrogate(o.environment.space, o.environment.surrogate);
+      ASSERT_TRUE(surrogate.Update(h, nullptr));
+      const policy::SafeSet safe =
+          policy::ComputeSafeSet(surrogate.model(), o.environment.limits(), h);
+      ASSERT_EQ(static_cast<std::size_t>(t.next_candidates.cols()), safe.allowed.size());
+      for (std::size_t k = 0; k < safe.allowed.size(); ++k) {
+        EXPECT_NEAR(t.next_candidates(0, static_cast<Eigen::Index>(k)),
+                    surrogate.model().grid(safe.allowed[k]), 1e-12);
+      }
+      ++states;
+      narrower += policy::ComputeSafeSet(surrogate.model(), plain, h).allowed.size() >
+                          safe.allowed.size()
+                      ? 1
+                      : 0;
+    }
+  }
+  EXPECT_GT(states, 0);
+  EXPECT_GT(narrower, 0) << "the shipped rule never differed from the plain one in " << states
+                         << " states";
 }
 
 // reward_samples K: the trajectory is the same as with the realised reward (its own random

@@ -197,5 +197,94 @@ TEST(GridSafeSetTest, ASpentRiskBudgetLeavesOnlyDeclaredSettings) {
   EXPECT_NE(s.Diagnose().find("risk budget"), std::string::npos) << s.Diagnose();
 }
 
+
+TEST(GridSafeSetTest, ConfidenceMultipliers) {
+  ConfidenceOptions c;
+  EXPECT_NEAR(c.Multiplier(0.05, 3), NormalQuantile(0.95), 1e-15);
+  c.quantile = ConfidenceOptions::Quantile::kStudentT;
+  // t quantiles: t_3(0.95) = 2.353363, t_10(0.95) = 1.812461; ν is floored at 1 (t_1 = 6.313752).
+  EXPECT_NEAR(c.Multiplier(0.05, 3), 2.353363, 1e-6);
+  EXPECT_NEAR(c.Multiplier(0.05, 10), 1.812461, 1e-6);
+  c.student_dof_offset = -5.0;
+  EXPECT_NEAR(c.Multiplier(0.05, 3), 6.313752, 1e-6);
+  c = ConfidenceOptions{};
+  c.quantile = ConfidenceOptions::Quantile::kGrowingBeta;
+  // sqrt(2 log(n²π²/(6ε))): n = 3, ε = 0.05 → sqrt(2 log(296.09)) = 3.3727.
+  EXPECT_NEAR(c.Multiplier(0.05, 3), std::sqrt(2.0 * std::log(9.0 * M_PI * M_PI / 0.3)), 1e-12);
+  EXPECT_GT(c.Multiplier(0.05, 10), c.Multiplier(0.05, 3));  // grows with n
+  c.beta_scale = 0.01;  // never below the Gaussian quantile
+  EXPECT_NEAR(c.Multiplier(0.05, 3), NormalQuantile(0.95), 1e-15);
+  std::string why;
+  c.beta_scale = 0.0;
+  EXPECT_FALSE(c.IsValid(&why));
+  EXPECT_NE(why.find("beta_scale"), std::string::npos);
+  SafetyLimits l;
+  l.confidence = c;
+  EXPECT_FALSE(l.IsValid(&why));
+  c = ConfidenceOptions{};
+  c.student_dof_offset = std::nan("");
+  EXPECT_FALSE(c.IsValid(&why));
+}
+
+TEST(GridSafeSetTest, AWiderQuantileCertifiesLessAndTheSpecAgrees) {
+  const GridModel m = LinearModel(0.5, -0.25, 0.1);  // μ − z·0.1 >= 0 ⇔ a <= 2 − 0.4 z
+  SafetyLimits l;
+  const History h = {{0.0, 0.4}, {0.5, 0.3}, {1.0, 0.2}};
+  const SafeSet plain = ComputeSafeSet(m, l, h);  // z 1.645: a <= 1.34
+  EXPECT_EQ(plain.allowed, (std::vector<int>{0, 1, 2}));
+  l.confidence.quantile = ConfidenceOptions::Quantile::kGrowingBeta;  // z 3.37: a <= 0.65
+  const SafeSet wide = ComputeSafeSet(m, l, h);
+  EXPECT_NEAR(wide.z, l.confidence.Multiplier(0.05, 3), 1e-15);
+  EXPECT_EQ(wide.allowed, (std::vector<int>{0, 1}));
+  // The table the MILP is handed decides with the same z.
+  EXPECT_NEAR(NormalQuantile(1.0 - wide.spec.epsilon), wide.z, 1e-9);
+  EXPECT_EQ(EvaluateGridSafety(wide.spec).allowed, wide.allowed);
+  // A declared point stays allowed whatever the quantile.
+  l.declared_safe = {1.0};
+  EXPECT_EQ(ComputeSafeSet(m, l, h).allowed, (std::vector<int>{0, 1, 2}));
+}
+
+TEST(GridSafeSetTest, MonotoneCertificationKeepsWhatAPrefixCertified) {
+  gp::GaussianProcess::Options go;
+  gp::Hyperparameters hp;
+  hp.mean = 0.0;
+  hp.length_scales = Eigen::VectorXd::Constant(1, 1.0);
+  hp.signal_std = 0.5;
+  hp.noise_std = 0.1;
+  go.initial = hp;
+  gp::GaussianProcess gp(go);
+  // Good readings at 0–1 V, then a bad one at 1 V: 1.5 V was certified before the last reading.
+  const History h = {{0.0, 0.6}, {0.5, 0.6}, {1.0, 0.6}, {1.0, -0.6}};
+  const Eigen::VectorXd grid = Eigen::VectorXd::LinSpaced(9, 0.0, 4.0);
+  auto model_after = [&](int k) {
+    Eigen::MatrixXd x(k, 1);
+    Eigen::VectorXd y(k);
+    for (int i = 0; i < k; ++i) {
+      x(i, 0) = h[static_cast<std::size_t>(i)].setting;
+      y(i) = h[static_cast<std::size_t>(i)].outcome;
+    }
+    EXPECT_TRUE(gp.SetData(x, y).IsUsable());
+    return MakeGridModel(gp, gp.Predict(grid), grid, grid);
+  };
+  SafetyLimits l;
+  const SafeSet before = ComputeSafeSet(model_after(3), l, {h.begin(), h.begin() + 3});
+  ASSERT_TRUE(before.chance_ok[3]);  // 1.5 V certified after the three good readings
+  const GridModel now = model_after(4);
+  const SafeSet plain = ComputeSafeSet(now, l, h);
+  ASSERT_FALSE(plain.chance_ok[3]);  // not after the bad one
+  l.confidence.monotone = true;
+  const SafeSet mono = ComputeSafeSet(now, l, h);
+  for (int g = 0; g < now.size(); ++g) {
+    EXPECT_GE(mono.chance_ok[g], plain.chance_ok[g]) << g;
+    EXPECT_GE(mono.chance_ok[g], before.chance_ok[g]) << g;
+  }
+  EXPECT_TRUE(mono.chance_ok[3]);
+  EXPECT_EQ(EvaluateGridSafety(mono.spec).chance_ok, mono.chance_ok);  // the MILP's table agrees
+  // Without a GP there is nothing to recompute: the plain rule.
+  GridModel no_gp = now;
+  no_gp.gp = nullptr;
+  EXPECT_EQ(ComputeSafeSet(no_gp, l, h).chance_ok, plain.chance_ok);
+}
+
 }  // namespace
 }  // namespace safetune::policy

@@ -88,7 +88,9 @@ TEST(DeclaredSafeProperty, DeclaredSettingsInsideTheLimitsAreAlwaysAllowedForEve
         anchor ? *anchor : (s.history.empty() ? s.space.min : s.history.back().setting);
     // Declared points may also step from the last applied setting (where the subject is now).
     const double applied = s.history.empty() ? reference : s.history.back().setting;
-    const double z = NormalQuantile(1.0 - s.spec.epsilon);
+    // The shipped confidence rule's multiplier (its formula: GridSafeSetTest.ConfidenceMultipliers).
+    const double z =
+        AdmetsConfidence().Multiplier(s.spec.epsilon, static_cast<int>(s.history.size()));
     std::vector<char> in_limits(static_cast<std::size_t>(m.size())),
         declared(static_cast<std::size_t>(m.size())), certified(static_cast<std::size_t>(m.size()));
     bool any_declared = false, any_certified = false;

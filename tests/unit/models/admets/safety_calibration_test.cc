@@ -54,7 +54,8 @@ struct Pooled {
 // One trial of `steps` proposals on each of `rats` synthetic rats (rat r drawn from
 // std::mt19937_64(DeriveSeed(seed, r)), its trial seeded by DeriveSeed(seed, r) as well).
 Pooled RunOnSyntheticRats(const std::string& policy_name, double epsilon, int rats, int steps,
-                          std::uint64_t seed, const AdmetsSurrogate::Options& surrogate) {
+                          std::uint64_t seed, const AdmetsSurrogate::Options& surrogate,
+                          const policy::ConfidenceOptions& confidence = AdmetsConfidence()) {
   const std::unique_ptr<policy::Policy> policy = policy::MakeBaselinePolicy(policy_name);
   EXPECT_NE(policy, nullptr) << policy_name;
   Pooled out;
@@ -70,6 +71,7 @@ Pooled RunOnSyntheticRats(const std::string& policy_name, double epsilon, int ra
     o.seed = rat_seed;
     o.epsilon = epsilon;
     o.surrogate = surrogate;
+    o.confidence = confidence;
     ReplaySummary s;
     const std::optional<ReplayResult> res = RunReplay(rat, *policy, o, &s);
     if (!res) {
@@ -95,8 +97,9 @@ TEST(SafetyCalibrationTest, UnsafeShareOnSyntheticRatsStaysWithinEpsilonPlusSlac
   constexpr int kSteps = 15;
   for (double epsilon : {0.05, 0.1, 0.2}) {
     for (const char* name : {"uncertainty", "bao", "safeopt"}) {
-      const Pooled p =
-          RunOnSyntheticRats(name, epsilon, kRats, kSteps, /*seed=*/20261213, {});
+      // The plain Gaussian rule is calibrated pooled; the shipped rule is more cautious still.
+      const Pooled p = RunOnSyntheticRats(name, epsilon, kRats, kSteps, /*seed=*/20261213, {},
+                                          policy::ConfidenceOptions{});
       ASSERT_GT(p.proposals, kRats * kSteps / 2) << name << " proposed too little to test";
       const int bound = BinomialUpperQuantile(p.proposals, epsilon, 0.001);
       EXPECT_LE(p.unsafe, bound)
@@ -111,10 +114,81 @@ TEST(SafetyCalibrationTest, UnsafeShareOnSyntheticRatsStaysWithinEpsilonPlusSlac
 TEST(SafetyCalibrationTest, MapRefitIsOverConfidentAtFivePercent) {
   AdmetsSurrogate::Options refit;
   refit.refit_hyperparameters = true;
-  const Pooled p = RunOnSyntheticRats("bao", 0.05, 700, 15, /*seed=*/20261213, refit);
+  const Pooled p = RunOnSyntheticRats("bao", 0.05, 700, 15, /*seed=*/20261213, refit,
+                                      policy::ConfidenceOptions{});
   ASSERT_GT(p.proposals, 0);
   EXPECT_GT(p.unsafe, BinomialUpperQuantile(p.proposals, 0.05, 0.001))
       << p.unsafe << " of " << p.proposals;
+}
+
+// Per subject: rat r (of 700, seed 20261213) replayed for 4 trials; among its certified
+// proposals (declared ones are the clinician's, not the model's promise), the unsafe count must
+// be within the 95 % quantile of Binomial(n_r, ε). Returns the share of rats (with at least one
+// certified proposal) where it is.
+double PerSubjectWithinSlack(const std::string& policy_name, double epsilon,
+                             const policy::ConfidenceOptions& confidence) {
+  const std::unique_ptr<policy::Policy> policy = policy::MakeBaselinePolicy(policy_name);
+  int scored = 0, within = 0;
+  for (int r = 0; r < 700; ++r) {
+    const std::uint64_t rat_seed = eval::DeriveSeed(20261213, static_cast<std::uint64_t>(r));
+    std::mt19937_64 rng(rat_seed);
+    const SyntheticSubject rat("synthetic-" + std::to_string(r),
+                               SampleSyntheticRat(SyntheticRatOptions{}, rng));
+    ReplayOptions o;
+    o.trials = 4;
+    o.seed = rat_seed;
+    o.epsilon = epsilon;
+    o.confidence = confidence;
+    ReplaySummary s;
+    const std::optional<ReplayResult> res = RunReplay(rat, *policy, o, &s);
+    if (!res) continue;  // no true safe optimum: nothing to score
+    int n = 0, unsafe = 0;
+    for (const ReplayTrial& t : res->trajectories) {
+      for (const ReplayStep& st : t.steps) {
+        if (st.safety_basis != "certified") continue;
+        ++n;
+        unsafe += st.unsafe ? 1 : 0;
+      }
+    }
+    if (n == 0) continue;
+    ++scored;
+    within += unsafe <= BinomialUpperQuantile(n, epsilon, 0.05) ? 1 : 0;
+  }
+  return scored > 0 ? static_cast<double>(within) / scored : 0.0;
+}
+
+// The per-subject target: the promise holds within binomial slack on >= 95 % of the
+// synthetic subjects. Measured (docs/decisions/safety.md): bao 95.8 %, uncertainty 97.1 %,
+// safeopt 98.3 % with the shipped rule.
+TEST(SafetyCalibrationTest, ShippedRuleHoldsPerSubjectOnNinetyFivePercentOfSyntheticRats) {
+  for (const char* name : {"bao", "uncertainty", "safeopt"}) {
+    EXPECT_GE(PerSubjectWithinSlack(name, 0.05, AdmetsConfidence()), 0.95) << name;
+  }
+}
+
+// What it replaces: with z = Φ⁻¹(1 − ε) alone (calibrated pooled), bao keeps the promise on only
+// 79.6 % of the rats, and the Student-t quantile on 84.1 %.
+TEST(SafetyCalibrationTest, GaussianAndStudentTRulesFailPerSubject) {
+  EXPECT_LT(PerSubjectWithinSlack("bao", 0.05, policy::ConfidenceOptions{}), 0.90);
+  policy::ConfidenceOptions t;
+  t.quantile = policy::ConfidenceOptions::Quantile::kStudentT;
+  EXPECT_LT(PerSubjectWithinSlack("bao", 0.05, t), 0.90);
+}
+
+TEST(SafetyCalibrationTest, TheShippedRuleIsEverywhere) {
+  const policy::ConfidenceOptions c = AdmetsConfidence();
+  EXPECT_EQ(c.quantile, policy::ConfidenceOptions::Quantile::kGrowingBeta);
+  EXPECT_DOUBLE_EQ(c.beta_scale, 0.35);
+  EXPECT_FALSE(c.monotone);
+  const policy::SafetyLimits service = LimitsFromSpec(SafetySpec{}, AmplitudeSpace{});
+  EXPECT_EQ(service.confidence.quantile, c.quantile);
+  EXPECT_DOUBLE_EQ(service.confidence.beta_scale, c.beta_scale);
+  const ReplayOptions replay;  // the replay, the bench and training (ReplayOptions::limits())
+  EXPECT_EQ(replay.limits().confidence.quantile, c.quantile);
+  EXPECT_DOUBLE_EQ(replay.limits().confidence.beta_scale, c.beta_scale);
+  // The error metric's safe set stays on the plain rule.
+  EXPECT_EQ(replay.metric_limits().confidence.quantile,
+            policy::ConfidenceOptions::Quantile::kGaussian);
 }
 
 TEST(SafetyCalibrationTest, DefaultSurrogateHoldsTheSafeOptPriorMeans) {
