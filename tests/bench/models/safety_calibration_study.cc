@@ -30,7 +30,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <fstream>
 #include <limits>
 #include <memory>
 #include <random>
@@ -45,6 +44,7 @@
 #include "models/admets/rat_twin.h"
 #include "models/admets/subject.h"
 #include "models/admets/synthetic_rat.h"
+#include "tests/shared_data.h"
 
 namespace {
 
@@ -136,7 +136,7 @@ int main(int argc, char** argv) {
   std::string quantile = "admets", safe_settings = "seeds";
   double safe_below = std::numeric_limits<double>::quiet_NaN(), max_step = 1.0;
   std::vector<std::string> policies = {"uncertainty", "bao", "safeopt"};
-  std::string dataset = std::string(SAFETUNE_SHARED_DIR) + "/data/rats/amplitude_ds_6rats.csv";
+  std::string dataset = shared_data::SixRatsCsvPath();
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     const char* v = argv[i + 1];
@@ -171,11 +171,13 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "unknown quantile %s\n", quantile.c_str());
     return 2;
   }
-  std::ifstream in(dataset);
-  std::stringstream text;
-  text << in.rdbuf();
+  const std::optional<std::string> text = shared_data::ReadFile(dataset);
+  if (!text) {
+    std::fprintf(stderr, "%s (or pass --dataset FILE)\n", shared_data::Absent(dataset).c_str());
+    return 1;
+  }
   DatasetSummary ds;
-  const std::optional<Dataset> data = ParseDatasetCsv(text.str(), DatasetOptions{}, &ds);
+  const std::optional<Dataset> data = ParseDatasetCsv(*text, DatasetOptions{}, &ds);
   if (!data) {
     std::fprintf(stderr, "%s: %s\n", dataset.c_str(), ds.message.c_str());
     return 1;
