@@ -493,6 +493,7 @@ nlohmann::json ToJson(const PolicyBenchResult& r) {
                          {"stopped_trials", s.stopped_trials},
                          {"declared_proposals", s.declared_proposals},
                          {"trials_without_anchor", s.trials_without_anchor},
+                         {"trials_without_unsafe", s.trials_without_unsafe},
                          {"info_gain_per_step", s.info_gain_per_step}};
     if (!s.trajectories.empty()) {
       js["p_no_unsafe"] = static_cast<double>(no_unsafe) / s.trajectories.size();

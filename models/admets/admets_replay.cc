@@ -228,6 +228,7 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
     unsafe_total += tr.unsafe_count;
     result.proposals += static_cast<int>(tr.steps.size());
     result.stopped_trials += tr.stop_reason.empty() ? 0 : 1;
+    result.trials_without_unsafe += tr.unsafe_count == 0 ? 1 : 0;
     result.trials_without_anchor +=
         std::any_of(tr.steps.begin(), tr.steps.end(),
                     [](const ReplayStep& st) { return !st.safe_anchor; })
@@ -307,6 +308,7 @@ nlohmann::json ToJson(const ReplayResult& r) {
           {"stopped_trials", r.stopped_trials},
           {"declared_proposals", r.declared_proposals},
           {"trials_without_anchor", r.trials_without_anchor},
+          {"trials_without_unsafe", r.trials_without_unsafe},
           {"info_gain_per_step", r.info_gain_per_step},
           {"trajectories", std::move(trajectories)}};
 }

@@ -108,6 +108,7 @@ struct ReplayResult {
   int stopped_trials = 0;            // trials ended by a no-safe-setting proposal
   int declared_proposals = 0;        // proposals at a declared-safe setting
   int trials_without_anchor = 0;     // trials with a proposal made without a safe anchor
+  int trials_without_unsafe = 0;     // trials none of whose proposals had true DS < threshold
   std::vector<double> info_gain_per_step;  // mean over trials after step t (carried forward)
   std::vector<ReplayTrial> trajectories;
 };
@@ -132,7 +133,7 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
 // {"subject", "policy", "trials", "steps", "seed", "info_gain", "info_gain_ci95": [lo, hi],
 //  "info_gain_pooled", "initial_error",
 //  "final_error", "da_regret", "unsafe_rate", "decision_ms_median", "true_optimum",
-//  "stopped_trials", "declared_proposals", "trials_without_anchor", "info_gain_per_step", "trajectories": [{"seed", "initial_error",
+//  "stopped_trials", "declared_proposals", "trials_without_anchor", "trials_without_unsafe", "info_gain_per_step", "trajectories": [{"seed", "initial_error",
 //  "final_error", "info_gain", "da_regret", "unsafe_count", "stop_reason", "steps": [{...}]}]}.
 // Means over trials; every number is finite.
 nlohmann::json ToJson(const ReplayResult& r);

@@ -139,6 +139,10 @@ TEST(AdmetsReplayTest, EveryProposalRespectsTheLimits) {
       }
       EXPECT_EQ(t.steps.size() < 15u, !t.stop_reason.empty());
     }
+    int without_unsafe = 0;
+    for (const ReplayTrial& t : r->trajectories) without_unsafe += t.unsafe_count == 0 ? 1 : 0;
+    EXPECT_EQ(r->trials_without_unsafe, without_unsafe);
+    EXPECT_EQ(ToJson(*r).at("trials_without_unsafe").get<int>(), without_unsafe);
   }
 }
 
