@@ -698,6 +698,13 @@ paths:
         **Risk budget.** With `safety.session_risk` δ set, the chance constraint of each
         suggestion is decided at ε_t (see `SafetySpec.session_risk`) and `provenance.risk`
         reports what it spent and what is left; declared-safe suggestions spend nothing.
+
+        **Confidence rule (admets).** A point is certified when μ − z_n σ >= threshold with
+        z_n = max(Φ⁻¹(1 − ε), sqrt(0.35 · 2 log(n²π²/(6ε)))), n = the session's observations
+        (z 2.00 after three, 2.55 after 18 at ε = 0.05): a SafeOpt-style β_t that keeps the
+        per-decision promise per subject, not only on average over subjects
+        (docs/decisions/safety.md). So a certified point's `probability_safe` is at least
+        1 − ε, usually more.
       parameters:
         - $ref: '#/components/parameters/RequestId'
         - $ref: '#/components/parameters/IdempotencyKey'
