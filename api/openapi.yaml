@@ -906,7 +906,7 @@ paths:
       summary: The session's model on the grid, for plots (ADMETS sessions).
       description: |
         The same GP fit (same data, same seed) the next suggestion uses: per grid amplitude the
-        posterior mean and latent std of DS, the band `mean ± z·std` with `z = Φ⁻¹(1 − ε)`,
+        posterior mean and latent std of DS, the band `mean ± z·std` with the confidence rule's `z` (ADMETS: z_n, see the suggestion route),
         the probability of safety `Φ((mean − threshold)/std)`, whether the point is in the
         model's safe set (chance constraint and hard maximum), the points also within the
         maximum step of the last safe setting (`allowed`), and the current estimate of the safe
@@ -1877,7 +1877,7 @@ components:
         grid: {type: array, items: {type: number}, description: Amplitudes in V.}
         mean: {type: array, items: {type: number}, description: Posterior mean of DS.}
         std: {type: array, items: {type: number}, description: Latent posterior std of DS.}
-        z: {type: number, description: 'Φ⁻¹(1 − ε).'}
+        z: {type: number, description: 'The confidence rule''s multiplier (ADMETS: max(Φ⁻¹(1 − ε), sqrt(0.35 · 2 log(n²π²/(6ε)))), n observations).'}
         lower: {type: array, items: {type: number}, description: mean − z·std.}
         upper: {type: array, items: {type: number}, description: mean + z·std.}
         probability_safe: {type: array, items: {type: number}}

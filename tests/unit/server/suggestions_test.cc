@@ -8,6 +8,8 @@
 
 #include <gtest/gtest.h>
 
+#include "models/admets/admets_surrogate.h"
+
 #include "engine/safety/normal.h"
 #include "models/admets/admets_policies.h"
 #include "models/admets/synthetic_rat.h"
@@ -475,7 +477,8 @@ TEST_F(SuggestionsTest, PosteriorOnTheGrid) {
   ASSERT_EQ(r.status, 200) << r.body;
   const json p = Body(r);
   ASSERT_EQ(p.at("grid").size(), 81u);
-  EXPECT_NEAR(p.at("z").get<double>(), engine_z(0.1), 1e-12);
+  // The ADMETS confidence rule's z for 4 observations (docs/decisions/safety.md).
+  EXPECT_NEAR(p.at("z").get<double>(), admets::AdmetsConfidence().Multiplier(0.1, 4), 1e-12);
   const double z = p.at("z");
   std::size_t safe_count = 0;
   for (std::size_t g = 0; g < 81; ++g) {
