@@ -81,7 +81,9 @@ TEST(GroupCommitter, AFailingJobIsRolledBackAloneAndGetsItsOwnException) {
         committer.Run<int>([i](Connection& c) {
           Insert(c, i);
           if (i % 3 == 0) throw std::invalid_argument("job " + std::to_string(i));
-          if (i == 5) Insert(c, 1);  // a constraint violation after a write of its own
+          if (i == 5) Insert(c, 100);  // a constraint violation after a write of its own (100 is
+          // committed by the holder's batch, so this fails whatever order jobs 1-6 run in;
+          // inserting 1 failed only when job 1 had run first)
           return i;
         });
       } catch (const std::invalid_argument&) {
