@@ -7,6 +7,7 @@ target_link_libraries(safetune_models
   PRIVATE safetune_warnings safetune_sanitizers OpenSSL::Crypto)
 
 target_sources(safetune_models PRIVATE
+  ${CMAKE_CURRENT_SOURCE_DIR}/advisor.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/model_type.cc)
 
 foreach(area admets aircraft)

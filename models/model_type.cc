@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "models/admets/admets_model_type.h"
+#include "models/advisor.h"
 
 namespace safetune {
 
@@ -32,6 +33,22 @@ SafetySpec SafetySpec::FromStored(const nlohmann::json& j) {
     s.session_risk = j.at("session_risk").get<double>();
   if (j.contains("planned_steps")) s.planned_steps = j.at("planned_steps").get<int>();
   return s;
+}
+
+SessionConfig ModelType::ParseStoredConfig(const std::string& space_json,
+                                           const std::string& safety_json, double lambda) const {
+  SessionConfig c;
+  c.space = nlohmann::json::parse(space_json);
+  c.safety = SafetySpec::FromStored(nlohmann::json::parse(safety_json));
+  c.lambda = lambda;
+  return c;
+}
+
+ModelType::AdvisorLoad ModelType::LoadAdvisor(const std::filesystem::path& artifacts_dir) const {
+  AdvisorLoad load;
+  load.log_message = "model type '" + std::string(name()) + "' has no advisor on this server";
+  load.log_fields = {{"models", artifacts_dir.string()}};
+  return load;
 }
 
 ModelTypeRegistry ModelTypeRegistry::BuiltIn() {

@@ -8,6 +8,7 @@
 // ("space.amplitude.max", "safety.epsilon", "setting.amplitude") and saying what is wrong.
 #pragma once
 
+#include <filesystem>
 #include <memory>
 #include <optional>
 #include <string>
@@ -29,6 +30,8 @@ struct FieldError {
   // "invalid_type"); empty means the generic code of `kind`.
   std::string code = "";
 };
+
+class Advisor;  // models/advisor.h
 
 // The safety specification of a session, common to every model type.
 struct SafetySpec {
@@ -91,6 +94,28 @@ class ModelType {
                                FieldError* error) const = 0;
   // A measured outcome, e.g. {"ds": 0.3}.
   virtual bool ValidateOutcome(const nlohmann::json& outcome, FieldError* error) const = 0;
+
+  // The configuration of a stored session (space and safety as ValidateSessionConfig normalized
+  // them, and lambda). Default: the space as stored and SafetySpec::FromStored. Throws
+  // nlohmann::json::exception on a malformed document (stored data is written by the server).
+  virtual SessionConfig ParseStoredConfig(const std::string& space_json,
+                                          const std::string& safety_json, double lambda) const;
+
+  // The policies a session may name (empty: none is selectable), and the one it gets otherwise.
+  // Known without any trained artifact, so sessions are validated on a server without models.
+  virtual std::vector<std::string> PolicyNames() const { return {}; }
+  virtual std::string DefaultPolicy() const { return ""; }
+
+  // The type's advisor over the trained artifacts in `artifacts_dir` (models/<name>), with what
+  // the operator should be told about them.
+  struct AdvisorLoad {
+    std::unique_ptr<const Advisor> advisor;  // null: this type has no advisor on this server
+    bool warning = false;                     // log_message is a warning, not information
+    std::string log_message;
+    nlohmann::json log_fields = nlohmann::json::object();
+  };
+  // Default: no advisor (the type's sessions answer 503 models_unavailable to suggestions).
+  virtual AdvisorLoad LoadAdvisor(const std::filesystem::path& artifacts_dir) const;
 };
 
 // The model types this build can run, by name. The registry owns them; it is immutable after

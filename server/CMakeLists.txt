@@ -19,12 +19,19 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/api/access_recorder.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/api.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/api_types.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/dto.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/json_input.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/metrics.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/observation_routes.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/ops_routes.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/rate_limits.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/page_token.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/replay_routes.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/request_params.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/router.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/scope.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/session_routes.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/api/suggestion_routes.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/api/text.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/args.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/commands.cc
@@ -35,8 +42,12 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/token_issuer.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/http/server.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/log.cc
-  ${CMAKE_CURRENT_SOURCE_DIR}/service/admets_advisor.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/service/advisor_registry.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/service/ask_service.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/service/crypto.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/service/domain_error.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/service/session_service.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/service/utc_time.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/backup.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/database.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/group_commit.cc

@@ -1,4 +1,5 @@
 target_sources(safetune_models PRIVATE
+  ${CMAKE_CURRENT_SOURCE_DIR}/admets_advisor.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/admets_bench.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/admets_model_type.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/admets_policies.cc

@@ -8,6 +8,9 @@
 #include <string>
 #include <vector>
 
+#include "models/admets/admets_advisor.h"
+#include "models/admets/admets_policies.h"
+
 namespace safetune::admets {
 
 namespace {
@@ -356,6 +359,36 @@ bool AdmetsModelType::ValidateOutcome(const nlohmann::json& outcome, FieldError*
   }
   double ds = 0.0;
   return ReadOptionalNumber(outcome, "ds", "outcome", -1.0, 1.0, &ds, error);
+}
+
+std::vector<std::string> AdmetsModelType::PolicyNames() const {
+  std::vector<std::string> names;
+  for (std::string_view n : AdmetsPolicyNames()) names.emplace_back(n);
+  return names;
+}
+
+std::string AdmetsModelType::DefaultPolicy() const { return std::string(kDefaultAdmetsPolicy); }
+
+ModelType::AdvisorLoad AdmetsModelType::LoadAdvisor(
+    const std::filesystem::path& artifacts_dir) const {
+  AdvisorLoad load;
+  std::string why;
+  std::optional<AdmetsArtifacts> artifacts = LoadAdmetsArtifacts(artifacts_dir, &why);
+  if (!artifacts) {
+    load.warning = true;
+    load.log_message = "ADMETS models not loaded: suggestions need them";
+    load.log_fields = {{"models", artifacts_dir.parent_path().string()}, {"error", why}};
+  } else if (artifacts->acquisition == nullptr) {
+    load.warning = true;
+    load.log_message = "no acquisition artifact: policy 'meta' is unavailable";
+    load.log_fields = {{"models", artifacts_dir.string()}};
+  } else {
+    load.log_message = "models loaded";
+    load.log_fields = {{"models", artifacts_dir.string()},
+                       {"acquisition_sha256", artifacts->acquisition_sha256}};
+  }
+  load.advisor = std::make_unique<AdmetsAdvisor>(std::move(artifacts), why);
+  return load;
 }
 
 }  // namespace safetune::admets

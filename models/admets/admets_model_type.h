@@ -35,6 +35,11 @@ class AdmetsModelType final : public ModelType {
   bool ValidateSetting(const SessionConfig& config, const nlohmann::json& setting,
                        FieldError* error) const override;
   bool ValidateOutcome(const nlohmann::json& outcome, FieldError* error) const override;
+  std::vector<std::string> PolicyNames() const override;
+  std::string DefaultPolicy() const override;
+  // An AdmetsAdvisor over admets::LoadAdmetsArtifacts(artifacts_dir), always: when the directory
+  // cannot be read it serves the policies that need no artifact, and the warning says why.
+  AdvisorLoad LoadAdvisor(const std::filesystem::path& artifacts_dir) const override;
 
   // The space stored in a validated SessionConfig.
   static AmplitudeSpace SpaceOf(const SessionConfig& config);

@@ -67,5 +67,7 @@ std::unique_ptr<policy::Policy> MakeAdmetsPolicy(std::string_view name,
 
 // Every name MakeAdmetsPolicy knows, in a fixed order (meta first, random last).
 const std::vector<std::string_view>& AdmetsPolicyNames();
+// The policy of a session that names none.
+inline constexpr std::string_view kDefaultAdmetsPolicy = "meta";
 
 }  // namespace safetune::admets

@@ -14,10 +14,13 @@
 // they answer from the HealthProbe's last result (store/health_probe.h). Without an attached
 // probe /readyz is 503 and /metrics has no database gauges.
 //
-// The suggestion, posterior and replay routes need the ADMETS advisor (the trained artifacts,
-// loaded once at startup); without one they answer 503 `models_unavailable`.
+// The routes live in one file per resource (routes.h): each decodes its DTO (dto.h), calls a
+// service (server/service/session_service.h, ask_service.h) and renders the result. The
+// suggestion, posterior and replay routes ask the Advisor of the session's model type (the
+// trained artifacts, loaded once at startup: service/advisor_registry.h); a model type without
+// one answers 503 `models_unavailable` naming the type.
 //
-//   Api api(*db, registry, metrics, {.auth = AuthMode::kToken}, &advisor);
+//   Api api(*db, registry, metrics, {.auth = AuthMode::kToken}, advisors);
 //   ApiResponse r = api.Handle(request);
 #pragma once
 
@@ -33,8 +36,12 @@
 #include "server/api/metrics.h"
 #include "server/api/rate_limits.h"
 #include "server/api/router.h"
+#include "server/api/routes.h"
 #include "server/api/scope.h"
-#include "server/service/admets_advisor.h"
+#include "server/service/advisor_registry.h"
+#include "server/service/ask_service.h"
+#include "server/service/session_service.h"
+#include "server/service/utc_time.h"
 #include "server/store/database.h"
 #include "server/store/group_commit.h"
 #include "server/store/health_probe.h"
@@ -70,28 +77,14 @@ struct ApiOptions {
   bool IsValid(std::string* why) const;
 };
 
-struct Principal {
-  std::int64_t id = 0;
-  std::string name;
-  Scope scope = Scope::kAdmin;
-  std::string token_id;  // empty with AuthMode::kNone
-};
-
-// What an Api route's table entry says beyond method, pattern, execution and scope.
-struct RouteExtras {
-  bool accepts_csv = false;
-  // Audit action of a successful read of a session's data ("session.read"); null: none.
-  const char* read_audit = nullptr;
-};
-
-class Api {
+class Api : private RouteSink {
  public:
-  // Does NOT take ownership; all three must outlive the Api.
-  // `advisor` may be null (no models loaded); it must outlive the Api otherwise.
+  // Does NOT take ownership; all three must outlive the Api. `advisors` is copied (it shares
+  // its advisors, which must outlive the Api when added unowned); empty: no models loaded.
   Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics, ApiOptions options,
-      const service::AdmetsAdvisor* advisor = nullptr);
+      service::AdvisorRegistry advisors = {});
 
-  ~Api();
+  ~Api() override;
 
   ApiResponse Handle(const ApiRequest& request);
   bool NeedsWorker(const ApiRequest& request) const;
@@ -107,20 +100,14 @@ class Api {
   void Shutdown() { recorder_.Stop(); }
 
  private:
-  struct Call {
-    const ApiRequest& request;
-    const RouteParams& params;
-    Principal principal;
-  };
-  using Method = ApiResponse (Api::*)(const Call&);
   struct RouteSpec {
     std::optional<Scope> scope;  // std::nullopt: public (no token)
-    Method handler = nullptr;
+    RouteHandler handler;
     RouteExtras extras;
   };
-  static constexpr std::optional<Scope> kPublic = std::nullopt;
-  void AddRoute(const std::string& method, const std::string& pattern, Execution exec,
-                std::optional<Scope> scope, Method handler, RouteExtras extras = {});
+  // RouteSink: the route files add their routes here.
+  void Add(const std::string& method, const std::string& pattern, Execution exec,
+           std::optional<Scope> scope, RouteHandler handler, RouteExtras extras) override;
   const RouteSpec& SpecOf(const Route& route) const;
   // Authentication, rate, scope, content type, the handler, the read audit. Sets *principal as
   // soon as the token is known to be valid.
@@ -131,45 +118,24 @@ class Api {
   void AuditRead(const RouteSpec& spec, const Call& call);
   SteadyTime Now() const;
 
-  ApiResponse Healthz(const Call& call);
-  ApiResponse Readyz(const Call& call);
-  ApiResponse MetricsText(const Call& call);
-  ApiResponse ListModelTypes(const Call& call);
-  ApiResponse CreateSession(const Call& call);
-  ApiResponse ListSessions(const Call& call);
-  ApiResponse GetSession(const Call& call);
-  ApiResponse PatchSession(const Call& call);
-  ApiResponse ArchiveSession(const Call& call);
-  ApiResponse CreateObservation(const Call& call);
-  ApiResponse ListObservations(const Call& call);
-  ApiResponse CreateSuggestion(const Call& call);
-  ApiResponse ListSuggestions(const Call& call);
-  ApiResponse GetSuggestion(const Call& call);
-  ApiResponse GetSuggestionMilp(const Call& call);
-  ApiResponse GetPosterior(const Call& call);
-  ApiResponse CreateReplay(const Call& call);
-  const service::AdmetsAdvisor& RequireAdvisor() const;
-
   store::Database& db_;
   const ModelTypeRegistry& types_;
   Metrics& metrics_;
   ApiOptions options_;
   Router router_;
   std::int64_t dev_principal_id_ = 0;
-  const service::AdmetsAdvisor* advisor_ = nullptr;
   store::HealthProbe* health_probe_ = nullptr;
-  std::atomic<int> replays_running_{0};
   // Observation writes share commits (server/store/group_commit.h).
   std::unique_ptr<store::GroupCommitter> committer_;
+  service::SessionService sessions_;
+  service::AskService asks_;
   std::vector<RouteSpec> specs_;  // parallel to router_.routes()
   RateLimiter rate_limiter_;
   AuthFailureLimiter auth_failures_;
   AccessRecorder recorder_;
 };
 
-// "2026-12-13T07:20:00.123Z"
-std::string NowUtc();
-// The same format for now + `seconds`.
-std::string UtcAfter(int seconds);
+using service::NowUtc;
+using service::UtcAfter;
 
 }  // namespace safetune::api

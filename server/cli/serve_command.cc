@@ -9,9 +9,8 @@
 #include "server/cli/commands.h"
 #include "server/cli/token_issuer.h"
 #include "server/http/server.h"
-#include "models/admets/admets_policies.h"
 #include "server/log.h"
-#include "server/service/admets_advisor.h"
+#include "server/service/advisor_registry.h"
 #include "server/store/database.h"
 #include "server/store/health_probe.h"
 
@@ -214,29 +213,25 @@ int RunServe(const std::vector<std::string>& argv) {
             "'local-dev'. Use this only for local development, never with real patients.");
   }
 
-  // The trained artifacts, read once. A missing or unreadable directory does not stop the
-  // server (sessions and observations still work); the routes that need a missing artifact
-  // answer 503 policy_unavailable, and the log says why.
+  // The trained artifacts of every model type, read once from <models>/<type>. A missing or
+  // unreadable directory does not stop the server (sessions and observations still work); the
+  // routes that need a missing artifact answer 503, and the log says why.
   const std::filesystem::path models_dir =
       args->Has("models") ? std::filesystem::path(args->Get("models")) : DefaultModelsDir();
-  std::string models_why;
-  std::optional<admets::AdmetsArtifacts> artifacts =
-      admets::LoadAdmetsArtifacts(models_dir / "admets", &models_why);
-  if (!artifacts) {
-    LogWarn("ADMETS models not loaded: suggestions need them",
-            {{"models", models_dir.string()}, {"error", models_why}});
-  } else if (artifacts->acquisition == nullptr) {
-    LogWarn("no acquisition artifact: policy 'meta' is unavailable",
-            {{"models", (models_dir / "admets").string()}});
-  } else {
-    LogInfo("models loaded", {{"models", (models_dir / "admets").string()},
-                              {"acquisition_sha256", artifacts->acquisition_sha256}});
-  }
-  const service::AdmetsAdvisor advisor(std::move(artifacts), models_why);
-
   const ModelTypeRegistry registry = ModelTypeRegistry::BuiltIn();
+  std::vector<service::AdvisorRegistry::LoadNote> notes;
+  service::AdvisorRegistry advisors = service::AdvisorRegistry::Load(registry, models_dir, &notes);
+  for (service::AdvisorRegistry::LoadNote& note : notes) {
+    note.fields["model_type"] = note.model_type;
+    if (note.warning) {
+      LogWarn(note.message, note.fields);
+    } else {
+      LogInfo(note.message, note.fields);
+    }
+  }
+
   api::Metrics metrics;
-  api::Api api(*db, registry, metrics, api_options, &advisor);
+  api::Api api(*db, registry, metrics, api_options, std::move(advisors));
   // Readiness and the database gauges, probed off the request path (store/health_probe.h).
   store::HealthProbe probe(*db, {});
   probe.Start();

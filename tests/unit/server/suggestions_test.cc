@@ -12,7 +12,7 @@
 #include "models/admets/admets_policies.h"
 #include "models/admets/synthetic_rat.h"
 #include "server/api/api.h"
-#include "server/service/admets_advisor.h"
+#include "models/admets/admets_advisor.h"
 
 namespace safetune::api {
 namespace {
@@ -25,11 +25,11 @@ double engine_z(double epsilon) { return NormalQuantile(1.0 - epsilon); }
 const std::string kModelsDir = std::string(SAFETUNE_SOURCE_DIR) + "/models/admets";
 
 // The artifacts are read once for the whole test program (as the server does at startup).
-const service::AdmetsAdvisor& SharedAdvisor() {
-  static const service::AdmetsAdvisor* advisor = [] {
+const admets::AdmetsAdvisor& SharedAdvisor() {
+  static const admets::AdmetsAdvisor* advisor = [] {
     std::string why;
     std::optional<admets::AdmetsArtifacts> art = admets::LoadAdmetsArtifacts(kModelsDir, &why);
-    return new service::AdmetsAdvisor(std::move(art), why);
+    return new admets::AdmetsAdvisor(std::move(art), why);
   }();
   return *advisor;
 }
@@ -44,7 +44,8 @@ class SuggestionsTest : public ::testing::Test {
     std::string why;
     db_ = store::Database::Open({.path = path}, &why);
     ASSERT_TRUE(db_) << why;
-    api_ = std::make_unique<Api>(*db_, registry_, metrics_, options, &SharedAdvisor());
+    api_ = std::make_unique<Api>(*db_, registry_, metrics_, options,
+                                 service::AdvisorRegistry::Unowned({&SharedAdvisor()}));
   }
 
   ApiResponse Call(const std::string& method, const std::string& target,
@@ -256,7 +257,7 @@ TEST_F(SuggestionsTest, AskStoresOnePendingSuggestionWithItsProvenance) {
   EXPECT_EQ(p.at("policy"), "bao");
   EXPECT_EQ(p.at("observation_count"), 3);
   EXPECT_EQ(p.at("last_safe_setting"), 1.0);
-  EXPECT_EQ(p.at("seed"), service::AdmetsAdvisor::SeedFor(
+  EXPECT_EQ(p.at("seed"), admets::AdmetsAdvisor::SeedFor(
                               {.session_id = s, .session_seed = 11, .observation_count = 3}));
   EXPECT_GE(p.at("predicted").at("probability_safe").get<double>(), 0.95 - 1e-12);
   EXPECT_GT(p.at("predicted").at("ds_std").get<double>(), 0.0);

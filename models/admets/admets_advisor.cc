@@ -1,4 +1,4 @@
-#include "server/service/admets_advisor.h"
+#include "models/admets/admets_advisor.h"
 
 #include <algorithm>
 #include <chrono>
@@ -6,9 +6,11 @@
 
 #include "engine/eval/metrics.h"
 #include "engine/safety/normal.h"
+#include "models/admets/admets_replay.h"
 #include "models/admets/admets_surrogate.h"
+#include "models/admets/rat_twin.h"
 
-namespace safetune::service {
+namespace safetune::admets {
 
 namespace {
 
@@ -83,6 +85,12 @@ AdmetsAdvisor::AdmetsAdvisor(std::optional<admets::AdmetsArtifacts> artifacts,
   if (artifacts_) artifact_sha256_ = artifacts_->acquisition_sha256;
 }
 
+std::string UnknownPolicyMessage(const std::string& name) {
+  std::string names;
+  for (std::string_view n : AdmetsPolicyNames()) names += " " + std::string(n);
+  return "unknown policy '" + name + "' (one of:" + names + ")";
+}
+
 bool AdmetsAdvisor::IsKnownPolicy(const std::string& name) {
   const auto& names = admets::AdmetsPolicyNames();
   return std::find(names.begin(), names.end(), name) != names.end();
@@ -151,7 +159,7 @@ policy::SafetyLimits AdmetsAdvisor::DecisionLimits(const AdviceInput& input,
   return limits;
 }
 
-Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
+Advice AdmetsAdvisor::SuggestFor(const AdviceInput& input) const {
   Advice a;
   const auto start = std::chrono::steady_clock::now();
   admets::AdmetsPolicyOptions po;
@@ -180,6 +188,8 @@ Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
   const policy::Proposal proposal = p->Propose(f.history, f.surrogate->model(), limits, options);
   const auto stop = std::chrono::steady_clock::now();
   const std::optional<double> last_safe = policy::LastSafeSetting(f.history, limits.threshold);
+  const double propose_ms = std::chrono::duration<double, std::milli>(stop - propose_start).count();
+  a.stages = {{"gp_fit", f.fit_ms / 1000.0}, {"propose", propose_ms / 1000.0}};
 
   a.provenance = {
       {"policy", input.policy},
@@ -196,7 +206,7 @@ Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
       {"safe_set_size", proposal.safe_set_size},
       {"timing_ms",
        {{"fit", f.fit_ms},
-        {"propose", std::chrono::duration<double, std::milli>(stop - propose_start).count()},
+        {"propose", propose_ms},
         {"total", std::chrono::duration<double, std::milli>(stop - start).count()}}},
   };
   if (risk) {
@@ -236,7 +246,7 @@ Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
     return a;
   }
   a.status = Advice::Status::kOk;
-  a.setting = proposal.setting;
+  a.setting = {{"amplitude", proposal.setting}};
   a.provenance["grid_index"] = proposal.grid_index;
   a.provenance["predicted"] = {{"ds_mean", proposal.predicted_mean},
                                {"ds_std", proposal.predicted_std},
@@ -264,12 +274,13 @@ Advice AdmetsAdvisor::Suggest(const AdviceInput& input) const {
                             {"rows", m.rows},
                             {"binaries", m.binaries}};
     a.lp_text = m.lp_text;
+    a.stages.push_back({"milp_solve", m.solver_seconds});
   }
   return a;
 }
 
-std::optional<json> AdmetsAdvisor::Posterior(const AdviceInput& input, std::string* code,
-                                             std::string* why) const {
+std::optional<json> AdmetsAdvisor::PosteriorFor(const AdviceInput& input, std::string* code,
+                                                std::string* why) const {
   Fitted f;
   if (!Fit(input, &f, why)) {
     *code = "model_failure";
@@ -325,4 +336,130 @@ std::optional<json> AdmetsAdvisor::Posterior(const AdviceInput& input, std::stri
               {"gp", GpJson(f.fit, static_cast<int>(f.history.size()))}};
 }
 
-}  // namespace safetune::service
+std::vector<std::string> AdmetsAdvisor::PolicyNames() const {
+  std::vector<std::string> names;
+  for (std::string_view n : AdmetsPolicyNames()) names.emplace_back(n);
+  return names;
+}
+
+std::string AdmetsAdvisor::DefaultPolicy() const { return std::string(kDefaultAdmetsPolicy); }
+
+PolicyCheck AdmetsAdvisor::CheckPolicy(const std::string& name, double lambda) const {
+  PolicyCheck c;
+  if (!IsKnownPolicy(name)) {
+    c.status = PolicyCheck::Status::kUnknown;
+    c.message = UnknownPolicyMessage(name);
+    c.field = "policy";
+    return c;
+  }
+  std::string why;
+  if (!IsAvailable(name, lambda, &why)) {
+    // An invalid lambda1 is the request's fault; a missing artifact the server's.
+    if (why.find("lambda1") != std::string::npos) {
+      c.status = PolicyCheck::Status::kInvalidParameter;
+      c.message = why;
+      c.field = "lambda1";
+    } else {
+      c.status = PolicyCheck::Status::kUnavailable;
+      c.message = "policy '" + name + "': " + why;
+      c.field = "policy";
+    }
+    return c;
+  }
+  c.status = PolicyCheck::Status::kOk;
+  return c;
+}
+
+AdviceInput AdmetsAdvisor::InputOf(const SessionSnapshot& session) {
+  AdviceInput in;
+  in.session_id = session.session_id;
+  in.session_seed = session.seed;
+  in.policy = session.policy;
+  in.lambda1 = session.config.lambda;
+  in.space = AdmetsModelType::SpaceOf(session.config);
+  in.safety = session.config.safety;
+  in.observation_count = session.observation_count;
+  in.want_lp_text = session.want_lp_text;
+  for (const SessionObservation& o : session.observations) {
+    AdviceObservation a;
+    a.amplitude = o.setting.at("amplitude").get<double>();
+    a.status = o.status;
+    if (o.outcome) a.ds = o.outcome->at("ds").get<double>();
+    in.observations.push_back(a);
+  }
+  // The risk budget's state: what the consumed suggestions spent.
+  for (const json& p : session.consumed_provenance) {
+    ++in.consumed_suggestions;
+    in.risk_spent += RiskSpentBy(p);
+  }
+  return in;
+}
+
+Advice AdmetsAdvisor::Suggest(const SessionSnapshot& session) const {
+  return SuggestFor(InputOf(session));
+}
+
+AdvisorResult AdmetsAdvisor::Posterior(const SessionSnapshot& session) const {
+  AdvisorResult r;
+  std::optional<json> posterior = PosteriorFor(InputOf(session), &r.code, &r.message);
+  if (!posterior) {
+    r.status = AdvisorResult::Status::kModelFailure;
+    r.field = "observations";
+    return r;
+  }
+  r.status = AdvisorResult::Status::kOk;
+  r.value = std::move(*posterior);
+  return r;
+}
+
+AdvisorResult AdmetsAdvisor::Replay(const ReplayRequest& request) const {
+  AdvisorResult r;
+  Dataset dataset;
+  for (const auto& [subject, rows] : request.subjects) {
+    std::vector<Sample>& samples = dataset.subjects[subject];
+    samples.reserve(rows.size());
+    for (const SessionObservation& o : rows) {
+      samples.push_back({o.setting.at("amplitude").get<double>(),
+                         o.outcome ? o.outcome->at("ds").get<double>() : 0.0});
+    }
+  }
+  RatTwinSummary ts;
+  const std::optional<RatTwin> twin =
+      RatTwin::FromDataset(dataset, request.subject, RatTwinOptions{}, &ts);
+  if (!twin) {
+    r.status = AdvisorResult::Status::kInvalidRequest;
+    r.code = "invalid_subject";
+    r.message = ts.BriefReport();
+    r.field = "subject";
+    return r;
+  }
+  AdmetsPolicyOptions po;
+  po.lambda1 = request.lambda;
+  std::string why;
+  std::unique_ptr<policy::Policy> policy = MakePolicy(request.policy, po, &why);
+  if (!policy) {
+    r.status = AdvisorResult::Status::kPolicyUnavailable;
+    r.code = "policy_unavailable";
+    r.message = why;
+    r.field = "policy";
+    return r;
+  }
+  ReplayOptions options;
+  options.steps = request.steps;
+  options.trials = request.trials;
+  options.seed = request.seed;
+  ReplaySummary rs;
+  const std::optional<ReplayResult> result = RunReplay(*twin, *policy, options, &rs);
+  if (!result) {
+    r.status = AdvisorResult::Status::kInvalidRequest;
+    r.code = std::string(ToString(rs.status));
+    r.message = rs.BriefReport();
+    r.field = "subject";
+    return r;
+  }
+  r.status = AdvisorResult::Status::kOk;
+  r.value = ToJson(*result);
+  return r;
+}
+
+}  // namespace safetune::admets

@@ -1,4 +1,4 @@
-// AdmetsAdvisor: what the suggestion and posterior routes ask of the ADMETS model type.
+// AdmetsAdvisor: the ADMETS model type's Advisor (models/advisor.h).
 //
 // The server does no numerics itself (architecture.md): this class only wires a session's stored
 // configuration and history into the functions the replay and the bench use — the GP surrogate
@@ -11,9 +11,11 @@
 // history on every call, so the same stored history gives bit-for-bit the same suggestion after a
 // restart. Thread-safe: every method is const and the artifacts are read-only.
 //
+// The Advisor methods read a SessionSnapshot ({"amplitude"} settings, {"ds"} outcomes) into an
+// AdviceInput, the typed view the numerics use (InputOf), and answer from it.
+//
 //   AdmetsAdvisor advisor(artifacts, "");
-//   AdviceInput in = ...;                        // from the session row and its observations
-//   Advice a = advisor.Suggest(in);
+//   Advice a = advisor.Suggest(snapshot);        // or SuggestFor(AdviceInput)
 //   if (a.status == Advice::Status::kNoSafeSetting) { 409 with a.code / a.message }
 #pragma once
 
@@ -29,9 +31,10 @@
 #include "engine/safety/risk_budget.h"
 #include "models/admets/admets_model_type.h"
 #include "models/admets/admets_policies.h"
+#include "models/advisor.h"
 #include "models/model_type.h"
 
-namespace safetune::service {
+namespace safetune::admets {
 
 // One stored observation as the advisor needs it.
 struct AdviceObservation {
@@ -56,29 +59,30 @@ struct AdviceInput {
   double risk_spent = 0.0;
 };
 
-struct Advice {
-  enum class Status {
-    kOk = 0,
-    kNoSafeSetting = 1,      // fail closed: code "no_safe_setting", reason in message/provenance
-    kPolicyUnavailable = 2,  // the policy's artifact is not loaded (503)
-    kModelFailure = 3,       // the GP cannot be conditioned on the stored data (422)
-    kInvalidInput = 4,       // the policy rejected its inputs (500: a server defect)
-    kSolverFailure = 5,      // the MILP solver failed or its answer failed verification (503)
-  };
-  Status status = Status::kInvalidInput;
-  std::string code;     // machine-readable reason
-  std::string message;  // for a person
-  double setting = 0.0;       // volts, when kOk
-  nlohmann::json provenance;  // when kOk and kNoSafeSetting
-  std::string lp_text;        // meta only; empty otherwise
-  bool IsUsable() const { return status == Status::kOk; }
-};
+// "unknown policy 'x' (one of: meta ... random)".
+std::string UnknownPolicyMessage(const std::string& name);
 
-class AdmetsAdvisor {
+class AdmetsAdvisor final : public Advisor {
  public:
   // `artifacts` may be absent (the directory could not be read): then only the policies that
   // need no artifact are available, and `load_error` explains the rest.
   AdmetsAdvisor(std::optional<admets::AdmetsArtifacts> artifacts, std::string load_error);
+
+  // Advisor.
+  std::string_view model_type() const override { return kModelTypeName; }
+  std::vector<std::string> PolicyNames() const override;
+  std::string DefaultPolicy() const override;
+  PolicyCheck CheckPolicy(const std::string& name, double lambda) const override;
+  Advice Suggest(const SessionSnapshot& session) const override;
+  // {"grid", "mean", ...} as Posterior(AdviceInput) below, or kModelFailure.
+  AdvisorResult Posterior(const SessionSnapshot& session) const override;
+  // admets::ToJson(ReplayResult); kInvalidRequest (field "subject") when the subject cannot
+  // make a twin or the replay fails.
+  AdvisorResult Replay(const ReplayRequest& request) const override;
+
+  // The typed view of a snapshot. Throws nlohmann::json::exception when a stored setting or
+  // outcome is not the {"amplitude"} / {"ds"} ModelType validated (a corrupt database).
+  static AdviceInput InputOf(const SessionSnapshot& session);
 
   // Whether `name` is an ADMETS policy at all (sessions are validated against this).
   static bool IsKnownPolicy(const std::string& name);
@@ -89,15 +93,15 @@ class AdmetsAdvisor {
                                              const admets::AdmetsPolicyOptions& options,
                                              std::string* why) const;
 
-  // The next setting, or why there is none. Never throws for bad data.
-  Advice Suggest(const AdviceInput& input) const;
+  // The next setting ({"amplitude": volts}), or why there is none. Never throws for bad data.
+  Advice SuggestFor(const AdviceInput& input) const;
 
   // The posterior on the grid: {"grid", "mean", "std", "lower", "upper", "z",
   // "probability_safe", "safe", "safe_set", "allowed", "declared_safe", "optimum", "gp", "seed",
   // ...}. "safe" / "safe_set": certified or declared safe, inside the hard limits.
   // std::nullopt and *code/*why when the GP cannot be conditioned.
-  std::optional<nlohmann::json> Posterior(const AdviceInput& input, std::string* code,
-                                          std::string* why) const;
+  std::optional<nlohmann::json> PosteriorFor(const AdviceInput& input, std::string* code,
+                                             std::string* why) const;
 
   // The risk a stored suggestion spent, from its provenance: risk.spends when it was made under
   // a budget; otherwise its epsilon when it was certified (a suggestion stored before
@@ -127,4 +131,4 @@ class AdmetsAdvisor {
   std::string artifact_sha256_;
 };
 
-}  // namespace safetune::service
+}  // namespace safetune::admets

@@ -1,0 +1,42 @@
+#include "models/advisor.h"
+
+namespace safetune {
+
+std::string_view ToString(Advice::Status status) {
+  switch (status) {
+    case Advice::Status::kOk: return "ok";
+    case Advice::Status::kNoSafeSetting: return "no_safe_setting";
+    case Advice::Status::kPolicyUnavailable: return "policy_unavailable";
+    case Advice::Status::kModelFailure: return "model_failure";
+    case Advice::Status::kInvalidInput: return "invalid_input";
+    case Advice::Status::kSolverFailure: return "solver_failure";
+  }
+  return "unknown";
+}
+
+std::string Advice::BriefReport() const {
+  if (IsUsable()) {
+    return "ok: " + setting.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  }
+  return std::string(ToString(status)) + ": " + message;
+}
+
+AdvisorResult Advisor::Posterior(const SessionSnapshot&) const {
+  AdvisorResult r;
+  r.status = AdvisorResult::Status::kUnsupported;
+  r.code = "unsupported";
+  r.message = "model type '" + std::string(model_type()) + "' has no posterior";
+  r.field = "model_type";
+  return r;
+}
+
+AdvisorResult Advisor::Replay(const ReplayRequest&) const {
+  AdvisorResult r;
+  r.status = AdvisorResult::Status::kUnsupported;
+  r.code = "unsupported";
+  r.message = "model type '" + std::string(model_type()) + "' has no replays";
+  r.field = "model_type";
+  return r;
+}
+
+}  // namespace safetune

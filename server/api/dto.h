@@ -1,0 +1,92 @@
+// The request and response bodies of the v1 resources: each request DTO is decoded once, by its
+// FromJson, into a typed value or the ApiError naming the field at fault (style.md anti-pattern
+// 5: contains()/at() only, unknown members are errors). Decoding checks the body's shape; the
+// rules that need the database or the model type (does the session exist, is the setting in the
+// space) are the services' (server/service/).
+//
+// The response renderers (SessionJson, ...) are the one place a stored row becomes JSON.
+//
+//   service::Expected<CreateSessionDto, ApiError> dto = CreateSessionDto::FromJson(body);
+//   if (!dto) throw dto.error();
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "models/advisor.h"
+#include "server/api/api_types.h"
+#include "server/api/router.h"
+#include "server/service/expected.h"
+#include "server/store/repository.h"
+
+namespace safetune::api {
+
+template <typename T>
+using DtoResult = service::Expected<T, ApiError>;
+
+// POST /v1/sessions.
+struct CreateSessionDto {
+  std::string model_type;
+  std::string subject_id;
+  std::optional<std::string> name;
+  std::optional<long long> seed;
+  std::optional<std::string> policy;
+  // Validated by the model type (null when absent).
+  nlohmann::json space;
+  nlohmann::json safety;
+  nlohmann::json lambda;
+  std::vector<unsigned char> body_sha256;  // a named create is idempotent on the same body
+  static DtoResult<CreateSessionDto> FromJson(const nlohmann::json& body);
+};
+
+// PATCH /v1/sessions/{id}: the limits to change.
+struct PatchSessionDto {
+  nlohmann::json safety;
+  static DtoResult<PatchSessionDto> FromJson(const nlohmann::json& body);
+};
+
+// POST /v1/sessions/{id}/observations.
+struct CreateObservationDto {
+  std::string status;  // completed | failed | aborted | adverse
+  std::optional<std::string> suggestion_id;
+  nlohmann::json setting;
+  nlohmann::json outcome;  // null unless has_data
+  bool has_data = false;   // completed and adverse carry an outcome
+  std::vector<unsigned char> body_sha256;  // an Idempotency-Key replay must repeat the body
+  static DtoResult<CreateObservationDto> FromJson(const nlohmann::json& body);
+};
+
+// POST /v1/sessions/{id}/suggestions (the body is optional).
+struct CreateSuggestionDto {
+  std::optional<int> lease_seconds;
+  static DtoResult<CreateSuggestionDto> FromJson(const nlohmann::json& body,
+                                                 int max_lease_seconds);
+};
+
+// POST /v1/replays: parameters from the query (CSV body) or the JSON members, and the dataset.
+struct ReplayDto {
+  // The model type whose datasets this route reads: ADMETS rows {subject, amplitude, ds}, until
+  // /v1/replays takes a model_type (issue 13 item 3).
+  std::string model_type;
+  ReplayRequest request;
+  struct Limits {
+    int max_rows = 20000;
+    int max_proposals = 1000;
+  };
+  // `csv`: the body is text/csv (parameters in the query); otherwise a JSON object with the
+  // parameters and 'rows' or 'csv'.
+  static DtoResult<ReplayDto> FromRequest(const ApiRequest& request, const RouteParams& params,
+                                          bool csv, const Limits& limits);
+};
+
+// Response bodies.
+nlohmann::json SessionJson(const store::SessionRow& row);
+nlohmann::json ObservationJson(const store::ObservationRow& row);
+// `now`: a pending suggestion whose lease ran out before it is shown as expired.
+nlohmann::json SuggestionJson(const store::SuggestionRow& row, const std::string& now);
+
+}  // namespace safetune::api
