@@ -770,7 +770,8 @@ paths:
           $ref: '#/components/responses/TooManyRequests'
         '503':
           description: |
-            `models_unavailable`: the server has no trained models loaded;
+            `models_unavailable`: the server has no trained models of the session's model type
+            (the message names it);
             `policy_unavailable` (`field`: `policy`): the session's policy needs an artifact the
             server did not load (e.g. `meta` without `acquisition.json` under `--models`);
             `solver_failure`: the MILP solver failed or its answer did not verify (fail closed);

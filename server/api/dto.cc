@@ -109,7 +109,9 @@ std::optional<ApiError> DecodeRows(const json& rows, int max_rows, ReplayRequest
   for (std::size_t i = 0; i < rows.size(); ++i) {
     const std::string path = "rows[" + std::to_string(i) + "]";
     const json& r = rows[i];
-    if (!r.is_object()) return ApiError::BadRequest("invalid_type", path + " must be an object", path);
+    if (!r.is_object()) {
+      return ApiError::BadRequest("invalid_type", path + " must be an object", path);
+    }
     if (auto e = RejectUnknown(r, {"subject", "amplitude", "ds"}, path)) return e;
     if (!r.contains("subject") || !r.at("subject").is_string() ||
         CheckIdentifierText(r.at("subject").get_ref<const std::string&>(), 128)) {
@@ -176,7 +178,9 @@ DtoResult<CreateSessionDto> CreateSessionDto::FromJson(const json& body) {
   }
   CreateSessionDto d;
   if (auto e = OptionalString(body, "policy", kMaxIdLength, &d.policy)) return Unexpected(*e);
-  if (auto e = RequireString(body, "model_type", kMaxIdLength, &d.model_type)) return Unexpected(*e);
+  if (auto e = RequireString(body, "model_type", kMaxIdLength, &d.model_type)) {
+    return Unexpected(*e);
+  }
   if (auto e = RequireString(body, "subject_id", kMaxSubjectLength, &d.subject_id)) {
     return Unexpected(*e);
   }

@@ -6,7 +6,7 @@ namespace safetune::api {
 void AddObservationRoutes(RouteSink& sink, const service::SessionService& sessions,
                           const PageLimits& pages) {
   sink.Add("POST", "/v1/sessions/{id}/observations", Execution::kWorker, Scope::kClinician,
-           [&sessions, pages](const Call& c) {
+           [&sessions](const Call& c) {
              const std::string key = IdempotencyKey(c.request);
              const CreateObservationDto dto =
                  Unwrap(CreateObservationDto::FromJson(DecodeBody(c.request)));
@@ -14,7 +14,8 @@ void AddObservationRoutes(RouteSink& sink, const service::SessionService& sessio
                  Unwrap(sessions.Observe(c.actor(), c.path("id"), dto, key));
              ApiResponse r = ApiResponse::Json(o.created ? 201 : 200, ObservationJson(o.row));
              if (o.created) {
-               r.headers.push_back({"Location", "/v1/sessions/" + o.row.session_id + "/observations"});
+               r.headers.push_back(
+                   {"Location", "/v1/sessions/" + o.row.session_id + "/observations"});
              }
              return r;
            });

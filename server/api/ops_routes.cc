@@ -21,7 +21,9 @@ ApiResponse Readyz(store::HealthProbe* probe) {
   }
   const store::HealthProbe::Readiness r = probe->Check(std::chrono::steady_clock::now());
   if (r.ready) return ApiResponse::Json(200, {{"status", "ready"}});
-  if (r.fault != store::StorageFault::kNone || r.stale) throw StorageUnavailable(r.fault, r.message);
+  if (r.fault != store::StorageFault::kNone || r.stale) {
+    throw StorageUnavailable(r.fault, r.message);
+  }
   throw ApiError::Unavailable(r.message, kStorageRetryAfterSeconds);
 }
 

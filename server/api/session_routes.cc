@@ -5,13 +5,15 @@ namespace safetune::api {
 
 void AddSessionRoutes(RouteSink& sink, const service::SessionService& sessions,
                       const PageLimits& pages) {
-  sink.Add("POST", "/v1/sessions", Execution::kWorker, Scope::kClinician, [&sessions, pages](const Call& c) {
-    const CreateSessionDto dto = Unwrap(CreateSessionDto::FromJson(DecodeBody(c.request)));
-    const service::SessionService::Created s = Unwrap(sessions.Create(c.actor(), dto));
-    ApiResponse r = ApiResponse::Json(s.created ? 201 : 200, SessionJson(s.row));
-    if (s.created) r.headers.push_back({"Location", "/v1/sessions/" + s.row.id});
-    return r;
-  });
+  sink.Add("POST", "/v1/sessions", Execution::kWorker, Scope::kClinician,
+           [&sessions](const Call& c) {
+             const CreateSessionDto dto =
+                 Unwrap(CreateSessionDto::FromJson(DecodeBody(c.request)));
+             const service::SessionService::Created s = Unwrap(sessions.Create(c.actor(), dto));
+             ApiResponse r = ApiResponse::Json(s.created ? 201 : 200, SessionJson(s.row));
+             if (s.created) r.headers.push_back({"Location", "/v1/sessions/" + s.row.id});
+             return r;
+           });
   sink.Add(
       "GET", "/v1/sessions", Execution::kWorker, Scope::kRead,
       [&sessions, pages](const Call& c) {
@@ -28,19 +30,19 @@ void AddSessionRoutes(RouteSink& sink, const service::SessionService& sessions,
       {.read_audit = "sessions.list"});
   sink.Add(
       "GET", "/v1/sessions/{id}", Execution::kWorker, Scope::kRead,
-      [&sessions, pages](const Call& c) {
+      [&sessions](const Call& c) {
         RejectUnknownQuery(c.params, {});
         return ApiResponse::Json(200, SessionJson(Unwrap(sessions.Get(c.actor(), c.path("id")))));
       },
       {.read_audit = "session.read"});
   sink.Add("PATCH", "/v1/sessions/{id}", Execution::kWorker, Scope::kClinician,
-           [&sessions, pages](const Call& c) {
+           [&sessions](const Call& c) {
              const PatchSessionDto dto = Unwrap(PatchSessionDto::FromJson(DecodeBody(c.request)));
              return ApiResponse::Json(
                  200, SessionJson(Unwrap(sessions.PatchSafety(c.actor(), c.path("id"), dto))));
            });
   sink.Add("POST", "/v1/sessions/{id}/archive", Execution::kWorker, Scope::kClinician,
-           [&sessions, pages](const Call& c) {
+           [&sessions](const Call& c) {
              RejectUnknownQuery(c.params, {});
              return ApiResponse::Json(
                  200, SessionJson(Unwrap(sessions.Archive(c.actor(), c.path("id")))));

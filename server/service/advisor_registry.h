@@ -38,7 +38,8 @@ class AdvisorRegistry {
   AdvisorRegistry() = default;
   // Every type's advisor, from <models_dir>/<name>; `notes` (may be null) receives one entry per
   // type, for the log.
-  static AdvisorRegistry Load(const ModelTypeRegistry& types, const std::filesystem::path& models_dir,
+  static AdvisorRegistry Load(const ModelTypeRegistry& types,
+                              const std::filesystem::path& models_dir,
                               std::vector<LoadNote>* notes);
 
   // Takes ownership.

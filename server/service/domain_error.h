@@ -17,7 +17,15 @@
 namespace safetune::service {
 
 struct DomainError {
-  enum class Kind { kMalformed, kInvalid, kNotFound, kConflict, kTooLarge, kUnavailable, kInternal };
+  enum class Kind {
+    kMalformed,
+    kInvalid,
+    kNotFound,
+    kConflict,
+    kTooLarge,
+    kUnavailable,
+    kInternal,
+  };
   Kind kind = Kind::kInternal;
   std::string code;
   std::string message;

@@ -65,8 +65,9 @@ Expected<SessionService::Created> SessionService::Create(const Actor& actor,
   const std::vector<std::string> policies = type->PolicyNames();
   if (dto.policy && std::find(policies.begin(), policies.end(), *dto.policy) == policies.end()) {
     return Unexpected(DomainError::Invalid(
-        policies.empty() ? "model type '" + dto.model_type + "' has no selectable policy"
-                         : "unknown policy '" + *dto.policy + "' (one of:" + PolicyList(policies) + ")",
+        policies.empty()
+            ? "model type '" + dto.model_type + "' has no selectable policy"
+            : "unknown policy '" + *dto.policy + "' (one of:" + PolicyList(policies) + ")",
         "policy"));
   }
 

@@ -1,4 +1,5 @@
 set(server_test_sources
+  advisor_seam_test.cc
   api_test.cc
   args_test.cc
   backup_test.cc
