@@ -39,13 +39,18 @@ class [[nodiscard]] Expected {
   bool has_value() const { return v_.index() == 0; }
   explicit operator bool() const { return has_value(); }
 
-  T& operator*() {
+  T& operator*() & {
     assert(has_value());
     return std::get<0>(v_);
   }
-  const T& operator*() const {
+  const T& operator*() const& {
     assert(has_value());
     return std::get<0>(v_);
+  }
+  // *std::move(e) moves the value out (a snapshot of a long history is not copied).
+  T&& operator*() && {
+    assert(has_value());
+    return std::get<0>(std::move(v_));
   }
   T* operator->() { return &**this; }
   const T* operator->() const { return &**this; }
