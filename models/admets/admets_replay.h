@@ -49,8 +49,13 @@ struct ReplayOptions {
   std::vector<double> safe_settings = {0.0, 0.5, 1.0};
   double safe_below = std::numeric_limits<double>::quiet_NaN();  // NaN: none
   AdmetsSurrogate::Options surrogate;
+  // How the policies' chance constraint turns ε into z (policy::ConfidenceOptions; default the
+  // service's, AdmetsConfidence()). The error metric's safe set (â*) always uses the plain
+  // Gaussian rule z = Φ⁻¹(1 − ε), so that gains are comparable across rules: metric_limits().
+  policy::ConfidenceOptions confidence = AdmetsConfidence();
   bool IsValid(std::string* why) const;
   policy::SafetyLimits limits() const;
+  policy::SafetyLimits metric_limits() const;  // limits() with the default confidence rule
 };
 
 struct ReplayStep {
@@ -103,6 +108,7 @@ struct ReplayResult {
   int stopped_trials = 0;            // trials ended by a no-safe-setting proposal
   int declared_proposals = 0;        // proposals at a declared-safe setting
   int trials_without_anchor = 0;     // trials with a proposal made without a safe anchor
+  int trials_without_unsafe = 0;     // trials none of whose proposals had true DS < threshold
   std::vector<double> info_gain_per_step;  // mean over trials after step t (carried forward)
   std::vector<ReplayTrial> trajectories;
 };
@@ -127,7 +133,7 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
 // {"subject", "policy", "trials", "steps", "seed", "info_gain", "info_gain_ci95": [lo, hi],
 //  "info_gain_pooled", "initial_error",
 //  "final_error", "da_regret", "unsafe_rate", "decision_ms_median", "true_optimum",
-//  "stopped_trials", "declared_proposals", "trials_without_anchor", "info_gain_per_step", "trajectories": [{"seed", "initial_error",
+//  "stopped_trials", "declared_proposals", "trials_without_anchor", "trials_without_unsafe", "info_gain_per_step", "trajectories": [{"seed", "initial_error",
 //  "final_error", "info_gain", "da_regret", "unsafe_count", "stop_reason", "steps": [{...}]}]}.
 // Means over trials; every number is finite.
 nlohmann::json ToJson(const ReplayResult& r);
