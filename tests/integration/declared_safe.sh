@@ -19,20 +19,7 @@ Z=1.6448536269514722  # Phi^-1(1 - 0.05)
 
 # rat_ds AMPLITUDE NOISE_SEED: a rat whose DS is about 0.2 at the seeds and falls below 0 near
 # 2.2 V: DS = 0.22 - 0.62 * sigmoid((a - 2.2) / 0.4) + N(0, 0.33^2), clipped to [-1, 1].
-rat_ds() {
-  awk -v a="$1" -v s="$2" 'BEGIN {
-    srand(s); u1 = rand(); u2 = rand(); if (u1 < 1e-12) u1 = 1e-12
-    n = sqrt(-2 * log(u1)) * cos(6.283185307179586 * u2)
-    v = 0.22 - 0.62 / (1 + exp(-(a - 2.2) / 0.4)) + 0.33 * n
-    if (v > 1) v = 1; if (v < -1) v = -1
-    printf "%.6f", v
-  }'
-}
-
-check_awk() {
-  awk "BEGIN { exit !($1) }" || fail "$2"
-  ok
-}
+rat_ds() { sigmoid_rat_ds "$1" "$2" 0.22 -0.40 2.2 0.4 0.33; }
 
 tell() {  # tell AMPLITUDE DS [SUGGESTION_ID]
   local sid=${3:+,\"suggestion_id\":\"$3\"}
@@ -111,15 +98,7 @@ expect_json '[.declared_safe[] as $d | .safe_set | index($d)] | map(. != null) |
 # certifies amplitudes above them). Every round reports what it spent (epsilon_t if certified,
 # 0 if declared safe) and what is left; the running sum is checked here, and once the budget is
 # spent only declared-safe settings are suggested.
-rat_hi() {
-  awk -v a="$1" -v s="$2" 'BEGIN {
-    srand(s); u1 = rand(); u2 = rand(); if (u1 < 1e-12) u1 = 1e-12
-    n = sqrt(-2 * log(u1)) * cos(6.283185307179586 * u2)
-    v = 0.45 - 0.85 / (1 + exp(-(a - 2.6) / 0.4)) + 0.15 * n
-    if (v > 1) v = 1; if (v < -1) v = -1
-    printf "%.6f", v
-  }'
-}
+rat_hi() { sigmoid_rat_ds "$1" "$2" 0.45 -0.40 2.6 0.4 0.15; }
 # (max_step 3: once the budget is spent the seeds must stay reachable from wherever bao went.)
 S="$(create_session budget "\"policy\":\"bao\",\"seed\":6,\"safety\":{\"hard_max\":$HARD_MAX,\"max_step\":3,\"session_risk\":0.25,\"planned_steps\":5}")"
 expect_json '.safety.session_risk' '0.25'

@@ -255,6 +255,25 @@ expect_eq() {
   ok
 }
 
+# check_awk EXPR MESSAGE: fails unless the awk expression is true.
+check_awk() {
+  awk "BEGIN { exit !($1) }" || fail "$2"
+  ok
+}
+
+# sigmoid_rat_ds AMPLITUDE NOISE_SEED D0 D_INF A_THR W NOISE_SD: a simulated rat's DS reading,
+# d0 - (d0 - d_inf) * sigmoid((a - a_thr) / w) + N(0, noise_sd^2) (Box-Muller from awk's seeded
+# rand), clipped to [-1, 1], printed with 6 decimals.
+sigmoid_rat_ds() {
+  awk -v a="$1" -v s="$2" -v d0="$3" -v dinf="$4" -v thr="$5" -v w="$6" -v sd="$7" 'BEGIN {
+    srand(s); u1 = rand(); u2 = rand(); if (u1 < 1e-12) u1 = 1e-12
+    n = sqrt(-2 * log(u1)) * cos(6.283185307179586 * u2)
+    v = d0 - (d0 - dinf) / (1 + exp(-(a - thr) / w)) + sd * n
+    if (v > 1) v = 1; if (v < -1) v = -1
+    printf "%.6f", v
+  }'
+}
+
 # log_has PATTERN [FILE]: the server's stderr log contains a line matching PATTERN (grep -E).
 log_has() {
   grep -Eq "$1" "${2:-$SERVER_ERR}" || fail "no log line matching '$1' in ${2:-$SERVER_ERR}"

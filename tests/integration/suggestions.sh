@@ -18,22 +18,7 @@ Z=1.6448536269514722  # Phi^-1(1 - 0.05)
 
 # rat_ds AMPLITUDE NOISE_SEED: DS = d0 - (d0 - d_inf) * sigmoid((a - a_thr) / w) + N(0, 0.1^2),
 # clipped to [-1, 1]; d0 = 0.6, d_inf = -0.4, a_thr = 2.2 V, w = 0.35 V.
-rat_ds() {
-  awk -v a="$1" -v s="$2" 'BEGIN {
-    srand(s); u1 = rand(); u2 = rand(); if (u1 < 1e-12) u1 = 1e-12
-    n = sqrt(-2 * log(u1)) * cos(6.283185307179586 * u2)
-    d0 = 0.6; dinf = -0.4; thr = 2.2; w = 0.35
-    v = d0 - (d0 - dinf) / (1 + exp(-(a - thr) / w)) + 0.1 * n
-    if (v > 1) v = 1; if (v < -1) v = -1
-    printf "%.6f", v
-  }'
-}
-
-# check_awk EXPR MESSAGE: fails unless the awk expression is true.
-check_awk() {
-  awk "BEGIN { exit !($1) }" || fail "$2"
-  ok
-}
+rat_ds() { sigmoid_rat_ds "$1" "$2" 0.6 -0.4 2.2 0.35 0.1; }
 
 tell() {  # tell AMPLITUDE DS [SUGGESTION_ID]
   local sid=${3:+,\"suggestion_id\":\"$3\"}
