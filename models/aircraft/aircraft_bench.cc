@@ -8,6 +8,7 @@
 #include <random>
 #include <utility>
 
+#include "engine/eval/metrics.h"
 #include "models/aircraft/plant.h"
 
 namespace safetune::aircraft {
@@ -25,19 +26,14 @@ double Quantile(std::vector<double> v, double q) {
   return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
 }
 
-struct MeanCi {
-  double mean = 0.0, half_width = 0.0;
-};
-MeanCi MeanWithCi(const std::vector<double>& v) {
-  MeanCi r;
-  if (v.empty()) return r;
-  r.mean = std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
-  if (v.size() < 2) return r;
-  double ss = 0.0;
-  for (double x : v) ss += (x - r.mean) * (x - r.mean);
-  r.half_width = 1.96 * std::sqrt(ss / static_cast<double>(v.size() - 1)) /
-                 std::sqrt(static_cast<double>(v.size()));
-  return r;
+// The bench's seed streams (SplitMix64 of a + b). eval::DeriveSeed mixes differently; switching
+// would change every published aircraft number (docs/decisions/aircraft.md), so it waits for the
+// next full re-run.
+std::uint64_t Mix(std::uint64_t a, std::uint64_t b) {
+  std::uint64_t z = a * 0x9E3779B97F4A7C15ull + b + 0x632BE59BD9B4E019ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
 }
 
 std::vector<std::pair<std::string, DamageVector>> NasaCases(bool stress) {
@@ -63,13 +59,6 @@ std::vector<std::pair<std::string, DamageVector>> NasaCases(bool stress) {
     c.push_back({"vertical_tail_100_stress", d});
   }
   return c;
-}
-
-std::uint64_t Mix(std::uint64_t a, std::uint64_t b) {
-  std::uint64_t z = a * 0x9E3779B97F4A7C15ull + b + 0x632BE59BD9B4E019ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
 }
 
 struct TrialResult {
@@ -229,19 +218,20 @@ json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizo
       s += curve[static_cast<std::size_t>(std::min(decisions, j / horizon + 1))];
     batches.push_back(n > 0 ? s / n : 0.0);
   }
-  const MeanCi g = MeanWithCi(gains);
+  // Student-t: a row has as few as 2 trials (per case), where 1.96 would be 6x too narrow.
+  const eval::MeanInterval g = eval::MeanWithInterval95(gains);
   json j;
   j["trials"] = trials.size();
-  j["gain_mean"] = g.mean;
-  j["gain_ci95"] = g.half_width;
+  j["gain_mean"] = g.n > 0 ? g.mean : 0.0;
+  j["gain_ci95"] = g.n > 1 ? 0.5 * (g.hi - g.lo) : 0.0;  // half-width
   j["gain_pooled"] = e0_sum > 0.0 ? de_sum / e0_sum : 0.0;
   j["gain_per_decision"] = curve;
   j["gain_per_3_transitions"] = batches;
   j["decisions"] = n_dec;
   j["return_l1_per_decision"] = n_dec > 0 ? static_cast<double>(ret_l1) / n_dec : 0.0;
   j["return_l2_per_decision"] = n_dec > 0 ? static_cast<double>(ret_l2) / n_dec : 0.0;
-  j["return_l1_per_trial"] = MeanWithCi(trial_l1).mean;
-  j["return_l2_per_trial"] = MeanWithCi(trial_l2).mean;
+  j["return_l1_per_trial"] = (trial_l1.empty() ? 0.0 : eval::MeanWithInterval95(trial_l1).mean);
+  j["return_l2_per_trial"] = (trial_l2.empty() ? 0.0 : eval::MeanWithInterval95(trial_l2).mean);
   j["decision_ms_median"] = 1e3 * Quantile(dec_s, 0.5);
   j["decision_ms_p95"] = 1e3 * Quantile(dec_s, 0.95);
   j["refit_ms_median"] = 1e3 * Quantile(refit_s, 0.5);
