@@ -59,6 +59,8 @@ bool SafeMilpOptions::IsValid(std::string* why) const {
   if (cutoff_tightening_passes < 0) return fail("cutoff_tightening_passes must be >= 0");
   if (!(verify_tolerance > 0.0) || !std::isfinite(verify_tolerance))
     return fail("verify_tolerance must be finite and > 0");
+  if (!(feasibility_tolerance > 0.0) || !std::isfinite(feasibility_tolerance))
+    return fail("feasibility_tolerance must be finite and > 0");
   return true;
 }
 
@@ -603,7 +605,7 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
                   "verification: forward pass Q=" + std::to_string(out.q) + " but MILP Q=" +
                       std::to_string(q_milp));
   std::string which;
-  if (ActionLimitsViolation(limits, out.action, &which) > 1e-6)
+  if (ActionLimitsViolation(limits, out.action, &which) > options.feasibility_tolerance)
     return finish(ProposalStatus::kSolverError, "verification: hard limit violated (" + which + ")");
   int level = -1;
   if (chance != nullptr) {
@@ -612,7 +614,7 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
       if (x(cenc.level_columns[k]) > x(cenc.level_columns[level])) level = k;
     out.confidence_level = chance->confidence_levels[level];
     int dim = -1;
-    if (chance->Margin(out.action, out.confidence_level, &dim) < -1e-6)
+    if (chance->Margin(out.action, out.confidence_level, &dim) < -options.feasibility_tolerance)
       return finish(ProposalStatus::kSolverError,
                     "verification: chance constraint of dimension " + std::to_string(dim) +
                         " violated at the chosen level");

@@ -64,6 +64,10 @@ struct SafeMilpOptions {
   int max_sample_draws = 20000;     // rejection-sampling budget for the two above
   std::uint64_t seed = 1;           // for the sampling (deterministic)
   double verify_tolerance = 1e-6;   // relative: |a − b| <= tol·(1 + |a|)
+  // Absolute slack of the verification of a continuous answer: its hard action limits and its
+  // chance rows. Callers that re-verify an answer (models/aircraft Decide) use the same value,
+  // so a verified answer is never rejected by a stricter second check.
+  double feasibility_tolerance = 1e-6;
   bool want_lp_text = false;        // fill Proposal::lp_text with the model in LP format
   // Grid case: hand CBC the best allowed point found by forward passes (exact enumeration of the
   // same objective) as a cutoff, so the MILP only has to prove that nothing beats it. Off (the

@@ -388,12 +388,13 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
   if (level < 0 || d.action.size() != kM * options.horizon || !d.action.allFinite())
     return finish(DecisionStatus::kVerificationFailed, "no finite action at a known level");
   std::string which;
-  if (ActionLimitsViolation(limits, d.action, &which) > 1e-7)
+  const double tol = options.milp.feasibility_tolerance;  // the engine's own verification slack
+  if (ActionLimitsViolation(limits, d.action, &which) > tol)
     return finish(DecisionStatus::kVerificationFailed, "hard limit violated (" + which + ")");
   d.confidence_level = spec.confidence_levels[level];
   int dim = -1;
   const double margin = spec.Margin(d.action, d.confidence_level, &dim);
-  if (margin < -1e-7)
+  if (margin < -tol)
     return finish(DecisionStatus::kVerificationFailed,
                   "the L1 chance row is violated (largest term: state entry " +
                       std::to_string(dim) + ")");
