@@ -21,22 +21,25 @@ std::string Advice::BriefReport() const {
   return std::string(ToString(status)) + ": " + message;
 }
 
-AdvisorResult Advisor::Posterior(const SessionSnapshot&) const {
+namespace {
+
+AdvisorResult Unsupported(std::string_view model_type, std::string_view what) {
   AdvisorResult r;
   r.status = AdvisorResult::Status::kUnsupported;
   r.code = "unsupported";
-  r.message = "model type '" + std::string(model_type()) + "' has no posterior";
+  r.message = "model type '" + std::string(model_type) + "' has no " + std::string(what);
   r.field = "model_type";
   return r;
 }
 
+}  // namespace
+
+AdvisorResult Advisor::Posterior(const SessionSnapshot&) const {
+  return Unsupported(model_type(), "posterior");
+}
+
 AdvisorResult Advisor::Replay(const ReplayRequest&) const {
-  AdvisorResult r;
-  r.status = AdvisorResult::Status::kUnsupported;
-  r.code = "unsupported";
-  r.message = "model type '" + std::string(model_type()) + "' has no replays";
-  r.field = "model_type";
-  return r;
+  return Unsupported(model_type(), "replays");
 }
 
 }  // namespace safetune

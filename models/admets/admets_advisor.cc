@@ -353,17 +353,20 @@ PolicyCheck AdmetsAdvisor::CheckPolicy(const std::string& name, double lambda) c
     return c;
   }
   std::string why;
+  // An invalid lambda1 is the request's fault (the options' own check says so); anything else
+  // MakePolicy refuses is a missing artifact, the server's.
+  admets::AdmetsPolicyOptions options;
+  options.lambda1 = lambda;
+  if (!options.IsValid(&why)) {
+    c.status = PolicyCheck::Status::kInvalidParameter;
+    c.message = why;
+    c.field = "lambda1";
+    return c;
+  }
   if (!IsAvailable(name, lambda, &why)) {
-    // An invalid lambda1 is the request's fault; a missing artifact the server's.
-    if (why.find("lambda1") != std::string::npos) {
-      c.status = PolicyCheck::Status::kInvalidParameter;
-      c.message = why;
-      c.field = "lambda1";
-    } else {
-      c.status = PolicyCheck::Status::kUnavailable;
-      c.message = "policy '" + name + "': " + why;
-      c.field = "policy";
-    }
+    c.status = PolicyCheck::Status::kUnavailable;
+    c.message = "policy '" + name + "': " + why;
+    c.field = "policy";
     return c;
   }
   c.status = PolicyCheck::Status::kOk;
