@@ -7,6 +7,7 @@ void AddObservationRoutes(RouteSink& sink, const service::SessionService& sessio
                           const PageLimits& pages) {
   sink.Add("POST", "/v1/sessions/{id}/observations", Execution::kWorker, Scope::kClinician,
            [&sessions](const Call& c) {
+             RejectUnknownQuery(c.params, {});
              const std::string key = IdempotencyKey(c.request);
              const CreateObservationDto dto =
                  Unwrap(CreateObservationDto::FromJson(DecodeBody(c.request)));

@@ -7,6 +7,7 @@ void AddSessionRoutes(RouteSink& sink, const service::SessionService& sessions,
                       const PageLimits& pages) {
   sink.Add("POST", "/v1/sessions", Execution::kWorker, Scope::kClinician,
            [&sessions](const Call& c) {
+             RejectUnknownQuery(c.params, {});
              const CreateSessionDto dto =
                  Unwrap(CreateSessionDto::FromJson(DecodeBody(c.request)));
              const service::SessionService::Created s = Unwrap(sessions.Create(c.actor(), dto));
@@ -37,6 +38,7 @@ void AddSessionRoutes(RouteSink& sink, const service::SessionService& sessions,
       {.read_audit = "session.read"});
   sink.Add("PATCH", "/v1/sessions/{id}", Execution::kWorker, Scope::kClinician,
            [&sessions](const Call& c) {
+             RejectUnknownQuery(c.params, {});
              const PatchSessionDto dto = Unwrap(PatchSessionDto::FromJson(DecodeBody(c.request)));
              return ApiResponse::Json(
                  200, SessionJson(Unwrap(sessions.PatchSafety(c.actor(), c.path("id"), dto))));

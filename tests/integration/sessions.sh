@@ -44,6 +44,15 @@ req GET "/v1/sessions/ses_000000000000000000000000"
 expect_error 404 not_found
 req GET "/v1/sessions/$S2?verbose=1"
 expect_error 400 unknown_parameter verbose
+# The write routes refuse unknown query parameters too (they were ignored), and write nothing.
+N_BEFORE="$(sqlite3 "$DB" 'SELECT count(*) FROM sessions')"
+req POST "/v1/sessions?dry_run=1" '{"model_type":"admets","subject_id":"rat-q"}'
+expect_error 400 unknown_parameter dry_run
+expect_eq "$(sqlite3 "$DB" 'SELECT count(*) FROM sessions')" "$N_BEFORE" "sessions after a refused create"
+req PATCH "/v1/sessions/$S2?force=1" '{"safety":{"hard_max":2}}'
+expect_error 400 unknown_parameter force
+req POST "/v1/sessions/$S2/observations?x=1" '{"setting":{"amplitude":0.5},"outcome":{"ds":0.2},"status":"completed"}'
+expect_error 400 unknown_parameter x
 
 # --- list, subject filter, pagination -----------------------------------------------------------
 for i in 1 2 3 4; do create_session rat-3 >/dev/null; done
