@@ -51,9 +51,10 @@ struct SessionSnapshot {
   SessionConfig config;      // the stored configuration (ModelType::ParseStoredConfig)
   std::int64_t observation_count = 0;  // every stored observation, with or without data
   std::vector<SessionObservation> observations;  // in order
-  // The provenance of every consumed suggestion (one an observation answered), in order: what a
-  // per-session risk budget has spent.
-  std::vector<nlohmann::json> consumed_provenance;
+  // The consumed suggestions (those an observation answered) and the sum of their
+  // Advice::risk_spends, in order: what a per-session risk budget has spent.
+  std::int64_t consumed_suggestions = 0;
+  double risk_spent = 0.0;
   bool want_lp_text = true;  // keep a MILP's LP text when the policy solves one
 };
 
@@ -81,6 +82,11 @@ struct Advice {
   nlohmann::json provenance;   // when kOk and kNoSafeSetting (may carry "reason",
                                // "last_safe_setting")
   std::string lp_text;         // the MILP as LP text, when one was solved and wanted
+  // When kOk: the probability of an unsafe outcome this suggestion spends of a per-session risk
+  // budget once an observation consumes it, in [0, 1] (0 for a type without one). The server
+  // stores it beside the suggestion and hands the consumed suggestions' sum back as
+  // SessionSnapshot::risk_spent, so no ask re-reads past provenance.
+  double risk_spends = 0.0;
   std::vector<StageTiming> stages;  // whatever stages ran, also on failure
   bool IsUsable() const { return status == Status::kOk; }
   // "ok: {"amplitude":1.5}" or "no_safe_setting: ..." (one line).

@@ -276,6 +276,8 @@ Advice AdmetsAdvisor::SuggestFor(const AdviceInput& input) const {
     a.lp_text = m.lp_text;
     a.stages.push_back({"milp_solve", m.solver_seconds});
   }
+  // What the stored provenance says it spends (the rule RiskSpentBy reads it back with).
+  a.risk_spends = RiskSpentBy(a.provenance);
   return a;
 }
 
@@ -390,11 +392,9 @@ AdviceInput AdmetsAdvisor::InputOf(const SessionSnapshot& session) {
     if (o.outcome) a.ds = o.outcome->at("ds").get<double>();
     in.observations.push_back(a);
   }
-  // The risk budget's state: what the consumed suggestions spent.
-  for (const json& p : session.consumed_provenance) {
-    ++in.consumed_suggestions;
-    in.risk_spent += RiskSpentBy(p);
-  }
+  // The risk budget's state: what the consumed suggestions spent (each one's risk_spends).
+  in.consumed_suggestions = static_cast<int>(session.consumed_suggestions);
+  in.risk_spent = session.risk_spent;
   return in;
 }
 

@@ -110,11 +110,11 @@ Expected<SessionSnapshot> AskService::SnapshotOf(store::Connection& conn,
     }
     snap.observations.push_back(std::move(o));
   }
-  // The risk budget's state: what the consumed suggestions (those an observation named) spent.
-  for (const store::SuggestionRow& r :
-       store::ListSuggestions(conn, s.id, 0, std::numeric_limits<int>::max())) {
-    if (r.state == "consumed") snap.consumed_provenance.push_back(json::parse(r.provenance_json));
-  }
+  // The risk budget's state: what the consumed suggestions (those an observation named) spent,
+  // summed by the database from the stored Advice::risk_spends (no provenance is read).
+  const store::ConsumedRisk risk = store::SumConsumedRisk(conn, s.id);
+  snap.consumed_suggestions = risk.suggestions;
+  snap.risk_spent = risk.spent;
   if (points > options_.max_model_points) {
     return Unexpected(DomainError::Invalid(
         "the session has " + std::to_string(points) +
@@ -184,6 +184,7 @@ Expected<AskService::Asked> AskService::Ask(const Actor& actor, const std::strin
     row.state = "pending";
     row.setting_json = advice.setting.dump();
     row.provenance_json = advice.provenance.dump();
+    row.risk_spends = advice.risk_spends;
     if (!advice.lp_text.empty()) row.milp_lp = advice.lp_text;
     if (!key.empty()) row.idempotency_key = key;
     row.lease_expires_at = UtcAfter(lease_seconds);

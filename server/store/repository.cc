@@ -285,8 +285,8 @@ SuggestionRow InsertSuggestion(Connection& db, SuggestionRow row) {
   next.Step();
   row.seq = next.Int(0);
   db.Prepare("INSERT INTO suggestions(id, session_id, seq, state, setting, provenance, milp_lp, "
-             "idempotency_key, lease_expires_at, created_at) "
-             "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)")
+             "idempotency_key, lease_expires_at, created_at, risk_spends) "
+             "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)")
       .Bind(1, row.id)
       .Bind(2, row.session_id)
       .Bind(3, row.seq)
@@ -297,6 +297,7 @@ SuggestionRow InsertSuggestion(Connection& db, SuggestionRow row) {
       .Bind(8, row.idempotency_key)
       .Bind(9, row.lease_expires_at)
       .Bind(10, row.created_at)
+      .Bind(11, row.risk_spends)
       .Run();
   return row;
 }
@@ -338,6 +339,17 @@ std::vector<SuggestionRow> ListSuggestions(Connection& db, const std::string& se
   std::vector<SuggestionRow> out;
   while (st.Step()) out.push_back(ReadSuggestion(st));
   return out;
+}
+
+ConsumedRisk SumConsumedRisk(Connection& db, const std::string& session_id) {
+  // The inner ORDER BY seq keeps the sum's order that of the suggestions (a float sum depends on
+  // its order), so it equals the per-suggestion sum the asks made before the column existed.
+  Statement st = db.Prepare(
+      "SELECT count(*), total(risk_spends) FROM (SELECT risk_spends FROM suggestions "
+      "WHERE session_id = ?1 AND state = 'consumed' ORDER BY seq)");
+  st.Bind(1, session_id);
+  st.Step();
+  return {st.Int(0), st.Double(1)};
 }
 
 std::int64_t CountLeasedSuggestions(Connection& db, const std::string& now) {

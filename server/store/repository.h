@@ -121,6 +121,7 @@ struct SuggestionRow {
   std::string setting_json;
   std::string provenance_json;
   std::optional<std::string> milp_lp;  // only read by FindSuggestion(..., with_lp = true)
+  double risk_spends = 0.0;            // Advice::risk_spends (written, not read back)
   std::optional<std::string> idempotency_key;
   std::string lease_expires_at;
   std::string created_at;
@@ -136,6 +137,13 @@ std::optional<SuggestionRow> FindSuggestionByKey(Connection& db, const std::stri
 // Suggestions with seq > after_seq, in order, at most `limit`, without their LP text.
 std::vector<SuggestionRow> ListSuggestions(Connection& db, const std::string& session_id,
                                            std::int64_t after_seq, int limit);
+// What the session's consumed suggestions spent of its risk budget: how many there are and the
+// sum of their risk_spends, added in seq order. One aggregate read, whatever the history.
+struct ConsumedRisk {
+  std::int64_t suggestions = 0;
+  double spent = 0.0;
+};
+ConsumedRisk SumConsumedRisk(Connection& db, const std::string& session_id);
 // Pending suggestions whose lease runs after `now` (all sessions).
 std::int64_t CountLeasedSuggestions(Connection& db, const std::string& now);
 // Moves the session's pending suggestion (if any) to `state` (consumed | expired); returns its id.

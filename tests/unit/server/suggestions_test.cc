@@ -4,6 +4,7 @@
 #include <fstream>
 #include <iostream>
 #include <random>
+#include <set>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -15,6 +16,7 @@
 #include "models/admets/synthetic_rat.h"
 #include "server/api/api.h"
 #include "models/admets/admets_advisor.h"
+#include "server/store/migrations.h"
 #include "tests/shared_data.h"
 
 namespace safetune::api {
@@ -222,6 +224,109 @@ TEST_F(SuggestionsTest, TheRiskBudgetIsSpentByCertifiedSuggestionsOnly) {
   const std::string plain = CreateSession();
   Seeds(plain);
   EXPECT_EQ(Body(Ask(plain)).at("provenance").at("risk"), json(nullptr));
+}
+
+// The ask reads what the consumed suggestions spent from the stored risk_spends column (one
+// aggregate SELECT), not by parsing every past provenance: over many consumed suggestions,
+// certified at an ε_t that differs in its last bits from one to the next, with some expired ones
+// between them (they spend nothing), the sum it hands the advisor is exactly the old
+// per-provenance sum in seq order.
+TEST_F(SuggestionsTest, TheRiskSumOverManyConsumedSuggestionsEqualsThePerProvenanceSum) {
+  const std::string s = CreateSession(
+      R"(, "policy": "bao", "safety": {"session_risk": 0.3, "planned_steps": 60, "max_step": 4})");
+  for (int i = 0; i < 2; ++i) Seeds(s);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> ds(0.2, 0.6);
+  int consumed = 0;
+  for (int round = 0; round < 45; ++round) {
+    ApiResponse r = Ask(s);
+    ASSERT_EQ(r.status, 201) << r.body;
+    const json b = Body(r);
+    const double a = b.at("setting").at("amplitude");
+    if (round % 7 == 3) {
+      Observe(s, a, ds(rng));  // names no suggestion: the pending one expires, unspent
+    } else {
+      Observe(s, a, ds(rng), R"(, "suggestion_id": ")" + b.at("id").get<std::string>() + "\"");
+      ++consumed;
+    }
+  }
+  // The old sum: every consumed suggestion's provenance, parsed, in seq order.
+  double old_sum = 0.0;
+  int old_count = 0;
+  int certified = 0;
+  std::set<double> spends;
+  {
+    store::Database::Lease c = db_->Acquire();
+    store::Statement st = c->Prepare(
+        "SELECT provenance, risk_spends FROM suggestions WHERE session_id = ?1 AND "
+        "state = 'consumed' ORDER BY seq");
+    st.Bind(1, s);
+    while (st.Step()) {
+      const json p = json::parse(st.Text(0));
+      const double spent = admets::AdmetsAdvisor::RiskSpentBy(p);
+      EXPECT_EQ(st.Double(1), spent) << "the stored column is what the provenance says";
+      old_sum += spent;
+      ++old_count;
+      if (p.at("safety_basis") == "certified") ++certified;
+      spends.insert(spent);
+    }
+  }
+  ASSERT_EQ(old_count, consumed);
+  EXPECT_GT(certified, 0);
+  EXPECT_GE(spends.size(), 3u) << "ε_t varied, so the order of the sum matters";
+  const json next = Body(Ask(s));
+  const json& risk = next.at("provenance").at("risk");
+  EXPECT_EQ(risk.at("suggestions_before").get<int>(), old_count);
+  EXPECT_EQ(risk.at("spent_before").get<double>(), old_sum) << "bit for bit";
+}
+
+// Migration 0005 backfills risk_spends of the suggestions stored before it, by the rule the
+// advisor reads a provenance with (AdmetsAdvisor::RiskSpentBy).
+TEST(RiskSpendsMigrationTest, BackfillsWhatEachStoredProvenanceSpent) {
+  store::Connection db = store::Connection::Open(":memory:");
+  const std::vector<store::Migration>& all = store::EmbeddedMigrations();
+  std::vector<store::Migration> before;
+  for (const store::Migration& m : all) {
+    if (std::string(m.name) == "0005_suggestion_risk_spends") break;
+    before.push_back(m);
+  }
+  ASSERT_LT(before.size(), all.size()) << "no 0005_suggestion_risk_spends migration";
+  ASSERT_TRUE(store::ApplyMigrations(db, before).IsUsable());
+  db.Exec("INSERT INTO principals(name, created_at) VALUES ('old', '2026-01-01T00:00:00.000Z')");
+  db.Exec("INSERT INTO sessions(id, principal_id, model_type, subject_id, space, safety, lambda, "
+          "seed, state, create_sha256, created_at, updated_at) VALUES ('ses_1', 1, 'admets', "
+          "'rat', '{}', '{}', 1.0, 1, 'active', zeroblob(32), '', '')");
+  const std::vector<std::string> provenances = {
+      R"({"risk": {"spends": 0.0125}, "safety_basis": "certified", "epsilon": 0.05})",
+      R"({"risk": {"spends": 0}, "safety_basis": "declared_safe", "epsilon": 0.05})",
+      R"({"risk": null, "safety_basis": "certified", "epsilon": 0.05})",
+      R"({"risk": null, "safety_basis": "declared_safe", "epsilon": 0.05})",
+      R"({"epsilon": 0.1})",  // before declared-safe settings: certified
+      R"({"policy": "bao"})",
+      R"([1, 2])",
+  };
+  for (std::size_t i = 0; i < provenances.size(); ++i) {
+    db.Prepare("INSERT INTO suggestions(id, session_id, seq, state, setting, provenance, "
+               "lease_expires_at, created_at) VALUES (?1, 'ses_1', ?2, 'consumed', '{}', ?3, '', "
+               "'')")
+        .Bind(1, "sug_" + std::to_string(i))
+        .Bind(2, static_cast<int>(i) + 1)
+        .Bind(3, provenances[i])
+        .Run();
+  }
+  const store::MigrationSummary m = store::ApplyMigrations(db);
+  ASSERT_TRUE(m.IsUsable()) << m.BriefReport();
+  store::Statement st = db.Prepare("SELECT provenance, risk_spends FROM suggestions ORDER BY seq");
+  double sum = 0.0;
+  while (st.Step()) {
+    const double expected = admets::AdmetsAdvisor::RiskSpentBy(json::parse(st.Text(0)));
+    EXPECT_EQ(st.Double(1), expected) << st.Text(0);
+    sum += expected;
+  }
+  EXPECT_EQ(sum, 0.0125 + 0.05 + 0.1);
+  const store::ConsumedRisk risk = store::SumConsumedRisk(db, "ses_1");
+  EXPECT_EQ(risk.suggestions, static_cast<std::int64_t>(provenances.size()));
+  EXPECT_EQ(risk.spent, sum);
 }
 
 // The only dead end left: limits that exclude every declared-safe setting, with that reason.
