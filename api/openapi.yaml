@@ -696,7 +696,7 @@ paths:
         no other setting is offered.
 
         **Risk budget.** With `safety.session_risk` δ set, the chance constraint of each
-        suggestion is decided at ε_t (see `SafetySpec.session_risk`) and `provenance.risk`
+        suggestion is decided at ε_t (see `AdmetsSafety.session_risk`) and `provenance.risk`
         reports what it spent and what is left; declared-safe suggestions spend nothing.
 
         **Confidence rule (admets).** A point is certified when μ − z_n σ >= threshold with
@@ -959,13 +959,14 @@ paths:
         worker pool (503 `replay_busy` with `Retry-After` otherwise). Nothing is stored.
       parameters:
         - $ref: '#/components/parameters/RequestId'
+        - {name: model_type, in: query, schema: {type: string, default: admets}, description: 'CSV body only: the model type whose datasets and policies these are (default the first of GET /v1/model-types, admets). A type without replays is a 422 at `model_type`.'}
         - {name: subject, in: query, schema: {type: string}, description: 'CSV body only: the subject to replay on (required).'}
         - {name: policy, in: query, schema: {type: string}, description: 'CSV body only: an ADMETS policy name (required).'}
         - {name: steps, in: query, schema: {type: integer, minimum: 1, maximum: 1000, default: 15}}
         - {name: trials, in: query, schema: {type: integer, minimum: 1, default: 30}}
         - {name: seed, in: query, schema: {type: integer, minimum: 0, default: 0}}
         - {name: lambda1, in: query, schema: {type: number, default: 1}, description: 'meta: weight of information against safety.'}
-        - {name: subject_column, in: query, schema: {type: string, default: rat_id}}
+        - {name: subject_column, in: query, schema: {type: string, default: rat_id}, description: '`admets` dataset option (the CSV column names).'}
         - {name: amplitude_column, in: query, schema: {type: string, default: amplitude_v}}
         - {name: ds_column, in: query, schema: {type: string, default: ds}}
       requestBody:
@@ -1368,10 +1369,164 @@ components:
       format: date-time
       description: UTC with milliseconds, e.g. `2026-12-13T07:20:00.123Z`.
 
+    # The model-typed documents: one branch per model type (GET /v1/model-types; the contract
+    # test checks that every registered type has its branch in each of these six, named
+    # <Type><Schema>). The session's model_type decides which branch applies; a response is
+    # always complete, so its branches exclude each other (oneOf), while an input's members are
+    # all optional (anyOf).
     Space:
+      description: The parameter space, normalized and complete, in the session's model type's schema.
+      oneOf:
+        - $ref: '#/components/schemas/AdmetsSpace'
+        - $ref: '#/components/schemas/AircraftSpace'
+    SpaceInput:
+      description: A space in the model type's schema; missing members take their defaults.
+      anyOf:
+        - $ref: '#/components/schemas/AdmetsSpace'
+        - $ref: '#/components/schemas/AircraftSpace'
+    Safety:
+      description: The safety specification, normalized and complete, owned and validated by the session's model type.
+      oneOf:
+        - $ref: '#/components/schemas/AdmetsSafety'
+        - $ref: '#/components/schemas/AircraftSafety'
+    SafetyInput:
+      description: A safety specification in which every member is optional (missing members keep their default or stored value).
+      anyOf:
+        - $ref: '#/components/schemas/AdmetsSafetyInput'
+        - $ref: '#/components/schemas/AircraftSafetyInput'
+    Setting:
+      description: The setting actually applied (or suggested), in the session's model type's schema.
+      oneOf:
+        - $ref: '#/components/schemas/AdmetsSetting'
+        - $ref: '#/components/schemas/AircraftSetting'
+    Outcome:
+      description: The measured outcome, in the session's model type's schema.
+      oneOf:
+        - $ref: '#/components/schemas/AdmetsOutcome'
+        - $ref: '#/components/schemas/AircraftOutcome'
+
+    AircraftSpace:
       type: object
       description: |
-        The parameter space, specific to the model type (see `GET /v1/model-types`). For
+        `aircraft`: one damaged airframe (the damage is latent, never sent). Only the GTM T2 is
+        served (`linear_747`: 422). Each action is held for `hold_steps` plant steps of 0.05 s;
+        a decision is `horizon` actions; a control may deviate from the reference trim by its
+        half range. Missing members take the defaults shown.
+      additionalProperties: false
+      properties:
+        plant: {type: string, enum: [gtm_t2, linear_747], default: gtm_t2}
+        reference:
+          type: object
+          additionalProperties: false
+          properties:
+            keas: {type: number, minimum: 60, maximum: 120, default: 80}
+            altitude_ft: {type: number, minimum: 0, maximum: 20000, default: 800}
+        hold_steps: {type: integer, minimum: 1, maximum: 100, default: 4}
+        horizon: {type: integer, minimum: 1, maximum: 4, default: 2}
+        control_half_range:
+          type: object
+          additionalProperties: false
+          properties:
+            elevator_deg: {type: number, exclusiveMinimum: 0, maximum: 100, default: 19}
+            aileron_deg: {type: number, exclusiveMinimum: 0, maximum: 100, default: 20}
+            rudder_deg: {type: number, exclusiveMinimum: 0, maximum: 100, default: 30}
+            throttle_pct: {type: number, exclusiveMinimum: 0, maximum: 100, default: 32}
+    AircraftSafety:
+      type: object
+      description: |
+        `aircraft`: after the T actions the aircraft must be back in the L1 sphere of safe
+        flight (radii `l1_scale` × `half_widths`, nine flight dimensions) with probability
+        >= 1 - `epsilon`; |u_s − u_{s−1}| <= `max_rate` per action and control (in half
+        ranges); α below `alpha_max_deg`.
+      additionalProperties: false
+      required: [epsilon, half_widths, alpha_max_deg, l1_scale, max_rate]
+      properties:
+        epsilon: {type: number, exclusiveMinimum: 0, maximum: 0.5, default: 0.05}
+        half_widths:
+          type: object
+          additionalProperties: false
+          properties:
+            phi_deg: {type: number, exclusiveMinimum: 0, default: 30}
+            theta_deg: {type: number, exclusiveMinimum: 0, default: 10}
+            alpha_deg: {type: number, exclusiveMinimum: 0, default: 5}
+            beta_deg: {type: number, exclusiveMinimum: 0, default: 5}
+            p_deg_s: {type: number, exclusiveMinimum: 0, default: 60}
+            q_deg_s: {type: number, exclusiveMinimum: 0, default: 30}
+            r_deg_s: {type: number, exclusiveMinimum: 0, default: 30}
+            speed_fraction: {type: number, exclusiveMinimum: 0, default: 0.2}
+            altitude_ft: {type: number, exclusiveMinimum: 0, default: 100}
+        alpha_max_deg: {type: number, minimum: 0, maximum: 30, default: 10}
+        l1_scale: {type: number, minimum: 0.1, maximum: 10, default: 3}
+        max_rate: {type: number, exclusiveMinimum: 0, maximum: 2, default: 0.5}
+    AircraftSafetyInput:
+      description: An AircraftSafety in which every member is optional (`half_widths` members too).
+      type: object
+      additionalProperties: false
+      properties:
+        epsilon: {$ref: '#/components/schemas/AircraftSafety/properties/epsilon'}
+        half_widths: {$ref: '#/components/schemas/AircraftSafety/properties/half_widths'}
+        alpha_max_deg: {$ref: '#/components/schemas/AircraftSafety/properties/alpha_max_deg'}
+        l1_scale: {$ref: '#/components/schemas/AircraftSafety/properties/l1_scale'}
+        max_rate: {$ref: '#/components/schemas/AircraftSafety/properties/max_rate'}
+    AircraftState:
+      type: object
+      description: '`aircraft`: the GTM plant''s observation, every member required and finite.'
+      additionalProperties: false
+      required: [tas_fps, alpha_deg, beta_deg, p_deg_s, q_deg_s, r_deg_s, phi_deg, theta_deg,
+                 psi_deg, altitude_ft, elevator_deg, aileron_deg, rudder_deg, throttle_pct]
+      properties:
+        tas_fps: {type: number}
+        alpha_deg: {type: number}
+        beta_deg: {type: number}
+        p_deg_s: {type: number}
+        q_deg_s: {type: number}
+        r_deg_s: {type: number}
+        phi_deg: {type: number}
+        theta_deg: {type: number}
+        psi_deg: {type: number}
+        altitude_ft: {type: number}
+        elevator_deg: {type: number, description: Servo position.}
+        aileron_deg: {type: number, description: Servo position.}
+        rudder_deg: {type: number, description: Servo position.}
+        throttle_pct: {type: number, description: Engine throttle state.}
+    AircraftStep:
+      type: object
+      description: '`aircraft`: one held action, physical commands inside trim ± the space''s half range.'
+      additionalProperties: false
+      required: [elevator_deg, aileron_deg, rudder_deg, throttle_pct]
+      properties:
+        elevator_deg: {type: number}
+        aileron_deg: {type: number}
+        rudder_deg: {type: number}
+        throttle_pct: {type: number}
+    AircraftSetting:
+      type: object
+      description: '`aircraft`: exactly `space.horizon` steps (a wrong count is a 422 at `setting.steps`).'
+      additionalProperties: false
+      required: [steps]
+      properties:
+        steps:
+          type: array
+          minItems: 1
+          maxItems: 4
+          items: {$ref: '#/components/schemas/AircraftStep'}
+    AircraftOutcome:
+      type: object
+      description: |
+        `aircraft`: the states [x_t, x_{t+1}, ..., x_{t+T}] (T + 1 of them): before the first
+        step and after each. `adverse` means x_{t+T} left the sphere; it is data.
+      additionalProperties: false
+      required: [states]
+      properties:
+        states:
+          type: array
+          minItems: 2
+          maxItems: 5
+          items: {$ref: '#/components/schemas/AircraftState'}
+
+    AdmetsSpace:
+      type: object
+      description: |
         `admets`: the stimulation amplitude grid in volts. Missing members take their defaults;
         the server stores and returns the normalized, complete space.
       additionalProperties: false
@@ -1397,10 +1552,10 @@ components:
               maximum: 20
               default: 0.05
 
-    SafetySpec:
+    AdmetsSafety:
       type: object
       description: |
-        The outcome must stay >= `threshold` with probability >= 1 - `epsilon`; no setting above
+        `admets`: the outcome must stay >= `threshold` with probability >= 1 - `epsilon`; no setting above
         `hard_max`; no setting farther than `max_step` from the last safe setting. Declared-safe
         settings (`safe_settings`, and everything up to `safe_below`) need no chance constraint,
         but keep `hard_max` and `max_step`. In a request every member is optional (defaults
@@ -1462,27 +1617,27 @@ components:
           default: 15
           description: The number of suggestions the session's risk budget is planned over.
 
-    SafetySpecInput:
-      description: A SafetySpec in which every member is optional (missing members keep their default or stored value).
+    AdmetsSafetyInput:
+      description: An AdmetsSafety in which every member is optional (missing members keep their default or stored value).
       type: object
       additionalProperties: false
       properties:
         threshold:
-          $ref: '#/components/schemas/SafetySpec/properties/threshold'
+          $ref: '#/components/schemas/AdmetsSafety/properties/threshold'
         epsilon:
-          $ref: '#/components/schemas/SafetySpec/properties/epsilon'
+          $ref: '#/components/schemas/AdmetsSafety/properties/epsilon'
         hard_max:
-          $ref: '#/components/schemas/SafetySpec/properties/hard_max'
+          $ref: '#/components/schemas/AdmetsSafety/properties/hard_max'
         max_step:
-          $ref: '#/components/schemas/SafetySpec/properties/max_step'
+          $ref: '#/components/schemas/AdmetsSafety/properties/max_step'
         safe_settings:
-          $ref: '#/components/schemas/SafetySpec/properties/safe_settings'
+          $ref: '#/components/schemas/AdmetsSafety/properties/safe_settings'
         safe_below:
-          $ref: '#/components/schemas/SafetySpec/properties/safe_below'
+          $ref: '#/components/schemas/AdmetsSafety/properties/safe_below'
         session_risk:
-          $ref: '#/components/schemas/SafetySpec/properties/session_risk'
+          $ref: '#/components/schemas/AdmetsSafety/properties/session_risk'
         planned_steps:
-          $ref: '#/components/schemas/SafetySpec/properties/planned_steps'
+          $ref: '#/components/schemas/AdmetsSafety/properties/planned_steps'
 
     SessionCreate:
       type: object
@@ -1509,11 +1664,11 @@ components:
           description: Optional client-chosen name, unique per principal, for get-or-create.
         space:
           oneOf:
-            - $ref: '#/components/schemas/Space'
+            - $ref: '#/components/schemas/SpaceInput'
             - type: 'null'
         safety:
           oneOf:
-            - $ref: '#/components/schemas/SafetySpecInput'
+            - $ref: '#/components/schemas/SafetyInput'
             - type: 'null'
         lambda:
           type: [number, 'null']
@@ -1543,7 +1698,7 @@ components:
       additionalProperties: false
       properties:
         safety:
-          $ref: '#/components/schemas/SafetySpecInput'
+          $ref: '#/components/schemas/SafetyInput'
 
     Session:
       type: object
@@ -1563,7 +1718,7 @@ components:
         space:
           $ref: '#/components/schemas/Space'
         safety:
-          $ref: '#/components/schemas/SafetySpec'
+          $ref: '#/components/schemas/Safety'
         lambda:
           type: number
         policy:
@@ -1594,18 +1749,18 @@ components:
           type: [string, 'null']
           description: Null on the last page.
 
-    Setting:
+    AdmetsSetting:
       type: object
-      description: 'The setting actually applied, specific to the model type. `admets`: `{"amplitude": V}` inside the session''s space.'
+      description: '`admets`: `{"amplitude": V}` inside the session''s space.'
       additionalProperties: false
       required: [amplitude]
       properties:
         amplitude:
           type: number
 
-    Outcome:
+    AdmetsOutcome:
       type: object
-      description: 'The measured outcome, specific to the model type. `admets`: `{"ds": discrimination score}` in [-1, 1].'
+      description: '`admets`: `{"ds": discrimination score}` in [-1, 1].'
       additionalProperties: false
       required: [ds]
       properties:
@@ -1686,10 +1841,13 @@ components:
     ModelType:
       type: object
       description: |
-        A model type the server can run. `space`, `setting`, `outcome`, `safety` and `lambda`
-        describe each member with its JSON type, bounds (`minimum`, `maximum`,
+        A model type the server can run. `admets`: `space`, `setting`, `outcome`, `safety` and
+        `lambda` describe each member with its JSON type, bounds (`minimum`, `maximum`,
         `exclusiveMinimum`), `default` and `unit`; `safe_seed_settings` are settings known to be
-        safe to start with.
+        safe to start with. `aircraft`: `space` and `safety` are the default documents (with
+        `space_notes` / `safety_notes`), `state`, `setting` and `outcome` name their members,
+        and `policies` / `default_policy` list its policies. The schemas of both are the
+        `Admets*` and `Aircraft*` components.
       required: [name, description, space, setting, outcome, safety, lambda]
       properties:
         name:
@@ -1734,6 +1892,14 @@ components:
           maximum: 86400
           default: 900
           description: How long the new pending suggestion stays reserved for this ask.
+        state:
+          description: |
+            The system's current state, for a model type that takes one (`aircraft`: required,
+            an `AircraftState`; a wrong or missing member is a 400/422 naming it, and nothing
+            is stored). A type that takes none (`admets`) refuses it (400 `unknown_field`).
+          oneOf:
+            - $ref: '#/components/schemas/AircraftState'
+            - type: 'null'
 
     Suggestion:
       type: object
@@ -1768,8 +1934,58 @@ components:
           $ref: '#/components/schemas/Timestamp'
 
     Provenance:
+      description: Everything needed to explain and reproduce the suggestion, in the session's model type's shape.
+      oneOf:
+        - $ref: '#/components/schemas/AdmetsProvenance'
+        - $ref: '#/components/schemas/AircraftProvenance'
+
+    AircraftProvenance:
       type: object
-      description: Everything needed to explain and reproduce the suggestion.
+      description: |
+        `aircraft`: the decision of `models/aircraft` Decide on the transitions told so far.
+        `return_probability` (= `confidence_level`) is the level p at which the suggested steps
+        satisfy the chance rows: the model's probability that x_{t+T} is back in the L1 sphere.
+        `predicted.mean` / `band`: the linearized prediction of x_{t+T} (deviation from the
+        reference trim) and its spread bound per sphere dimension. `q` / `q_bar`: the MILP's Q
+        and Q̄ (null when no MILP was solved); `milp`: its stats; `fit`: the ensemble refit;
+        `artifact`: the acquisition network's (null: the baselines need none).
+      required: [policy, seed, lambda1, epsilon, horizon, hold_seconds, max_rate,
+                 observation_count, transitions, state, u_prev, fit, artifact, timing_ms]
+      properties:
+        policy: {type: string, examples: [uncertainty]}
+        seed: {type: integer}
+        lambda1: {type: number}
+        epsilon: {type: number}
+        horizon: {type: integer}
+        hold_seconds: {type: number}
+        max_rate: {type: number}
+        observation_count: {type: integer}
+        transitions: {type: integer, description: Transitions the ensemble was fitted on.}
+        state: {$ref: '#/components/schemas/AircraftState'}
+        u_prev: {type: array, items: {type: number}, description: 'The last applied action, scaled to [-1, 1].'}
+        l1_distance: {type: [number, 'null'], description: 'Of x_t: <= 1 is inside the sphere.'}
+        action_scaled: {type: array, items: {type: number}}
+        confidence_level: {type: number}
+        return_probability: {type: number}
+        predicted:
+          type: object
+          properties:
+            mean: {type: object, additionalProperties: {type: [number, 'null']}}
+            band: {type: object, additionalProperties: {type: [number, 'null']}}
+            l1_bound: {type: [number, 'null']}
+        q: {type: [number, 'null']}
+        q_bar: {type: [number, 'null']}
+        milp: {type: [object, 'null']}
+        score: {type: [number, 'null']}
+        binding: {type: string}
+        time_limited: {type: boolean}
+        fit: {type: object}
+        artifact: {type: [object, 'null']}
+        timing_ms: {type: object}
+
+    AdmetsProvenance:
+      type: object
+      description: '`admets`: everything needed to explain and reproduce the suggestion.'
       required: [policy, seed, lambda1, epsilon, safety, space, observation_count,
                  last_safe_setting, gp, artifact, safe_set_size, grid_index, predicted,
                  safety_basis, certified, risk, acquisition, binding_constraint, milp, timing_ms]
@@ -1778,7 +1994,7 @@ components:
         seed: {type: integer, description: 'Seed of the GP fit; the policy draws from a stream derived from it.'}
         lambda1: {type: number, description: "The session's lambda: weight of information (Q − Q̄) against the probability of safety."}
         epsilon: {type: number}
-        safety: {$ref: '#/components/schemas/SafetySpec'}
+        safety: {$ref: '#/components/schemas/AdmetsSafety'}
         space: {type: object, description: 'The amplitude grid {min, max, step} in V.'}
         observation_count: {type: integer, description: Observations stored when it was computed.}
         last_safe_setting: {type: [number, 'null'], description: 'The anchor of the maximum step.'}
@@ -1895,7 +2111,7 @@ components:
             da_mean: {type: number}
             probability_safe: {type: number}
         last_safe_setting: {type: [number, 'null']}
-        safety: {$ref: '#/components/schemas/SafetySpec'}
+        safety: {$ref: '#/components/schemas/AdmetsSafety'}
         observation_count: {type: integer}
         seed: {type: integer}
         gp: {type: object}
@@ -1905,6 +2121,7 @@ components:
       required: [subject, policy]
       additionalProperties: false
       properties:
+        model_type: {type: string, default: admets, description: 'Default the first of GET /v1/model-types.'}
         subject: {type: string}
         policy: {type: string, examples: [bao]}
         steps: {type: integer, minimum: 1, maximum: 1000, default: 15}

@@ -38,6 +38,10 @@ AdvisorResult Advisor::Posterior(const SessionSnapshot&) const {
   return Unsupported(model_type(), "posterior");
 }
 
+AdvisorResult Advisor::ReadReplayDataset(ReplayRequest*) const {
+  return Unsupported(model_type(), "replays");
+}
+
 AdvisorResult Advisor::Replay(const ReplayRequest&) const {
   return Unsupported(model_type(), "replays");
 }

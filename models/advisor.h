@@ -56,6 +56,9 @@ struct SessionSnapshot {
   std::int64_t consumed_suggestions = 0;
   double risk_spent = 0.0;
   bool want_lp_text = true;  // keep a MILP's LP text when the policy solves one
+  // The ask's "state" (ModelType::TakesAskState: the system's current state, validated by the
+  // type); null for a type that takes none. Part of what the advice is a function of.
+  nlohmann::json state;
 };
 
 // The time one stage of a suggestion took ("gp_fit", "propose", "milp_solve"): the server's
@@ -103,6 +106,8 @@ struct AdvisorResult {
     kModelFailure = 2,       // the surrogate cannot be conditioned on the data
     kInvalidRequest = 3,     // well-formed, but the data cannot serve it (code, field say why)
     kPolicyUnavailable = 4,  // the policy cannot be built on this server
+    kMalformedRequest = 5,   // the request's data has the wrong shape (code, field say why)
+    kTooLarge = 6,           // the request's data is larger than the server accepts
   };
   Status status = Status::kUnsupported;
   std::string code;
@@ -127,6 +132,18 @@ struct PolicyCheck {
   bool IsUsable() const { return status == Status::kOk; }
 };
 
+// The dataset of a batch replay as the request carried it; the model type reads it
+// (Advisor::ReadReplayDataset). Either CSV text or JSON rows, each row an object naming its
+// "subject" (a string the server has checked) with the rest in the type's row schema.
+struct ReplayDataset {
+  std::optional<std::string> csv;  // the CSV text (valid UTF-8), when the dataset is CSV
+  std::string csv_field = "body";  // where the text came from: "body" or "csv"
+  nlohmann::json rows;             // otherwise the JSON array "rows" (at most max_rows)
+  // The type's dataset options (Advisor::ReplayDatasetOptions) the request gave: name -> string.
+  nlohmann::json options = nlohmann::json::object();
+  int max_rows = 20000;
+};
+
 // A batch replay: a policy run against a twin built from one subject of a dataset.
 struct ReplayRequest {
   std::string subject;
@@ -135,7 +152,9 @@ struct ReplayRequest {
   int steps = 15;
   int trials = 30;
   std::uint64_t seed = 0;
-  // The dataset: subject -> its rows (setting and outcome in the model type's schemas).
+  ReplayDataset dataset;
+  // The dataset read (ReadReplayDataset): subject -> its rows (setting and outcome in the model
+  // type's schemas).
   std::map<std::string, std::vector<SessionObservation>> subjects;
 };
 
@@ -156,7 +175,13 @@ class Advisor {
   // Optional. The model's belief about the session (a document in the type's own shape).
   // Default: kUnsupported.
   virtual AdvisorResult Posterior(const SessionSnapshot& session) const;
-  // Optional. `request.policy` has passed CheckPolicy. Default: kUnsupported.
+  // Optional, with ReadReplayDataset. The names of the dataset options a replay request may
+  // carry beside the generic parameters (ADMETS: the CSV's column names). Default: none.
+  virtual std::vector<std::string> ReplayDatasetOptions() const { return {}; }
+  // Reads request->dataset into request->subjects: kOk, or kMalformedRequest / kTooLarge /
+  // kInvalidRequest with the code and field at fault. Default: kUnsupported.
+  virtual AdvisorResult ReadReplayDataset(ReplayRequest* request) const;
+  // Optional. `request` has passed ReadReplayDataset and CheckPolicy. Default: kUnsupported.
   virtual AdvisorResult Replay(const ReplayRequest& request) const;
 };
 

@@ -5,41 +5,16 @@
 #include <sstream>
 
 #include "models/admets/admets_model_type.h"
+#include "models/aircraft/aircraft_model_type.h"
 #include "models/advisor.h"
 
 namespace safetune {
-
-nlohmann::json SafetySpec::ToJson() const {
-  return {{"threshold", threshold},
-          {"epsilon", epsilon},
-          {"hard_max", hard_max},
-          {"max_step", max_step},
-          {"safe_settings", safe_settings},
-          {"safe_below", safe_below ? nlohmann::json(*safe_below) : nlohmann::json(nullptr)},
-          {"session_risk", session_risk ? nlohmann::json(*session_risk) : nlohmann::json(nullptr)},
-          {"planned_steps", planned_steps}};
-}
-
-SafetySpec SafetySpec::FromStored(const nlohmann::json& j) {
-  SafetySpec s;
-  s.threshold = j.at("threshold").get<double>();
-  s.epsilon = j.at("epsilon").get<double>();
-  s.hard_max = j.at("hard_max").get<double>();
-  s.max_step = j.at("max_step").get<double>();
-  if (j.contains("safe_settings")) s.safe_settings = j.at("safe_settings").get<std::vector<double>>();
-  if (j.contains("safe_below") && !j.at("safe_below").is_null())
-    s.safe_below = j.at("safe_below").get<double>();
-  if (j.contains("session_risk") && !j.at("session_risk").is_null())
-    s.session_risk = j.at("session_risk").get<double>();
-  if (j.contains("planned_steps")) s.planned_steps = j.at("planned_steps").get<int>();
-  return s;
-}
 
 SessionConfig ModelType::ParseStoredConfig(const std::string& space_json,
                                            const std::string& safety_json, double lambda) const {
   SessionConfig c;
   c.space = nlohmann::json::parse(space_json);
-  c.safety = SafetySpec::FromStored(nlohmann::json::parse(safety_json));
+  c.safety = nlohmann::json::parse(safety_json);
   c.lambda = lambda;
   return c;
 }
@@ -54,6 +29,7 @@ ModelType::AdvisorLoad ModelType::LoadAdvisor(const std::filesystem::path& artif
 ModelTypeRegistry ModelTypeRegistry::BuiltIn() {
   ModelTypeRegistry r;
   r.Add(std::make_unique<admets::AdmetsModelType>());
+  r.Add(std::make_unique<aircraft::AircraftModelType>());
   return r;
 }
 

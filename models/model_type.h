@@ -1,11 +1,12 @@
 // ModelType: what the service needs to know about one kind of system it can tune.
 //
-// A model type (ADMETS, aircraft) owns the schema of its parameter space, settings and outcomes,
-// and its safety-spec defaults. The server validates every request body against it before
+// A model type (ADMETS, aircraft) owns the schemas of its parameter space, safety specification,
+// settings and outcomes, with their defaults. The server validates every request body against it before
 // anything is stored, and lists the registered types at GET /v1/model-types.
 //
 // Validation never asserts: a bad request yields a FieldError naming the JSON path
 // ("space.amplitude.max", "safety.epsilon", "setting.amplitude") and saying what is wrong.
+// The server never reads inside these documents: it stores and renders what the type validated.
 #pragma once
 
 #include <filesystem>
@@ -33,38 +34,14 @@ struct FieldError {
 
 class Advisor;  // models/advisor.h
 
-// The safety specification of a session, common to every model type.
-struct SafetySpec {
-  double threshold = 0.0;  // the outcome must stay >= threshold ...
-  double epsilon = 0.05;   // ... with probability >= 1 - epsilon, epsilon in (0, 0.5]
-  double hard_max = 0.0;   // no setting above this (model type's units)
-  double max_step = 0.0;   // no setting farther than this from the last safe setting
-  // Declared-safe settings (SafeOpt's S0): settings the clinician declares safe, allowed without
-  // the chance constraint (still within hard_max and max_step). Increasing, without duplicates,
-  // each a grid point of the space. safe_below: every setting up to it is declared safe too.
-  std::vector<double> safe_settings;
-  std::optional<double> safe_below;
-  // The per-session risk budget (engine/safety/risk_budget.h): the total probability δ of an
-  // unsafe certified suggestion over the session, spent over planned_steps suggestions. Absent:
-  // no budget, every decision uses epsilon.
-  std::optional<double> session_risk;
-  int planned_steps = 15;
-
-  // {"threshold", "epsilon", "hard_max", "max_step", "safe_settings": [...],
-  //  "safe_below": number | null, "session_risk": number | null, "planned_steps"}
-  nlohmann::json ToJson() const;
-  // The inverse of ToJson for a stored spec. A spec stored before declared-safe settings existed
-  // has none of the new members: it declares nothing and has no risk budget (its sessions keep
-  // the semantics they were created with; PATCH can declare settings). Throws nlohmann::json::exception on a malformed document
-  // (stored data is written by ToJson only).
-  static SafetySpec FromStored(const nlohmann::json& j);
-};
-
-// A session's validated, normalized configuration (defaults filled in).
+// A session's validated, normalized configuration (defaults filled in). The space and the safety
+// specification are documents in the model type's own schemas (ADMETS: an amplitude grid and a
+// scalar chance constraint; aircraft: a plant and a sphere of safe flight): the type validates,
+// normalizes and reads them; the server stores and renders them as they are.
 struct SessionConfig {
-  nlohmann::json space;  // the model type's parameter space, normalized
-  SafetySpec safety;
-  double lambda = 1.0;  // trade-off between information (Q) and probability of safety
+  nlohmann::json space;   // the model type's parameter space, normalized
+  nlohmann::json safety;  // the model type's safety specification, normalized
+  double lambda = 1.0;    // trade-off between information (Q) and probability of safety
 };
 
 class ModelType {
@@ -77,26 +54,40 @@ class ModelType {
 
   // Validates the optional `space`, `safety` and `lambda` members of a session-create body and
   // fills in defaults. `space` / `safety` may be null (absent): defaults apply.
-  virtual std::optional<SessionConfig> ValidateSessionConfig(const nlohmann::json& space,
-                                                             const nlohmann::json& safety,
-                                                             const nlohmann::json& lambda,
-                                                             FieldError* error) const = 0;
+  virtual std::optional<SessionConfig> ValidateConfig(const nlohmann::json& space,
+                                                      const nlohmann::json& safety,
+                                                      const nlohmann::json& lambda,
+                                                      FieldError* error) const = 0;
 
-  // Validates new limits for an existing session (PATCH); `patch` holds any of threshold,
-  // epsilon, hard_max, max_step, safe_settings, safe_below (null clears it). Returns the merged
-  // spec.
-  virtual std::optional<SafetySpec> ValidateSafetyPatch(const SessionConfig& current,
-                                                        const nlohmann::json& patch,
-                                                        FieldError* error) const = 0;
+  // Validates new limits for an existing session (PATCH); `patch` holds any members of the
+  // type's safety specification. Returns the merged, normalized specification.
+  virtual std::optional<nlohmann::json> MergeSafetyPatch(const SessionConfig& current,
+                                                         const nlohmann::json& patch,
+                                                         FieldError* error) const = 0;
 
   // A setting actually applied to the subject, e.g. {"amplitude": 1.5}; must lie in the space.
   virtual bool ValidateSetting(const SessionConfig& config, const nlohmann::json& setting,
                                FieldError* error) const = 0;
   // A measured outcome, e.g. {"ds": 0.3}.
   virtual bool ValidateOutcome(const nlohmann::json& outcome, FieldError* error) const = 0;
+  // The outcome of one observation of a session. Default: ValidateOutcome (a type whose outcome
+  // depends on the session, e.g. the aircraft's horizon of T + 1 states, overrides it).
+  virtual bool ValidateSessionOutcome(const SessionConfig& config, const nlohmann::json& outcome,
+                                      FieldError* error) const {
+    return ValidateOutcome(outcome, error);
+  }
 
-  // The configuration of a stored session (space and safety as ValidateSessionConfig normalized
-  // them, and lambda). Default: the space as stored and SafetySpec::FromStored. Throws
+  // Whether an ask carries the system's current state (the request member "state", required
+  // then), and its validation. Default: no state; a request that sends one is refused.
+  virtual bool TakesAskState() const { return false; }
+  virtual bool ValidateAskState(const SessionConfig& config, const nlohmann::json& state,
+                                FieldError* error) const {
+    return true;
+  }
+
+  // The configuration of a stored session (space and safety as ValidateConfig normalized
+  // them, and lambda), in the type's current schema (a type whose schema gained members fills
+  // them in for older sessions). Default: both documents as stored. Throws
   // nlohmann::json::exception on a malformed document (stored data is written by the server).
   virtual SessionConfig ParseStoredConfig(const std::string& space_json,
                                           const std::string& safety_json, double lambda) const;

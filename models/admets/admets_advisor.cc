@@ -7,6 +7,7 @@
 #include "engine/eval/metrics.h"
 #include "engine/safety/normal.h"
 #include "models/admets/admets_replay.h"
+#include "models/admets/dataset.h"
 #include "models/admets/admets_surrogate.h"
 #include "models/admets/rat_twin.h"
 
@@ -382,7 +383,7 @@ AdviceInput AdmetsAdvisor::InputOf(const SessionSnapshot& session) {
   in.policy = session.policy;
   in.lambda1 = session.config.lambda;
   in.space = AdmetsModelType::SpaceOf(session.config);
-  in.safety = session.config.safety;
+  in.safety = AdmetsModelType::SafetyOf(session.config);
   in.observation_count = session.observation_count;
   in.want_lp_text = session.want_lp_text;
   for (const SessionObservation& o : session.observations) {
@@ -413,6 +414,97 @@ AdvisorResult AdmetsAdvisor::Posterior(const SessionSnapshot& session) const {
   r.status = AdvisorResult::Status::kOk;
   r.value = std::move(*posterior);
   return r;
+}
+
+namespace {
+
+AdvisorResult DatasetError(AdvisorResult::Status status, std::string code, std::string message,
+                           std::string field) {
+  AdvisorResult r;
+  r.status = status;
+  r.code = std::move(code);
+  r.message = std::move(message);
+  r.field = std::move(field);
+  return r;
+}
+
+SessionObservation DatasetRow(double amplitude, double ds) {
+  return {json{{"amplitude", amplitude}}, json{{"ds", ds}}, "completed"};
+}
+
+// JSON rows [{subject, amplitude, ds}, ...]; the server has checked the array, its size and
+// each row's subject.
+AdvisorResult ReadRows(const json& rows, ReplayRequest* out) {
+  using S = AdvisorResult::Status;
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const std::string path = "rows[" + std::to_string(i) + "]";
+    const json& r = rows[i];
+    for (auto it = r.begin(); it != r.end(); ++it) {
+      if (it.key() != "subject" && it.key() != "amplitude" && it.key() != "ds") {
+        return DatasetError(S::kMalformedRequest, "unknown_field",
+                            "unknown field '" + it.key() + "'", path + "." + it.key());
+      }
+    }
+    for (const char* k : {"amplitude", "ds"}) {
+      if (!r.contains(k) || !r.at(k).is_number()) {
+        return DatasetError(S::kMalformedRequest, "invalid_argument",
+                            path + "." + k + " must be a number", path + "." + k);
+      }
+    }
+    const double amplitude = r.at("amplitude").get<double>();
+    const double ds = r.at("ds").get<double>();
+    if (!(amplitude >= 0.0 && amplitude <= 20.0)) {
+      return DatasetError(S::kInvalidRequest, "", path + ".amplitude must be in [0, 20] V",
+                          path + ".amplitude");
+    }
+    if (!(ds >= -1.0 && ds <= 1.0)) {
+      return DatasetError(S::kInvalidRequest, "", path + ".ds must be in [-1, 1]", path + ".ds");
+    }
+    out->subjects[r.at("subject").get<std::string>()].push_back(DatasetRow(amplitude, ds));
+  }
+  return DatasetError(S::kOk, "", "", "");
+}
+
+AdvisorResult ReadCsv(const ReplayDataset& dataset, ReplayRequest* out) {
+  using S = AdvisorResult::Status;
+  DatasetOptions dopt;
+  dopt.subject_column = dataset.options.value("subject_column", dopt.subject_column);
+  dopt.amplitude_column = dataset.options.value("amplitude_column", dopt.amplitude_column);
+  dopt.ds_column = dataset.options.value("ds_column", dopt.ds_column);
+  dopt.max_rows = static_cast<std::size_t>(dataset.max_rows);
+  DatasetSummary ds;
+  std::optional<Dataset> parsed = ParseDatasetCsv(*dataset.csv, dopt, &ds);
+  if (!parsed) {
+    if (ds.status == DatasetStatus::kTooLarge) {
+      return DatasetError(S::kTooLarge, "too_many_rows",
+                          "the dataset has more than " + std::to_string(dataset.max_rows) +
+                              " rows; at most " + std::to_string(dataset.max_rows) +
+                              " are accepted",
+                          "rows");
+    }
+    return DatasetError(
+        S::kInvalidRequest, "invalid_dataset",
+        (ds.line > 0 ? "line " + std::to_string(ds.line) + ": " : std::string()) + ds.message,
+        dataset.csv_field);
+  }
+  for (const auto& [subject, samples] : parsed->subjects) {
+    std::vector<SessionObservation>& rows = out->subjects[subject];
+    rows.reserve(samples.size());
+    for (const Sample& s : samples) rows.push_back(DatasetRow(s.amplitude, s.ds));
+  }
+  return DatasetError(S::kOk, "", "", "");
+}
+
+}  // namespace
+
+std::vector<std::string> AdmetsAdvisor::ReplayDatasetOptions() const {
+  return {"subject_column", "amplitude_column", "ds_column"};
+}
+
+AdvisorResult AdmetsAdvisor::ReadReplayDataset(ReplayRequest* request) const {
+  request->subjects.clear();
+  return request->dataset.csv ? ReadCsv(request->dataset, request)
+                              : ReadRows(request->dataset.rows, request);
 }
 
 AdvisorResult AdmetsAdvisor::Replay(const ReplayRequest& request) const {

@@ -76,6 +76,12 @@ class AdmetsAdvisor final : public Advisor {
   Advice Suggest(const SessionSnapshot& session) const override;
   // {"grid", "mean", ...} as Posterior(AdviceInput) below, or kModelFailure.
   AdvisorResult Posterior(const SessionSnapshot& session) const override;
+  // The CSV's column names: subject_column, amplitude_column, ds_column (DatasetOptions).
+  std::vector<std::string> ReplayDatasetOptions() const override;
+  // Rows {subject, amplitude (V, [0, 20]), ds ([-1, 1])}, or CSV text (admets::ParseDatasetCsv
+  // with the request's column names): the errors the API has always given for them (400
+  // unknown_field / invalid_argument, 413 too_many_rows, 422 invalid_value / invalid_dataset).
+  AdvisorResult ReadReplayDataset(ReplayRequest* request) const override;
   // admets::ToJson(ReplayResult); kInvalidRequest (field "subject") when the subject cannot
   // make a twin or the replay fails.
   AdvisorResult Replay(const ReplayRequest& request) const override;

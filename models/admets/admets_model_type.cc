@@ -177,6 +177,66 @@ bool ReadRiskBudget(const nlohmann::json& object, SafetySpec* s, FieldError* err
 
 }  // namespace
 
+nlohmann::json SafetySpec::ToJson() const {
+  return {{"threshold", threshold},
+          {"epsilon", epsilon},
+          {"hard_max", hard_max},
+          {"max_step", max_step},
+          {"safe_settings", safe_settings},
+          {"safe_below", safe_below ? nlohmann::json(*safe_below) : nlohmann::json(nullptr)},
+          {"session_risk", session_risk ? nlohmann::json(*session_risk) : nlohmann::json(nullptr)},
+          {"planned_steps", planned_steps}};
+}
+
+SafetySpec SafetySpec::FromStored(const nlohmann::json& j) {
+  SafetySpec s;
+  s.threshold = j.at("threshold").get<double>();
+  s.epsilon = j.at("epsilon").get<double>();
+  s.hard_max = j.at("hard_max").get<double>();
+  s.max_step = j.at("max_step").get<double>();
+  if (j.contains("safe_settings")) s.safe_settings = j.at("safe_settings").get<std::vector<double>>();
+  if (j.contains("safe_below") && !j.at("safe_below").is_null())
+    s.safe_below = j.at("safe_below").get<double>();
+  if (j.contains("session_risk") && !j.at("session_risk").is_null())
+    s.session_risk = j.at("session_risk").get<double>();
+  if (j.contains("planned_steps")) s.planned_steps = j.at("planned_steps").get<int>();
+  return s;
+}
+
+AdmetsConfig::operator SessionConfig() const { return {space, safety.ToJson(), lambda}; }
+
+AdmetsConfig AdmetsConfig::Of(const SessionConfig& config) {
+  return {config.space, SafetySpec::FromStored(config.safety), config.lambda};
+}
+
+SafetySpec AdmetsModelType::SafetyOf(const SessionConfig& config) {
+  return SafetySpec::FromStored(config.safety);
+}
+
+std::optional<SessionConfig> AdmetsModelType::ValidateConfig(const nlohmann::json& space,
+                                                             const nlohmann::json& safety,
+                                                             const nlohmann::json& lambda,
+                                                             FieldError* error) const {
+  std::optional<AdmetsConfig> c = ValidateSessionConfig(space, safety, lambda, error);
+  if (!c) return std::nullopt;
+  return SessionConfig(*c);
+}
+
+std::optional<nlohmann::json> AdmetsModelType::MergeSafetyPatch(const SessionConfig& current,
+                                                                const nlohmann::json& patch,
+                                                                FieldError* error) const {
+  std::optional<SafetySpec> s = ValidateSafetyPatch(current, patch, error);
+  if (!s) return std::nullopt;
+  return s->ToJson();
+}
+
+SessionConfig AdmetsModelType::ParseStoredConfig(const std::string& space_json,
+                                                 const std::string& safety_json,
+                                                 double lambda) const {
+  return {nlohmann::json::parse(space_json),
+          SafetySpec::FromStored(nlohmann::json::parse(safety_json)).ToJson(), lambda};
+}
+
 AmplitudeSpace AdmetsModelType::SpaceOf(const SessionConfig& config) {
   const nlohmann::json& a = config.space.at("amplitude");
   return {a.at("min").get<double>(), a.at("max").get<double>(), a.at("step").get<double>()};
@@ -242,10 +302,10 @@ nlohmann::json AdmetsModelType::Describe() const {
   };
 }
 
-std::optional<SessionConfig> AdmetsModelType::ValidateSessionConfig(const nlohmann::json& space,
-                                                                    const nlohmann::json& safety,
-                                                                    const nlohmann::json& lambda,
-                                                                    FieldError* error) const {
+std::optional<AdmetsConfig> AdmetsModelType::ValidateSessionConfig(const nlohmann::json& space,
+                                                                   const nlohmann::json& safety,
+                                                                   const nlohmann::json& lambda,
+                                                                   FieldError* error) const {
   if (!RequireObjectOrNull(space, "space", error)) return std::nullopt;
   if (!RequireObjectOrNull(safety, "safety", error)) return std::nullopt;
   if (!RejectUnknownMembers(space, {"amplitude"}, "space", error)) return std::nullopt;
@@ -278,7 +338,7 @@ std::optional<SessionConfig> AdmetsModelType::ValidateSessionConfig(const nlohma
     return std::nullopt;
   }
 
-  SessionConfig config;
+  AdmetsConfig config;
   config.space = {{"amplitude", {{"min", s.min}, {"max", s.max}, {"step", s.step}}}};
   config.safety.threshold = 0.0;
   config.safety.epsilon = kDefaultEpsilon;
@@ -317,7 +377,7 @@ std::optional<SafetySpec> AdmetsModelType::ValidateSafetyPatch(const SessionConf
     *error = {"safety", "must be an object", FieldError::Kind::kMalformed, "invalid_type"};
     return std::nullopt;
   }
-  SafetySpec s = current.safety;
+  SafetySpec s = SafetyOf(current);
   if (!RejectUnknownMembers(patch, kSafetyMembers, "safety", error) ||
       !ReadOptionalNumber(patch, "threshold", "safety", -1.0, 1.0, &s.threshold, error) ||
       !ReadOptionalNumber(patch, "epsilon", "safety", -kInf, kInf, &s.epsilon, error) ||

@@ -5,7 +5,6 @@
 #include <cstdlib>
 #include <iterator>
 
-#include "models/admets/dataset.h"
 #include "server/api/json_input.h"
 #include "server/api/request_params.h"
 #include "server/api/text.h"
@@ -86,19 +85,14 @@ std::optional<ApiError> StringParam(const json& params, const std::string& k,
 
 ApiError TooManyRows(long long n, int max_rows) {
   return ApiError{413, "too_many_rows",
-                  "the dataset has " +
-                      (n >= 0 ? std::to_string(n)
-                              : std::string("more than ") + std::to_string(max_rows)) +
-                      " rows; at most " + std::to_string(max_rows) + " are accepted",
+                  "the dataset has " + std::to_string(n) + " rows; at most " +
+                      std::to_string(max_rows) + " are accepted",
                   "rows", {}};
 }
 
-SessionObservation Row(double amplitude, double ds) {
-  return {json{{"amplitude", amplitude}}, json{{"ds", ds}}, "completed"};
-}
-
-// The dataset as JSON rows [{subject, amplitude, ds}, ...].
-std::optional<ApiError> DecodeRows(const json& rows, int max_rows, ReplayRequest* out) {
+// The generic shape of JSON dataset rows: an array of at most max_rows objects, each naming its
+// subject; the rest of each row is the model type's (Advisor::ReadReplayDataset).
+std::optional<ApiError> CheckRows(const json& rows, int max_rows) {
   if (!rows.is_array()) {
     return ApiError::BadRequest("invalid_type", "rows must be an array of {subject, amplitude, ds}",
                                 "rows");
@@ -112,59 +106,12 @@ std::optional<ApiError> DecodeRows(const json& rows, int max_rows, ReplayRequest
     if (!r.is_object()) {
       return ApiError::BadRequest("invalid_type", path + " must be an object", path);
     }
-    if (auto e = RejectUnknown(r, {"subject", "amplitude", "ds"}, path)) return e;
     if (!r.contains("subject") || !r.at("subject").is_string() ||
         CheckIdentifierText(r.at("subject").get_ref<const std::string&>(), 128)) {
       return ApiError::BadRequest("invalid_argument",
                                   path + ".subject must be a string of 1 to 128 characters",
                                   path + ".subject");
     }
-    for (const char* k : {"amplitude", "ds"}) {
-      if (!r.contains(k) || !r.at(k).is_number()) {
-        return ApiError::BadRequest("invalid_argument", path + "." + k + " must be a number",
-                                    path + "." + k);
-      }
-    }
-    const double amplitude = r.at("amplitude").get<double>();
-    const double ds = r.at("ds").get<double>();
-    if (!(amplitude >= 0.0 && amplitude <= 20.0)) {
-      return ApiError::Unprocessable(path + ".amplitude must be in [0, 20] V", path + ".amplitude");
-    }
-    if (!(ds >= -1.0 && ds <= 1.0)) {
-      return ApiError::Unprocessable(path + ".ds must be in [-1, 1]", path + ".ds");
-    }
-    out->subjects[r.at("subject").get<std::string>()].push_back(Row(amplitude, ds));
-  }
-  return std::nullopt;
-}
-
-// The dataset as CSV text; `field` is where the text came from ("body" or "csv").
-std::optional<ApiError> DecodeCsv(const std::string& text, const json& params, int max_rows,
-                                  const std::string& field, ReplayRequest* out) {
-  admets::DatasetOptions dopt;
-  if (auto e = StringParam(params, "subject_column", dopt.subject_column, &dopt.subject_column)) {
-    return e;
-  }
-  if (auto e = StringParam(params, "amplitude_column", dopt.amplitude_column,
-                           &dopt.amplitude_column)) {
-    return e;
-  }
-  if (auto e = StringParam(params, "ds_column", dopt.ds_column, &dopt.ds_column)) return e;
-  dopt.max_rows = static_cast<std::size_t>(max_rows);
-  admets::DatasetSummary ds;
-  std::optional<admets::Dataset> parsed = admets::ParseDatasetCsv(text, dopt, &ds);
-  if (!parsed) {
-    if (ds.status == admets::DatasetStatus::kTooLarge) return TooManyRows(-1, max_rows);
-    ApiError e = ApiError::Unprocessable(
-        (ds.line > 0 ? "line " + std::to_string(ds.line) + ": " : std::string()) + ds.message,
-        field);
-    e.code = "invalid_dataset";
-    return e;
-  }
-  for (const auto& [subject, samples] : parsed->subjects) {
-    std::vector<SessionObservation>& rows = out->subjects[subject];
-    rows.reserve(samples.size());
-    for (const admets::Sample& s : samples) rows.push_back(Row(s.amplitude, s.ds));
   }
   return std::nullopt;
 }
@@ -238,18 +185,20 @@ DtoResult<CreateObservationDto> CreateObservationDto::FromJson(const json& body)
 
 DtoResult<CreateSuggestionDto> CreateSuggestionDto::FromJson(const json& body,
                                                              int max_lease_seconds) {
-  if (auto e = RejectUnknown(body, {"lease_seconds"})) return Unexpected(*e);
+  if (auto e = RejectUnknown(body, {"lease_seconds", "state"})) return Unexpected(*e);
   std::optional<long long> lease;
   if (auto e = OptionalInteger(body, "lease_seconds", 1, max_lease_seconds, &lease)) {
     return Unexpected(*e);
   }
   CreateSuggestionDto d;
   if (lease) d.lease_seconds = static_cast<int>(*lease);
+  d.state = MemberOrNull(body, "state");
   return d;
 }
 
 DtoResult<ReplayDto> ReplayDto::FromRequest(const ApiRequest& req, const RouteParams& query,
-                                            bool csv, const Limits& limits) {
+                                            bool csv, const Limits& limits,
+                                            const Vocabulary& vocabulary) {
   if (req.body.empty()) {
     return Unexpected(ApiError::BadRequest(
         "missing_field", "the body is the dataset: text/csv, or JSON with 'rows' or 'csv'",
@@ -258,17 +207,8 @@ DtoResult<ReplayDto> ReplayDto::FromRequest(const ApiRequest& req, const RoutePa
   // Parameters: the query string for a CSV body, the JSON members otherwise.
   json params = json::object();
   json body;
-  static const std::vector<std::string> kParams = {
-      "subject", "policy", "steps", "trials", "seed", "lambda1",
-      "subject_column", "amplitude_column", "ds_column"};
   if (csv) {
-    for (const auto& [k, v] : query.query) {
-      if (std::find(kParams.begin(), kParams.end(), k) == kParams.end()) {
-        return Unexpected(
-            ApiError::BadRequest("unknown_parameter", "unknown query parameter '" + k + "'", k));
-      }
-      params[k] = v;
-    }
+    for (const auto& [k, v] : query.query) params[k] = v;
   } else {
     if (!query.query.empty()) {
       const std::string& k = query.query.begin()->first;
@@ -278,16 +218,35 @@ DtoResult<ReplayDto> ReplayDto::FromRequest(const ApiRequest& req, const RoutePa
     Decoded<json> decoded = ParseBody(req.body);
     if (!decoded.ok()) return Unexpected(decoded.error);
     body = *std::move(decoded.value);
-    std::vector<std::string> allowed = kParams;
+    params = body;
+    params.erase("rows");
+    params.erase("csv");
+  }
+  ReplayDto d;
+  d.model_type = vocabulary.default_model_type;
+  if (params.contains("model_type")) {
+    if (auto e = StringParam(params, "model_type", "", &d.model_type)) return Unexpected(*e);
+  }
+  // The generic parameters and the model type's dataset options; nothing else.
+  std::vector<std::string> known = {"model_type", "subject", "policy", "steps",
+                                    "trials",     "seed",    "lambda1"};
+  const std::vector<std::string> options =
+      vocabulary.dataset_options ? vocabulary.dataset_options(d.model_type)
+                                 : std::vector<std::string>{};
+  known.insert(known.end(), options.begin(), options.end());
+  if (csv) {
+    for (const auto& [k, v] : query.query) {
+      if (std::find(known.begin(), known.end(), k) == known.end()) {
+        return Unexpected(
+            ApiError::BadRequest("unknown_parameter", "unknown query parameter '" + k + "'", k));
+      }
+    }
+  } else {
+    std::vector<std::string> allowed = known;
     allowed.push_back("rows");
     allowed.push_back("csv");
     if (auto e = RejectUnknown(body, allowed)) return Unexpected(*e);
-    for (const std::string& k : kParams) {
-      if (body.contains(k)) params[k] = body.at(k);
-    }
   }
-  ReplayDto d;
-  d.model_type = "admets";
   ReplayRequest& r = d.request;
   if (auto e = StringParam(params, "subject", "", &r.subject)) return Unexpected(*e);
   if (auto e = StringParam(params, "policy", "", &r.policy)) return Unexpected(*e);
@@ -331,42 +290,55 @@ DtoResult<ReplayDto> ReplayDto::FromRequest(const ApiRequest& req, const RoutePa
     return Unexpected(e);
   }
 
+  ReplayDataset& dataset = r.dataset;
+  dataset.max_rows = limits.max_rows;
+  for (const std::string& k : options) {
+    if (!params.contains(k)) continue;
+    std::string value;
+    if (auto e = StringParam(params, k, "", &value)) return Unexpected(*e);
+    dataset.options[k] = value;
+  }
   if (!csv && body.contains("rows")) {
     if (body.contains("csv")) {
       return Unexpected(ApiError::BadRequest("invalid_argument",
                                              "give either 'rows' or 'csv', not both", "csv"));
     }
-    if (auto e = DecodeRows(body.at("rows"), limits.max_rows, &r)) return Unexpected(*e);
+    if (auto e = CheckRows(body.at("rows"), limits.max_rows)) return Unexpected(*e);
+    dataset.rows = body.at("rows");
     return d;
   }
-  std::string text;
   if (csv) {
     if (!IsValidUtf8(req.body)) {
       return Unexpected(
           ApiError::BadRequest("invalid_encoding", "the CSV body is not valid UTF-8", "body"));
     }
-    text = req.body;
+    dataset.csv = req.body;
+    dataset.csv_field = "body";
   } else {
     if (!body.contains("csv") || !body.at("csv").is_string()) {
       return Unexpected(ApiError::BadRequest(
           "missing_field", "the dataset is required: 'rows' (array) or 'csv' (string)", "rows"));
     }
-    text = body.at("csv").get<std::string>();
-  }
-  if (auto e = DecodeCsv(text, params, limits.max_rows, csv ? "body" : "csv", &r)) {
-    return Unexpected(*e);
+    dataset.csv = body.at("csv").get<std::string>();
+    dataset.csv_field = "csv";
   }
   return d;
 }
 
-json SessionJson(const store::SessionRow& r) {
+json SessionJson(const store::SessionRow& r, const ModelTypeRegistry& types) {
+  // Normalized by the type (ADMETS: a spec stored before declared-safe settings existed shows
+  // them empty).
+  const ModelType* type = types.Find(r.model_type);
+  SessionConfig config = type != nullptr
+                             ? type->ParseStoredConfig(r.space_json, r.safety_json, r.lambda)
+                             : SessionConfig{json::parse(r.space_json),
+                                             json::parse(r.safety_json), r.lambda};
   return {{"id", r.id},
           {"model_type", r.model_type},
           {"subject_id", r.subject_id},
           {"name", r.name ? json(*r.name) : json(nullptr)},
-          {"space", json::parse(r.space_json)},
-          // Normalized: a spec stored before declared-safe settings existed shows them empty.
-          {"safety", SafetySpec::FromStored(json::parse(r.safety_json)).ToJson()},
+          {"space", std::move(config.space)},
+          {"safety", std::move(config.safety)},
           {"lambda", r.lambda},
           {"policy", r.policy},
           {"seed", r.seed},

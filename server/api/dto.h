@@ -11,6 +11,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -63,28 +64,39 @@ struct CreateObservationDto {
 // POST /v1/sessions/{id}/suggestions (the body is optional).
 struct CreateSuggestionDto {
   std::optional<int> lease_seconds;
+  // The system's current state, in the session's model type's schema (null when absent; the
+  // service decides whether the type takes one: ModelType::TakesAskState).
+  nlohmann::json state;
   static DtoResult<CreateSuggestionDto> FromJson(const nlohmann::json& body,
                                                  int max_lease_seconds);
 };
 
-// POST /v1/replays: parameters from the query (CSV body) or the JSON members, and the dataset.
+// POST /v1/replays: parameters from the query (CSV body) or the JSON members, and the dataset
+// as the request carried it (the model type reads it: Advisor::ReadReplayDataset).
 struct ReplayDto {
-  // The model type whose datasets this route reads: ADMETS rows {subject, amplitude, ds}, until
-  // /v1/replays takes a model_type (issue 13 item 3).
-  std::string model_type;
+  std::string model_type;  // "model_type", or the server's default
   ReplayRequest request;
   struct Limits {
     int max_rows = 20000;
     int max_proposals = 1000;
   };
+  // What the decoder needs to know about the model types: the one a request without
+  // "model_type" means, and the dataset options (beside the generic parameters) a type accepts.
+  struct Vocabulary {
+    std::string default_model_type;
+    std::function<std::vector<std::string>(const std::string& model_type)> dataset_options;
+  };
   // `csv`: the body is text/csv (parameters in the query); otherwise a JSON object with the
   // parameters and 'rows' or 'csv'.
   static DtoResult<ReplayDto> FromRequest(const ApiRequest& request, const RouteParams& params,
-                                          bool csv, const Limits& limits);
+                                          bool csv, const Limits& limits,
+                                          const Vocabulary& vocabulary);
 };
 
 // Response bodies.
-nlohmann::json SessionJson(const store::SessionRow& row);
+// The space and safety as the session's model type reads them (as stored for a type this
+// server does not know).
+nlohmann::json SessionJson(const store::SessionRow& row, const ModelTypeRegistry& types);
 nlohmann::json ObservationJson(const store::ObservationRow& row);
 // `now`: a pending suggestion whose lease ran out before it is shown as expired.
 nlohmann::json SuggestionJson(const store::SuggestionRow& row, const std::string& now);

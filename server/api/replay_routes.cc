@@ -7,10 +7,11 @@ void AddReplayRoutes(RouteSink& sink, const service::AskService& asks,
                      const ReplayDto::Limits& limits) {
   sink.Add(
       "POST", "/v1/replays", Execution::kWorker, Scope::kAdmin,
-      [&asks, limits](const Call& c) {
+      [&asks, limits, vocabulary = asks.ReplayVocabulary()](const Call& c) {
         const bool csv = IsCsvContentType(c.request.Header("content-type"));
-        const ReplayDto dto = Unwrap(ReplayDto::FromRequest(c.request, c.params, csv, limits));
-        return ApiResponse::Json(200, Unwrap(asks.Replay(dto)));
+        ReplayDto dto =
+            Unwrap(ReplayDto::FromRequest(c.request, c.params, csv, limits, vocabulary));
+        return ApiResponse::Json(200, Unwrap(asks.Replay(std::move(dto))));
       },
       {.accepts_csv = true});
 }

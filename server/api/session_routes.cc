@@ -11,7 +11,8 @@ void AddSessionRoutes(RouteSink& sink, const service::SessionService& sessions,
              const CreateSessionDto dto =
                  Unwrap(CreateSessionDto::FromJson(DecodeBody(c.request)));
              const service::SessionService::Created s = Unwrap(sessions.Create(c.actor(), dto));
-             ApiResponse r = ApiResponse::Json(s.created ? 201 : 200, SessionJson(s.row));
+             ApiResponse r = ApiResponse::Json(s.created ? 201 : 200,
+                                               SessionJson(s.row, sessions.types()));
              if (s.created) r.headers.push_back({"Location", "/v1/sessions/" + s.row.id});
              return r;
            });
@@ -26,14 +27,16 @@ void AddSessionRoutes(RouteSink& sink, const service::SessionService& sessions,
         }
         return PageResponse<store::SessionRow>(
             sessions.List(c.actor(), subject, page.after, page.size + 1), page, 's',
-            [](const store::SessionRow& r) { return r.rowid; }, SessionJson);
+            [](const store::SessionRow& r) { return r.rowid; },
+            [&sessions](const store::SessionRow& r) { return SessionJson(r, sessions.types()); });
       },
       {.read_audit = "sessions.list"});
   sink.Add(
       "GET", "/v1/sessions/{id}", Execution::kWorker, Scope::kRead,
       [&sessions](const Call& c) {
         RejectUnknownQuery(c.params, {});
-        return ApiResponse::Json(200, SessionJson(Unwrap(sessions.Get(c.actor(), c.path("id")))));
+        return ApiResponse::Json(
+            200, SessionJson(Unwrap(sessions.Get(c.actor(), c.path("id"))), sessions.types()));
       },
       {.read_audit = "session.read"});
   sink.Add("PATCH", "/v1/sessions/{id}", Execution::kWorker, Scope::kClinician,
@@ -41,13 +44,15 @@ void AddSessionRoutes(RouteSink& sink, const service::SessionService& sessions,
              RejectUnknownQuery(c.params, {});
              const PatchSessionDto dto = Unwrap(PatchSessionDto::FromJson(DecodeBody(c.request)));
              return ApiResponse::Json(
-                 200, SessionJson(Unwrap(sessions.PatchSafety(c.actor(), c.path("id"), dto))));
+                 200, SessionJson(Unwrap(sessions.PatchSafety(c.actor(), c.path("id"), dto)),
+                                  sessions.types()));
            });
   sink.Add("POST", "/v1/sessions/{id}/archive", Execution::kWorker, Scope::kClinician,
            [&sessions](const Call& c) {
              RejectUnknownQuery(c.params, {});
              return ApiResponse::Json(
-                 200, SessionJson(Unwrap(sessions.Archive(c.actor(), c.path("id")))));
+                 200, SessionJson(Unwrap(sessions.Archive(c.actor(), c.path("id"))),
+                                  sessions.types()));
            });
 }
 

@@ -10,13 +10,15 @@ void AddSuggestionRoutes(RouteSink& sink, const service::AskService& asks,
              RejectUnknownQuery(c.params, {});
              const std::string key = IdempotencyKey(c.request);
              int lease_seconds = leases.default_seconds;
+             nlohmann::json state;
              if (!c.request.body.empty()) {
-               const CreateSuggestionDto dto = Unwrap(
+               CreateSuggestionDto dto = Unwrap(
                    CreateSuggestionDto::FromJson(DecodeBody(c.request), leases.max_seconds));
                if (dto.lease_seconds) lease_seconds = *dto.lease_seconds;
+               state = std::move(dto.state);
              }
              const service::AskService::Asked a =
-                 Unwrap(asks.Ask(c.actor(), c.path("id"), key, lease_seconds));
+                 Unwrap(asks.Ask(c.actor(), c.path("id"), key, lease_seconds, state));
              ApiResponse r = ApiResponse::Json(a.created ? 201 : 200, SuggestionJson(a.row, a.now));
              if (a.created) {
                r.headers.push_back(

@@ -49,6 +49,10 @@ DomainError ResultError(const AdvisorResult& r) {
     case S::kModelFailure:
     case S::kInvalidRequest:
       return DomainError::Invalid(r.message, r.field, r.code);
+    case S::kMalformedRequest:
+      return DomainError::Malformed(r.code, r.message, r.field);
+    case S::kTooLarge:
+      return DomainError::TooLarge(r.code, r.message, r.field);
     case S::kOk:
       break;
   }
@@ -129,8 +133,30 @@ void AskService::RecordStages(const Advice& advice) const {
   for (const StageTiming& t : advice.stages) metrics_.RecordSuggestionStage(t.stage, t.seconds);
 }
 
+Expected<void> AskService::CheckAskState(const store::SessionRow& session,
+                                         const nlohmann::json& state) const {
+  Expected<const ModelType*> type = SessionService::TypeOf(types_, session);
+  if (!type) return Unexpected(type.error());
+  if (!(*type)->TakesAskState()) {
+    if (state.is_null()) return {};
+    return Unexpected(DomainError::Malformed("unknown_field", "unknown field 'state'", "state"));
+  }
+  if (state.is_null()) {
+    return Unexpected(DomainError::Malformed(
+        "missing_field", "'state' is required (the system's current state)", "state"));
+  }
+  FieldError fe;
+  if (!(*type)->ValidateAskState(
+          (*type)->ParseStoredConfig(session.space_json, session.safety_json, session.lambda),
+          state, &fe)) {
+    return Unexpected(DomainError::FromField(fe));
+  }
+  return {};
+}
+
 Expected<AskService::Asked> AskService::Ask(const Actor& actor, const std::string& id,
-                                            const std::string& key, int lease_seconds) const {
+                                            const std::string& key, int lease_seconds,
+                                            const nlohmann::json& state) const {
   for (int attempt = 0; attempt < kAskAttempts; ++attempt) {
     // 1. One consistent snapshot of the session and its history (no write lock).
     const Advisor* advisor = nullptr;
@@ -141,6 +167,9 @@ Expected<AskService::Asked> AskService::Ask(const Actor& actor, const std::strin
       store::Transaction tx(*conn, store::TxMode::kDeferred);
       Expected<store::SessionRow> session = SessionService::Load(*conn, actor, id);
       if (!session) return Unexpected(session.error());
+      if (Expected<void> ok = CheckAskState(*session, state); !ok) {
+        return Unexpected(ok.error());
+      }
       Expected<const Advisor*> found = advisors_.Require(session->model_type);
       if (!found) return Unexpected(found.error());
       advisor = *found;
@@ -154,6 +183,7 @@ Expected<AskService::Asked> AskService::Ask(const Actor& actor, const std::strin
       Expected<SessionSnapshot> snap = SnapshotOf(*conn, *session);
       if (!snap) return Unexpected(snap.error());
       snapshot = *std::move(snap);
+      snapshot.state = state;
       safety_json = session->safety_json;
       tx.Commit();
     }
@@ -267,10 +297,28 @@ Expected<json> AskService::Posterior(const Actor& actor, const std::string& id) 
   return std::move(r.value);
 }
 
-Expected<json> AskService::Replay(const api::ReplayDto& dto) const {
+api::ReplayDto::Vocabulary AskService::ReplayVocabulary() const {
+  api::ReplayDto::Vocabulary v;
+  const std::vector<const ModelType*> all = types_.All();
+  if (!all.empty()) v.default_model_type = std::string(all.front()->name());
+  v.dataset_options = [advisors = advisors_](const std::string& model_type) {
+    const Advisor* a = advisors.Find(model_type);
+    return a != nullptr ? a->ReplayDatasetOptions() : std::vector<std::string>{};
+  };
+  return v;
+}
+
+Expected<json> AskService::Replay(api::ReplayDto dto) const {
+  if (types_.Find(dto.model_type) == nullptr) {
+    return Unexpected(DomainError::Invalid(
+        "unknown model type '" + dto.model_type + "' (see GET /v1/model-types)", "model_type"));
+  }
   Expected<const Advisor*> found = advisors_.Require(dto.model_type);
   if (!found) return Unexpected(found.error());
   const Advisor& advisor = **found;
+  if (AdvisorResult read = advisor.ReadReplayDataset(&dto.request); !read.IsUsable()) {
+    return Unexpected(ResultError(read));
+  }
   const PolicyCheck check = advisor.CheckPolicy(dto.request.policy, dto.request.lambda);
   switch (check.status) {
     case PolicyCheck::Status::kOk:

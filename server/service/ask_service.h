@@ -48,9 +48,10 @@ class AskService {
     bool created = false;  // false: the key's or the pending suggestion, answered again
     std::string now;       // when it was answered (the lease's reference)
   };
-  // `key` may be empty.
+  // `key` may be empty. `state`: the request's "state" (null when absent), which the session's
+  // model type requires or refuses (ModelType::TakesAskState).
   Expected<Asked> Ask(const Actor& actor, const std::string& session_id, const std::string& key,
-                      int lease_seconds) const;
+                      int lease_seconds, const nlohmann::json& state = nullptr) const;
   Expected<std::vector<store::SuggestionRow>> List(const Actor& actor,
                                                    const std::string& session_id,
                                                    std::int64_t after, int limit) const;
@@ -61,13 +62,20 @@ class AskService {
                                  const std::string& suggestion_id) const;
   // The advisor's posterior document, with "session_id".
   Expected<nlohmann::json> Posterior(const Actor& actor, const std::string& session_id) const;
-  Expected<nlohmann::json> Replay(const api::ReplayDto& dto) const;
+  // `dto` is consumed: its dataset is read into its request.
+  Expected<nlohmann::json> Replay(api::ReplayDto dto) const;
+  // What ReplayDto::FromRequest needs to know: the model type a replay without "model_type"
+  // means (the first this server registers) and each type's dataset options.
+  api::ReplayDto::Vocabulary ReplayVocabulary() const;
 
  private:
   // One consistent read of `session` for its advisor (the caller holds a read transaction).
   Expected<SessionSnapshot> SnapshotOf(store::Connection& conn,
                                        const store::SessionRow& session) const;
   void RecordStages(const Advice& advice) const;
+  // The request's "state" against what the session's model type takes.
+  Expected<void> CheckAskState(const store::SessionRow& session,
+                               const nlohmann::json& state) const;
 
   store::Database& db_;
   const ModelTypeRegistry& types_;

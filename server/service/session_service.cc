@@ -60,7 +60,7 @@ Expected<SessionService::Created> SessionService::Create(const Actor& actor,
   }
   FieldError fe;
   std::optional<SessionConfig> config =
-      type->ValidateSessionConfig(dto.space, dto.safety, dto.lambda, &fe);
+      type->ValidateConfig(dto.space, dto.safety, dto.lambda, &fe);
   if (!config) return Unexpected(DomainError::FromField(fe));
   const std::vector<std::string> policies = type->PolicyNames();
   if (dto.policy && std::find(policies.begin(), policies.end(), *dto.policy) == policies.end()) {
@@ -78,7 +78,7 @@ Expected<SessionService::Created> SessionService::Create(const Actor& actor,
   row.subject_id = dto.subject_id;
   row.name = dto.name;
   row.space_json = config->space.dump();
-  row.safety_json = config->safety.ToJson().dump();
+  row.safety_json = config->safety.dump();
   row.lambda = config->lambda;
   row.seed = dto.seed ? *dto.seed : static_cast<std::int64_t>(RandomSeed());
   row.policy = dto.policy ? *dto.policy : type->DefaultPolicy();
@@ -132,19 +132,19 @@ Expected<store::SessionRow> SessionService::PatchSafety(const Actor& actor, cons
   Expected<const ModelType*> type = TypeOf(types_, row);
   if (!type) return Unexpected(type.error());
   FieldError fe;
-  std::optional<SafetySpec> merged = (*type)->ValidateSafetyPatch(
+  std::optional<json> merged = (*type)->MergeSafetyPatch(
       (*type)->ParseStoredConfig(row.space_json, row.safety_json, row.lambda), dto.safety, &fe);
   if (!merged) return Unexpected(DomainError::FromField(fe));
   const std::string now = NowUtc();
   const std::string before = row.safety_json;
-  row.safety_json = merged->ToJson().dump();
+  row.safety_json = merged->dump();
   row.updated_at = now;
   store::UpdateSessionSafety(*conn, row.id, row.safety_json, now);
   // A pending suggestion was computed under the old limits: it no longer stands.
   store::ClosePendingSuggestion(*conn, row.id, "expired");
   store::AppendAudit(*conn,
                      {actor.principal_id, "session.patch", row.id, actor.request_id,
-                      json{{"before", json::parse(before)}, {"after", merged->ToJson()}}.dump()},
+                      json{{"before", json::parse(before)}, {"after", *merged}}.dump()},
                      now);
   tx.Commit();
   return row;
@@ -204,7 +204,7 @@ Expected<SessionService::Recorded> SessionService::Observe(
     if (!(*type)->ValidateSetting(config, dto.setting, &fe)) {
       return Unexpected(DomainError::FromField(fe));
     }
-    if (dto.has_data && !(*type)->ValidateOutcome(dto.outcome, &fe)) {
+    if (dto.has_data && !(*type)->ValidateSessionOutcome(config, dto.outcome, &fe)) {
       return Unexpected(DomainError::FromField(fe));
     }
     if (dto.suggestion_id && !store::SuggestionExists(conn, session.id, *dto.suggestion_id)) {

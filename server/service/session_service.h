@@ -64,6 +64,10 @@ class SessionService {
                                                                 std::int64_t after,
                                                                 int limit) const;
 
+  // The model types sessions are validated against (the renderers normalize stored documents
+  // with them).
+  const ModelTypeRegistry& types() const { return types_; }
+
   // The rules the ask service shares.
   // The actor's session `id`, or 404.
   static Expected<store::SessionRow> Load(store::Connection& conn, const Actor& actor,

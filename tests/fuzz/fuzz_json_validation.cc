@@ -3,8 +3,8 @@
 //
 // The input is a request body. When ParseBody accepts it, every model type of the built-in
 // registry validates its members the way the routes do:
-//   - ValidateSessionConfig(space, safety, lambda)   (POST /v1/sessions)
-//   - ValidateSafetyPatch(config, safety)            (PATCH /v1/sessions/{id})
+//   - ValidateConfig(space, safety, lambda)          (POST /v1/sessions)
+//   - MergeSafetyPatch(config, safety)               (PATCH /v1/sessions/{id})
 //   - ValidateSetting(config, setting)               (POST .../observations)
 //   - ValidateOutcome(outcome)
 // where `config` is the body's own configuration when it is valid (so a fuzzed space is then
@@ -14,8 +14,8 @@
 //
 // Invariants (a violation aborts):
 //   - a rejection names a field and says why (non-empty field and message);
-//   - an accepted configuration is normalized: validating it again accepts it unchanged, and its
-//     limits are the ones the schema promises (epsilon in (0, 0.5], hard_max inside the space,
+//   - an accepted configuration is normalized: validating it again accepts it unchanged, and (for
+//     ADMETS, whose schema this target knows) its limits are the ones the schema promises (epsilon in (0, 0.5], hard_max inside the space,
 //     max_step > 0, a step > 0, finite numbers);
 //   - an accepted patch satisfies the same limits;
 //   - the setting at the space's min and max is accepted;
@@ -30,6 +30,7 @@
 #include <nlohmann/json.hpp>
 
 #include "models/aircraft/sim_json.h"
+#include "models/admets/admets_model_type.h"
 #include "models/model_type.h"
 #include "server/api/json_input.h"
 
@@ -38,7 +39,8 @@ namespace {
 using nlohmann::json;
 using safetune::FieldError;
 using safetune::ModelType;
-using safetune::SafetySpec;
+using safetune::admets::AdmetsModelType;
+using safetune::admets::SafetySpec;
 using safetune::SessionConfig;
 
 [[noreturn]] void Fail(const char* what, const ModelType* type, const std::string& detail) {
@@ -71,35 +73,39 @@ void ValidateWith(const ModelType& type, const json& body) {
   const json& space = safetune::api::MemberOrNull(body, "space");
   const json& safety = safetune::api::MemberOrNull(body, "safety");
   const json& lambda = safetune::api::MemberOrNull(body, "lambda");
+  // ADMETS's documents have a schema this target knows (the amplitude grid, SafetySpec).
+  const auto* admets = dynamic_cast<const AdmetsModelType*>(&type);
   FieldError fe;
-  std::optional<SessionConfig> config = type.ValidateSessionConfig(space, safety, lambda, &fe);
+  std::optional<SessionConfig> config = type.ValidateConfig(space, safety, lambda, &fe);
   if (config) {
-    CheckSafety(config->safety, config->space, &type, "ValidateSessionConfig");
+    if (admets) CheckSafety(AdmetsModelType::SafetyOf(*config), config->space, &type, "ValidateConfig");
     if (!std::isfinite(config->lambda) || config->lambda < 0.0) {
-      Fail("ValidateSessionConfig", &type, "an accepted lambda that is negative or not finite");
+      Fail("ValidateConfig", &type, "an accepted lambda that is negative or not finite");
     }
     FieldError again_error;
-    std::optional<SessionConfig> again = type.ValidateSessionConfig(
-        config->space, config->safety.ToJson(), json(config->lambda), &again_error);
-    if (!again || again->space != config->space ||
-        again->safety.ToJson() != config->safety.ToJson() || again->lambda != config->lambda) {
-      Fail("ValidateSessionConfig", &type,
+    std::optional<SessionConfig> again =
+        type.ValidateConfig(config->space, config->safety, json(config->lambda), &again_error);
+    if (!again || again->space != config->space || again->safety != config->safety ||
+        again->lambda != config->lambda) {
+      Fail("ValidateConfig", &type,
            "an accepted configuration is not accepted unchanged again: " + body.dump());
     }
   } else {
-    CheckRejection(fe, &type, "ValidateSessionConfig");
+    CheckRejection(fe, &type, "ValidateConfig");
     FieldError defaults_error;
-    config = type.ValidateSessionConfig(json(), json(), json(), &defaults_error);
-    if (!config) Fail("ValidateSessionConfig", &type, "the defaults are rejected");
+    config = type.ValidateConfig(json(), json(), json(), &defaults_error);
+    if (!config) Fail("ValidateConfig", &type, "the defaults are rejected");
   }
 
   if (body.contains("safety")) {
     FieldError pe;
-    std::optional<SafetySpec> merged = type.ValidateSafetyPatch(*config, body.at("safety"), &pe);
+    std::optional<json> merged = type.MergeSafetyPatch(*config, body.at("safety"), &pe);
     if (merged) {
-      CheckSafety(*merged, config->space, &type, "ValidateSafetyPatch");
+      if (admets) {
+        CheckSafety(SafetySpec::FromStored(*merged), config->space, &type, "MergeSafetyPatch");
+      }
     } else {
-      CheckRejection(pe, &type, "ValidateSafetyPatch");
+      CheckRejection(pe, &type, "MergeSafetyPatch");
     }
   }
 
@@ -107,11 +113,14 @@ void ValidateWith(const ModelType& type, const json& body) {
   if (body.contains("setting") && !type.ValidateSetting(*config, body.at("setting"), &se)) {
     CheckRejection(se, &type, "ValidateSetting");
   }
-  const json& a = config->space.at("amplitude");
-  for (const char* end : {"min", "max"}) {
-    FieldError ee;
-    if (!type.ValidateSetting(*config, {{"amplitude", a.at(end)}}, &ee)) {
-      Fail("ValidateSetting", &type, std::string("the space's ") + end + " is rejected: " + ee.message);
+  if (admets) {
+    const json& a = config->space.at("amplitude");
+    for (const char* end : {"min", "max"}) {
+      FieldError ee;
+      if (!type.ValidateSetting(*config, {{"amplitude", a.at(end)}}, &ee)) {
+        Fail("ValidateSetting", &type,
+             std::string("the space's ") + end + " is rejected: " + ee.message);
+      }
     }
   }
 

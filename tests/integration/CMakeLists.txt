@@ -19,7 +19,8 @@ set(safetune_integration_tests
   tls
   connections
   tokens
-  declared_safe)
+  declared_safe
+  aircraft)
 
 foreach(name IN LISTS safetune_integration_tests)
   add_test(NAME integration_${name}

@@ -1,5 +1,6 @@
 set(server_test_sources
   advisor_seam_test.cc
+  aircraft_api_test.cc
   api_test.cc
   args_test.cc
   backup_test.cc

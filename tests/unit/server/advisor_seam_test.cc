@@ -21,9 +21,9 @@ class ToyType final : public ModelType {
  public:
   std::string_view name() const override { return "toy"; }
   json Describe() const override { return {{"name", "toy"}}; }
-  std::optional<SessionConfig> ValidateSessionConfig(const json& space, const json& safety,
-                                                     const json& lambda,
-                                                     FieldError* error) const override {
+  std::optional<SessionConfig> ValidateConfig(const json& space, const json& safety,
+                                              const json& lambda,
+                                              FieldError* error) const override {
     if (!space.is_null() || !safety.is_null() || !lambda.is_null()) {
       *error = {"space", "toy sessions take no configuration"};
       return std::nullopt;
@@ -32,8 +32,8 @@ class ToyType final : public ModelType {
     c.space = {{"x_max", 3}};
     return c;
   }
-  std::optional<SafetySpec> ValidateSafetyPatch(const SessionConfig& current, const json&,
-                                                FieldError*) const override {
+  std::optional<json> MergeSafetyPatch(const SessionConfig& current, const json&,
+                                       FieldError*) const override {
     return current.safety;
   }
   bool ValidateSetting(const SessionConfig&, const json& setting,

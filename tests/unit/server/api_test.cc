@@ -80,9 +80,13 @@ TEST_F(ApiTest, ModelTypesListAdmetsWithSchemaAndDefaults) {
   ApiResponse r = Call("GET", "/v1/model-types");
   ASSERT_EQ(r.status, 200);
   const json items = Body(r).at("items");
-  ASSERT_EQ(items.size(), 1u);
+  ASSERT_EQ(items.size(), 2u);
   EXPECT_EQ(items[0].at("name"), "admets");
   EXPECT_EQ(items[0].at("space").at("amplitude").at("max").at("default"), 4.0);
+  // The second model type (issue 13): its defaults and its policies.
+  EXPECT_EQ(items[1].at("name"), "aircraft");
+  EXPECT_EQ(items[1].at("space").at("plant"), "gtm_t2");
+  EXPECT_EQ(items[1].at("default_policy"), "uncertainty");
 }
 
 TEST_F(ApiTest, CreateFillsDefaultsAndGetReturnsTheSameResource) {

@@ -11,6 +11,7 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -113,6 +114,61 @@ std::string Describe(const std::set<Operation>& ops) {
   return s;
 }
 
+// components.schemas, line-based like the paths: schema names are keys indented four spaces
+// under `  schemas:`; for each, the `$ref` targets listed directly under its `oneOf:` or
+// `anyOf:` (six spaces), with which of the two it is.
+struct SchemaBranches {
+  std::string combinator;         // "oneOf" or "anyOf" (empty: neither)
+  std::vector<std::string> refs;  // "#/components/schemas/X" -> "X"
+};
+std::map<std::string, SchemaBranches> ReadSchemaBranches(const std::string& yaml) {
+  std::map<std::string, SchemaBranches> out;
+  std::istringstream in(yaml);
+  std::string line;
+  bool in_components = false, in_schemas = false, in_branches = false;
+  std::string current;
+  const std::string kPrefix = "- $ref: '#/components/schemas/";
+  while (std::getline(in, line)) {
+    if (IsBlankOrComment(line)) continue;
+    const int indent = Indent(line);
+    if (indent == 0) {
+      in_components = MappingKey(line) == "components";
+      in_schemas = false;
+      continue;
+    }
+    if (!in_components) continue;
+    if (indent == 2) {
+      in_schemas = MappingKey(line) == "schemas";
+      current.clear();
+      continue;
+    }
+    if (!in_schemas) continue;
+    if (indent == 4) {
+      current = MappingKey(line);
+      in_branches = false;
+      if (!current.empty()) out[current];
+    } else if (indent == 6 && !current.empty()) {
+      const std::string key = MappingKey(line);
+      in_branches = key == "oneOf" || key == "anyOf";
+      if (in_branches) out[current].combinator = key;
+    } else if (indent == 8 && in_branches) {
+      const std::string item = line.substr(8);
+      if (item.compare(0, kPrefix.size(), kPrefix) == 0) {
+        std::string ref = item.substr(kPrefix.size());
+        ref = ref.substr(0, ref.find('\''));
+        out[current].refs.push_back(ref);
+      }
+    }
+  }
+  return out;
+}
+
+std::string Camel(std::string_view name) {
+  std::string s(name);
+  if (!s.empty()) s[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(s[0])));
+  return s;
+}
+
 class OpenApiContractTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -178,6 +234,70 @@ TEST_F(OpenApiContractTest, EveryOperationNamesTheScopeItsRouteNeeds) {
         << r.method << " " << r.pattern << " has no one-line `security:` in api/openapi.yaml";
     EXPECT_EQ(it->second, expected) << r.method << " " << r.pattern;
   }
+}
+
+// Issue 13: the model-typed documents are one branch per registered model type. Each of the
+// six generic schemas lists exactly `<Type><Branch>` for every type of the built-in registry
+// (and nothing else), and every branch it names is defined.
+TEST_F(OpenApiContractTest, ModelTypedSchemasHaveOneBranchPerModelType) {
+  const std::map<std::string, SchemaBranches> schemas = ReadSchemaBranches(yaml_);
+  struct Generic {
+    const char* name;
+    const char* combinator;
+    const char* branch;  // the per-type schema's suffix
+  };
+  const Generic generics[] = {{"Space", "oneOf", "Space"},       {"SpaceInput", "anyOf", "Space"},
+                              {"Safety", "oneOf", "Safety"},     {"SafetyInput", "anyOf", "SafetyInput"},
+                              {"Setting", "oneOf", "Setting"},   {"Outcome", "oneOf", "Outcome"}};
+  ASSERT_GE(registry_.All().size(), 2u) << "admets and aircraft";
+  for (const Generic& g : generics) {
+    SCOPED_TRACE(g.name);
+    const auto it = schemas.find(g.name);
+    ASSERT_NE(it, schemas.end()) << "no components.schemas." << g.name;
+    EXPECT_EQ(it->second.combinator, g.combinator);
+    std::set<std::string> expected;
+    for (const ModelType* t : registry_.All()) expected.insert(Camel(t->name()) + g.branch);
+    const std::set<std::string> listed(it->second.refs.begin(), it->second.refs.end());
+    EXPECT_EQ(listed, expected);
+    EXPECT_EQ(listed.size(), it->second.refs.size()) << "a branch listed twice";
+    for (const std::string& b : listed) EXPECT_TRUE(schemas.count(b)) << b << " is not defined";
+  }
+}
+
+// The schema reader on a fragment: branches of oneOf / anyOf only, under components.schemas.
+TEST(OpenApiSchemaReaderTest, ReadsTheBranchesOfEachSchema) {
+  const std::string yaml =
+      "paths:\n"
+      "  /x:\n"
+      "    get: {}\n"
+      "components:\n"
+      "  parameters:\n"
+      "    Space:\n"
+      "      oneOf:\n"
+      "        - $ref: '#/components/schemas/Wrong'\n"
+      "  schemas:\n"
+      "    # the generic one\n"
+      "    Space:\n"
+      "      description: x\n"
+      "      oneOf:\n"
+      "        - $ref: '#/components/schemas/AdmetsSpace'\n"
+      "        - $ref: '#/components/schemas/AircraftSpace'\n"
+      "    SpaceInput:\n"
+      "      anyOf:\n"
+      "        - $ref: '#/components/schemas/AdmetsSpace'\n"
+      "    AdmetsSpace:\n"
+      "      type: object\n"
+      "      properties:\n"
+      "        amplitude:\n"
+      "          oneOf:\n"
+      "            - $ref: '#/components/schemas/Nested'\n";
+  const std::map<std::string, SchemaBranches> s = ReadSchemaBranches(yaml);
+  ASSERT_EQ(s.size(), 3u);
+  EXPECT_EQ(s.at("Space").combinator, "oneOf");
+  EXPECT_EQ(s.at("Space").refs, (std::vector<std::string>{"AdmetsSpace", "AircraftSpace"}));
+  EXPECT_EQ(s.at("SpaceInput").combinator, "anyOf");
+  EXPECT_EQ(s.at("SpaceInput").refs, (std::vector<std::string>{"AdmetsSpace"}));
+  EXPECT_TRUE(s.at("AdmetsSpace").refs.empty());
 }
 
 TEST_F(OpenApiContractTest, RouterHasNoDuplicateRoutes) {
