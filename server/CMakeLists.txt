@@ -13,6 +13,8 @@ target_link_libraries(safetune_server
 
 include(${PROJECT_SOURCE_DIR}/cmake/embed_migrations.cmake)
 safetune_embed_migrations(${CMAKE_CURRENT_BINARY_DIR}/generated/migrations_embedded.cc)
+include(${PROJECT_SOURCE_DIR}/cmake/embed_ui_assets.cmake)
+safetune_embed_ui_assets(${CMAKE_CURRENT_BINARY_DIR}/generated/ui_assets_embedded.cc)
 
 target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_BINARY_DIR}/generated/migrations_embedded.cc
@@ -55,6 +57,12 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/store/migrations.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/repository.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/sqlite.cc
+)
+# The clinician's console (server/ui): the embedded assets and their routes.
+target_sources(safetune_server PRIVATE
+  ${CMAKE_CURRENT_BINARY_DIR}/generated/ui_assets_embedded.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/ui/assets.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/ui/console_routes.cc
 )
 # Each command of the CLI lives in its own file; areas append theirs here (one line each).
 target_sources(safetune_server PRIVATE

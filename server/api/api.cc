@@ -8,6 +8,7 @@
 #include "server/log.h"
 #include "server/service/crypto.h"
 #include "server/store/repository.h"
+#include "server/ui/console_routes.h"
 
 namespace safetune::api {
 
@@ -63,6 +64,7 @@ Api::Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics,
   AddSuggestionRoutes(*this, asks_, pages,
                       {options_.default_lease_seconds, options_.max_lease_seconds});
   AddReplayRoutes(*this, asks_, {options_.max_replay_rows, options_.max_replay_proposals});
+  ui::AddConsoleRoutes(*this);  // the clinician's console at /ui/ (public static assets)
 
   if (options_.auth == AuthMode::kNone) {
     store::Database::Lease conn = db_.Acquire();

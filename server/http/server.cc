@@ -626,6 +626,9 @@ class HttpSession : public SessionBase, public std::enable_shared_from_this<Http
   static void SetCommonHeaders(Message& m) {
     m.set(bhttp::field::server, "safetune/" SAFETUNE_VERSION);
     m.set("X-Content-Type-Options", "nosniff");
+    // An API answer is data, never a document: opened in a browser it runs nothing, loads
+    // nothing and cannot be framed. The console's pages send their own policy (server/ui).
+    m.set("Content-Security-Policy", "default-src 'none'; frame-ancestors 'none'");
   }
 
   void Write(api::ApiResponse r, unsigned version, bool keep_alive) {

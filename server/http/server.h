@@ -19,9 +19,10 @@
 // Content-Type, Host, Idempotency-Key, X-Request-Id) are 400 `duplicate_header` when repeated,
 // HTTP/1.1 without Host is 400 `missing_host`, a Content-Encoding other than identity is 415
 // `unsupported_encoding`, and every response carries X-Request-Id (the client's valid one, also
-// on 413/431) and `X-Content-Type-Options: nosniff`. An exception from a handler, of any type,
-// becomes a 500 `internal` and an error log line; one escaping an I/O handler is logged and the
-// I/O thread keeps running.
+// on 413/431), `X-Content-Type-Options: nosniff` and a `Content-Security-Policy` that lets
+// nothing run or frame (the console's pages replace it with their own: server/ui). An
+// exception from a handler, of any type, becomes a 500 `internal` and an error log line; one
+// escaping an I/O handler is logged and the I/O thread keeps running.
 //
 // Shutdown (SIGINT/SIGTERM or Stop()): stop accepting, let in-flight requests finish and be
 // answered with `Connection: close`, close idle connections, drain the worker pool, then return

@@ -1,0 +1,341 @@
+#!/usr/bin/env python3
+"""The clinician's console end to end in headless Chromium (run by console.sh, which starts the
+server and passes its base URL; the admin token comes in $SAFETUNE_TEST_TOKEN, never argv).
+
+Signs in, creates an ADMETS session from the generated form (first with a bad epsilon: the API's
+field error must appear next to that field) for the subject `<img src=x onerror=alert(1)>`,
+records the three safe seeds through the "Record outcome" form, asks for the next setting and
+checks that the page shows exactly the API's pending suggestion, records its outcome, and checks
+that the chart (markers, suggestion line) and the posterior table updated and equal the API's
+numbers. Along the way: the subject renders as text everywhere (no <img>, no alert), the token
+lives only in sessionStorage (not in the URL, localStorage or a cookie), every control has a
+label, the form's Idempotency-Key makes a replay of its request record nothing, the browser logs
+no error or CSP violation, and sign-out clears the token. Saves desktop and narrow screenshots.
+Exit status 0 on success, 1 on the first failed check (with a screenshot of the moment)."""
+
+import argparse
+import json
+import os
+import sys
+import time
+import urllib.error
+import urllib.request
+
+from selenium import webdriver
+from selenium.common.exceptions import NoAlertPresentException, TimeoutException
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.by import By
+from selenium.webdriver.common.keys import Keys
+from selenium.webdriver.support import expected_conditions as EC
+from selenium.webdriver.support.select import Select
+from selenium.webdriver.support.ui import WebDriverWait
+
+XSS = "<img src=x onerror=alert(1)>"
+SEEDS = [(0, 0.05), (0.5, 0.21), (1, 0.34)]  # (amplitude V, DS): a rat still improving at 1 V
+CHECKS = 0
+
+
+class CheckFailed(Exception):
+    pass
+
+
+def check(cond, what):
+    global CHECKS
+    if not cond:
+        raise CheckFailed(what)
+    CHECKS += 1
+
+
+def fmt_amp(x):
+    """The console's fmtAmp: rounded to 1e-6, shortest form (0.15000000000000002 -> 0.15)."""
+    v = round(x * 1e6) / 1e6
+    return str(int(v)) if v == int(v) else repr(v)
+
+
+class Api:
+    def __init__(self, base, token):
+        self.base, self.token = base, token
+
+    def call(self, method, path, body=None, headers=None):
+        h = {"Authorization": f"Bearer {self.token}", **(headers or {})}
+        data = None
+        if body is not None:
+            h["Content-Type"] = "application/json"
+            data = json.dumps(body).encode()
+        req = urllib.request.Request(self.base + path, data=data, headers=h, method=method)
+        try:
+            with urllib.request.urlopen(req, timeout=30) as r:
+                return r.status, json.loads(r.read() or b"null")
+        except urllib.error.HTTPError as e:
+            return e.code, json.loads(e.read() or b"null")
+
+
+class Console:
+    def __init__(self, args):
+        self.base = args.base
+        self.out = args.out
+        opts = webdriver.ChromeOptions()
+        opts.binary_location = "/usr/bin/chromium"
+        for a in ["--headless=new", "--disable-gpu", "--window-size=1440,1000", "--disable-dev-shm-usage",
+                  "--no-first-run", "--disable-extensions", "--disable-background-networking",
+                  "--lang=en-US", "--force-device-scale-factor=1"]:
+            opts.add_argument(a)
+        if os.geteuid() == 0:
+            opts.add_argument("--no-sandbox")  # Chromium refuses to sandbox as root (CI containers)
+        opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+        self.driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=opts)
+        self.driver.set_page_load_timeout(30)
+        self.wait = WebDriverWait(self.driver, 30)
+
+    def q(self, css):
+        return self.driver.find_element(By.CSS_SELECTOR, css)
+
+    def qa(self, css):
+        return self.driver.find_elements(By.CSS_SELECTOR, css)
+
+    def until(self, fn, what):
+        try:
+            return self.wait.until(lambda d: fn())
+        except TimeoutException:
+            raise CheckFailed(f"timed out waiting for {what}")
+
+    def js(self, script, *args):
+        return self.driver.execute_script(script, *args)
+
+    def field(self, form_css, path):
+        return self.q(f'{form_css} [data-field="{path}"]')
+
+    def error_for(self, form_css, path):
+        return self.q(f'{form_css} [data-error-for="{path}"]').text
+
+    def type_into(self, element, text):
+        element.send_keys(Keys.CONTROL, "a")
+        element.send_keys(Keys.DELETE)
+        if text:
+            element.send_keys(text)
+
+    def no_alert(self, where):
+        try:
+            alert = self.driver.switch_to.alert
+            text = alert.text
+            alert.dismiss()
+            raise CheckFailed(f"an alert ({text!r}) opened {where}: markup was executed")
+        except NoAlertPresentException:
+            check(True, "")
+
+    def unlabelled_controls(self):
+        return self.js("""
+          return [...document.querySelectorAll('input, select, textarea, button')]
+            .filter(c => c.offsetParent !== null)
+            .filter(c => c.tagName === 'BUTTON' ? !(c.textContent.trim() || c.getAttribute('aria-label'))
+                                                : !(c.labels && c.labels.length) && !c.getAttribute('aria-label'))
+            .map(c => c.outerHTML.slice(0, 120));""")
+
+    def screenshot(self, name, width, height):
+        self.driver.set_window_size(width, height)
+        time.sleep(0.3)
+        total = self.js("return Math.ceil(document.documentElement.scrollHeight)")
+        self.driver.set_window_size(width, min(max(height, total + 140), 6000))
+        time.sleep(0.3)
+        path = os.path.join(self.out, name)
+        self.driver.save_screenshot(path)
+        print(f"screenshot: {path}")
+        return path
+
+
+def run(c, api):
+    d = c.driver
+    # --- Serving: / redirects to the console, which asks for a token.
+    d.get(c.base + "/")
+    c.until(lambda: c.qa("#sign-in"), "the sign-in form")
+    check(d.current_url == c.base + "/ui/", f"/ redirects to /ui/ (at {d.current_url})")
+    check(c.q("#sign-out").get_attribute("hidden") is not None, "no sign-out button before signing in")
+    check(not c.unlabelled_controls(), f"unlabelled controls: {c.unlabelled_controls()}")
+
+    # --- Sign-in: a wrong token is refused and not kept; the right one is kept in sessionStorage.
+    token_input = c.q('#sign-in input[name="token"]')
+    check(token_input.get_attribute("type") == "password", "the token field is a password field")
+    token_input.send_keys("st_wrong_token", Keys.ENTER)
+    c.until(lambda: c.q("#sign-in .field-error").text, "the sign-in error")
+    check("not valid" in c.q("#sign-in .field-error").text, "a wrong token is reported")
+    check(c.js("return sessionStorage.getItem('safetune.token')") is None, "a wrong token is not stored")
+    c.type_into(token_input, api.token)
+    token_input.send_keys(Keys.ENTER)
+    c.until(lambda: c.qa("#create-session"), "the sessions page with its create form")
+    check(c.js("return sessionStorage.getItem('safetune.token')") == api.token, "the token is in sessionStorage")
+    check(c.js("return localStorage.length") == 0, "nothing in localStorage")
+    check(not d.get_cookies(), "no cookies")
+    check(api.token not in d.current_url, "the token is not in the URL")
+    check(c.q("#sign-out").get_attribute("hidden") is None, "a sign-out button once signed in")
+
+    # --- Create from the form generated from GET /v1/model-types; a bad value first.
+    status, types = api.call("GET", "/v1/model-types")
+    admets = next(t for t in types["items"] if t["name"] == "admets")
+    for group in ("space", "safety"):
+        for key in admets[group]:
+            if isinstance(admets[group][key], dict) and "type" not in admets[group][key]:
+                for sub in admets[group][key]:
+                    if isinstance(admets[group][key][sub], dict):
+                        check(c.qa(f'#create-session [data-field="{group}.{key}.{sub}"]'), f"a field for {group}.{key}.{sub}")
+            elif isinstance(admets[group][key], dict):
+                check(c.qa(f'#create-session [data-field="{group}.{key}"]'), f"a field for {group}.{key}")
+    check(c.qa('#create-session [data-field="lambda"]'), "a field for lambda")
+    check(not c.unlabelled_controls(), f"unlabelled controls: {c.unlabelled_controls()}")
+    form = "#create-session"
+    c.field(form, "subject_id").send_keys(XSS)
+    c.field(form, "name").send_keys("browser-e2e")
+    c.field(form, "seed").send_keys("7")
+    c.field(form, "safety.epsilon").send_keys("3")
+    c.q(f"{form} button[type=submit]").click()
+    c.until(lambda: c.error_for(form, "safety.epsilon"), "the field error next to safety.epsilon")
+    check("epsilon" in c.error_for(form, "safety.epsilon"), "the API's message is shown next to the field")
+    check(c.field(form, "safety.epsilon").get_attribute("aria-invalid") == "true", "the field is marked invalid")
+    c.type_into(c.field(form, "safety.epsilon"), "")
+    c.q(f"{form} button[type=submit]").click()
+    c.until(lambda: "#/sessions/ses_" in d.current_url, "the new session's page")
+    sid = d.current_url.split("#/sessions/")[1]
+    c.until(lambda: c.qa("#record-form"), "the record form")
+    status, session = api.call("GET", f"/v1/sessions/{sid}")
+    check(status == 200 and session["subject_id"] == XSS and session["seed"] == 7, f"the session as created: {session}")
+    check(session["safety"]["epsilon"] == 0.05, "an empty field takes the default")
+
+    # --- The subject id is text, never markup.
+    check(c.q("#session-subject").text == XSS, "the subject id is shown as text")
+    check(c.js("return document.querySelectorAll('img').length") == 0, "no <img> element was created")
+    c.no_alert("on the session page")
+
+    # --- Record the three seeds through the form.
+    for i, (amp, ds) in enumerate(SEEDS, start=1):
+        c.type_into(c.field("#record-form", "setting.amplitude"), str(amp))
+        c.type_into(c.field("#record-form", "outcome.ds"), str(ds))
+        Select(c.field("#record-form", "status")).select_by_value("completed")
+        key = c.q("#record-form").get_attribute("data-idempotency-key")
+        c.q("#record").click()
+        c.until(lambda: len(c.qa(".observations-table tbody tr")) == i, f"observation {i} in the table")
+        check(c.q("#record-form").get_attribute("data-idempotency-key") != key, "a new form gets a new Idempotency-Key")
+        if i == 1:
+            # The same key and body again (a double click or a retry) records nothing new.
+            status, again = api.call("POST", f"/v1/sessions/{sid}/observations",
+                                     {"setting": {"amplitude": amp}, "outcome": {"ds": ds}, "status": "completed"},
+                                     {"Idempotency-Key": key})
+            check(status == 200 and again["seq"] == 1, f"a replay of the form's request returns the stored one ({status})")
+    check(len(c.qa(".posterior-chart .obs")) == 3, "three observation markers on the chart")
+    status, obs = api.call("GET", f"/v1/sessions/{sid}/observations")
+    check([o["setting"]["amplitude"] for o in obs["items"]] == [a for a, _ in SEEDS], "the three seeds are stored once each")
+    check(c.qa("#no-pending"), "no pending suggestion yet")
+
+    # --- Ask: the page shows exactly the API's pending suggestion.
+    table_before = c.js("return document.querySelector('.posterior-table tbody').textContent")
+    c.q("#ask").click()
+    c.until(lambda: c.qa("#suggestion-amplitude"), "the suggestion")
+    status, sugs = api.call("GET", f"/v1/sessions/{sid}/suggestions")
+    pending = [s for s in sugs["items"] if s["state"] == "pending"]
+    check(len(pending) == 1, f"one pending suggestion in the API ({len(pending)})")
+    sug = pending[0]
+    shown = c.q("#suggestion-amplitude")
+    check(shown.text == fmt_amp(sug["setting"]["amplitude"]), f"shown {shown.text} V, API {sug['setting']['amplitude']}")
+    check(float(shown.get_attribute("data-value")) == sug["setting"]["amplitude"], "the exact amplitude")
+    check(c.q("#suggestion").get_attribute("data-suggestion-id") == sug["id"], "the shown suggestion is the API's")
+    provenance = c.q("#suggestion .provenance").text
+    pv = sug["provenance"]
+    check(f"{100 * pv['predicted']['probability_safe']:.1f} %" in provenance, "the probability of safety in words")
+    check(("Declared safe" if pv["safety_basis"] == "declared_safe" else "Certified") in provenance, "the safety basis in words")
+    check("Binding constraint" in provenance and "Policy meta" in provenance, "binding constraint and policy in words")
+    chart_sug = c.q(".posterior-chart .suggestion")
+    check(float(chart_sug.get_attribute("data-amplitude")) == sug["setting"]["amplitude"], "the suggestion on the chart")
+    check(c.field("#record-form", "setting.amplitude").get_attribute("value") == fmt_amp(sug["setting"]["amplitude"]),
+          "the record form is prefilled with the suggestion")
+    c.screenshot("console-desktop.png", 1440, 1000)
+
+    # --- Record its outcome; chart and table follow.
+    c.driver.set_window_size(1440, 1000)
+    c.type_into(c.field("#record-form", "outcome.ds"), "0.41")
+    c.q("#record").click()
+    c.until(lambda: len(c.qa(".observations-table tbody tr")) == 4, "the fourth observation in the table")
+    c.until(lambda: c.qa("#no-pending"), "the suggestion consumed")
+    status, sugs = api.call("GET", f"/v1/sessions/{sid}/suggestions/{sug['id']}")
+    check(sugs["state"] == "consumed", f"the suggestion is consumed ({sugs['state']})")
+    status, obs = api.call("GET", f"/v1/sessions/{sid}/observations")
+    check(obs["items"][-1]["suggestion_id"] == sug["id"] and obs["items"][-1]["outcome"]["ds"] == 0.41,
+          "the observation names the suggestion")
+    check(len(c.qa(".posterior-chart .obs")) == 4, "four observation markers on the chart")
+    check(not c.qa(".posterior-chart .suggestion"), "no pending suggestion drawn")
+    table_after = c.js("return document.querySelector('.posterior-table tbody').textContent")
+    check(table_after != table_before, "the posterior table changed")
+    status, post = api.call("GET", f"/v1/sessions/{sid}/posterior")
+    rows = c.js("""return [...document.querySelectorAll('.posterior-table tbody tr')]
+                     .map(r => [...r.cells].map(td => td.textContent));""")
+    check(len(rows) == len(post["grid"]), "one table row per grid point")
+    for i in (0, len(rows) // 2, len(rows) - 1):
+        check(rows[i][1] == f"{post['mean'][i]:.3f}" and rows[i][4] == f"{100 * post['probability_safe'][i]:.1f} %",
+              f"table row {i} equals the API's posterior ({rows[i]})")
+    check(f"{post['gp']['data_points']} data points" in c.q(".chart-figure figcaption").text, "the caption follows the fit")
+    check(len(c.qa(".posterior-chart .safe-set rect")) >= 1, "the safe set is drawn")
+    check(c.qa(".posterior-chart .hard-max") and c.qa(".posterior-chart .max-step"), "hard max and max-step window drawn")
+
+    # --- The sessions list: the subject as text, the observation count.
+    d.get(c.base + "/ui/#/sessions")
+    c.until(lambda: c.qa(".sessions tbody tr"), "the sessions list")
+    link = c.q(f'.sessions a[data-session-id="{sid}"]')
+    check(link.text == XSS, "the subject id is text in the list")
+    check(link.find_element(By.XPATH, "./ancestor::tr").find_elements(By.TAG_NAME, "td")[5].text == "4",
+          "the list shows the observation count")
+    check(c.js("return document.querySelectorAll('img').length") == 0, "no <img> in the list")
+    c.no_alert("on the sessions list")
+    check(not c.unlabelled_controls(), f"unlabelled controls: {c.unlabelled_controls()}")
+
+    # --- Narrow screen: one column, nothing wider than the window.
+    d.get(c.base + f"/ui/#/sessions/{sid}")
+    c.until(lambda: c.qa("#record-form"), "the session page again")
+    c.q("#ask").click()
+    c.until(lambda: c.qa("#suggestion-amplitude"), "a second suggestion")
+    c.screenshot("console-narrow.png", 390, 900)
+    overflow = c.js("return document.documentElement.scrollWidth - window.innerWidth")
+    check(overflow <= 1, f"no horizontal scrolling at 390 px ({overflow} px too wide)")
+
+    # --- The browser logged no error (a CSP violation would be one).
+    # The two refusals this test provoked (the wrong token's 401, the bad epsilon's 422) are
+    # logged by Chromium as failed loads; anything else (a script error, a CSP violation, a
+    # missing asset) fails the test.
+    provoked = ("status of 401 (Unauthorized)", "status of 422 (Unprocessable Entity)")
+    errors = [e for e in d.get_log("browser")
+              if e["level"] == "SEVERE" and not any(p in e["message"] for p in provoked)]
+    check(not errors, f"browser errors: {errors}")
+
+    # --- Sign-out clears the token.
+    d.set_window_size(1440, 1000)
+    c.q("#sign-out").click()
+    c.until(lambda: c.qa("#sign-in"), "the sign-in form after signing out")
+    check(c.js("return sessionStorage.getItem('safetune.token')") is None, "sign-out removes the token")
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--base", required=True)
+    parser.add_argument("--out", required=True)
+    args = parser.parse_args()
+    token = os.environ.get("SAFETUNE_TEST_TOKEN", "")
+    if not token:
+        print("SAFETUNE_TEST_TOKEN is not set", file=sys.stderr)
+        return 2
+    os.makedirs(args.out, exist_ok=True)
+    c = Console(args)
+    try:
+        run(c, Api(args.base, token))
+    except CheckFailed as e:
+        print(f"FAIL: {e}", file=sys.stderr)
+        try:
+            c.driver.save_screenshot(os.path.join(args.out, "console-failure.png"))
+            for entry in c.driver.get_log("browser"):
+                print(f"browser: {entry['level']} {entry['message']}", file=sys.stderr)
+        except Exception:  # the failure itself is what matters
+            pass
+        return 1
+    finally:
+        c.driver.quit()
+    print(f"ok: {CHECKS} browser checks passed")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
