@@ -59,6 +59,8 @@ security:
 tags:
   - name: operations
     description: Health, readiness and metrics (no authentication).
+  - name: console
+    description: The clinician's web console (static files embedded in the binary; no authentication to load them, every API call it makes carries the user's token).
   - name: model-types
     description: What the server can tune, with each model type's schemas and defaults.
   - name: sessions
@@ -71,6 +73,82 @@ tags:
     description: Batch replay of a policy on a dataset (nothing stored).
 
 paths:
+  /:
+    get:
+      tags: [console]
+      operationId: getRoot
+      summary: Redirects to the console (`/ui/`).
+      security: []
+      responses:
+        '302':
+          $ref: '#/components/responses/ConsoleRedirect'
+  /ui:
+    get:
+      tags: [console]
+      operationId: getConsoleNoSlash
+      summary: Redirects to the console (`/ui/`).
+      security: []
+      responses:
+        '302':
+          $ref: '#/components/responses/ConsoleRedirect'
+  /ui/:
+    get:
+      tags: [console]
+      operationId: getConsole
+      summary: The console's page (index.html).
+      description: |
+        A single page of plain ES modules, CSS and SVG, embedded into the binary at build time:
+        nothing is loaded from another origin or downloaded at run time. Sign in with a bearer
+        token (kept in the tab's sessionStorage, never in a URL); the page then calls the `/v1`
+        routes below with it. Every console response carries a strict `Content-Security-Policy`
+        (same-origin scripts, styles, images and fetches only; no inline script or style; no
+        framing), `X-Frame-Options: DENY`, `Referrer-Policy: no-referrer` and
+        `X-Content-Type-Options: nosniff`. The API sends no CORS headers: other origins cannot
+        read its answers.
+      security: []
+      responses:
+        '200':
+          description: index.html.
+          headers:
+            Content-Security-Policy:
+              $ref: '#/components/headers/ConsoleCsp'
+          content:
+            text/html:
+              schema:
+                type: string
+  /ui/{asset}:
+    get:
+      tags: [console]
+      operationId: getConsoleAsset
+      summary: One of the console's files (JavaScript modules, CSS, SVG).
+      security: []
+      parameters:
+        - name: asset
+          in: path
+          required: true
+          description: A file name of `server/ui/assets/` (the directory is flat), e.g. `app.js`.
+          schema:
+            type: string
+            pattern: '^[A-Za-z0-9_-]+[.](html|css|js|svg)$'
+      responses:
+        '200':
+          description: The file, as text/javascript, text/css, text/html or image/svg+xml.
+          headers:
+            Content-Security-Policy:
+              $ref: '#/components/headers/ConsoleCsp'
+          content:
+            text/javascript:
+              schema:
+                type: string
+            text/css:
+              schema:
+                type: string
+            image/svg+xml:
+              schema:
+                type: string
+        '404':
+          $ref: '#/components/responses/NotFound'
+
   /healthz:
     get:
       tags: [operations]
@@ -1128,6 +1206,10 @@ components:
       description: The path of the created resource (for observations, the session's observation list).
       schema:
         type: string
+    ConsoleCsp:
+      description: "The console's policy: `default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; connect-src 'self'; form-action 'none'; base-uri 'none'; frame-ancestors 'none'`."
+      schema:
+        type: string
     Allow:
       description: The methods the path supports, sorted, e.g. `GET, POST`.
       schema:
@@ -1142,6 +1224,13 @@ components:
         type: string
 
   responses:
+    ConsoleRedirect:
+      description: To the console.
+      headers:
+        Location:
+          description: '`/ui/`'
+          schema:
+            type: string
     BadRequest:
       description: |
         The request is malformed. `code` is one of:

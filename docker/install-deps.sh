@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The one list of Debian 12 packages safetune needs to build, test and benchmark.
 # Used by the README, .ci/run and docker/Dockerfile. Run as root (or through sudo).
-#   docker/install-deps.sh          build + test + benchmark packages
+#   docker/install-deps.sh          build + test + benchmark packages (with the browser test's)
+#   docker/install-deps.sh --build     the same without the browser test's (chromium is ~300 MB)
 #   docker/install-deps.sh --runtime   only what the safetune binary needs at run time
 set -euo pipefail
 
@@ -16,11 +17,17 @@ build_packages=(
   clang libclang-rt-14-dev
   curl jq sqlite3 openssl glpk-utils wrk python3 python3-yaml
 )
+# tests/integration/console.sh: the clinician's console in headless Chromium via WebDriver.
+browser_test_packages=(
+  chromium chromium-driver python3-selenium
+)
 
 if [[ "${1:-}" == "--runtime" ]]; then
   packages=("${runtime_packages[@]}")
-else
+elif [[ "${1:-}" == "--build" ]]; then
   packages=("${build_packages[@]}")
+else
+  packages=("${build_packages[@]}" "${browser_test_packages[@]}")
 fi
 
 SUDO=""

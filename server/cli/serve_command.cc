@@ -243,8 +243,15 @@ int RunServe(const std::vector<std::string>& argv) {
     std::cerr << "safetune serve: " << why << "\n";
     return 1;
   }
+  // The clinician's console (server/ui), for the operator to open.
+  const bool ipv6 = server_options.address.find(':') != std::string::npos;
+  const std::string console_url = std::string(server_options.tls() ? "https://" : "http://") +
+                                  (ipv6 ? "[" + server_options.address + "]"
+                                        : server_options.address) +
+                                  ":" + std::to_string(server.port()) + "/ui/";
   LogInfo("listening", {{"address", server_options.address},
                         {"port", server.port()},
+                        {"console", console_url},
                         {"workers", pool_options.threads},
                         {"io_threads", server_options.io_threads},
                         {"tls", server_options.tls()},

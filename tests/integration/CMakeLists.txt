@@ -43,3 +43,14 @@ add_test(NAME openapi_lint
          COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/openapi_lint.py
                  ${PROJECT_SOURCE_DIR}/api/openapi.yaml)
 set_tests_properties(openapi_lint PROPERTIES TIMEOUT 60 LABELS contract)
+
+# The clinician's console in headless Chromium (console.sh, console_browser.py: chromium,
+# chromium-driver, python3-selenium from docker/install-deps.sh). Skips (77) only when chromium
+# is not installed. Its screenshots (desktop and narrow) are kept under the build tree.
+add_test(NAME browser_console
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/console.sh $<TARGET_FILE:safetune>)
+set_tests_properties(browser_console PROPERTIES
+  TIMEOUT 240
+  SKIP_RETURN_CODE 77
+  ENVIRONMENT "SAFETUNE_UI_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts/console"
+  LABELS browser)

@@ -5,13 +5,18 @@
 # inline script, nosniff, frame-ancestors 'none', / redirecting to /ui/, and the API's CORS
 # closed (no Access-Control-Allow-Origin, preflights refused).
 #
-# Skips (77) only when chromium is not installed; chromium without chromedriver or without
-# selenium is a failure (docker/install-deps.sh installs all three). Screenshots go to
+# Skips (77) only when chromium is not installed (a failure instead under
+# SAFETUNE_REQUIRE_BROWSER=1, as .ci/run sets); chromium without chromedriver or without selenium
+# is a failure (docker/install-deps.sh installs all three). Screenshots go to
 # $SAFETUNE_UI_ARTIFACTS (ctest: build/release/test-artifacts/console), else a temp dir.
 source "$(dirname "$0")/lib.sh" "$1"
 HERE="$(cd "$(dirname "$0")" && pwd)"
 
-command -v chromium >/dev/null || skip "chromium is not installed (docker/install-deps.sh installs chromium, chromium-driver, python3-selenium)"
+if ! command -v chromium >/dev/null; then
+  # .ci/run sets SAFETUNE_REQUIRE_BROWSER=1: CI installs chromium, so a skip there is a failure.
+  [[ -z "${SAFETUNE_REQUIRE_BROWSER:-}" ]] || fail "chromium is not installed and SAFETUNE_REQUIRE_BROWSER is set"
+  skip "chromium is not installed (docker/install-deps.sh installs chromium, chromium-driver, python3-selenium)"
+fi
 command -v chromedriver >/dev/null || fail "chromium is installed but chromedriver (chromium-driver) is not"
 PY=""
 for candidate in python3 /usr/bin/python3; do

@@ -15,6 +15,7 @@ Exit status 0 on success, 1 on the first failed check (with a screenshot of the 
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -293,11 +294,55 @@ def run(c, api):
     overflow = c.js("return document.documentElement.scrollWidth - window.innerWidth")
     check(overflow <= 1, f"no horizontal scrolling at 390 px ({overflow} px too wide)")
 
+    # --- Nothing allowed: the reason is shown, and no setting is offered instead.
+    status, closed = api.call("POST", "/v1/sessions", {"model_type": "admets", "subject_id": "no-safe-setting",
+                                                       "safety": {"safe_settings": []}})
+    check(status == 201, f"a session that declares nothing safe ({status})")
+    d.set_window_size(1440, 1000)
+    d.get(c.base + f"/ui/#/sessions/{closed['id']}")
+    c.until(lambda: c.qa("#ask"), "the ask button")
+    c.q("#ask").click()
+    c.until(lambda: c.qa("#no-safe-setting"), "the no_safe_setting reason")
+    check("no_safe_anchor" in c.q("#no-safe-setting").text, "the reason code is shown")
+    check(not c.qa("#suggestion-amplitude"), "no suggestion is shown when nothing is safe")
+    status, none = api.call("GET", f"/v1/sessions/{closed['id']}/suggestions")
+    check(status == 200 and none["items"] == [], "nothing was stored")
+
+    # --- Replays: a CSV from this computer, the info-gain curve, the API's numbers.
+    csv_path = os.path.join(c.out, "replay-rat.csv")
+    with open(csv_path, "w") as f:
+        f.write("rat_id,amplitude_v,ds\n")
+        for i in range(21):  # a simulated rat: DS rises to ~2 V, then falls (two readings each)
+            a = 0.2 * i
+            for k in (0, 1):
+                f.write(f"sim-rat,{a:.2f},{0.4 * math.exp(-((a - 2.0) / 1.2) ** 2) - 0.05 + 0.02 * k:.4f}\n")
+    d.get(c.base + "/ui/#/replays")
+    c.until(lambda: c.qa("#replay-form"), "the replay form")
+    check(not c.unlabelled_controls(), f"unlabelled controls: {c.unlabelled_controls()}")
+    c.q('#replay-form input[type="file"]').send_keys(csv_path)
+    c.until(lambda: c.qa('#replay-form select[name="subject"] option[value="sim-rat"]'), "the CSV's subjects")
+    Select(c.q('#replay-form select[name="policy"]')).select_by_value("bao")
+    for name, value in (("trials", "2"), ("steps", "4"), ("seed", "3")):
+        c.type_into(c.q(f'#replay-form input[name="{name}"]'), value)
+    c.q("#replay-form button[type=submit]").click()
+    c.until(lambda: c.qa(".replay-result .series circle"), "the info-gain curve")
+    check(len(c.qa(".replay-result .series circle")) == 4, "one point per step")
+    with open(csv_path, "rb") as f:
+        req = urllib.request.Request(c.base + "/v1/replays?subject=sim-rat&policy=bao&trials=2&steps=4&seed=3",
+                                     data=f.read(), method="POST",
+                                     headers={"Authorization": f"Bearer {api.token}", "Content-Type": "text/csv"})
+    with urllib.request.urlopen(req, timeout=60) as r:
+        replay = json.loads(r.read())
+    shown = c.q('.replay-result [data-fact="info gain"]').text
+    check(shown.startswith(f"{replay['info_gain']:.3f}"), f"the info gain shown ({shown}) is the API's ({replay['info_gain']})")
+    check(c.q('.replay-result [data-fact="unsafe rate"]').text == f"{100 * replay['unsafe_rate']:.1f} %", "the unsafe rate")
+
     # --- The browser logged no error (a CSP violation would be one).
-    # The two refusals this test provoked (the wrong token's 401, the bad epsilon's 422) are
-    # logged by Chromium as failed loads; anything else (a script error, a CSP violation, a
-    # missing asset) fails the test.
-    provoked = ("status of 401 (Unauthorized)", "status of 422 (Unprocessable Entity)")
+    # The refusals this test provoked (the wrong token's 401, the bad epsilon's 422, the
+    # no_safe_setting 409) are logged by Chromium as failed loads; anything else (a script
+    # error, a CSP violation, a missing asset) fails the test.
+    provoked = ("status of 401 (Unauthorized)", "status of 422 (Unprocessable Entity)",
+                "status of 409 (Conflict)")
     errors = [e for e in d.get_log("browser")
               if e["level"] == "SEVERE" and not any(p in e["message"] for p in provoked)]
     check(not errors, f"browser errors: {errors}")

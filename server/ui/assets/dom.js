@@ -1,5 +1,5 @@
 // DOM helpers. Every string becomes a text node (never HTML): a subject id such as
-// `<img src=x onerror=alert(1)>` is shown as those characters. Nothing here uses innerHTML.
+// `<img src=x onerror=alert(1)>` is shown as those characters; nothing here parses HTML.
 
 const SVG_NS = 'http://www.w3.org/2000/svg';
 

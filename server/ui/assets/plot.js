@@ -155,12 +155,7 @@ export function posteriorChart({posterior: p, observations, suggestion, titleId}
                  stroke: COLOR.threshold, 'stroke-width': 2, 'stroke-dasharray': '8 5'}),
     svg('text', {x: M.left + 6, y: y(p.safety.threshold) - 6, class: 'mark-label', fill: COLOR.threshold},
         `threshold ${fmtNumber(p.safety.threshold, 2)}`)));
-  const target = 1 - p.safety.epsilon;
   layers.push(svg('g', {class: 'p-safe'},
-    svg('line', {x1: M.left, x2: W - M.right, y1: y2(target), y2: y2(target), stroke: COLOR.psafe,
-                 'stroke-width': 1, 'stroke-dasharray': '2 4'}),
-    svg('text', {x: W - M.right - 6, y: y2(target) - 5, 'text-anchor': 'end', class: 'mark-label', fill: COLOR.psafe},
-        `1 − ε = ${fmtNumber(target, 2)}`),
     polyline(p.grid.map((g, i) => [x(g), y2(p.probability_safe[i])]),
              {stroke: COLOR.psafe, 'stroke-width': 2, 'stroke-dasharray': '10 3 2 3'})));
 

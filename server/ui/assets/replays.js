@@ -68,13 +68,13 @@ function renderResult(slot, r) {
   const xs = r.info_gain_per_step.map((_, i) => i + 1);
   const titleId = uid('replay-chart');
   replace(slot,
-    el('dl', {class: 'facts'},
+    el('dl', {class: 'facts replay-result'},
       ...[['Subject', r.subject], ['Policy', r.policy], ['Trials', r.trials], ['Steps', r.steps],
           ['Info gain', `${fmtNumber(r.info_gain)} (95 % CI ${fmtNumber(r.info_gain_ci95[0])} to ${fmtNumber(r.info_gain_ci95[1])})`],
           ['Unsafe rate', fmtPercent(r.unsafe_rate)], ['Trials without an unsafe proposal', `${r.trials_without_unsafe} of ${r.trials}`],
           ['True optimum', `${fmtNumber(r.true_optimum, 2)} V`], ['DA regret', fmtNumber(r.da_regret)]]
-        .flatMap(([k, v]) => [el('dt', {}, k), el('dd', {}, String(v))])),
-    el('figure', {class: 'chart-figure'},
+        .flatMap(([k, v]) => [el('dt', {}, k), el('dd', {dataset: {fact: k.toLowerCase()}}, String(v))])),
+    el('figure', {class: 'chart-figure replay-result'},
       lineChart({xs, series: [{label: 'info gain', ys: r.info_gain_per_step, color: '#0072B2'}],
                  xLabel: 'Step', yLabel: 'Info gain (mean over trials)', titleId,
                  title: `Info gain per step, ${r.policy} on ${r.subject}`}),

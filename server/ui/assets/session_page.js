@@ -164,8 +164,10 @@ class SessionPage {
         el('div', {class: 'chart-scroll'},
           posteriorChart({posterior: p, observations: this.observations, suggestion: this.pending, titleId})),
         el('figcaption', {},
-          `GP fitted to ${p.gp.data_points} data points (${p.gp.fit_status}); band = mean ± ${fmtNumber(p.z, 2)}·std; ` +
-          `threshold ${fmtNumber(p.safety.threshold, 2)}, ε = ${p.safety.epsilon}, hard max ${fmtAmp(p.safety.hard_max)} V, ` +
+          `GP fitted to ${p.gp.data_points} data points (${p.gp.fit_status}); band = mean ± ${fmtNumber(p.z, 2)}·std. ` +
+          'An amplitude is certified safe where the band\'s lower edge is at or above the threshold; the safe set ' +
+          'adds the declared-safe settings inside the hard maximum. ' +
+          `Threshold ${fmtNumber(p.safety.threshold, 2)}, ε = ${p.safety.epsilon}, hard max ${fmtAmp(p.safety.hard_max)} V, ` +
           `max step ${fmtAmp(p.safety.max_step)} V. ` +
           (opt ? `Estimated optimum ${fmtAmp(opt.amplitude)} V (mean DS ${fmtNumber(opt.ds_mean)}, P(safe) ${fmtPercent(opt.probability_safe)}).`
                : 'No safe optimum estimate yet.'))),
@@ -238,12 +240,13 @@ class SessionPage {
     }
     if (pred.probability_safe !== undefined) {
       words.push(`Probability that DS stays at or above the threshold: ${fmtPercent(pred.probability_safe)}` +
-                 (eps !== undefined ? ` (the chance constraint asks for at least ${fmtPercent(1 - eps)}).` : '.'));
+                 (eps !== undefined ? ` (ε = ${eps}).` : '.'));
     }
+    const lowerEdge = z && pred.ds_mean !== undefined ? ` (band's lower edge ${fmtNumber(pred.ds_mean - z * pred.ds_std)})` : '';
     if (pv.safety_basis === 'declared_safe') {
-      words.push(`Declared safe: ${fmtAmp(amp)} V is among the session's declared-safe settings, allowed without the chance constraint.`);
+      words.push(`Declared safe: ${fmtAmp(amp)} V is among the session's declared-safe settings, allowed without the chance constraint${lowerEdge}.`);
     } else if (pv.safety_basis === 'certified') {
-      words.push(`Certified: the chance constraint holds at ${fmtAmp(amp)} V.`);
+      words.push(`Certified: the chance constraint holds at ${fmtAmp(amp)} V${lowerEdge} — the band's lower edge is at or above the threshold.`);
     }
     if (pv.binding_constraint) {
       words.push(`Binding constraint: ${BINDING[pv.binding_constraint] || pv.binding_constraint}.`);

@@ -4,6 +4,7 @@ set(server_test_sources
   args_test.cc
   backup_test.cc
   auth_test.cc
+  console_test.cc
   crypto_test.cc
   group_commit_test.cc
   faulty_vfs.cc
