@@ -25,6 +25,7 @@ import urllib.request
 from selenium import webdriver
 from selenium.common.exceptions import NoAlertPresentException, TimeoutException
 from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
 from selenium.webdriver.common.keys import Keys
 from selenium.webdriver.support import expected_conditions as EC
@@ -301,7 +302,15 @@ def run(c, api):
     d.set_window_size(1440, 1000)
     d.get(c.base + f"/ui/#/sessions/{closed['id']}")
     c.until(lambda: c.qa("#ask"), "the ask button")
-    c.q("#ask").click()
+    # Keyboard only: Tab from the top of the page reaches the button, Enter presses it.
+    c.js("document.activeElement && document.activeElement.blur(); window.scrollTo(0, 0);")
+    for _ in range(40):
+        if c.js("return document.activeElement.id") == "ask":
+            break
+        ActionChains(d).send_keys(Keys.TAB).perform()
+    check(c.js("return document.activeElement.id") == "ask", "Tab reaches the ask button")
+    check(c.js("return getComputedStyle(document.activeElement).outlineStyle") != "none", "the focus is visible")
+    ActionChains(d).send_keys(Keys.ENTER).perform()
     c.until(lambda: c.qa("#no-safe-setting"), "the no_safe_setting reason")
     check("no_safe_anchor" in c.q("#no-safe-setting").text, "the reason code is shown")
     check(not c.qa("#suggestion-amplitude"), "no suggestion is shown when nothing is safe")
