@@ -206,6 +206,14 @@ def run(c, api):
     check(c.js("return document.querySelectorAll('img').length") == 0, "no <img> element was created")
     c.no_alert("on the session page")
 
+    # --- A completed outcome without a DS: the API's error appears next to the DS field.
+    c.type_into(c.field("#record-form", "setting.amplitude"), "0")
+    c.q("#record").click()
+    c.until(lambda: c.error_for("#record-form", "outcome.ds"), "the error next to the DS field")
+    check("outcome" in c.error_for("#record-form", "outcome.ds"), "the API's message about the outcome")
+    status, obs = api.call("GET", f"/v1/sessions/{sid}/observations")
+    check(obs["items"] == [], "nothing was recorded")
+
     # --- Record the three seeds through the form.
     for i, (amp, ds) in enumerate(SEEDS, start=1):
         c.type_into(c.field("#record-form", "setting.amplitude"), str(amp))
@@ -286,6 +294,24 @@ def run(c, api):
     c.no_alert("on the sessions list")
     check(not c.unlabelled_controls(), f"unlabelled controls: {c.unlabelled_controls()}")
 
+    # --- Filter by subject and paginate (20 a page).
+    for i in range(21):
+        status, _ = api.call("POST", "/v1/sessions", {"model_type": "admets", "subject_id": "paged", "name": f"p{i:02d}"})
+        check(status == 201, f"session p{i:02d}")
+    filter_input = c.q('form[role="search"] input[name="subject"]')
+    c.type_into(filter_input, "paged")
+    filter_input.send_keys(Keys.ENTER)
+    c.until(lambda: "subject=paged" in d.current_url and len(c.qa(".sessions tbody tr")) == 20, "page 1 of subject 'paged'")
+    names = lambda: [r.find_elements(By.TAG_NAME, "td")[1].text for r in c.qa(".sessions tbody tr")]
+    check(names() == [f"p{i:02d}" for i in range(20)], "page 1 holds the first 20, oldest first")
+    c.driver.find_element(By.XPATH, "//button[text()='Next page']").click()
+    c.until(lambda: names() == ["p20"], "page 2")
+    check(c.driver.find_element(By.XPATH, "//button[text()='Next page']").get_attribute("disabled") is not None,
+          "no page after the last")
+    c.driver.find_element(By.XPATH, "//button[text()='Previous page']").click()
+    c.until(lambda: len(names()) == 20, "back on page 1")
+    check(not c.qa(f'.sessions a[data-session-id="{sid}"]'), "the filter hides other subjects' sessions")
+
     # --- Narrow screen: one column, nothing wider than the window.
     d.get(c.base + f"/ui/#/sessions/{sid}")
     c.until(lambda: c.qa("#record-form"), "the session page again")
@@ -348,10 +374,10 @@ def run(c, api):
 
     # --- The browser logged no error (a CSP violation would be one).
     # The refusals this test provoked (the wrong token's 401, the bad epsilon's 422, the
-    # no_safe_setting 409) are logged by Chromium as failed loads; anything else (a script
+    # missing outcome's 400, the no_safe_setting 409) are logged by Chromium as failed loads; anything else (a script
     # error, a CSP violation, a missing asset) fails the test.
     provoked = ("status of 401 (Unauthorized)", "status of 422 (Unprocessable Entity)",
-                "status of 409 (Conflict)")
+                "status of 400 (Bad Request)", "status of 409 (Conflict)")
     errors = [e for e in d.get_log("browser")
               if e["level"] == "SEVERE" and not any(p in e["message"] for p in provoked)]
     check(not errors, f"browser errors: {errors}")

@@ -14,11 +14,12 @@ export function clearErrors(form) {
 // index such as safety.safe_settings[1] goes to its list), else in the form's .form-error.
 export function showError(form, err) {
   const path = (err.field || '').replace(/\[\d+\]$/, '');
+  // The control of that path, else the first one under it ('outcome' -> 'outcome.ds').
   let target = null;
   if (path) {
-    for (const c of form.querySelectorAll('[data-field]')) {
-      if (c.dataset.field === path) target = c;
-    }
+    const controls = [...form.querySelectorAll('[data-field]')];
+    target = controls.find(c => c.dataset.field === path) ||
+             controls.find(c => c.dataset.field.startsWith(path + '.')) || null;
   }
   const text = `${err.message}${err.code ? ` (${err.code})` : ''}`;
   const slot = target && target.id ? form.querySelector(`#${CSS.escape(target.id + '-error')}`) : null;
