@@ -1,12 +1,13 @@
 # Embeds the clinician's console (server/ui/assets/*) into the binary, as embed_migrations.cmake
 # does for migrations/*.sql: `safetune serve` needs no files beside it, downloads nothing and has
-# no front-end build step. Generates ${out} defining safetune::ui::EmbeddedAssets(), re-generated
-# when a file is added, removed or changed (CONFIGURE_DEPENDS; the output is rewritten only when
-# its text changes, so an unchanged tree rebuilds nothing).
+# no front-end build step. Generates ${out} defining safetune::ui::EmbeddedFiles(), re-generated
+# when a file is added, removed or changed (the glob and every file are configure dependencies;
+# the output is rewritten only when its text changes, so an unchanged tree rebuilds nothing).
 #
 # Assets are text (HTML, CSS, JavaScript, SVG) and are embedded as raw string literals; the
-# asset directory is flat (each name is one URL path segment under /ui/). A binary file, a
-# nested directory or a file containing the literal's delimiter fails configure with a message.
+# asset directory is flat (each name is one URL path segment under /ui/). A nested directory,
+# a name with another extension, a file over 65000 bytes or one containing the literal's
+# delimiter fails configure with a message.
 function(safetune_embed_ui_assets out)
   set(dir "${PROJECT_SOURCE_DIR}/server/ui/assets")
   file(GLOB_RECURSE files CONFIGURE_DEPENDS LIST_DIRECTORIES false "${dir}/*")
@@ -25,6 +26,12 @@ function(safetune_embed_ui_assets out)
                           ".html, .css, .js or .svg are embedded (text, known content type)")
     endif()
     file(READ "${f}" text)
+    string(LENGTH "${text}" length)
+    if(length GREATER 65000)
+      # C++ promises string literals of 65536 characters only (clang's -Wpedantic warns beyond).
+      message(FATAL_ERROR "server/ui/assets/${name} is ${length} bytes; split it into modules "
+                          "of at most 65000")
+    endif()
     string(FIND "${text}" ")${delimiter}\"" clash)
     if(NOT clash EQUAL -1)
       message(FATAL_ERROR "server/ui/assets/${name} contains )${delimiter}\", the raw-string "

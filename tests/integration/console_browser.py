@@ -344,7 +344,7 @@ def run(c, api):
     check(status == 200 and none["items"] == [], "nothing was stored")
 
     # --- Replays: a CSV from this computer, the info-gain curve, the API's numbers.
-    csv_path = os.path.join(c.out, "replay-rat.csv")
+    csv_path = os.path.join(c.out, "replay-rat.csv")  # kept beside the screenshots
     with open(csv_path, "w") as f:
         f.write("rat_id,amplitude_v,ds\n")
         for i in range(21):  # a simulated rat: DS rises to ~2 V, then falls (two readings each)
@@ -399,6 +399,9 @@ def main():
         print("SAFETUNE_TEST_TOKEN is not set", file=sys.stderr)
         return 2
     os.makedirs(args.out, exist_ok=True)
+    for stale in ("console-desktop.png", "console-narrow.png", "console-failure.png"):
+        if os.path.exists(os.path.join(args.out, stale)):
+            os.remove(os.path.join(args.out, stale))
     c = Console(args)
     try:
         run(c, Api(args.base, token))

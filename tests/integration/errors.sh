@@ -106,8 +106,11 @@ req GET /v2/sessions
 expect_error 404 not_found
 req GET /v1/sessions/ses_x/recommendations
 expect_error 404 not_found
-req GET /
+req GET /nowhere
 expect_error 404 not_found
+req GET /                      # the console's address (issue 15): a redirect, not a 404
+expect_status 302
+expect_header Location /ui/
 req DELETE /v1/sessions
 expect_error 405 method_not_allowed
 expect_allow 'POST, GET'

@@ -5,7 +5,7 @@
 // (tooltips, screen readers, and the browser test reads them), it prints and zooms sharply,
 // and the console ships no third-party code. Colours are the Okabe-Ito palette (safe for
 // colour-blind readers); statuses differ by shape too.
-import {svg, el, fmtAmp, fmtNumber, fmtPercent} from './dom.js';
+import {svg, el, fmtAmp, fmtNumber} from './dom.js';
 
 const W = 800;
 const H = 420;
@@ -258,4 +258,3 @@ export function lineChart({xs, series, xLabel, yLabel, titleId, title}) {
     svg('title', {id: titleId}, title), f.grid, zero, lines, f.axes);
 }
 
-export {fmtPercent};

@@ -161,7 +161,7 @@ class SessionPage {
     const opt = p.optimum;
     replace(slot,
       el('figure', {class: 'chart-figure'},
-        el('div', {class: 'chart-scroll'},
+        el('div', {class: 'chart-scroll', tabindex: 0, role: 'group', 'aria-label': 'Posterior chart (scrolls sideways on narrow screens)'},
           posteriorChart({posterior: p, observations: this.observations, suggestion: this.pending, titleId})),
         el('figcaption', {},
           `GP fitted to ${p.gp.data_points} data points (${p.gp.fit_status}); band = mean ± ${fmtNumber(p.z, 2)}·std. ` +

@@ -173,7 +173,9 @@ TEST_F(AuthTest, EveryRouteNeedsTheScopeOfItsMethod) {
   int checked = 0;
   for (const Route& r : api_->router().routes()) {
     const std::optional<Scope> scope = api_->RequiredScope(r);
-    if (r.pattern == "/healthz" || r.pattern == "/readyz" || r.pattern == "/metrics") {
+    // Public: the probes, and the console's static files (server/ui; its API calls carry tokens).
+    if (r.pattern == "/healthz" || r.pattern == "/readyz" || r.pattern == "/metrics" ||
+        r.pattern == "/" || r.pattern.starts_with("/ui")) {
       EXPECT_FALSE(scope) << r.pattern;
       continue;
     }
