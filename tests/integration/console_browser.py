@@ -321,6 +321,18 @@ def run(c, api):
     overflow = c.js("return document.documentElement.scrollWidth - window.innerWidth")
     check(overflow <= 1, f"no horizontal scrolling at 390 px ({overflow} px too wide)")
 
+    # --- A failed delivery: no outcome, drawn as a cross, and the suggestion stays pending.
+    d.set_window_size(1440, 1000)
+    pending_id = c.q("#suggestion").get_attribute("data-suggestion-id")
+    Select(c.field("#record-form", "status")).select_by_value("failed")
+    check(not c.field("#record-form", "outcome.ds").is_enabled(), "no outcome field for a failed delivery")
+    c.q("#record").click()
+    c.until(lambda: len(c.qa(".observations-table tbody tr")) == 5, "the failed observation in the table")
+    check(len(c.qa(".posterior-chart .obs-failed")) == 1, "the failed delivery is drawn as its own marker")
+    status, still = api.call("GET", f"/v1/sessions/{sid}/suggestions/{pending_id}")
+    check(still["state"] == "pending", f"a failed delivery leaves the suggestion pending ({still['state']})")
+    check(c.q("#suggestion").get_attribute("data-suggestion-id") == pending_id, "and the page still shows it")
+
     # --- Nothing allowed: the reason is shown, and no setting is offered instead.
     status, closed = api.call("POST", "/v1/sessions", {"model_type": "admets", "subject_id": "no-safe-setting",
                                                        "safety": {"safe_settings": []}})
