@@ -12,7 +12,6 @@
 namespace safetune::aircraft {
 
 namespace {
-constexpr double kDegToRad = M_PI / 180.0;
 constexpr double kRadToDeg = 180.0 / M_PI;
 }  // namespace
 

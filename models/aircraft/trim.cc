@@ -14,7 +14,6 @@ namespace safetune::aircraft {
 
 namespace {
 
-constexpr double kDegToRad = M_PI / 180.0;
 constexpr double kRadToDeg = 180.0 / M_PI;
 
 // Parameters: alpha (rad), beta (rad), elevator (deg), aileron (deg), rudder (deg) or phi (rad),

@@ -28,7 +28,7 @@
 // No ADMETS advisor is loaded: a suggestion costs a GP fit and a CBC solve (tens of ms, far more
 // under ASan), which would cut the executions per second by orders of magnitude and turn replays
 // into -timeout hits, while everything the request controls (lease, Idempotency-Key, replay rows
-// and CSV, the session state checks) is validated before RequireAdvisor. The suggestion,
+// and CSV) is validated before AdvisorRegistry::Require. The suggestion,
 // posterior and replay routes therefore end in 503 models_unavailable once their input is valid.
 //
 // The database is recreated every kRunsPerWorld inputs, so it stays small; within one world,
