@@ -11,7 +11,7 @@
 FROM debian:bookworm AS build
 WORKDIR /src
 COPY docker/install-deps.sh docker/install-deps.sh
-RUN docker/install-deps.sh && rm -rf /var/lib/apt/lists/*
+RUN docker/install-deps.sh --build && rm -rf /var/lib/apt/lists/*
 COPY . .
 RUN cmake --preset release -DSAFETUNE_BUILD_TESTS=OFF -DSAFETUNE_BUILD_BENCHMARKS=OFF \
       -DSAFETUNE_MODELS_DIR=/usr/local/share/safetune/models \
