@@ -9,6 +9,9 @@ function(safetune_embed_migrations out)
     string(SUBSTRING "${name}" 0 4 number)
     math(EXPR version "${number}")
     file(READ "${f}" sql)
+    # GLOB's CONFIGURE_DEPENDS notices added or removed files only: an edited migration must
+    # re-run the configure step too, or the binary keeps the old SQL.
+    set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${f}")
     string(APPEND body "      {${version}, \"${name}\", R\"safetune_sql(${sql})safetune_sql\"},\n")
   endforeach()
   file(CONFIGURE OUTPUT "${out}" CONTENT
