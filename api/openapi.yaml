@@ -1933,9 +1933,8 @@ components:
         A model type the server can run. `admets`: `space`, `setting`, `outcome`, `safety` and
         `lambda` describe each member with its JSON type, bounds (`minimum`, `maximum`,
         `exclusiveMinimum`), `default` and `unit`; `safe_seed_settings` are settings known to be
-        safe to start with. `aircraft`: `space` and `safety` are the default documents (with
-        `space_notes` / `safety_notes`), `state`, `setting` and `outcome` name their members,
-        and `policies` / `default_policy` list its policies. The schemas of both are the
+        safe to start with. `aircraft`: the same for `space` and `safety`; `ask_state` names the
+        members of an ask's `state`, and `policies` / `default_policy` list its policies. The schemas of both are the
         `Admets*` and `Aircraft*` components.
       required: [name, description, space, setting, outcome, safety, lambda]
       properties:

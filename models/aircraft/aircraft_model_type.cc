@@ -307,9 +307,31 @@ std::shared_ptr<const LearningFrame> AircraftModelType::FrameFor(const AircraftC
 }
 
 json AircraftModelType::Describe() const {
+  // The same shape as ADMETS's (each member with its JSON type, bounds, default and unit), so
+  // clients (the console's create form) read both alike.
   const AircraftConfig d;
-  json state = json::object();
-  for (const std::string& k : StateNames()) state[k] = {{"type", "number"}};
+  auto number = [](double def, double lo, double hi, const char* unit, const char* description) {
+    json j = {{"type", "number"}, {"default", def}, {"minimum", lo}, {"maximum", hi}};
+    if (*unit) j["unit"] = unit;
+    if (*description) j["description"] = description;
+    return j;
+  };
+  auto integer = [](int def, int lo, int hi, const char* description) {
+    return json{{"type", "integer"}, {"default", def}, {"minimum", lo}, {"maximum", hi},
+                {"description", description}};
+  };
+  json half_range = json::object();
+  const char* units[] = {"deg", "deg", "deg", "%"};
+  for (int i = 0; i < 4; ++i) {
+    half_range[ControlNames()[static_cast<std::size_t>(i)]] =
+        number(d.frame.control_half_range(i), 0.0, 100.0, units[i],
+               "a control may deviate from the reference trim by this much");
+  }
+  json half_widths = json::object();
+  SafetySphereOptions sphere = d.frame.sphere;
+  for (std::size_t i = 0; i < kHalfWidthNames.size(); ++i) {
+    half_widths[kHalfWidthNames[i]] = number(*HalfWidth(&sphere, i), 0.0, 1e6, "", "");
+  }
   json step = json::object();
   for (const std::string& k : ControlNames()) step[k] = {{"type", "number"}};
   return {
@@ -317,23 +339,42 @@ json AircraftModelType::Describe() const {
       {"description",
        "A damaged aircraft (the NASA GTM T2; the damage is latent): learn its dynamics from the "
        "flown transitions and suggest the next T held actions that return it to the sphere of "
-       "safe flight with probability >= 1 - epsilon."},
-      {"space", SpaceJson(d)},
-      {"space_notes",
-       {{"hold_steps", "plant steps of 0.05 s per held action, in [1, 100]"},
-        {"horizon", "actions per decision T, in [1, 4]"},
-        {"plant", "gtm_t2 (linear_747 is not served yet)"},
-        {"control_half_range", "a control may deviate from the reference trim by this much"}}},
-      {"safety", SafetyJson(d)},
-      {"safety_notes",
-       {{"epsilon", "joint risk of not returning to the L1 sphere at t + T, in (0, 0.5]"},
-        {"half_widths", "the plant sphere's half-widths; the L1 sphere's radii are l1_scale x"},
-        {"max_rate", "|u_s - u_{s-1}| per action and control, in half ranges, in (0, 2]"}}},
-      {"state", state},
-      {"setting", {{"steps", {{"type", "array"}, {"items", step}, {"length", "horizon"}}}}},
-      {"outcome",
-       {{"states", {{"type", "array"}, {"items", "state"}, {"length", "horizon + 1"}}}}},
+       "safe flight with probability >= 1 - epsilon. An ask carries the current state."},
+      {"space",
+       {{"plant",
+         {{"type", "string"},
+          {"default", "gtm_t2"},
+          {"enum", {"gtm_t2", "linear_747"}},
+          {"description", "linear_747 is not served yet"}}},
+        {"reference",
+         {{"keas", number(d.frame.keas, 60.0, 120.0, "kt", "trim airspeed")},
+          {"altitude_ft", number(d.frame.altitude_ft, 0.0, 20000.0, "ft", "trim altitude")}}},
+        {"hold_steps",
+         integer(d.frame.hold_steps, 1, 100, "plant steps of 0.05 s per held action")},
+        {"horizon", integer(d.horizon, 1, 4, "held actions per decision (T)")},
+        {"control_half_range", half_range}}},
+      {"safety",
+       {{"epsilon", number(d.epsilon, 0.0, 0.5, "",
+                           "joint risk of not being back in the L1 sphere at t + T, in (0, 0.5]")},
+        {"half_widths", half_widths},
+        {"alpha_max_deg", number(d.frame.sphere.alpha_max_deg, 0.0, 30.0, "deg", "hard limit")},
+        {"l1_scale", number(d.frame.l1_scale, 0.1, 10.0, "",
+                            "the L1 sphere's radii are l1_scale x half_widths")},
+        {"max_rate", number(d.max_rate, 0.0, 2.0, "",
+                            "|u_s - u_{s-1}| per action and control, in half ranges, in (0, 2]")}}},
       {"lambda", {{"type", "number"}, {"default", 1.0}, {"minimum", 0.0}}},
+      // Not session-create members (a form skips them): what asks and tells carry.
+      {"ask_state",
+       {{"description", "the ask's \"state\": the plant's observation, every member required"},
+        {"members", StateNames()}}},
+      {"setting",
+       {{"steps",
+         {{"type", "array"}, {"items", step}, {"description", "space.horizon held actions"}}}}},
+      {"outcome",
+       {{"states",
+         {{"type", "array"},
+          {"description", "x_t and the state after each step (space.horizon + 1), each with "
+                          "the members of ask_state"}}}}},
       {"policies", PolicyNames()},
       {"default_policy", DefaultPolicy()},
   };

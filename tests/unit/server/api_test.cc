@@ -85,7 +85,8 @@ TEST_F(ApiTest, ModelTypesListAdmetsWithSchemaAndDefaults) {
   EXPECT_EQ(items[0].at("space").at("amplitude").at("max").at("default"), 4.0);
   // The second model type (issue 13): its defaults and its policies.
   EXPECT_EQ(items[1].at("name"), "aircraft");
-  EXPECT_EQ(items[1].at("space").at("plant"), "gtm_t2");
+  EXPECT_EQ(items[1].at("space").at("plant").at("default"), "gtm_t2");
+  EXPECT_EQ(items[1].at("safety").at("epsilon").at("default"), 0.05);
   EXPECT_EQ(items[1].at("default_policy"), "uncertainty");
 }
 
