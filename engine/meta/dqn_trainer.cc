@@ -1,9 +1,11 @@
 #include "engine/meta/dqn_trainer.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cassert>
 #include <cmath>
 #include <random>
+#include <thread>
 
 #include "engine/eval/metrics.h"
 
@@ -31,6 +33,25 @@ bool DqnOptions::IsValid(std::string* why) const {
 
 void SequentialFor(int n, const std::function<void(int)>& body) {
   for (int i = 0; i < n; ++i) body(i);
+}
+
+ParallelFor ThreadedFor(int workers) {
+  return [workers](int n, const std::function<void(int)>& body) {
+    const int threads = std::max(1, std::min(workers, n));
+    if (threads == 1) {
+      for (int i = 0; i < n; ++i) body(i);
+      return;
+    }
+    std::atomic<int> next{0};
+    auto loop = [&]() {
+      for (int i = next.fetch_add(1); i < n; i = next.fetch_add(1)) body(i);
+    };
+    std::vector<std::thread> pool;
+    pool.reserve(static_cast<std::size_t>(threads - 1));
+    for (int k = 1; k < threads; ++k) pool.emplace_back(loop);
+    loop();
+    for (std::thread& t : pool) t.join();
+  };
 }
 
 Eigen::VectorXd QOfCandidates(const acquisition::AcquisitionNetwork& net,

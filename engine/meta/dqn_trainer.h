@@ -56,6 +56,9 @@ struct DqnOptions {
 using ParallelFor = std::function<void(int n, const std::function<void(int)>& body)>;
 // The sequential ParallelFor.
 void SequentialFor(int n, const std::function<void(int)>& body);
+// A ParallelFor on up to `workers` threads (the caller's included; 1 = SequentialFor): threads
+// take the next index in turn, so body must not depend on which thread runs it.
+ParallelFor ThreadedFor(int workers);
 
 struct DqnUpdateReport {
   bool applied = false;      // false: buffer empty or a non-finite gradient (nothing changed)

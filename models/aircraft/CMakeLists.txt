@@ -1,6 +1,7 @@
 target_sources(safetune_models PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/aircraft_bench.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/aircraft_decision.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/aircraft_training.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/damage.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/gtm_aero.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/gtm_data.cc

@@ -1,11 +1,13 @@
 #include "models/aircraft/aircraft_bench.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <map>
 #include <memory>
 #include <numeric>
 #include <random>
+#include <thread>
 #include <utility>
 
 #include "engine/eval/metrics.h"
@@ -36,6 +38,8 @@ std::uint64_t Mix(std::uint64_t a, std::uint64_t b) {
   return z ^ (z >> 31);
 }
 
+}  // namespace
+
 std::vector<std::pair<std::string, DamageVector>> NasaCases(bool stress) {
   std::vector<std::pair<std::string, DamageVector>> c;
   DamageVector d;
@@ -61,6 +65,8 @@ std::vector<std::pair<std::string, DamageVector>> NasaCases(bool stress) {
   return c;
 }
 
+namespace {
+
 struct TrialResult {
   std::vector<double> errors;    // e_0 .. e_M (fewer when the trial ended early)
   std::vector<int> returned_l1;  // per decision: x_{t+T} inside the L1 sphere
@@ -68,83 +74,26 @@ struct TrialResult {
   std::vector<double> decision_s, refit_s;
   std::map<std::string, int> failures;  // status -> count
   int time_limited = 0;
+  std::vector<double> gaps;  // meta with gap_candidates: MILP value − best sampled value
   std::string ended;  // "" or why the flight ended early
 };
 
-// The hold controls of the damaged aircraft (scaled, clipped to the box) and whether the plant
-// can start from its trim.
-struct Start {
-  Eigen::VectorXd hold = Eigen::VectorXd::Zero(4);
-  bool damaged_trim = false;
-};
-Start StartOf(const LearningFrame& frame, const DamageVector& damage) {
-  Start s;
-  TrimOptions t;
-  t.keas = frame.options().keas;
-  t.altitude_ft = frame.options().altitude_ft;
-  const TrimResult tr = TrimLevelFlight(GtmAircraft(damage, frame.options().simulation.aircraft), t);
-  if (tr.summary.IsUsable()) {
-    s.damaged_trim = true;
-    s.hold = (tr.controls - frame.trim().controls)
-                 .cwiseQuotient(frame.options().control_half_range)
-                 .cwiseMax(-1.0)
-                 .cwiseMin(1.0);
-  }
-  return s;
-}
-
-TrialResult RunTrial(const LearningFrame& frame, const DamageVector& damage, const Start& start,
+TrialResult RunTrial(const LearningFrame& frame, const DamageVector& damage, const FlightStart& start,
                      const HeldOutTransitions& held_out, AircraftPolicy policy,
                      std::uint64_t trial_seed, const AircraftBenchOptions& o,
                      const MilpSolver& solver) {
   TrialResult r;
-  GtmPlantOptions po;
-  po.keas = frame.options().keas;
-  po.altitude_ft = frame.options().altitude_ft;
-  po.simulation = frame.options().simulation;
-  po.safety = frame.options().sphere;
-  po.start_from_damaged_trim = start.damaged_trim;
-  std::string why;
-  std::unique_ptr<GtmPlant> plant = GtmPlant::Create(po, &why);
-  if (plant == nullptr || !plant->Reset(PlantDamage{damage}).ok()) {
-    r.ended = "plant: " + why;
+  Flight flight(frame, damage, start);
+  if (!flight.alive()) {
+    r.ended = flight.ended();
     return r;
   }
-  Eigen::VectorXd x = frame.StateFromObservation(plant->Observe());
-  TransitionLog log;
-  bool alive = true;
-  auto apply = [&](const Eigen::VectorXd& u) {
-    const GtmControls c = frame.PhysicalControls(u);
-    for (int k = 0; k < frame.plant_steps_per_action() && alive; ++k) {
-      const PlantStatus s = plant->StepFixed(c);
-      if (!s.ok()) {
-        r.ended = "diverged";
-        alive = false;
-      }
-    }
-    if (!alive) return;
-    const Eigen::VectorXd next = frame.StateFromObservation(plant->Observe());
-    log.Add(x, u, next, frame.NominalNext(x, u));
-    x = next;
-    if (!frame.AlphaOk(x)) {
-      r.ended = "alpha_limit";
-      alive = false;
-    }
-  };
-  std::mt19937_64 rng(Mix(trial_seed, 1));
-  std::uniform_real_distribution<double> exc(-o.initial_amplitude, o.initial_amplitude);
-  Eigen::VectorXd u = start.hold;
-  for (int i = 0; i < o.initial_actions && alive; ++i) {
-    Eigen::VectorXd e(4);
-    for (int j = 0; j < 4; ++j) e(j) = exc(rng);
-    u = (start.hold + e).cwiseMax(-1.0).cwiseMin(1.0);
-    apply(u);
-  }
+  Eigen::VectorXd u = flight.Excite(o.initial_actions, o.initial_amplitude, Mix(trial_seed, 1));
   DecisionOptions opt = o.decision;
   opt.policy = policy;
-  for (int t = 0; t < o.decisions && alive; ++t) {
+  for (int t = 0; t < o.decisions && flight.alive(); ++t) {
     opt.seed = Mix(trial_seed, 100 + static_cast<std::uint64_t>(t));
-    const Decision d = Decide(frame, log, x, u, opt, o.meta, solver);
+    const Decision d = Decide(frame, flight.log(), flight.x(), u, opt, o.meta, solver);
     if (d.fit.IsUsable()) r.errors.push_back(NormalizedMse(d.ensemble, opt.target, held_out));
     r.refit_s.push_back(d.timings.refit_s);
     Eigen::VectorXd U;
@@ -152,21 +101,24 @@ TrialResult RunTrial(const LearningFrame& frame, const DamageVector& damage, con
       U = d.action;
       r.decision_s.push_back(d.timings.decision_s());
       r.time_limited += d.time_limited ? 1 : 0;
+      if (std::isfinite(d.milp_value) && std::isfinite(d.sampled_value))
+        r.gaps.push_back(d.milp_value - d.sampled_value);
     } else {
       r.failures[ToString(d.status)]++;
       U = start.hold.replicate(opt.horizon, 1);
     }
-    for (int s = 0; s < opt.horizon && alive; ++s) {
+    for (int s = 0; s < opt.horizon && flight.alive(); ++s) {
       u = U.segment(4 * s, 4);
-      apply(u);
+      flight.Apply(u);
     }
-    if (!alive) break;
-    r.returned_l1.push_back(frame.L1Distance(x) <= 1.0 ? 1 : 0);
-    r.returned_l2.push_back(frame.L2Distance(x) <= 1.0 ? 1 : 0);
+    if (!flight.alive()) break;
+    r.returned_l1.push_back(frame.L1Distance(flight.x()) <= 1.0 ? 1 : 0);
+    r.returned_l2.push_back(frame.L2Distance(flight.x()) <= 1.0 ? 1 : 0);
   }
+  r.ended = flight.ended();
   ensemble::Ensemble final_model;
   opt.seed = Mix(trial_seed, 99999);
-  if (FitDynamics(log, opt, &final_model).IsUsable())
+  if (FitDynamics(flight.log(), opt, &final_model).IsUsable())
     r.errors.push_back(NormalizedMse(final_model, opt.target, held_out));
   return r;
 }
@@ -176,6 +128,7 @@ json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizo
   double e0_sum = 0.0, de_sum = 0.0;
   long long ret_l1 = 0, ret_l2 = 0, n_dec = 0;
   std::map<std::string, int> failures;
+  std::vector<double> gaps;
   int ended = 0, time_limited = 0;
   // Gain curve per decision: mean over trials of (e_0 − e_t)/e_0 (a trial that ended early keeps
   // its last error).
@@ -185,6 +138,7 @@ json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizo
     for (const auto& [k, v] : t.failures) failures[k] += v;
     ended += t.ended.empty() ? 0 : 1;
     time_limited += t.time_limited;
+    gaps.insert(gaps.end(), t.gaps.begin(), t.gaps.end());
     dec_s.insert(dec_s.end(), t.decision_s.begin(), t.decision_s.end());
     refit_s.insert(refit_s.end(), t.refit_s.begin(), t.refit_s.end());
     for (int v : t.returned_l1) ret_l1 += v;
@@ -238,10 +192,114 @@ json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizo
   j["failed_decisions"] = failures;
   j["time_limited_decisions"] = time_limited;
   j["trials_ended_early"] = ended;
+  if (!gaps.empty()) {
+    j["sampled_gap_median"] = Quantile(gaps, 0.5);
+    j["sampled_gap_max"] = *std::max_element(gaps.begin(), gaps.end());
+    j["sampled_better_decisions"] =
+        std::count_if(gaps.begin(), gaps.end(), [](double gap) { return gap < -1e-6; });
+    j["gap_decisions"] = gaps.size();
+  }
   return j;
 }
 
 }  // namespace
+
+FlightStart StartOf(const LearningFrame& frame, const DamageVector& damage) {
+  FlightStart s;
+  TrimOptions t;
+  t.keas = frame.options().keas;
+  t.altitude_ft = frame.options().altitude_ft;
+  const TrimResult tr = TrimLevelFlight(GtmAircraft(damage, frame.options().simulation.aircraft), t);
+  if (tr.summary.IsUsable()) {
+    s.damaged_trim = true;
+    s.hold = (tr.controls - frame.trim().controls)
+                 .cwiseQuotient(frame.options().control_half_range)
+                 .cwiseMax(-1.0)
+                 .cwiseMin(1.0);
+  }
+  return s;
+}
+
+Flight::Flight(const LearningFrame& frame, const DamageVector& damage, const FlightStart& start)
+    : frame_(&frame), start_(start) {
+  GtmPlantOptions po;
+  po.keas = frame.options().keas;
+  po.altitude_ft = frame.options().altitude_ft;
+  po.simulation = frame.options().simulation;
+  po.safety = frame.options().sphere;
+  po.start_from_damaged_trim = start.damaged_trim;
+  std::string why;
+  plant_ = GtmPlant::Create(po, &why);
+  if (plant_ == nullptr || !plant_->Reset(PlantDamage{damage}).ok()) {
+    alive_ = false;
+    ended_ = "plant: " + why;
+    return;
+  }
+  x_ = frame.StateFromObservation(plant_->Observe());
+}
+
+void Flight::Apply(const Eigen::VectorXd& u) {
+  if (!alive_) return;
+  const GtmControls c = frame_->PhysicalControls(u);
+  for (int k = 0; k < frame_->plant_steps_per_action() && alive_; ++k) {
+    const PlantStatus s = plant_->StepFixed(c);
+    if (!s.ok()) {
+      ended_ = "diverged";
+      alive_ = false;
+    }
+  }
+  if (!alive_) return;
+  const Eigen::VectorXd next = frame_->StateFromObservation(plant_->Observe());
+  log_.Add(x_, u, next, frame_->NominalNext(x_, u));
+  x_ = next;
+  if (!frame_->AlphaOk(x_)) {
+    ended_ = "alpha_limit";
+    alive_ = false;
+  }
+}
+
+Eigen::VectorXd Flight::Excite(int count, double amplitude, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> exc(-amplitude, amplitude);
+  Eigen::VectorXd u = start_.hold;
+  for (int i = 0; i < count && alive_; ++i) {
+    Eigen::VectorXd e(4);
+    for (int j = 0; j < 4; ++j) e(j) = exc(rng);
+    u = (start_.hold + e).cwiseMax(-1.0).cwiseMin(1.0);
+    Apply(u);
+  }
+  return u;
+}
+
+json EvaluatePolicy(const LearningFrame& frame,
+                    const std::vector<std::pair<std::string, DamageVector>>& cases,
+                    AircraftPolicy policy, const AircraftBenchOptions& o, const MilpSolver& solver,
+                    int workers) {
+  const int n = static_cast<int>(cases.size());
+  std::vector<std::vector<TrialResult>> per_case(static_cast<std::size_t>(n));
+  auto run_case = [&](int c) {
+    const std::size_t cc = static_cast<std::size_t>(c);
+    const HeldOutTransitions held =
+        MakeHeldOutTransitions(frame, cases[cc].second, o.held_out_transitions, Mix(o.seed, cc));
+    const FlightStart start = StartOf(frame, cases[cc].second);
+    for (int t = 0; t < o.trials; ++t)
+      per_case[cc].push_back(RunTrial(frame, cases[cc].second, start, held, policy,
+                                      Mix(o.seed, 1000 * (cc + 1) + static_cast<std::uint64_t>(t)),
+                                      o, solver));
+  };
+  const int threads = std::max(1, std::min(workers, n));
+  std::atomic<int> next{0};
+  auto loop = [&]() {
+    for (int c = next.fetch_add(1); c < n; c = next.fetch_add(1)) run_case(c);
+  };
+  std::vector<std::thread> pool;
+  for (int k = 1; k < threads; ++k) pool.emplace_back(loop);
+  loop();
+  for (std::thread& t : pool) t.join();
+  std::vector<TrialResult> all;
+  for (auto& v : per_case) all.insert(all.end(), v.begin(), v.end());
+  return Summarize(all, o.decisions, o.decision.horizon);
+}
 
 bool AircraftBenchOptions::IsValid(std::string* why) const {
   auto fail = [&](const std::string& msg) {
@@ -338,7 +396,7 @@ json RunAircraftBench(const AircraftBenchOptions& o, const MilpSolver& solver, s
     const bool stress = cases[c].first.find("stress") != std::string::npos;
     const HeldOutTransitions held = MakeHeldOutTransitions(*frame, cases[c].second,
                                                            o.held_out_transitions, Mix(o.seed, c));
-    const Start start = StartOf(*frame, cases[c].second);
+    const FlightStart start = StartOf(*frame, cases[c].second);
     json row = {{"case", cases[c].first},
                 {"damage", DamageToJson(cases[c].second)},
                 {"from_damaged_trim", start.damaged_trim},

@@ -25,7 +25,9 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -34,6 +36,7 @@
 #include "engine/milp/milp_solver.h"
 #include "models/aircraft/aircraft_decision.h"
 #include "models/aircraft/learning_frame.h"
+#include "models/aircraft/plant.h"
 
 namespace safetune::aircraft {
 
@@ -59,6 +62,59 @@ struct AircraftBenchOptions {
 
   bool IsValid(std::string* why) const;
 };
+
+// How a flight starts: the damaged aircraft's hold controls (scaled, clipped to the box) and
+// whether the plant can start from its own level trim (else the nominal trim's controls, 0).
+struct FlightStart {
+  Eigen::VectorXd hold = Eigen::VectorXd::Zero(4);
+  bool damaged_trim = false;
+};
+FlightStart StartOf(const LearningFrame& frame, const DamageVector& damage);
+
+// One flight of the damaged GTM plant in the frame's coordinates (the bench's and meta-training's
+// episodes): Apply holds a scaled action for the frame's hold and logs the transition; the flight
+// ends (alive() false, ended() says why) when the plant diverges or α reaches its hard limit.
+class Flight {
+ public:
+  // When the plant cannot be built or reset, alive() is false and ended() starts with "plant:".
+  Flight(const LearningFrame& frame, const DamageVector& damage, const FlightStart& start);
+  bool alive() const { return alive_; }
+  const std::string& ended() const { return ended_; }
+  const Eigen::VectorXd& x() const { return x_; }
+  const TransitionLog& log() const { return log_; }
+  const FlightStart& start() const { return start_; }
+  // Precondition: u has 4 entries in [-1, 1]. Nothing happens once the flight ended.
+  void Apply(const Eigen::VectorXd& u);
+  // The initial set: `count` excitations uniform ±amplitude about the hold controls (clipped to
+  // the box) from std::mt19937_64(seed); returns the last action applied (the hold when none).
+  Eigen::VectorXd Excite(int count, double amplitude, std::uint64_t seed);
+
+ private:
+  const LearningFrame* frame_;
+  FlightStart start_;
+  std::unique_ptr<GtmPlant> plant_;
+  Eigen::VectorXd x_;
+  TransitionLog log_;
+  bool alive_ = true;
+  std::string ended_;
+};
+
+// The held-out NASA cases (aircraft-gtm.md §6.3): rudder off, left outboard flap off, left
+// elevator off, 25 % left wing tip, 100 % left stabilizer, and with `stress` the 100 % vertical
+// tail (its name contains "stress").
+std::vector<std::pair<std::string, DamageVector>> NasaCases(bool stress);
+
+// Every trial of `policy` on `cases` (the bench's flights and seed streams from options.seed:
+// case c, trial t uses the same held-out set and trial seed as RunAircraftBench), summarized as
+// one policy row of the bench; cases run concurrently on `workers` threads (the result does not
+// depend on it). With options.decision.gap_candidates > 0 (meta) the row also has the
+// sampled-argmax gap: sampled_gap_median / _max (MILP value − best sampled value per decision)
+// and sampled_better_decisions (the sampled candidate beat the MILP's answer, e.g. at a time
+// limit). meta-training validates with it.
+nlohmann::json EvaluatePolicy(const LearningFrame& frame,
+                              const std::vector<std::pair<std::string, DamageVector>>& cases,
+                              AircraftPolicy policy, const AircraftBenchOptions& options,
+                              const MilpSolver& solver, int workers);
 
 // The whole evaluation as JSON: {"options": ..., "cases": [...], "policies": {name: summary},
 // "stress": {...}, "dynamics_targets": [...]}. nullptr-free; *why on invalid options or when the

@@ -8,7 +8,10 @@
 #include <random>
 #include <utility>
 
+#include "engine/eval/metrics.h"
+#include "engine/nn/random.h"
 #include "engine/safety/action_limits.h"
+#include "engine/safety/normal.h"
 
 namespace safetune::aircraft {
 
@@ -207,6 +210,143 @@ double Novelty(const ensemble::Ensemble& e, const ensemble::LinearizedDynamics& 
 
 }  // namespace
 
+DecisionStatus CheckDecisionInputs(const TransitionLog& log, const Eigen::VectorXd& x_t,
+                                   const Eigen::VectorXd& u_prev, const DecisionOptions& options,
+                                   std::string* message) {
+  std::string why;
+  auto fail = [&](DecisionStatus s, std::string msg) {
+    if (message) *message = std::move(msg);
+    return s;
+  };
+  if (!options.IsValid(&why)) return fail(DecisionStatus::kInvalidInput, "options." + why);
+  if (x_t.size() != kS || !x_t.allFinite())
+    return fail(DecisionStatus::kInvalidInput, "x_t must be 13 finite numbers");
+  if (u_prev.size() != kM || !u_prev.allFinite())
+    return fail(DecisionStatus::kInvalidInput, "u_prev must be 4 finite numbers");
+  if (u_prev.cwiseAbs().maxCoeff() > 1.0 + 1e-9)
+    return fail(DecisionStatus::kInvalidInput, "u_prev must be inside [-1, 1]");
+  if (log.size() < options.min_transitions)
+    return fail(DecisionStatus::kTooFewTransitions,
+                "the ensemble needs at least " + std::to_string(options.min_transitions) +
+                    " transitions, have " + std::to_string(log.size()));
+  return DecisionStatus::kOk;
+}
+
+DecisionStatus PrepareDecision(const LearningFrame& frame, const TransitionLog& log,
+                               const Eigen::VectorXd& x_t, const Eigen::VectorXd& u_prev,
+                               const DecisionOptions& options, DecisionContext* c,
+                               std::string* message) {
+  std::string why;
+  auto fail = [&](DecisionStatus s, std::string msg) {
+    if (message) *message = std::move(msg);
+    return s;
+  };
+  // 1. Refit.
+  Clock::time_point t = Clock::now();
+  c->fit = FitDynamics(log, options, &c->ensemble);
+  c->refit_s = Since(t);
+  if (!c->fit.IsUsable()) return fail(DecisionStatus::kFitFailed, c->fit.BriefReport());
+
+  // 2. Linearize about (x_t, u_prev) and propagate T.
+  t = Clock::now();
+  ensemble::NominalStep base;
+  if (options.target == DynamicsTarget::kResidual) {
+    base = frame.Nominal(x_t, u_prev);
+  } else {
+    base.value = x_t;
+    base.state = Eigen::MatrixXd::Identity(kS, kS);
+    base.action = Eigen::MatrixXd::Zero(kS, kM);
+  }
+  if (!ensemble::LinearizeResidual(c->ensemble, x_t, u_prev, base, &c->one, &why) ||
+      !ensemble::Propagate(c->one, options.horizon, &c->propagated, &why))
+    return fail(DecisionStatus::kLinearizationFailed, why);
+  c->spec = MakeSphereChance(frame, c->propagated, x_t, u_prev, options);
+  if (!c->spec.IsValid(kM * options.horizon, &why))
+    return fail(DecisionStatus::kLinearizationFailed, "chance spec: " + why);
+  c->limits = ActionLimits{};
+  c->limits.steps = options.horizon;
+  c->limits.lower = -Eigen::VectorXd::Ones(kM);
+  c->limits.upper = Eigen::VectorXd::Ones(kM);
+  c->limits.max_rate = Eigen::VectorXd::Constant(kM, options.max_rate);
+  c->limits.previous = u_prev;
+  c->linearize_s = Since(t);
+  return DecisionStatus::kOk;
+}
+
+namespace {
+
+ReluNetwork ConstantNetwork(int inputs) {
+  ReluNetwork constant;
+  constant.layers.push_back({Eigen::MatrixXd::Zero(1, inputs), Eigen::VectorXd::Zero(1)});
+  return constant;
+}
+
+}  // namespace
+
+bool AnchorSequence(const DecisionContext& c, const DecisionOptions& options,
+                    const MilpSolver& solver, FeasibleDraw* anchor, SequenceProposal* proposal) {
+  SafeMilpOptions anchor_opt = options.milp;
+  anchor_opt.seed = options.seed;
+  anchor_opt.q_bar_samples = 1;
+  anchor_opt.incumbent_samples = 0;
+  anchor_opt.local_search_evaluations = 0;
+  anchor_opt.max_sample_draws = 0;
+  *proposal = ProposeActionSequence(ConstantNetwork(kM * options.horizon), c.limits, &c.spec, 0.0,
+                                    solver, anchor_opt);
+  if (!proposal->IsUsable()) return false;
+  const int lv = HighestFeasibleLevel(c.spec, proposal->action);
+  if (lv < 0) return false;
+  *anchor = {proposal->action, lv};
+  return true;
+}
+
+std::vector<FeasibleDraw> SequenceCandidates(const DecisionContext& c, const FeasibleDraw* anchor,
+                                             int draws, int around_anchor, int max_sample_draws,
+                                             std::mt19937_64* rng) {
+  std::vector<FeasibleDraw> out;
+  if (anchor != nullptr) out.push_back(*anchor);
+  if (draws > 0) {
+    std::vector<FeasibleDraw> d =
+        DrawFeasibleSequences(c.limits, &c.spec, draws, max_sample_draws, rng);
+    out.insert(out.end(), d.begin(), d.end());
+  }
+  if (anchor == nullptr || around_anchor <= 0) return out;
+  // Perturbations of the anchor: Gaussian of std `scale` per entry, then clipped step by step to
+  // the box and the rate limit from the previous action; kept when some chance level admits it.
+  const double scales[] = {0.4, 0.2, 0.1, 0.05};
+  const int T = c.limits.steps;
+  const int per_scale = (around_anchor + 3) / 4;
+  int kept = 0;
+  for (double scale : scales) {
+    int found = 0;
+    for (int a = 0; a < 8 * per_scale && found < per_scale && kept < around_anchor; ++a) {
+      Eigen::VectorXd U = anchor->action;
+      Eigen::VectorXd prev = c.limits.previous;
+      for (int s = 0; s < T; ++s) {
+        for (int j = 0; j < kM; ++j) {
+          double v = U(s * kM + j) + scale * nn::StandardNormal(rng);
+          v = std::clamp(v, c.limits.lower(j), c.limits.upper(j));
+          if (c.limits.max_rate.size() > 0)
+            v = std::clamp(v, prev(j) - c.limits.max_rate(j), prev(j) + c.limits.max_rate(j));
+          U(s * kM + j) = v;
+        }
+        prev = U.segment(s * kM, kM);
+      }
+      if (ActionLimitsViolation(c.limits, U, nullptr) > 0.0) continue;
+      const int lv = HighestFeasibleLevel(c.spec, U);
+      if (lv < 0) continue;
+      out.push_back({U, lv});
+      ++found;
+      ++kept;
+    }
+  }
+  return out;
+}
+
+double LevelReward(const LinearizedChanceSpec& spec, int level) {
+  return spec.lambda * NormalQuantile(spec.confidence_levels[static_cast<std::size_t>(level)]);
+}
+
 Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eigen::VectorXd& x_t,
                 const Eigen::VectorXd& u_prev, const DecisionOptions& options,
                 const acquisition::AcquisitionNetwork* meta, const MilpSolver& solver) {
@@ -220,17 +360,8 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
     return std::move(d);
   };
   std::string why;
-  if (!options.IsValid(&why)) return finish(DecisionStatus::kInvalidInput, "options." + why);
-  if (x_t.size() != kS || !x_t.allFinite())
-    return finish(DecisionStatus::kInvalidInput, "x_t must be 13 finite numbers");
-  if (u_prev.size() != kM || !u_prev.allFinite())
-    return finish(DecisionStatus::kInvalidInput, "u_prev must be 4 finite numbers");
-  if (u_prev.cwiseAbs().maxCoeff() > 1.0 + 1e-9)
-    return finish(DecisionStatus::kInvalidInput, "u_prev must be inside [-1, 1]");
-  if (log.size() < options.min_transitions)
-    return finish(DecisionStatus::kTooFewTransitions,
-                  "the ensemble needs at least " + std::to_string(options.min_transitions) +
-                      " transitions, have " + std::to_string(log.size()));
+  const DecisionStatus input = CheckDecisionInputs(log, x_t, u_prev, options, &why);
+  if (input != DecisionStatus::kOk) return finish(input, why);
   if (options.policy == AircraftPolicy::kMeta) {
     if (meta == nullptr)
       return finish(DecisionStatus::kUnavailable, "no trained aircraft acquisition network");
@@ -242,47 +373,29 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
                     "13, query 4*T)");
   }
 
-  // 1. Refit.
-  Clock::time_point t = Clock::now();
-  d.fit = FitDynamics(log, options, &d.ensemble);
-  d.timings.refit_s = Since(t);
-  if (!d.fit.IsUsable()) return finish(DecisionStatus::kFitFailed, d.fit.BriefReport());
-
-  // 2. Linearize about (x_t, u_prev) and propagate T.
-  t = Clock::now();
-  ensemble::NominalStep base;
-  if (options.target == DynamicsTarget::kResidual) {
-    base = frame.Nominal(x_t, u_prev);
-  } else {
-    base.value = x_t;
-    base.state = Eigen::MatrixXd::Identity(kS, kS);
-    base.action = Eigen::MatrixXd::Zero(kS, kM);
-  }
-  ensemble::LinearizedDynamics one, propagated;
-  if (!ensemble::LinearizeResidual(d.ensemble, x_t, u_prev, base, &one, &why) ||
-      !ensemble::Propagate(one, options.horizon, &propagated, &why))
-    return finish(DecisionStatus::kLinearizationFailed, why);
-  const LinearizedChanceSpec spec = MakeSphereChance(frame, propagated, x_t, u_prev, options);
-  if (!spec.IsValid(kM * options.horizon, &why))
-    return finish(DecisionStatus::kLinearizationFailed, "chance spec: " + why);
-  ActionLimits limits;
-  limits.steps = options.horizon;
-  limits.lower = -Eigen::VectorXd::Ones(kM);
-  limits.upper = Eigen::VectorXd::Ones(kM);
-  limits.max_rate = Eigen::VectorXd::Constant(kM, options.max_rate);
-  limits.previous = u_prev;
-  d.timings.linearize_s = Since(t);
+  // 1-2. Refit, linearize, propagate, chance spec and limits.
+  DecisionContext c;
+  const DecisionStatus prepared = PrepareDecision(frame, log, x_t, u_prev, options, &c, &why);
+  d.fit = c.fit;
+  d.ensemble = c.ensemble;  // the bench scores the refitted model even when the rule fails
+  d.timings.refit_s = c.refit_s;
+  d.timings.linearize_s = c.linearize_s;
+  if (prepared != DecisionStatus::kOk) return finish(prepared, why);
+  const LinearizedChanceSpec& spec = c.spec;
+  const ActionLimits& limits = c.limits;
+  const ensemble::LinearizedDynamics& one = c.one;
 
   // 3. Choose U.
   SafeMilpOptions milp = options.milp;
   milp.seed = options.seed;
   int level = -1;
+  Clock::time_point t;
   if (options.policy == AircraftPolicy::kMeta || options.policy == AircraftPolicy::kPassive) {
     ReluNetwork q_net;
     double lambda1 = options.lambda1;
     if (options.policy == AircraftPolicy::kMeta) {
       t = Clock::now();
-      const Eigen::MatrixXd steps = EncoderSteps(log, d.ensemble, options.target);
+      const Eigen::MatrixXd steps = EncoderSteps(log, c.ensemble, options.target);
       if (!meta->encoder().CheckSteps(steps, &why))
         return finish(DecisionStatus::kInvalidInput, "history: " + why);
       acquisition::HistoryEncoder::Workspace ws;
@@ -291,8 +404,7 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
       d.timings.encode_s = Since(t);
     } else {
       // λ1 = 0: Q does not enter; a constant network over U keeps the MILP's shape.
-      q_net.layers.push_back({Eigen::MatrixXd::Zero(1, kM * options.horizon),
-                              Eigen::VectorXd::Zero(1)});
+      q_net = ConstantNetwork(kM * options.horizon);
       lambda1 = 0.0;
     }
     t = Clock::now();
@@ -314,6 +426,23 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
     d.binding = d.milp.binding;
     for (int k = 0; k < static_cast<int>(spec.confidence_levels.size()); ++k)
       if (spec.confidence_levels[k] == d.milp.confidence_level) level = k;
+    if (options.policy == AircraftPolicy::kMeta && options.gap_candidates > 0 && level >= 0) {
+      // The sampled argmax meta-training uses, on the same objective without Q̄ (outside the
+      // decision's timings: a measurement, not part of the decision).
+      d.milp_value = lambda1 * d.milp.q + LevelReward(spec, level);
+      FeasibleDraw anchor;
+      SequenceProposal anchor_milp;
+      const bool have_anchor = AnchorSequence(c, options, solver, &anchor, &anchor_milp);
+      std::mt19937_64 rng(eval::DeriveSeed(options.seed, 0x9a9));
+      const int half = options.gap_candidates / 2;
+      const std::vector<FeasibleDraw> cand =
+          SequenceCandidates(c, have_anchor ? &anchor : nullptr, options.gap_candidates - half,
+                             half, milp.max_sample_draws, &rng);
+      for (const FeasibleDraw& k : cand) {
+        const double v = lambda1 * q_net.Evaluate(k.action) + LevelReward(spec, k.level);
+        if (!(v <= d.sampled_value)) d.sampled_value = v;  // NaN-initialized: first one sets it
+      }
+    }
   } else {
     t = Clock::now();
     std::mt19937_64 rng(milp.seed);
@@ -324,24 +453,16 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
       // The anchor: the safest sequence (the passive MILP without its sampling), so that a rule
       // always has a feasible candidate when one exists, even where rejection sampling of the
       // small feasible set finds none.
-      SafeMilpOptions anchor_opt = milp;
-      anchor_opt.q_bar_samples = 1;
-      anchor_opt.incumbent_samples = 0;
-      anchor_opt.local_search_evaluations = 0;
-      anchor_opt.max_sample_draws = 0;
-      ReluNetwork constant;
-      constant.layers.push_back(
-          {Eigen::MatrixXd::Zero(1, kM * options.horizon), Eigen::VectorXd::Zero(1)});
-      const SequenceProposal anchor =
-          ProposeActionSequence(constant, limits, &spec, 0.0, solver, anchor_opt);
-      if (anchor.IsUsable()) {
-        const int lv = HighestFeasibleLevel(spec, anchor.action);
-        if (lv >= 0) draws.push_back({anchor.action, lv});
-      } else if (draws.empty()) {
-        d.binding = anchor.binding.empty() ? "chance" : anchor.binding;
-        return finish(anchor.status == ProposalStatus::kInfeasible ? DecisionStatus::kNoSafeAction
-                                                                    : DecisionStatus::kSolverError,
-                      anchor.message);
+      FeasibleDraw anchor;
+      SequenceProposal anchor_milp;
+      if (AnchorSequence(c, options, solver, &anchor, &anchor_milp)) {
+        draws.push_back(anchor);
+      } else if (draws.empty() && !anchor_milp.IsUsable()) {
+        d.binding = anchor_milp.binding.empty() ? "chance" : anchor_milp.binding;
+        return finish(anchor_milp.status == ProposalStatus::kInfeasible
+                          ? DecisionStatus::kNoSafeAction
+                          : DecisionStatus::kSolverError,
+                      anchor_milp.message);
       }
     }
     if (draws.empty()) {
@@ -354,23 +475,23 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
       Eigen::VectorXd z(kS + kM);
       z << log.states[i], log.actions[i];
       seen_std.row(i) =
-          (z - d.ensemble.input_mean()).cwiseQuotient(d.ensemble.input_scale()).transpose();
+          (z - c.ensemble.input_mean()).cwiseQuotient(c.ensemble.input_scale()).transpose();
     }
     auto score = [&](const Eigen::VectorXd& U, int) {
       switch (options.policy) {
-        case AircraftPolicy::kUncertainty: return PredictiveStd(d.ensemble, one, x_t, U);
-        case AircraftPolicy::kDiversity: return Novelty(d.ensemble, one, seen_std, x_t, U);
+        case AircraftPolicy::kUncertainty: return PredictiveStd(c.ensemble, one, x_t, U);
+        case AircraftPolicy::kDiversity: return Novelty(c.ensemble, one, seen_std, x_t, U);
         default: return 0.0;
       }
     };
     FeasibleDraw best = draws.front();
     double best_score = score(best.action, best.level);
     if (options.policy != AircraftPolicy::kRandom) {
-      for (const FeasibleDraw& c : draws) {
-        const double v = score(c.action, c.level);
+      for (const FeasibleDraw& k : draws) {
+        const double v = score(k.action, k.level);
         if (v > best_score) {
           best_score = v;
-          best = c;
+          best = k;
         }
       }
       if (milp.local_search_evaluations > 0)
@@ -382,7 +503,6 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
     level = best.level;
     d.timings.optimize_s = Since(t);
   }
-
   // 4. Verify (every rule): finite, hard limits, the chance rows at the chosen level.
   t = Clock::now();
   if (level < 0 || d.action.size() != kM * options.horizon || !d.action.allFinite())

@@ -37,7 +37,10 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
+#include <random>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -46,6 +49,7 @@
 #include "engine/ensemble/linearized_dynamics.h"
 #include "engine/milp/milp_solver.h"
 #include "engine/milp/safe_action_milp.h"
+#include "engine/safety/action_limits.h"
 #include "engine/safety/linearized_chance.h"
 #include "models/aircraft/learning_frame.h"
 
@@ -68,6 +72,11 @@ struct DecisionOptions {
   SafeMilpOptions milp = DefaultMilp();  // its seed is replaced by `seed`
   std::uint64_t seed = 1;                // refit and candidate draws
   int min_transitions = 4;               // fewer -> kTooFewTransitions
+  // meta only, off at 0: also score `gap_candidates` sampled candidates (SequenceCandidates,
+  // half feasible draws, half around the anchor, plus the anchor) by the MILP's own objective
+  // without Q̄, and report the best in Decision::sampled_value (meta-training's argmax) beside
+  // the MILP's milp_value, so the sampled-argmax gap can be measured. Costs one anchor MILP.
+  int gap_candidates = 0;
 
   static SafeMilpOptions DefaultMilp();  // 1 s solver limit (the target)
   bool IsValid(std::string* why) const;
@@ -114,6 +123,11 @@ struct Decision {
   ensemble::Ensemble ensemble;  // the refitted model (the bench scores it on held-out data)
   SequenceProposal milp;        // meta / passive
   DecisionTimings timings;
+  // meta with gap_candidates > 0: λ1 Q + λ Φ⁻¹(p) at the MILP's answer and the best of it over
+  // the sampled candidates (NaN otherwise). milp_value >= sampled_value up to the MILP's
+  // tolerance when the MILP is optimal; their difference is what the sampled argmax misses.
+  double milp_value = std::numeric_limits<double>::quiet_NaN();
+  double sampled_value = std::numeric_limits<double>::quiet_NaN();
 
   bool IsUsable() const { return status == DecisionStatus::kOk; }
   std::string BriefReport() const;
@@ -135,6 +149,50 @@ LinearizedChanceSpec MakeSphereChance(const LearningFrame& frame,
 // x'_i at (x_i, u_i)] (step size 4 + 3·13).
 Eigen::MatrixXd EncoderSteps(const TransitionLog& log, const ensemble::Ensemble& ensemble,
                              DynamicsTarget target);
+
+// The pieces of a decision before the rule chooses (Decide's refit, linearization, chance spec
+// and limits), shared with meta-training (aircraft_training.h) so that training sees exactly
+// the decision's model and feasible set.
+struct DecisionContext {
+  ensemble::FitSummary fit;
+  ensemble::Ensemble ensemble;
+  ensemble::LinearizedDynamics one;         // one held action about (x_t, u_prev)
+  ensemble::LinearizedDynamics propagated;  // T actions
+  LinearizedChanceSpec spec;
+  ActionLimits limits;
+  double refit_s = 0.0, linearize_s = 0.0;
+};
+
+// kOk, or the input's fault (kInvalidInput / kTooFewTransitions) with *message: Decide's checks
+// of options, x_t, u_prev and the log size.
+DecisionStatus CheckDecisionInputs(const TransitionLog& log, const Eigen::VectorXd& x_t,
+                                   const Eigen::VectorXd& u_prev, const DecisionOptions& options,
+                                   std::string* message);
+// Refit, linearize and propagate, chance spec and limits. kOk, kFitFailed or
+// kLinearizationFailed (*message). Precondition: CheckDecisionInputs(...) == kOk.
+DecisionStatus PrepareDecision(const LearningFrame& frame, const TransitionLog& log,
+                               const Eigen::VectorXd& x_t, const Eigen::VectorXd& u_prev,
+                               const DecisionOptions& options, DecisionContext* context,
+                               std::string* message);
+
+// The safest sequence: the chance rows' MILP at λ1 = 0 without sampling (the sampled rules'
+// anchor). False when the MILP finds none (*proposal says why).
+bool AnchorSequence(const DecisionContext& context, const DecisionOptions& options,
+                    const MilpSolver& solver, FeasibleDraw* anchor, SequenceProposal* proposal);
+
+// The meta rule's finite candidate set (meta-training's argmax, the gap measurement): the anchor
+// first (when given), then up to `draws` seeded feasible draws of the whole feasible set
+// (DrawFeasibleSequences), then up to `around_anchor` feasible perturbations of the anchor
+// (Gaussian, std 0.4, 0.2, 0.1, 0.05 of the box in turn, clipped to box and rates), so that near
+// the sphere's edge, where rejection sampling of the whole set finds nothing, there are some.
+// Deterministic given *rng.
+std::vector<FeasibleDraw> SequenceCandidates(const DecisionContext& context,
+                                             const FeasibleDraw* anchor, int draws,
+                                             int around_anchor, int max_sample_draws,
+                                             std::mt19937_64* rng);
+
+// The level's term of the MILP's objective, λ Φ⁻¹(p_level) (engine/safety/linearized_chance.h).
+double LevelReward(const LinearizedChanceSpec& spec, int level);
 
 // x_t: the current state (13), u_prev: the action applied last (4, scaled). meta may be null
 // (then AircraftPolicy::kMeta is kUnavailable). Thread-compatible: no shared state.

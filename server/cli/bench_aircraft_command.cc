@@ -15,6 +15,7 @@
 #include "engine/acquisition/acquisition_network.h"
 #include "engine/milp/cbc_solver.h"
 #include "models/aircraft/aircraft_bench.h"
+#include "models/aircraft/aircraft_training.h"
 #include "server/cli/args.h"
 #include "server/cli/commands.h"
 
@@ -96,15 +97,14 @@ int RunBenchAircraft(const std::vector<std::string>& argv) {
   const std::filesystem::path models_dir =
       args->Has("models") ? std::filesystem::path(args->Get("models")) : DefaultModelsDir();
   const std::filesystem::path artifact = models_dir / "aircraft" / "acquisition.json";
-  std::optional<acquisition::AcquisitionNetwork> meta;
+  std::optional<aircraft::AircraftArtifact> meta;
   if (std::filesystem::exists(artifact)) {
     std::ifstream in(artifact);
     const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
     if (j.is_discarded()) return usage(artifact.string() + ": not JSON");
-    meta = acquisition::AcquisitionNetworkFromJson(j.contains("network") ? j.at("network") : j,
-                                                   nullptr, &why);
+    meta = aircraft::AircraftArtifactFromJson(j, &why);
     if (!meta) return usage(artifact.string() + ": " + why);
-    o.meta = &*meta;
+    o.meta = &meta->network;
   }
   if (args->Has("policies")) {
     o.policies.clear();

@@ -20,7 +20,7 @@ const std::vector<Command>& AllCommands() {
       {{"sim", "aircraft", "modes"}, "GTM T2 linear modes at a trim", &RunSimAircraftModes},
       {{"sim", "aircraft", "run"}, "GTM T2 open-loop time history after damage", &RunSimAircraftRun},
       {{"bench", "milp"}, "MILP policy benchmark (solve times, agreement with brute force)", &RunBenchMilp},
-      {{"train"}, "meta-train the ADMETS acquisition network (DQN on synthetic rats)", &RunTrain},
+      {{"train"}, "meta-train an acquisition network (DQN; admets: synthetic rats, aircraft: damaged GTM)", &RunTrain},
       {{"train", "lal"}, "train the LAL baseline's random forest on synthetic rats", &RunTrainLal},
       {{"bench", "admets"}, "the paper's ADMETS evaluation: every policy on every rat twin, SVG figures", &RunBenchAdmets},
       {{"bench", "aircraft"}, "the paper's aircraft evaluation: every rule on the damaged GTM", &RunBenchAircraft},
