@@ -36,7 +36,7 @@ acquisition::AcquisitionNetwork::Architecture AircraftArchitecture(int horizon) 
   a.encoder.hidden_size = 32;
   a.encoder.embedding_size = 16;
   a.query_size = kM * horizon;
-  a.q_hidden_sizes = {16, 16};
+  a.q_hidden_sizes = {8, 8};
   return a;
 }
 
@@ -119,6 +119,7 @@ bool AircraftTrainingOptions::IsValid(std::string* why) const {
   if (!(explore_decay_fraction > 0.0 && explore_decay_fraction <= 1.0))
     return fail("explore_decay_fraction must be in (0, 1]");
   if (!(reward_floor > 0.0) || !std::isfinite(reward_floor)) return fail("reward_floor must be > 0");
+  if (!(reward_clip >= 0.0) || !std::isfinite(reward_clip)) return fail("reward_clip must be >= 0");
   if (!decision.IsValid(&inner)) return fail("decision." + inner);
   if (!frame.IsValid(&inner)) return fail("frame." + inner);
   if (!damage.IsValid(&inner)) return fail("damage." + inner);
@@ -202,7 +203,9 @@ AircraftEpisode RunAircraftTrainingEpisode(const LearningFrame& frame,
       out.initial_error = e;
       denominator = std::max(e, o.reward_floor);
     } else {
-      out.transitions.back().reward = (e_prev - e) / denominator;
+      double r = (e_prev - e) / denominator;
+      if (o.reward_clip > 0.0) r = std::clamp(r, -o.reward_clip, o.reward_clip);
+      out.transitions.back().reward = r;
     }
     e_prev = e;
     out.final_error = e;
@@ -526,7 +529,9 @@ AircraftArtifact MakeAircraftArtifact(const AircraftTrainingResult& result,
         {"episodes_per_round", o.episodes_per_round},
         {"updates_per_episode", o.updates_per_episode},
         {"warmup_transitions", o.warmup_transitions},
-        {"reward", "(e_t - e_{t+1}) / max(e_0, floor), e = NormalizedMse (nine flight entries)"},
+        {"reward", "(e_t - e_{t+1}) / max(e_0, floor), e = NormalizedMse (nine flight entries), "
+                   "clipped to [-reward_clip, reward_clip]"},
+        {"reward_clip", o.reward_clip},
         {"explore_start", o.explore_start},
         {"explore_end", o.explore_end},
         {"explore_decay_fraction", o.explore_decay_fraction},

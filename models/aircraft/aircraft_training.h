@@ -67,7 +67,7 @@ nlohmann::json AircraftArtifactToJson(const AircraftArtifact& artifact);
 std::optional<AircraftArtifact> AircraftArtifactFromJson(const nlohmann::json& doc,
                                                          std::string* why);
 
-// Encoder for 4 controls and 13 states (LSTM 32, Z 16), Q over U (4·horizon) with 2×16 ReLU
+// Encoder for 4 controls and 13 states (LSTM 32, Z 16), Q over U (4·horizon) with 2×8 ReLU
 // layers: the size that keeps the meta MILP inside the decision's time target
 // (docs/decisions/aircraft.md).
 acquisition::AcquisitionNetwork::Architecture AircraftArchitecture(int horizon);
@@ -92,6 +92,10 @@ struct AircraftTrainingOptions {
   double explore_start = 0.5, explore_end = 0.05;
   double explore_decay_fraction = 0.6;
   double reward_floor = 1e-6;       // reward denominator max(e_0, floor)
+  // Rewards are clipped to [−reward_clip, reward_clip] (0: off). A refit on a flight that left
+  // the held-out set's region can raise the error 10–100× in one decision (an episode "gain" of
+  // −80 in the first minute of training); unclipped, those outliers dominate the Bellman targets.
+  double reward_clip = 1.0;
   DecisionOptions decision;         // horizon, ε, limits, ensemble, MILP (policy ignored)
   LearningFrameOptions frame;
   DamageSampler::Options damage;    // the training distribution (and the validation one)

@@ -87,7 +87,8 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
       {"gamma", "X", "0.5", "discount"},
       {"learning-rate", "X", "0.001", "Adam learning rate"},
       {"updates-per-episode", "X", "8", "DQN minibatch updates per episode"},
-      {"q-hidden", "W,W", "16,16", "Q's ReLU widths (the meta MILP's size)"},
+      {"reward-clip", "X", "1", "clip each reward to [-X, X] (0: off)"},
+      {"q-hidden", "W,W", "8,8", "Q's ReLU widths (the meta MILP's size)"},
       {"explore-start", "P", "0.5", "probability of a uniform candidate at the start"},
       {"explore-end", "P", "0.05", "... at the end of the decay"},
       {"quiet", "", "", "no progress bar"}};
@@ -129,7 +130,8 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
       {"lambda1", &o.dqn.lambda1}, {"gamma", &o.dqn.gamma},
       {"learning-rate", &o.dqn.adam.learning_rate},
       {"updates-per-episode", &o.updates_per_episode},
-      {"explore-start", &o.explore_start}, {"explore-end", &o.explore_end}};
+      {"explore-start", &o.explore_start}, {"explore-end", &o.explore_end},
+      {"reward-clip", &o.reward_clip}};
   for (const auto& [name, target] : doubles) {
     const std::optional<double> x = args->GetDouble(name, &why);
     if (!x) return usage(why);
