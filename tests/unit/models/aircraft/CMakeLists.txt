@@ -2,6 +2,7 @@ safetune_add_gtest(models_aircraft_test
   SOURCES
     aircraft_bench_test.cc
     aircraft_decision_test.cc
+    aircraft_training_test.cc
     damage_test.cc
     gtm_aero_test.cc
     gtm_eom_test.cc
