@@ -134,6 +134,8 @@ bool AircraftTrainingOptions::IsValid(std::string* why) const {
     return fail("validation needs >= 1 damage and trial");
   if (validate_every < 1) return fail("validate_every must be >= 1");
   if (validation_gap_candidates < 0) return fail("validation_gap_candidates must be >= 0");
+  if (!(validation_time_limit_seconds > 0.0) || !std::isfinite(validation_time_limit_seconds))
+    return fail("validation_time_limit_seconds must be finite and > 0");
   return true;
 }
 
@@ -307,6 +309,7 @@ AircraftBenchOptions ValidationBench(const AircraftTrainingOptions& o,
   b.decision = o.decision;
   b.decision.lambda1 = o.dqn.lambda1;  // the unscaled online Q, weighted as in training
   b.decision.gap_candidates = o.validation_gap_candidates;
+  b.decision.milp.solver.time_limit_seconds = o.validation_time_limit_seconds;
   b.frame = o.frame;
   b.meta = net;
   b.policies = {AircraftPolicy::kMeta};
@@ -499,6 +502,7 @@ AircraftArtifact MakeAircraftArtifact(const AircraftTrainingResult& result,
       {"validation_set",
        {{"damages", o.validation_damages}, {"trials_per_damage", o.validation_trials},
         {"seed", o.validation_seed},
+        {"milp_time_limit_seconds", o.validation_time_limit_seconds},
         {"score", "gain_pooled of the bench's flights (EvaluatePolicy) with the meta rule "
                   "decided by the CBC MILP (Decide), lambda1 as trained; sampled_gap_* = MILP "
                   "value - best sampled candidate value per decision"}}},

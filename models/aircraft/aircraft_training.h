@@ -26,8 +26,9 @@
 // Validation every `validate_every` episodes and at the end runs the REAL meta rule (Decide →
 // MILP) on held-out validation damages (DamageSampler on its own seed stream) through the bench's
 // flights (EvaluatePolicy), with the sampled-argmax gap measured per decision; the network with
-// the best pooled validation gain is returned. The MILP's time limit (1 s) can make a validation
-// depend on the machine's speed when it binds (counted in time_limited).
+// the best pooled validation gain is returned. Validation's MILP limit is
+// validation_time_limit_seconds (30 s), not the product's 1 s, so that it is a function of the
+// seed; a record's time_limited_decisions says whether it ever bound.
 //
 // Artifact (kind "aircraft_acquisition", format_version 1):
 //   {"format_version": 1, "kind": "aircraft_acquisition", "metadata": {...}, "network": {...}}
@@ -112,6 +113,11 @@ struct AircraftTrainingOptions {
   int validation_trials = 1;
   int validate_every = 40;          // episodes; validation also runs at the end
   int validation_gap_candidates = 64;
+  // The validation MILP's wall-clock limit. The product's 1 s (DecisionOptions::DefaultMilp)
+  // makes a validation, and so the selected network, depend on the machine's load whenever it
+  // binds (seen in the worker-count test on the loaded machine); 30 s keeps validation a
+  // function of the seed (time_limited_decisions in each record says whether it ever bound).
+  double validation_time_limit_seconds = 30.0;
   std::uint64_t validation_seed = 0x5eed5a1e;
 
   bool IsValid(std::string* why) const;
