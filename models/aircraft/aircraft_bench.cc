@@ -72,6 +72,7 @@ struct TrialResult {
   std::vector<int> returned_l1;  // per decision: x_{t+T} inside the L1 sphere
   std::vector<int> returned_l2;
   std::vector<double> decision_s, refit_s;
+  std::vector<double> decision_cpu_s;  // the thread's CPU time of each usable decision
   std::map<std::string, int> failures;  // status -> count
   int time_limited = 0;
   std::vector<double> gaps;  // meta with gap_candidates: MILP value − best sampled value
@@ -100,6 +101,7 @@ TrialResult RunTrial(const LearningFrame& frame, const DamageVector& damage, con
     if (d.IsUsable()) {
       U = d.action;
       r.decision_s.push_back(d.timings.decision_s());
+      r.decision_cpu_s.push_back(d.timings.decision_cpu_s());
       r.time_limited += d.time_limited ? 1 : 0;
       if (std::isfinite(d.milp_value) && std::isfinite(d.sampled_value))
         r.gaps.push_back(d.milp_value - d.sampled_value);
@@ -124,7 +126,7 @@ TrialResult RunTrial(const LearningFrame& frame, const DamageVector& damage, con
 }
 
 json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizon) {
-  std::vector<double> gains, dec_s, refit_s, trial_l1, trial_l2;
+  std::vector<double> gains, dec_s, dec_cpu_s, refit_s, trial_l1, trial_l2;
   double e0_sum = 0.0, de_sum = 0.0;
   long long ret_l1 = 0, ret_l2 = 0, n_dec = 0;
   std::map<std::string, int> failures;
@@ -140,6 +142,7 @@ json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizo
     time_limited += t.time_limited;
     gaps.insert(gaps.end(), t.gaps.begin(), t.gaps.end());
     dec_s.insert(dec_s.end(), t.decision_s.begin(), t.decision_s.end());
+    dec_cpu_s.insert(dec_cpu_s.end(), t.decision_cpu_s.begin(), t.decision_cpu_s.end());
     refit_s.insert(refit_s.end(), t.refit_s.begin(), t.refit_s.end());
     for (int v : t.returned_l1) ret_l1 += v;
     for (int v : t.returned_l2) ret_l2 += v;
@@ -188,6 +191,8 @@ json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizo
   j["return_l2_per_trial"] = (trial_l2.empty() ? 0.0 : eval::MeanWithInterval95(trial_l2).mean);
   j["decision_ms_median"] = 1e3 * Quantile(dec_s, 0.5);
   j["decision_ms_p95"] = 1e3 * Quantile(dec_s, 0.95);
+  j["decision_cpu_ms_median"] = 1e3 * Quantile(dec_cpu_s, 0.5);
+  j["decision_cpu_ms_p95"] = 1e3 * Quantile(dec_cpu_s, 0.95);
   j["refit_ms_median"] = 1e3 * Quantile(refit_s, 0.5);
   j["failed_decisions"] = failures;
   j["time_limited_decisions"] = time_limited;

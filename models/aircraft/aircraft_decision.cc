@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <limits>
 #include <random>
 #include <utility>
@@ -20,6 +21,12 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+double ThreadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 constexpr int kS = LearningFrame::kStateSize;
@@ -243,8 +250,10 @@ DecisionStatus PrepareDecision(const LearningFrame& frame, const TransitionLog& 
   };
   // 1. Refit.
   Clock::time_point t = Clock::now();
+  const double cpu = ThreadCpuSeconds();
   c->fit = FitDynamics(log, options, &c->ensemble);
   c->refit_s = Since(t);
+  c->refit_cpu_s = ThreadCpuSeconds() - cpu;
   if (!c->fit.IsUsable()) return fail(DecisionStatus::kFitFailed, c->fit.BriefReport());
 
   // 2. Linearize about (x_t, u_prev) and propagate T.
@@ -351,12 +360,14 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
                 const Eigen::VectorXd& u_prev, const DecisionOptions& options,
                 const acquisition::AcquisitionNetwork* meta, const MilpSolver& solver) {
   const Clock::time_point start = Clock::now();
+  const double cpu_start = ThreadCpuSeconds();
   Decision d;
   auto finish = [&](DecisionStatus s, std::string msg) {
     d.status = s;
     d.message = std::move(msg);
     if (s != DecisionStatus::kOk) d.action.resize(0);
     d.timings.total_s = Since(start);
+    d.timings.total_cpu_s = ThreadCpuSeconds() - cpu_start;
     return std::move(d);
   };
   std::string why;
@@ -376,6 +387,7 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
   // 1-2. Refit, linearize, propagate, chance spec and limits.
   DecisionContext c;
   const DecisionStatus prepared = PrepareDecision(frame, log, x_t, u_prev, options, &c, &why);
+  d.timings.refit_cpu_s = c.refit_cpu_s;
   d.fit = c.fit;
   d.ensemble = c.ensemble;  // the bench scores the refitted model even when the rule fails
   d.timings.refit_s = c.refit_s;

@@ -105,6 +105,10 @@ struct DecisionTimings {
   double verify_s = 0.0;
   double total_s = 0.0;
   double decision_s() const { return linearize_s + encode_s + optimize_s + verify_s; }  // no refit
+  // CPU time of the calling thread (CLOCK_THREAD_CPUTIME_ID): on a shared machine the wall
+  // clock above measures the load as much as the decision.
+  double refit_cpu_s = 0.0, total_cpu_s = 0.0;
+  double decision_cpu_s() const { return total_cpu_s - refit_cpu_s; }  // no refit
 };
 
 struct Decision {
@@ -161,6 +165,7 @@ struct DecisionContext {
   LinearizedChanceSpec spec;
   ActionLimits limits;
   double refit_s = 0.0, linearize_s = 0.0;
+  double refit_cpu_s = 0.0;  // the calling thread's CPU time of the fit
 };
 
 // kOk, or the input's fault (kInvalidInput / kTooFewTransitions) with *message: Decide's checks
