@@ -11,6 +11,7 @@ set(safetune_integration_tests
   crash
   suggestions
   bench_cli
+  train_aircraft_cli
   hostile
   backup
   ops_flood
