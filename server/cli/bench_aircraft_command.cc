@@ -147,7 +147,9 @@ int RunBenchAircraft(const std::vector<std::string>& argv) {
               << " (L2 " << s.at("return_l2_per_decision") << ") per decision, "
               << s.at("return_l1_per_trial") << " per trial; decision median "
               << s.at("decision_ms_median") << " ms, p95 " << s.at("decision_ms_p95")
-              << " ms; refit median " << s.at("refit_ms_median") << " ms\n";
+              << " ms (CPU " << s.at("decision_cpu_ms_median") << " / "
+              << s.at("decision_cpu_ms_p95") << " ms); refit median " << s.at("refit_ms_median")
+              << " ms\n";
   }
   if (result.contains("stress")) {
     for (const auto& [name, s] : result.at("stress").items())
