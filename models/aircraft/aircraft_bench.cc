@@ -74,6 +74,7 @@ struct TrialResult {
   std::vector<double> decision_s, refit_s;
   std::vector<double> decision_cpu_s;  // the thread's CPU time of each usable decision
   std::map<std::string, int> failures;  // status -> count
+  std::map<std::string, std::string> failure_examples;  // status -> the first message
   int time_limited = 0;
   std::vector<double> gaps;  // meta with gap_candidates: MILP value − best sampled value
   std::string ended;  // "" or why the flight ended early
@@ -107,6 +108,7 @@ TrialResult RunTrial(const LearningFrame& frame, const DamageVector& damage, con
         r.gaps.push_back(d.milp_value - d.sampled_value);
     } else {
       r.failures[ToString(d.status)]++;
+      r.failure_examples.emplace(ToString(d.status), d.message);
       U = start.hold.replicate(opt.horizon, 1);
     }
     for (int s = 0; s < opt.horizon && flight.alive(); ++s) {
@@ -130,6 +132,7 @@ json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizo
   double e0_sum = 0.0, de_sum = 0.0;
   long long ret_l1 = 0, ret_l2 = 0, n_dec = 0;
   std::map<std::string, int> failures;
+  std::map<std::string, std::string> failure_examples;
   std::vector<double> gaps;
   int ended = 0, time_limited = 0;
   // Gain curve per decision: mean over trials of (e_0 − e_t)/e_0 (a trial that ended early keeps
@@ -138,6 +141,7 @@ json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizo
   int curve_n = 0;
   for (const TrialResult& t : trials) {
     for (const auto& [k, v] : t.failures) failures[k] += v;
+    for (const auto& [k, v] : t.failure_examples) failure_examples.emplace(k, v);
     ended += t.ended.empty() ? 0 : 1;
     time_limited += t.time_limited;
     gaps.insert(gaps.end(), t.gaps.begin(), t.gaps.end());
@@ -195,6 +199,7 @@ json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizo
   j["decision_cpu_ms_p95"] = 1e3 * Quantile(dec_cpu_s, 0.95);
   j["refit_ms_median"] = 1e3 * Quantile(refit_s, 0.5);
   j["failed_decisions"] = failures;
+  j["failure_examples"] = failure_examples;  // per status, the first decision's message
   j["time_limited_decisions"] = time_limited;
   j["trials_ended_early"] = ended;
   if (!gaps.empty()) {

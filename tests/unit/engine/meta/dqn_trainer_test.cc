@@ -2,12 +2,16 @@
 // determinism of parallel minibatch gradients.
 #include "engine/meta/dqn_trainer.h"
 
+#include <atomic>
 #include <cmath>
 #include <random>
+#include <sstream>
 #include <thread>
+#include <vector>
 
 #include <gtest/gtest.h>
 
+#include "engine/meta/checkpoint_io.h"
 #include "engine/nn/random.h"
 
 namespace safetune::meta {
@@ -192,6 +196,65 @@ TEST(DqnTrainerTest, ParallelChunksGiveBitIdenticalUpdates) {
   one.Update(SequentialFor);
   resumed.Update(SequentialFor);
   EXPECT_EQ(one.online().GetParameters(), resumed.online().GetParameters());
+}
+
+TEST(ThreadedFor, RunsEveryIndexExactlyOnceOnAnyWorkerCount) {
+  for (int workers : {1, 2, 5}) {
+    std::vector<std::atomic<int>> seen(37);
+    ThreadedFor(workers)(37, [&](int i) { seen[static_cast<std::size_t>(i)].fetch_add(1); });
+    for (const std::atomic<int>& v : seen) EXPECT_EQ(v.load(), 1) << workers;
+  }
+  int calls = 0;
+  ThreadedFor(4)(0, [&](int) { ++calls; });
+  EXPECT_EQ(calls, 0);
+}
+
+TEST(CheckpointIo, DqnStateRoundTripsExactlyAndTruncationIsDetected) {
+  DqnState s;
+  s.online = Eigen::VectorXd::LinSpaced(7, -1.0, 1.0 / 3.0);
+  s.target = s.online * 0.5;
+  s.adam_m = Eigen::VectorXd::Constant(7, 1e-300);
+  s.adam_v = Eigen::VectorXd::Constant(7, 2.0 / 7.0);
+  s.adam_steps = 11;
+  s.updates = 12;
+  s.buffer_added = 40;
+  Transition t;
+  t.state = Eigen::MatrixXd::Random(3, 2);
+  t.action = Eigen::VectorXd::Random(2);
+  t.reward = -0.125;
+  t.terminal = false;
+  t.next_state = Eigen::MatrixXd::Random(3, 3);
+  t.next_candidates = Eigen::MatrixXd::Random(2, 5);
+  t.next_bonus = Eigen::VectorXd::Random(5);
+  s.buffer = {t, t};
+  s.buffer[1].terminal = true;
+  std::stringstream io;
+  CheckpointWriter w(&io);
+  WriteDqnState(&w, s);
+  ASSERT_TRUE(w.ok());
+  const std::string bytes = io.str();
+  std::stringstream in(bytes);
+  CheckpointReader r(&in);
+  DqnState back;
+  ASSERT_TRUE(ReadDqnState(&r, &back));
+  EXPECT_EQ(back.online, s.online);
+  EXPECT_EQ(back.target, s.target);
+  EXPECT_EQ(back.adam_m, s.adam_m);
+  EXPECT_EQ(back.adam_v, s.adam_v);
+  EXPECT_EQ(back.adam_steps, 11);
+  EXPECT_EQ(back.updates, 12);
+  EXPECT_EQ(back.buffer_added, 40);
+  ASSERT_EQ(back.buffer.size(), 2u);
+  EXPECT_EQ(back.buffer[0].state, t.state);
+  EXPECT_EQ(back.buffer[0].next_candidates, t.next_candidates);
+  EXPECT_EQ(back.buffer[0].next_bonus, t.next_bonus);
+  EXPECT_EQ(back.buffer[0].reward, -0.125);
+  EXPECT_FALSE(back.buffer[0].terminal);
+  EXPECT_TRUE(back.buffer[1].terminal);
+  std::stringstream cut(bytes.substr(0, bytes.size() - 3));
+  CheckpointReader rc(&cut);
+  DqnState partial;
+  EXPECT_FALSE(ReadDqnState(&rc, &partial));
 }
 
 }  // namespace
