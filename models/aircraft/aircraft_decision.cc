@@ -424,7 +424,15 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
     d.timings.optimize_s = Since(t);
     switch (d.milp.status) {
       case ProposalStatus::kOptimal: break;
-      case ProposalStatus::kTimeLimit: d.time_limited = true; break;
+      case ProposalStatus::kTimeLimit:
+        // A verified incumbent, or nothing at all: the limit can stop the MILP before any
+        // feasible action was found (no proof that none exists), which is the solver's failure,
+        // not a verification failure of an answer.
+        // (SequenceProposal::IsUsable() is true for kTimeLimit either way: check the action.)
+        if (d.milp.action.size() != kM * options.horizon)
+          return finish(DecisionStatus::kSolverError, d.milp.message);
+        d.time_limited = true;
+        break;
       case ProposalStatus::kInfeasible:
         d.binding = d.milp.binding;
         return finish(DecisionStatus::kNoSafeAction, d.milp.message);

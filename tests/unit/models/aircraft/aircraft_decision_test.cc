@@ -197,12 +197,51 @@ TEST(Decide, MetaRunsTheMilpOverTheFoldedQ) {
   DecisionOptions opt;
   opt.policy = AircraftPolicy::kMeta;
   opt.ensemble.adam.max_epochs = 60;
+  // The pipeline, not the product's 1 s limit: on the loaded machine the MILP once ran out of
+  // time before any feasible action (TimeLimitWithoutAnyFeasibleActionIsASolverError).
+  opt.milp.solver.time_limit_seconds = 30.0;
   CbcMilpSolver cbc;
   const Decision d = Decide(f, log, x, u, opt, &net, cbc);
   ASSERT_TRUE(d.IsUsable()) << d.BriefReport() << " " << d.milp.BriefReport();
   EXPECT_GT(d.timings.encode_s, 0.0);
   EXPECT_EQ(d.milp.status == ProposalStatus::kOptimal || d.milp.status == ProposalStatus::kTimeLimit,
             true);
+}
+
+// The MILP's time limit can stop it before any feasible action was found (seen in the full ctest
+// run on the loaded machine: MetaRunsTheMilpOverTheFoldedQ got "time limit before any feasible
+// action was found"). That is a solver failure with the MILP's reason; Decide reported it as
+// verification_failed ("no finite action at a known level"), as if an answer had failed its check.
+TEST(Decide, TimeLimitWithoutAnyFeasibleActionIsASolverError) {
+  const LearningFrame& f = Frame();
+  Eigen::VectorXd x, u;
+  const TransitionLog log = Excite(f, LeftTip(0.1), 10, 2, &x, &u);
+  acquisition::AcquisitionNetwork::Architecture a;
+  a.encoder.action_size = 4;
+  a.encoder.outcome_size = 13;
+  a.encoder.hidden_size = 8;
+  a.encoder.embedding_size = 4;
+  a.query_size = 8;
+  a.q_hidden_sizes = {8, 8};
+  acquisition::AcquisitionNetwork net(a);
+  std::mt19937_64 rng(5);
+  net.Initialize(&rng);
+  DecisionOptions opt;
+  opt.policy = AircraftPolicy::kMeta;
+  opt.ensemble.member_kind = ensemble::MemberKind::kLinear;
+  // No sampled incumbent and no time: the MILP stops before it has any feasible action.
+  opt.milp.incumbent_samples = 0;
+  opt.milp.local_search_evaluations = 0;
+  opt.milp.max_sample_draws = 0;
+  opt.milp.solver.time_limit_seconds = 1e-9;
+  CbcMilpSolver cbc;
+  const Decision d = Decide(f, log, x, u, opt, &net, cbc);
+  ASSERT_EQ(d.milp.status, ProposalStatus::kTimeLimit) << d.milp.BriefReport();
+  ASSERT_EQ(d.milp.action.size(), 0) << "the MILP found an action within 1e-9 s; the test needs none";
+  EXPECT_EQ(d.status, DecisionStatus::kSolverError) << d.BriefReport();
+  EXPECT_NE(d.message.find("time limit"), std::string::npos) << d.message;
+  EXPECT_EQ(d.action.size(), 0);
+  EXPECT_FALSE(d.time_limited);
 }
 
 TEST(Decide, FailsClosedWithAReason) {
