@@ -1837,7 +1837,16 @@ components:
             spent_after: {type: number}
             left_after: {type: number}
         acquisition: {type: [number, 'null'], description: The value the policy maximized (policy-specific units).}
-        binding_constraint: {type: string, enum: [hard_limit, max_step, chance, space, none]}
+        binding_constraint:
+          type: string
+          enum: [hard_limit, risk_budget_spent, no_safe_anchor, max_step, chance, space, none]
+          description: |
+            What stops the suggestion from moving one grid step further, from the neighbouring
+            grid points, in this order: `hard_limit`; `risk_budget_spent` (only declared-safe
+            settings are left); `no_safe_anchor` (no observation was safe yet, so only
+            declared-safe settings may be suggested); `max_step` (outside the step window);
+            `chance` (neither certified nor declared safe); `space` (the end of the grid);
+            `none`.
         milp:
           type: [object, 'null']
           description: Meta only.

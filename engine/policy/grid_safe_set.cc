@@ -221,6 +221,7 @@ SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
   s.declared = s.table.declared;
   s.hard_ok = s.table.hard_ok;
   s.step_ok = s.table.step_ok;
+  s.certified_allowed = s.table.certified_allowed;
   s.allowed = s.table.allowed;
   return s;
 }
@@ -249,17 +250,20 @@ std::string SafeSet::Diagnose() const {
 
 std::string SafeSet::BindingConstraint(int g) const {
   const int n = static_cast<int>(chance_ok.size());
-  bool hard = false, step = false, chance = false, space = false;
+  bool hard = false, uncertifiable = false, step = false, chance = false, space = false;
   for (int nb : {g - 1, g + 1}) {
     if (nb < 0 || nb >= n) {
       space = true;
       continue;
     }
     hard = hard || !hard_ok[nb];
+    uncertifiable = uncertifiable || (!declared[nb] && !certified_allowed);
     step = step || !step_ok[nb];
     chance = chance || !IsSafe(nb);
   }
   if (hard) return "hard_limit";
+  // The same precedence as ReasonCode: a spent budget, then the missing anchor.
+  if (uncertifiable) return risk_budget_spent ? "risk_budget_spent" : "no_safe_anchor";
   if (step) return "max_step";
   if (chance) return "chance";
   if (space) return "space";

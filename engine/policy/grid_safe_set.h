@@ -140,14 +140,21 @@ struct SafeSet {
                                   // of the history when ConfidenceOptions::monotone)
   std::vector<char> declared;     // declared safe (SafetyLimits)
   std::vector<char> hard_ok;
-  std::vector<char> step_ok;      // false at every certified point without a safe anchor
+  std::vector<char> step_ok;      // within the max-step window (GridSafetyTable::step_ok)
   std::vector<int> allowed;       // indices with IsAllowed, increasing
   bool risk_budget_spent = false;  // !SafetyLimits::allow_certified
+  // Certified points may be used: a safe anchor exists and the risk budget is not spent. When
+  // false only declared points are allowed, whatever chance_ok and step_ok say at the others.
+  bool certified_allowed = true;
   GridSafetySpec spec;            // what was evaluated (the MILP is handed the same)
   GridSafetyTable table;          // engine/safety's table of spec
 
+  // The model-safe set (declared or certified), whether or not certified points may be used now:
+  // what the error metric, LAL and the posterior route call safe.
   bool IsSafe(int g) const { return declared[g] || chance_ok[g]; }
-  bool IsAllowed(int g) const { return IsSafe(g) && hard_ok[g] && step_ok[g]; }
+  bool IsAllowed(int g) const {
+    return (declared[g] || (certified_allowed && chance_ok[g])) && hard_ok[g] && step_ok[g];
+  }
   // "declared_safe", "certified" or "unconstrained" (GridSafetyTable::Basis).
   const char* Basis(int g) const { return table.Basis(g); }
   // When allowed is empty: a short code, "risk_budget_spent", "no_safe_anchor" or
@@ -157,10 +164,17 @@ struct SafeSet {
   // declared-safe setting (or that none is declared). Empty strings otherwise.
   std::string ReasonCode() const;
   std::string Diagnose() const;
-  // The constraint that stops the policy from going one grid step further from g: the families
-  // failing at the neighbours g−1 and g+1 ("hard_limit", "max_step", "chance", in that order of
-  // precedence — "chance" meaning neither certified nor declared safe; "space" at the end of the
-  // grid; "none" when both neighbours are allowed).
+  // The constraint that stops the policy from going one grid step further from g: the rules
+  // failing at the neighbours g−1 and g+1, in this order of precedence (the rules that exclude a
+  // neighbour whatever the model says first):
+  //   "hard_limit"         outside hard_min..hard_max;
+  //   "risk_budget_spent"  not declared, and the risk budget allows no certified point;
+  //   "no_safe_anchor"     not declared, and no observation was safe yet, so a certified point
+  //                        has no safe setting to step from;
+  //   "max_step"           outside the step window (from the last safe setting, or for declared
+  //                        points also from the last applied one);
+  //   "chance"             neither certified nor declared safe;
+  //   "space" at the end of the grid, "none" when both neighbours are allowed.
   std::string BindingConstraint(int g) const;
 };
 

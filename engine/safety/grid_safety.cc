@@ -48,6 +48,7 @@ GridSafetyTable EvaluateGridSafety(const GridSafetySpec& spec) {
   t.step_anchor = spec.last_safe;
   t.declared_step_from = spec.declared_step_from;
   t.max_step = spec.max_step;
+  t.certified_allowed = spec.certified_allowed;
   auto within = [&](double a, double from) {
     return !std::isnan(from) && std::abs(a - from) <= spec.max_step;
   };
@@ -65,9 +66,8 @@ GridSafetyTable EvaluateGridSafety(const GridSafetySpec& spec) {
     t.declared[g] = !spec.declared_safe.empty() && spec.declared_safe[g] != 0;
     if (t.declared[g]) t.declared_settings.push_back(a);
     t.hard_ok[g] = a >= spec.hard_min && a <= spec.hard_max;
-    t.step_ok[g] = (spec.certified_allowed || t.declared[g]) &&
-                   (std::isnan(spec.last_safe) || within(a, spec.last_safe) ||
-                    (t.declared[g] && within(a, spec.declared_step_from)));
+    t.step_ok[g] = std::isnan(spec.last_safe) || within(a, spec.last_safe) ||
+                   (t.declared[g] && within(a, spec.declared_step_from));
     if (t.IsAllowed(g)) t.allowed.push_back(g);
   }
   return t;
@@ -82,7 +82,7 @@ namespace {
 
 bool Any(const GridSafetyTable& t, bool chance, bool hard, bool step) {
   for (std::size_t g = 0; g < t.chance_ok.size(); ++g)
-    if ((!chance || t.IsSafe(static_cast<int>(g))) && (!hard || t.hard_ok[g]) &&
+    if ((!chance || t.SafetyUsable(static_cast<int>(g))) && (!hard || t.hard_ok[g]) &&
         (!step || t.step_ok[g]))
       return true;
   return false;

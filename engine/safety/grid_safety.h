@@ -13,7 +13,9 @@
 // Declared-safe settings (SafeOpt's S0; docs/decisions/safety.md): grid points the clinician
 // declared safe are allowed without the chance constraint — still within the hard limits and the
 // step limit. The chance constraint governs every other point. A grid point is therefore allowed
-// iff  (declared_g or μ_g − z σ_g >= threshold) and hard_ok_g and step_ok_g. The probability term
+// iff  (declared_g or (certified_allowed and μ_g − z σ_g >= threshold)) and hard_ok_g and
+// step_ok_g, where certified_allowed (false without a safe anchor or with a spent risk budget) and
+// the step window are separate rules, so a diagnosis can name the one that binds. The probability term
 // of the objective keeps the model's Φ_g at declared points too: a declaration widens what is
 // allowed, not what is rewarded.
 //
@@ -69,9 +71,9 @@ struct GridSafetyTable {
                                 // without the constraint)
   std::vector<char> declared;   // declared safe (spec.declared_safe; all 0 when none declared)
   std::vector<char> hard_ok;    // hard_min <= a_g <= hard_max
-  // |a_g − last_safe| <= max_step (true when no last_safe; at declared points also true within
-  // max_step of spec.declared_step_from), and false at the certified points when
-  // !spec.certified_allowed (no safe anchor to step from).
+  // The step window only: |a_g − last_safe| <= max_step (true when no last_safe; at declared
+  // points also true within max_step of spec.declared_step_from). Whether certified points may be
+  // used at all is certified_allowed, a separate rule.
   std::vector<char> step_ok;
   Eigen::VectorXd prob_safe;    // Φ((μ_g − threshold)/σ_g) (all 1 without the constraint)
   std::vector<int> allowed;     // indices with IsAllowed(g), increasing
@@ -80,17 +82,24 @@ struct GridSafetyTable {
   double step_anchor = std::numeric_limits<double>::quiet_NaN();  // spec.last_safe
   double declared_step_from = std::numeric_limits<double>::quiet_NaN();  // spec's
   double max_step = std::numeric_limits<double>::infinity();      // spec.max_step
+  // spec.certified_allowed: false when only declared points may be used (no safe anchor, or a
+  // spent risk budget), whatever chance_ok and step_ok say at the others.
+  bool certified_allowed = true;
 
-  // The safety family holds: declared safe, or certified by the chance constraint.
+  // The safety family holds: declared safe, or certified by the chance constraint (the model's
+  // view, whether or not certified points may be used now).
   bool IsSafe(int g) const { return declared[g] || chance_ok[g]; }
-  bool IsAllowed(int g) const { return IsSafe(g) && hard_ok[g] && step_ok[g]; }
+  // The safety family as this decision may use it: declared, or certified while certified points
+  // are allowed.
+  bool SafetyUsable(int g) const { return declared[g] || (certified_allowed && chance_ok[g]); }
+  bool IsAllowed(int g) const { return SafetyUsable(g) && hard_ok[g] && step_ok[g]; }
   // How an allowed point is safe: "declared_safe" (declared, whether or not also certified),
   // "certified" (passes the chance constraint), "unconstrained" (neither: the chance constraint
   // is off).
   const char* Basis(int g) const;
   // Short code of the family that leaves no grid point ("chance", "hard_limit", "max_step",
   // "hard_limit+max_step", "chance+max_step", "chance+hard_limit", "chance+hard_limit+max_step";
-  // "chance" is the safety family: a point passes it when declared safe or certified) and a
+  // "chance" is the safety family: a point passes it when SafetyUsable) and a
   // sentence for the clinician, which also says what excludes every declared-safe setting (or
   // that none is declared); both empty when allowed is not empty.
   std::string InfeasibleFamily() const;

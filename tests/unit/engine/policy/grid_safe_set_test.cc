@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include "engine/policy/policy.h"
 #include "engine/safety/normal.h"
 
 namespace safetune::policy {
@@ -177,6 +178,65 @@ TEST(GridSafeSetTest, CertifiedPointsStillNeedASafeAnchor) {
   std::string why;
   EXPECT_FALSE(bad.IsValid(&why));
   EXPECT_NE(why.find("declared_safe"), std::string::npos);
+}
+
+// binding_constraint names the rule that really excludes the next grid point: the max-step window
+// from the last safe setting, the missing safe anchor, the spent risk budget, or the chance
+// constraint. On the old main the anchor and budget rules were folded into step_ok, so the last
+// two read "max_step" although 1.5 V lies well inside the window.
+TEST(GridSafeSetTest, BindingConstraintNamesTheTrueReason) {
+  const GridModel certified = LinearModel(0.9, 0.0, 0.1);  // every point is certified
+  SafetyLimits l;
+  l.hard_min = 0.0;
+  l.max_step = 1.0;
+  l.declared_safe = {0.0, 0.5, 1.0};
+  // Anchor 1.0: 2.5 V (index 5) is certified but 1.5 from it, outside the window.
+  SafeSet s = ComputeSafeSet(certified, l, {{1.0, 0.4}});
+  EXPECT_EQ(s.allowed, (std::vector<int>{0, 1, 2, 3, 4}));
+  EXPECT_FALSE(s.step_ok[5]);
+  EXPECT_EQ(s.BindingConstraint(4), "max_step");
+  EXPECT_EQ(s.BindingConstraint(3), "none");
+  // No safe anchor: 1.5 V (index 3) is certified and within max_step of the last applied 1.0,
+  // excluded only because a certified point needs a safe observation to step from.
+  s = ComputeSafeSet(certified, l, {{1.0, -0.3}});
+  EXPECT_EQ(s.allowed, (std::vector<int>{0, 1, 2}));
+  EXPECT_TRUE(s.chance_ok[3]);
+  EXPECT_TRUE(s.step_ok[3]);
+  EXPECT_FALSE(s.IsAllowed(3));
+  EXPECT_EQ(s.BindingConstraint(2), "no_safe_anchor");
+  // The spent risk budget: the same point, now with a safe anchor.
+  l.allow_certified = false;
+  s = ComputeSafeSet(certified, l, {{1.0, 0.4}});
+  EXPECT_EQ(s.allowed, (std::vector<int>{0, 1, 2}));
+  EXPECT_TRUE(s.step_ok[3]);
+  EXPECT_EQ(s.BindingConstraint(2), "risk_budget_spent");
+  // Both: the budget is named, as SafeSet::ReasonCode does.
+  s = ComputeSafeSet(certified, l, {{1.0, -0.3}});
+  EXPECT_EQ(s.BindingConstraint(2), "risk_budget_spent");
+  // The chance constraint: 1.5 V is inside the window, anchored, budget left, but not certified.
+  l.allow_certified = true;
+  s = ComputeSafeSet(LinearModel(0.5, -0.25, 0.1), l, {{1.0, 0.2}});  // certified up to 1.34
+  EXPECT_EQ(s.allowed, (std::vector<int>{0, 1, 2}));
+  EXPECT_TRUE(s.step_ok[3]);
+  EXPECT_EQ(s.BindingConstraint(2), "chance");
+  // The hard limit comes first.
+  l.hard_max = 1.0;
+  s = ComputeSafeSet(certified, l, {{1.0, -0.3}});
+  EXPECT_EQ(s.BindingConstraint(2), "hard_limit");
+}
+
+// The proposal's provenance carries the same reason (AcceptGridPoint).
+TEST(GridSafeSetTest, ProposalReportsTheTrueBindingConstraint) {
+  const GridModel certified = LinearModel(0.9, 0.0, 0.1);
+  SafetyLimits l;
+  l.hard_min = 0.0;
+  l.max_step = 1.0;
+  l.declared_safe = {0.0, 0.5, 1.0};
+  const SafeSet s = ComputeSafeSet(certified, l, {{1.0, -0.3}});
+  Proposal p;
+  AcceptGridPoint(certified, s, 2, 0.0, &p);
+  EXPECT_EQ(p.binding_constraint, "no_safe_anchor");
+  EXPECT_EQ(p.safety_basis, "declared_safe");
 }
 
 // A spent risk budget leaves only the declared-safe settings, and says so when none is reachable.

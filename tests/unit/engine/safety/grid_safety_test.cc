@@ -154,7 +154,10 @@ TEST(GridSafety, DeclaredSafePointsNeedNoChanceConstraintButKeepTheLimits) {
   t = EvaluateGridSafety(s);
   EXPECT_EQ(t.allowed, (std::vector<int>{0, 10}));
   EXPECT_TRUE(t.chance_ok[5]);
-  EXPECT_FALSE(t.step_ok[5]);
+  EXPECT_TRUE(t.step_ok[5]) << "inside the window: the missing anchor is a rule of its own";
+  EXPECT_TRUE(t.IsSafe(5));
+  EXPECT_FALSE(t.SafetyUsable(5));
+  EXPECT_FALSE(t.IsAllowed(5));
   // The spec must have no entry or one per grid point.
   s.declared_safe.pop_back();
   std::string why;
