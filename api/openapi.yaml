@@ -413,7 +413,8 @@ paths:
         Members of `safety` that are present replace the stored ones; the merged spec is
         validated as a whole (e.g. `hard_max` must stay inside the session's space). A given
         `safe_settings` replaces the whole list (`[]` declares none); `safe_below: null` removes
-        the bound. The change is recorded in the audit log (`session.patch`) with the whole spec
+        the bound; a given `confidence` replaces the whole rule (`null` returns to the default).
+        The change is recorded in the audit log (`session.patch`) with the whole spec
         before and after. A pending suggestion (computed under the old limits) becomes `expired`.
       parameters:
         - $ref: '#/components/parameters/RequestId'
@@ -429,6 +430,9 @@ paths:
               declared_safe:
                 summary: Declare 0 to 1.5 V safe (e.g. after a clinical review)
                 value: {safety: {safe_settings: [0, 0.5, 1], safe_below: 1.5}}
+              confidence:
+                summary: Decide with the Student-t quantile instead of the default rule
+                value: {safety: {confidence: {rule: student_t}}}
       responses:
         '200':
           description: The updated session.
@@ -704,7 +708,9 @@ paths:
         (z 2.00 after three, 2.55 after 18 at ε = 0.05): a SafeOpt-style β_t that keeps the
         per-decision promise per subject, not only on average over subjects
         (docs/decisions/safety.md). So a certified point's `probability_safe` is at least
-        1 − ε, usually more.
+        1 − ε, usually more. That is the default; a session can choose another rule with
+        `safety.confidence` (`SafetySpec.confidence`), and `provenance.confidence` reports the
+        rule and z each suggestion was decided with.
       parameters:
         - $ref: '#/components/parameters/RequestId'
         - $ref: '#/components/parameters/IdempotencyKey'
@@ -1461,6 +1467,37 @@ components:
           minimum: 1
           default: 15
           description: The number of suggestions the session's risk budget is planned over.
+        confidence:
+          $ref: '#/components/schemas/ConfidenceRule'
+
+    ConfidenceRule:
+      type: [object, 'null']
+      additionalProperties: false
+      description: |
+        How `epsilon` (or the risk budget's ε_t) becomes the chance constraint's multiplier z
+        for a history of n observations: certified iff ds_mean − z·ds_std ≥ threshold.
+        `gaussian`: z = Φ⁻¹(1 − ε). `student_t`: the Student-t quantile with n degrees of
+        freedom (wider while data are few). `growing_beta` (the default, scale 0.35):
+        z = max(Φ⁻¹(1 − ε), sqrt(scale · 2 log(n²π²/(6ε)))). `monotone`: a point certified on
+        any prefix of the history stays certified. Absent or null: the model type's default
+        (docs/decisions/safety.md), which is what every session without the member decides
+        with; the member is shown only on sessions that set it. An object replaces the whole
+        rule: members left out take the default's values (`scale` is growing_beta's only and
+        must be null or absent for the other rules). Errors name the member, e.g. 422 at
+        `safety.confidence.rule`.
+      properties:
+        rule:
+          type: string
+          enum: [gaussian, student_t, growing_beta]
+          default: growing_beta
+        scale:
+          type: [number, 'null']
+          exclusiveMinimum: 0
+          maximum: 10
+          default: 0.35
+        monotone:
+          type: boolean
+          default: false
 
     SafetySpecInput:
       description: A SafetySpec in which every member is optional (missing members keep their default or stored value).
@@ -1483,6 +1520,8 @@ components:
           $ref: '#/components/schemas/SafetySpec/properties/session_risk'
         planned_steps:
           $ref: '#/components/schemas/SafetySpec/properties/planned_steps'
+        confidence:
+          $ref: '#/components/schemas/ConfidenceRule'
 
     SessionCreate:
       type: object
@@ -1772,7 +1811,8 @@ components:
       description: Everything needed to explain and reproduce the suggestion.
       required: [policy, seed, lambda1, epsilon, safety, space, observation_count,
                  last_safe_setting, gp, artifact, safe_set_size, grid_index, predicted,
-                 safety_basis, certified, risk, acquisition, binding_constraint, milp, timing_ms]
+                 safety_basis, certified, risk, confidence, acquisition, binding_constraint, milp,
+                 timing_ms]
       properties:
         policy: {type: string, examples: [meta]}
         seed: {type: integer, description: 'Seed of the GP fit; the policy draws from a stream derived from it.'}
@@ -1836,6 +1876,18 @@ components:
             spends: {type: number}
             spent_after: {type: number}
             left_after: {type: number}
+        confidence:
+          type: object
+          description: |
+            The confidence rule the chance constraint was decided with (the session's
+            `safety.confidence`, or the default when it has none), and the multiplier z it gave
+            for this history and ε.
+          required: [rule, scale, monotone, z]
+          properties:
+            rule: {type: string, enum: [gaussian, student_t, growing_beta]}
+            scale: {type: [number, 'null']}
+            monotone: {type: boolean}
+            z: {type: number}
         acquisition: {type: [number, 'null'], description: The value the policy maximized (policy-specific units).}
         binding_constraint:
           type: string

@@ -10,14 +10,18 @@
 namespace safetune {
 
 nlohmann::json SafetySpec::ToJson() const {
-  return {{"threshold", threshold},
-          {"epsilon", epsilon},
-          {"hard_max", hard_max},
-          {"max_step", max_step},
-          {"safe_settings", safe_settings},
-          {"safe_below", safe_below ? nlohmann::json(*safe_below) : nlohmann::json(nullptr)},
-          {"session_risk", session_risk ? nlohmann::json(*session_risk) : nlohmann::json(nullptr)},
-          {"planned_steps", planned_steps}};
+  nlohmann::json j = {{"threshold", threshold},
+                       {"epsilon", epsilon},
+                       {"hard_max", hard_max},
+                       {"max_step", max_step},
+                       {"safe_settings", safe_settings},
+                       {"safe_below", safe_below ? nlohmann::json(*safe_below)
+                                                 : nlohmann::json(nullptr)},
+                       {"session_risk", session_risk ? nlohmann::json(*session_risk)
+                                                     : nlohmann::json(nullptr)},
+                       {"planned_steps", planned_steps}};
+  if (!confidence.is_null()) j["confidence"] = confidence;
+  return j;
 }
 
 SafetySpec SafetySpec::FromStored(const nlohmann::json& j) {
@@ -32,6 +36,7 @@ SafetySpec SafetySpec::FromStored(const nlohmann::json& j) {
   if (j.contains("session_risk") && !j.at("session_risk").is_null())
     s.session_risk = j.at("session_risk").get<double>();
   if (j.contains("planned_steps")) s.planned_steps = j.at("planned_steps").get<int>();
+  if (j.contains("confidence")) s.confidence = j.at("confidence");
   return s;
 }
 

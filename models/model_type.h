@@ -49,9 +49,13 @@ struct SafetySpec {
   // no budget, every decision uses epsilon.
   std::optional<double> session_risk;
   int planned_steps = 15;
+  // How the chance constraint turns epsilon into its multiplier, as the model type validated and
+  // normalized it (ADMETS: {"rule", "scale", "monotone"}); null: the model type's default.
+  nlohmann::json confidence = nullptr;
 
   // {"threshold", "epsilon", "hard_max", "max_step", "safe_settings": [...],
-  //  "safe_below": number | null, "session_risk": number | null, "planned_steps"}
+  //  "safe_below": number | null, "session_risk": number | null, "planned_steps"}, and
+  // "confidence" only when set (so specs without one read as before).
   nlohmann::json ToJson() const;
   // The inverse of ToJson for a stored spec. A spec stored before declared-safe settings existed
   // has none of the new members: it declares nothing and has no risk budget (its sessions keep

@@ -67,6 +67,24 @@ bool ConfidenceOptions::IsValid(std::string* why) const {
   return true;
 }
 
+std::string_view ToString(ConfidenceOptions::Quantile q) {
+  switch (q) {
+    case ConfidenceOptions::Quantile::kGaussian: return "gaussian";
+    case ConfidenceOptions::Quantile::kStudentT: return "student_t";
+    case ConfidenceOptions::Quantile::kGrowingBeta: return "growing_beta";
+  }
+  return "unknown";
+}
+
+std::optional<ConfidenceOptions::Quantile> QuantileFromString(std::string_view name) {
+  for (ConfidenceOptions::Quantile q :
+       {ConfidenceOptions::Quantile::kGaussian, ConfidenceOptions::Quantile::kStudentT,
+        ConfidenceOptions::Quantile::kGrowingBeta}) {
+    if (ToString(q) == name) return q;
+  }
+  return std::nullopt;
+}
+
 double ConfidenceOptions::Multiplier(double epsilon, int n) const {
   const double gaussian = NormalQuantile(1.0 - epsilon);
   switch (quantile) {

@@ -31,6 +31,7 @@
 #include <limits>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Core>
@@ -94,6 +95,9 @@ struct ConfidenceOptions {
   // z for a history of n observations at per-decision risk ε in (0, 0.5].
   double Multiplier(double epsilon, int n) const;
 };
+// "gaussian", "student_t", "growing_beta" (the wire names of safety.confidence.rule).
+std::string_view ToString(ConfidenceOptions::Quantile q);
+std::optional<ConfidenceOptions::Quantile> QuantileFromString(std::string_view name);
 
 // The session's safety specification in the units of the setting and the outcome.
 struct SafetyLimits {

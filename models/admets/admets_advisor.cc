@@ -209,6 +209,11 @@ Advice AdmetsAdvisor::SuggestFor(const AdviceInput& input) const {
         {"propose", propose_ms},
         {"total", std::chrono::duration<double, std::milli>(stop - start).count()}}},
   };
+  // The confidence rule the chance constraint was decided with (the session's
+  // safety.confidence, or the default), and the multiplier z it gave for this history and ε.
+  a.provenance["confidence"] = ConfidenceJson(limits.confidence);
+  a.provenance["confidence"]["z"] =
+      limits.confidence.Multiplier(limits.epsilon, static_cast<int>(f.history.size()));
   if (risk) {
     // What this suggestion spends (a declared-safe one nothing) and what is left after it.
     const double spends = proposal.IsUsable() && proposal.safety_basis == "certified"

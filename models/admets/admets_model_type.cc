@@ -10,6 +10,7 @@
 
 #include "models/admets/admets_advisor.h"
 #include "models/admets/admets_policies.h"
+#include "models/admets/admets_surrogate.h"
 
 namespace safetune::admets {
 
@@ -25,7 +26,7 @@ constexpr int kMaxGridPoints = 2001;
 constexpr double kSafeSeedAmplitudes[] = {0.0, 0.5, 1.0};
 const std::vector<std::string> kSafetyMembers = {
     "threshold",  "epsilon",      "hard_max",     "max_step",
-    "safe_settings", "safe_below", "session_risk", "planned_steps"};
+    "safe_settings", "safe_below", "session_risk", "planned_steps", "confidence"};
 constexpr int kDefaultPlannedSteps = 15;  // SAFE-OPT's 15 samples per rat (algorithm.md §4)
 constexpr int kMaxPlannedSteps = 100000;
 
@@ -175,6 +176,21 @@ bool ReadRiskBudget(const nlohmann::json& object, SafetySpec* s, FieldError* err
   return true;
 }
 
+// Reads safety.confidence when present (create or patch): an object replaces the session's whole
+// rule (admets::ReadConfidence; stored normalized), null clears it (the model type's default).
+bool ReadConfidenceMember(const nlohmann::json& object, SafetySpec* s, FieldError* error) {
+  if (!object.is_object() || !object.contains("confidence")) return true;
+  const nlohmann::json& c = object.at("confidence");
+  if (c.is_null()) {
+    s->confidence = nullptr;
+    return true;
+  }
+  const std::optional<policy::ConfidenceOptions> rule = ReadConfidence(c, error);
+  if (!rule) return false;
+  s->confidence = ConfidenceJson(*rule);
+  return true;
+}
+
 }  // namespace
 
 AmplitudeSpace AdmetsModelType::SpaceOf(const SessionConfig& config) {
@@ -236,7 +252,24 @@ nlohmann::json AdmetsModelType::Describe() const {
            "min(epsilon, left / (planned_steps - made)), a declared-safe one nothing; null: no "
            "budget (epsilon per decision)"}}},
         {"planned_steps",
-         {{"type", "integer"}, {"default", kDefaultPlannedSteps}, {"minimum", 1}}}}},
+         {{"type", "integer"}, {"default", kDefaultPlannedSteps}, {"minimum", 1}}},
+        {"confidence",
+         {{"type", {"object", "null"}},
+          {"default", ConfidenceJson(AdmetsConfidence())},
+          {"rule", {{"type", "string"}, {"enum", {"gaussian", "student_t", "growing_beta"}}}},
+          {"scale",
+           {{"type", {"number", "null"}},
+            {"exclusiveMinimum", 0.0},
+            {"maximum", kMaxConfidenceScale},
+            {"description", "growing_beta only: the beta scale"}}},
+          {"monotone", {{"type", "boolean"}}},
+          {"description",
+           "how epsilon becomes the chance constraint's multiplier z for a history of n "
+           "observations: gaussian z = Phi^-1(1 - epsilon); student_t the t quantile with n "
+           "degrees of freedom; growing_beta z = max(Phi^-1(1 - epsilon), sqrt(scale * 2 "
+           "log(n^2 pi^2 / (6 epsilon)))); monotone keeps every point certified on a prefix of "
+           "the history. An object replaces the whole rule (members left out take the "
+           "default's values); absent or null: the default"}}}}},
       {"lambda", {{"type", "number"}, {"default", kDefaultLambda}, {"minimum", 0.0}}},
       {"safe_seed_settings", {{{"amplitude", 0.0}}, {{"amplitude", 0.5}}, {{"amplitude", 1.0}}}},
   };
@@ -297,6 +330,7 @@ std::optional<SessionConfig> AdmetsModelType::ValidateSessionConfig(const nlohma
                           error) ||
       !ReadDeclaredSafe(safety, s, &config.safety, error) ||
       !ReadRiskBudget(safety, &config.safety, error) ||
+      !ReadConfidenceMember(safety, &config.safety, error) ||
       !CheckSafety(config.safety, s, error)) {
     return std::nullopt;
   }
@@ -325,6 +359,7 @@ std::optional<SafetySpec> AdmetsModelType::ValidateSafetyPatch(const SessionConf
       !ReadOptionalNumber(patch, "max_step", "safety", -kInf, kInf, &s.max_step, error) ||
       !ReadDeclaredSafe(patch, SpaceOf(current), &s, error) ||
       !ReadRiskBudget(patch, &s, error) ||
+      !ReadConfidenceMember(patch, &s, error) ||
       !CheckSafety(s, SpaceOf(current), error)) {
     return std::nullopt;
   }

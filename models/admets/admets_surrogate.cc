@@ -2,10 +2,15 @@
 
 #include <cassert>
 #include <cmath>
+#include <cstdio>
+#include <limits>
+#include <stdexcept>
 
 namespace safetune::admets {
 
 namespace {
+
+constexpr double kInf() { return std::numeric_limits<double>::infinity(); }
 
 Eigen::MatrixXd AsColumn(const Eigen::VectorXd& v) {
   Eigen::MatrixXd m(v.size(), 1);
@@ -29,9 +34,78 @@ policy::ConfidenceOptions AdmetsConfidence() {
   return c;
 }
 
+std::optional<policy::ConfidenceOptions> ReadConfidence(const nlohmann::json& confidence,
+                                                        FieldError* error) {
+  const std::string path = "safety.confidence";
+  if (!confidence.is_object()) {
+    *error = {path, "must be an object like {\"rule\": \"student_t\"} (or null: the default rule)",
+              FieldError::Kind::kMalformed, "invalid_type"};
+    return std::nullopt;
+  }
+  if (!RejectUnknownMembers(confidence, {"rule", "scale", "monotone"}, path, error))
+    return std::nullopt;
+  policy::ConfidenceOptions c = AdmetsConfidence();
+  if (confidence.contains("rule")) {
+    const nlohmann::json& r = confidence.at("rule");
+    const std::optional<policy::ConfidenceOptions::Quantile> q =
+        r.is_string() ? policy::QuantileFromString(r.get<std::string>()) : std::nullopt;
+    if (!r.is_string() || !q) {
+      *error = {path + ".rule", "must be one of \"gaussian\", \"student_t\", \"growing_beta\"",
+                r.is_string() ? FieldError::Kind::kInvalidValue : FieldError::Kind::kMalformed,
+                r.is_string() ? "" : "invalid_type"};
+      return std::nullopt;
+    }
+    c.quantile = *q;
+  }
+  const bool scaled = c.quantile == policy::ConfidenceOptions::Quantile::kGrowingBeta;
+  if (!scaled) c.beta_scale = 1.0;  // unused by the other rules
+  if (confidence.contains("scale") && !confidence.at("scale").is_null()) {
+    if (!scaled) {
+      *error = {path + ".scale", "applies to rule \"growing_beta\" only (null or absent for \"" +
+                                     std::string(policy::ToString(c.quantile)) + "\")"};
+      return std::nullopt;
+    }
+    double scale = 0.0;
+    if (!ReadOptionalNumber(confidence, "scale", path, -kInf(), kInf(), &scale, error))
+      return std::nullopt;
+    if (!(scale > 0.0 && scale <= kMaxConfidenceScale)) {
+      char buf[64];
+      std::snprintf(buf, sizeof buf, "must be in (0, %g]", kMaxConfidenceScale);
+      *error = {path + ".scale", buf};
+      return std::nullopt;
+    }
+    c.beta_scale = scale;
+  }
+  if (confidence.contains("monotone")) {
+    const nlohmann::json& m = confidence.at("monotone");
+    if (!m.is_boolean()) {
+      *error = {path + ".monotone", "must be true or false", FieldError::Kind::kMalformed,
+                "invalid_type"};
+      return std::nullopt;
+    }
+    c.monotone = m.get<bool>();
+  }
+  return c;
+}
+
+nlohmann::json ConfidenceJson(const policy::ConfidenceOptions& c) {
+  const bool scaled = c.quantile == policy::ConfidenceOptions::Quantile::kGrowingBeta;
+  return {{"rule", std::string(policy::ToString(c.quantile))},
+          {"scale", scaled ? nlohmann::json(c.beta_scale) : nlohmann::json(nullptr)},
+          {"monotone", c.monotone}};
+}
+
+policy::ConfidenceOptions ConfidenceOf(const SafetySpec& spec) {
+  if (spec.confidence.is_null()) return AdmetsConfidence();
+  FieldError error;
+  const std::optional<policy::ConfidenceOptions> c = ReadConfidence(spec.confidence, &error);
+  if (!c) throw std::runtime_error("stored " + error.field + ": " + error.message);
+  return *c;
+}
+
 policy::SafetyLimits LimitsFromSpec(const SafetySpec& spec, const AmplitudeSpace& space) {
   policy::SafetyLimits l;
-  l.confidence = AdmetsConfidence();
+  l.confidence = ConfidenceOf(spec);
   l.threshold = spec.threshold;
   l.epsilon = spec.epsilon;
   l.hard_min = space.min;

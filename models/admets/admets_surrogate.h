@@ -11,6 +11,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include <Eigen/Core>
@@ -35,8 +36,28 @@ Eigen::VectorXd GridOf(const AmplitudeSpace& space);
 // gain. The service (LimitsFromSpec), the replay, the bench and training all use it.
 policy::ConfidenceOptions AdmetsConfidence();
 
+// A session's confidence rule, safety.confidence = {"rule", "scale", "monotone"} (every member
+// optional; the object replaces the whole rule):
+//   rule      "gaussian" (z = Φ⁻¹(1 − ε)), "student_t" (t quantile with ν = n) or "growing_beta"
+//             (the default, AdmetsConfidence's formula);
+//   scale     growing_beta's β scale in (0, kMaxConfidenceScale] (default 0.35); must be null or
+//             absent for the other rules, which have no scale;
+//   monotone  monotone confidence intervals (policy::ConfidenceOptions::monotone), default false.
+// Returns nullopt and sets *error, naming the member ("safety.confidence.rule"), when invalid.
+inline constexpr double kMaxConfidenceScale = 10.0;
+std::optional<policy::ConfidenceOptions> ReadConfidence(const nlohmann::json& confidence,
+                                                        FieldError* error);
+// The normalized form, as stored and reported: {"rule", "scale" (null unless growing_beta),
+// "monotone"}. ReadConfidence(ConfidenceJson(c)) gives c back (student_dof_offset 0).
+nlohmann::json ConfidenceJson(const policy::ConfidenceOptions& c);
+// The rule a session decides with: its stored safety.confidence, or AdmetsConfidence() when it
+// has none (sessions created without one, and every session stored before the field existed).
+// Throws std::runtime_error on a stored value ReadConfidence rejects (stored data is written by
+// the model type only).
+policy::ConfidenceOptions ConfidenceOf(const SafetySpec& spec);
+
 // A session's SafetySpec as policy limits: hard_min = space.min, hard_max, max_step, threshold,
-// epsilon, the declared-safe settings and safe_below as given, and AdmetsConfidence().
+// epsilon, the declared-safe settings and safe_below as given, and ConfidenceOf(spec).
 policy::SafetyLimits LimitsFromSpec(const SafetySpec& spec, const AmplitudeSpace& space);
 
 class AdmetsSurrogate {

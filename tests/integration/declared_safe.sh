@@ -160,4 +160,43 @@ expect_error 400 invalid_type safety.safe_below
 req GET "/v1/sessions/$S"
 expect_json '.safety.safe_settings' '[0, 0.5, 1]'
 
+# The confidence rule as a session field: absent means the shipped rule (and no member), a set
+# one is stored normalized, decides (provenance.confidence reports it and z), is PATCHable with
+# field-named errors, and every change is audited with the spec before and after.
+expect_json '.safety | has("confidence")' 'false'
+S="$(create_session student "\"policy\":\"bao\",\"seed\":5,\"safety\":{\"confidence\":{\"rule\":\"student_t\"}}")"
+expect_json '.safety.confidence' '{"rule":"student_t","scale":null,"monotone":false}'
+LAST_SAFE=""
+LAST_APPLIED=""
+tell 0 0.20
+tell 0.5 0.25
+tell 1 0.20
+req POST "/v1/sessions/$S/suggestions"
+expect_status 201
+expect_json '.provenance.confidence.rule' '"student_t"'
+expect_json '.provenance.safety.confidence.rule' '"student_t"'
+check_awk "$(jbody .provenance.confidence.z) > 2.3533 && $(jbody .provenance.confidence.z) < 2.3534" "z is t_3(0.95) = 2.35336 after three observations"
+req PATCH "/v1/sessions/$S" '{"safety":{"confidence":{"rule":"growing_beta","scale":0.5}}}'
+expect_status 200
+expect_json '.safety.confidence' '{"rule":"growing_beta","scale":0.5,"monotone":false}'
+req PATCH "/v1/sessions/$S" '{"safety":{"confidence":{"rule":"t"}}}'
+expect_error 422 invalid_value safety.confidence.rule
+req PATCH "/v1/sessions/$S" '{"safety":{"confidence":{"rule":"gaussian","scale":1}}}'
+expect_error 422 invalid_value safety.confidence.scale
+req PATCH "/v1/sessions/$S" '{"safety":{"confidence":{"monotone":"yes"}}}'
+expect_error 400 invalid_type safety.confidence.monotone
+req POST "/v1/sessions/$S/suggestions"
+expect_status 201
+expect_json '.provenance.confidence' '{"rule":"growing_beta","scale":0.5,"monotone":false,"z":'"$(jbody .provenance.confidence.z)"'}'
+req PATCH "/v1/sessions/$S" '{"safety":{"confidence":null}}'
+expect_status 200
+expect_json '.safety | has("confidence")' 'false'
+req POST "/v1/sessions/$S/suggestions"
+expect_status 201
+expect_json '.provenance.confidence.rule' '"growing_beta"'
+expect_json '.provenance.confidence.scale' '0.35'
+AUDIT="$(sqlite3 "$DB" "SELECT detail FROM audit_log WHERE action = 'session.patch' AND resource = '$S' ORDER BY id")"
+expect_eq "$(jq -sc '[.[] | [.before.confidence.rule, .after.confidence.rule]]' <<<"$AUDIT")" \
+  '[["student_t","growing_beta"],["growing_beta",null]]' "audited confidence changes"
+
 finish
