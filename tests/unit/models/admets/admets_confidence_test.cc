@@ -14,7 +14,7 @@ namespace {
 
 using nlohmann::json;
 
-std::optional<SessionConfig> Create(const std::string& safety, FieldError* e) {
+std::optional<AdmetsConfig> Create(const std::string& safety, FieldError* e) {
   return AdmetsModelType().ValidateSessionConfig(json(), json::parse(safety), json(), e);
 }
 
@@ -27,7 +27,7 @@ bool SameRule(const policy::ConfidenceOptions& a, const policy::ConfidenceOption
 // safety is what it was before the field existed (no "confidence" member).
 TEST(AdmetsConfidence, AbsentMeansTheShippedRuleAndTheSpecIsUnchanged) {
   FieldError e;
-  const std::optional<SessionConfig> c = Create("{}", &e);
+  const std::optional<AdmetsConfig> c = Create("{}", &e);
   ASSERT_TRUE(c) << e.field << ": " << e.message;
   EXPECT_TRUE(c->safety.confidence.is_null());
   EXPECT_FALSE(c->safety.ToJson().contains("confidence"));
@@ -46,7 +46,7 @@ TEST(AdmetsConfidence, AbsentMeansTheShippedRuleAndTheSpecIsUnchanged) {
 
 TEST(AdmetsConfidence, ARuleIsStoredNormalizedAndRoundTrips) {
   FieldError e;
-  std::optional<SessionConfig> c = Create(R"({"confidence": {"rule": "student_t"}})", &e);
+  std::optional<AdmetsConfig> c = Create(R"({"confidence": {"rule": "student_t"}})", &e);
   ASSERT_TRUE(c) << e.field << ": " << e.message;
   EXPECT_EQ(c->safety.confidence,
             json::parse(R"({"rule": "student_t", "scale": null, "monotone": false})"));
@@ -108,7 +108,7 @@ TEST(AdmetsConfidence, ValidationErrorsNameTheField) {
 TEST(AdmetsConfidence, PatchReplacesTheRuleOrClearsIt) {
   const AdmetsModelType t;
   FieldError e;
-  std::optional<SessionConfig> c = Create("{}", &e);
+  std::optional<AdmetsConfig> c = Create("{}", &e);
   ASSERT_TRUE(c);
   std::optional<SafetySpec> s =
       t.ValidateSafetyPatch(*c, json::parse(R"({"confidence": {"rule": "gaussian"}})"), &e);
@@ -146,8 +146,8 @@ AdviceInput InputWith(const SafetySpec& safety) {
 // another suggestion with another probability of safety; the provenance names the rule and z.
 TEST(AdmetsConfidence, AStudentTSessionDecidesDifferentlyOnTheSameHistory) {
   FieldError e;
-  const std::optional<SessionConfig> by_default = Create("{}", &e);
-  const std::optional<SessionConfig> student = Create(R"({"confidence": {"rule": "student_t"}})", &e);
+  const std::optional<AdmetsConfig> by_default = Create("{}", &e);
+  const std::optional<AdmetsConfig> student = Create(R"({"confidence": {"rule": "student_t"}})", &e);
   ASSERT_TRUE(by_default && student);
   const AdmetsAdvisor advisor(std::nullopt, "no artifacts in this test");
   const Advice a = advisor.SuggestFor(InputWith(by_default->safety));
