@@ -221,9 +221,11 @@ bool HasHeader(const ApiResponse& r, const std::string& name) {
 }
 
 void Check(const ApiRequest& req, const ApiResponse& r) {
-  static const std::set<int> kDocumented = {200, 201, 400, 401, 403, 404, 405, 409, 413, 415,
-                                            422, 503};
+  static const std::set<int> kDocumented = {200, 201, 302, 400, 401, 403, 404, 405, 409, 413,
+                                            415, 422, 503};
   if (!kDocumented.count(r.status)) Fail("status outside the documented set", req, r);
+  // 302 is the console's redirect of / and /ui to /ui/ (server/ui), and nothing else.
+  if (r.status == 302 && !HasHeader(r, "Location")) Fail("302 without Location", req, r);
   if (!HasHeader(r, "X-Request-Id")) Fail("no X-Request-Id", req, r);
   if (r.status == 405 && !HasHeader(r, "Allow")) Fail("405 without Allow", req, r);
   if (r.status == 401 && !HasHeader(r, "WWW-Authenticate")) Fail("401 without WWW-Authenticate", req, r);
