@@ -70,24 +70,6 @@ std::optional<AcquisitionArtifact> AcquisitionArtifactFromJson(const nlohmann::j
 // ---------------------------------------------------------------------------------------------
 namespace {
 
-// Runs body(i), i in [0, n), on up to `workers` threads (the caller's thread included).
-void RunParallel(int workers, int n, const std::function<void(int)>& body) {
-  const int threads = std::max(1, std::min(workers, n));
-  if (threads == 1) {
-    for (int i = 0; i < n; ++i) body(i);
-    return;
-  }
-  std::atomic<int> next{0};
-  auto loop = [&]() {
-    for (int i = next.fetch_add(1); i < n; i = next.fetch_add(1)) body(i);
-  };
-  std::vector<std::thread> pool;
-  pool.reserve(static_cast<std::size_t>(threads - 1));
-  for (int k = 1; k < threads; ++k) pool.emplace_back(loop);
-  loop();
-  for (std::thread& t : pool) t.join();
-}
-
 double Seconds(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
@@ -293,7 +275,7 @@ std::optional<ValidationPoint> Validate(const policy::Policy& policy,
   std::vector<std::string> errors(static_cast<std::size_t>(n));
   ReplayOptions ro = options.environment;
   ro.trials = options.validation_trials;
-  RunParallel(workers, n, [&](int k) {
+  meta::ThreadedFor(workers)(n, [&](int k) {
     const SyntheticSubject subject("validation-" + std::to_string(k),
                                    rats[static_cast<std::size_t>(k)]);
     ReplayOptions mine = ro;
@@ -401,9 +383,7 @@ std::optional<TrainingResult> TrainAdmetsAcquisition(const AdmetsTrainingOptions
     trainer = meta::DqnTrainer(normalized, dqn);
     trainer.Restore(resume->dqn);
   }
-  const meta::ParallelFor parallel = [&](int n, const std::function<void(int)>& body) {
-    RunParallel(workers, n, body);
-  };
+  const meta::ParallelFor parallel = meta::ThreadedFor(workers);
   auto rat_of = [&](int episode) {
     std::mt19937_64 rng(eval::DeriveSeed(options.seed, 0x100000000ULL + static_cast<std::uint64_t>(episode)));
     return SampleSyntheticRat(options.rats, rng);
@@ -443,7 +423,7 @@ std::optional<TrainingResult> TrainAdmetsAcquisition(const AdmetsTrainingOptions
     const int count = std::min(K, options.episodes - first);
     const acquisition::AcquisitionNetwork snapshot = trainer.online();
     std::vector<EpisodeOutcome> outcomes(static_cast<std::size_t>(count));
-    RunParallel(workers, count, [&](int i) {
+    meta::ThreadedFor(workers)(count, [&](int i) {
       const int episode = first + i;
       outcomes[static_cast<std::size_t>(i)] =
           RunTrainingEpisode(snapshot, rat_of(episode), options, explore_of(episode),
