@@ -42,6 +42,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/serve_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/token_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/token_issuer.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/http/http_client.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/http/server.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/log.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/service/advisor_registry.cc
@@ -74,6 +75,8 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/bench_admets_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/bench_aircraft_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/backup_command.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/sim_flags.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/sim_fly_command.cc
 )
 
 add_executable(safetune ${CMAKE_CURRENT_SOURCE_DIR}/main.cc)

@@ -268,6 +268,10 @@ void Flight::Apply(const Eigen::VectorXd& u) {
   }
 }
 
+Eigen::VectorXd Flight::observation() const {
+  return plant_ != nullptr ? plant_->Observe() : Eigen::VectorXd();
+}
+
 Eigen::VectorXd Flight::Excite(int count, double amplitude, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> exc(-amplitude, amplitude);

@@ -83,6 +83,9 @@ class Flight {
   const Eigen::VectorXd& x() const { return x_; }
   const TransitionLog& log() const { return log_; }
   const FlightStart& start() const { return start_; }
+  // The plant's observation now (the GtmPlant's 14 entries, psi included: what a client of the
+  // service sends as the aircraft's state); empty when the plant could not be built.
+  Eigen::VectorXd observation() const;
   // Precondition: u has 4 entries in [-1, 1]. Nothing happens once the flight ended.
   void Apply(const Eigen::VectorXd& u);
   // The initial set: `count` excitations uniform ±amplitude about the hold controls (clipped to

@@ -19,6 +19,8 @@ const std::vector<Command>& AllCommands() {
       {{"sim", "aircraft", "trim"}, "GTM T2 level-flight trim (optionally damaged)", &RunSimAircraftTrim},
       {{"sim", "aircraft", "modes"}, "GTM T2 linear modes at a trim", &RunSimAircraftModes},
       {{"sim", "aircraft", "run"}, "GTM T2 open-loop time history after damage", &RunSimAircraftRun},
+      {{"sim", "aircraft", "fly"}, "fly a damaged GTM T2 against a running service over HTTP (ask, apply, tell)", &RunSimAircraftFly},
+      {{"sim", "admets", "fly"}, "stimulate a rat twin against a running service over HTTP (ask, apply, tell)", &RunSimAdmetsFly},
       {{"bench", "milp"}, "MILP policy benchmark (solve times, agreement with brute force)", &RunBenchMilp},
       {{"train"}, "meta-train an acquisition network (DQN; admets: synthetic rats, aircraft: damaged GTM)", &RunTrain},
       {{"train", "lal"}, "train the LAL baseline's random forest on synthetic rats", &RunTrainLal},

@@ -40,6 +40,8 @@ int RunReplay(const std::vector<std::string>& args);       // replay_command.cc
 int RunSimAircraftTrim(const std::vector<std::string>& args);   // sim_aircraft_command.cc
 int RunSimAircraftModes(const std::vector<std::string>& args);  // sim_aircraft_command.cc
 int RunSimAircraftRun(const std::vector<std::string>& args);    // sim_aircraft_command.cc
+int RunSimAircraftFly(const std::vector<std::string>& args);    // sim_fly_command.cc
+int RunSimAdmetsFly(const std::vector<std::string>& args);      // sim_fly_command.cc
 int RunBenchMilp(const std::vector<std::string>& args);  // bench_milp_command.cc
 int RunTrainLal(const std::vector<std::string>& args);  // train_lal_command.cc
 int RunTrain(const std::vector<std::string>& args);  // train_command.cc

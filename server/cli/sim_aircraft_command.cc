@@ -6,9 +6,7 @@
 //   safetune sim aircraft run --damage '{"vertical_tail": {"fraction": 1}}' --controls hold
 //       --seconds 3 --json
 // --damage takes the JSON itself or @FILE; --controls takes hold or a CSV/JSON schedule file.
-#include <fstream>
 #include <iostream>
-#include <sstream>
 
 #include <nlohmann/json.hpp>
 
@@ -18,44 +16,13 @@
 #include "models/aircraft/trim.h"
 #include "server/cli/args.h"
 #include "server/cli/commands.h"
+#include "server/cli/sim_flags.h"
 
 namespace safetune::cli {
 
 namespace {
 
 namespace ac = safetune::aircraft;
-
-bool ReadFile(const std::string& path, std::string* text, std::string* why) {
-  std::ifstream in(path);
-  if (!in) {
-    *why = "cannot read '" + path + "'";
-    return false;
-  }
-  std::ostringstream os;
-  os << in.rdbuf();
-  *text = os.str();
-  return true;
-}
-
-// Parses --damage (inline JSON or @FILE); an absent flag is the intact aircraft.
-bool ParseDamage(const ParsedArgs& args, ac::DamageVector* damage, std::string* why) {
-  if (!args.Has("damage")) return true;
-  std::string text = args.Get("damage");
-  if (!text.empty() && text[0] == '@' && !ReadFile(text.substr(1), &text, why)) return false;
-  const nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
-  if (j.is_discarded()) {
-    *why = "--damage is not valid JSON";
-    return false;
-  }
-  FieldError error;
-  std::optional<ac::DamageVector> d = ac::DamageFromJson(j, &error);
-  if (!d) {
-    *why = error.field + ": " + error.message;
-    return false;
-  }
-  *damage = *d;
-  return true;
-}
 
 struct Common {
   std::optional<ParsedArgs> args;
@@ -78,7 +45,7 @@ int ParseCommon(const std::string& name, const std::vector<std::string>& argv,
   }
   const std::optional<double> keas = c->args->GetDouble("keas", &why);
   const std::optional<double> alt = keas ? c->args->GetDouble("alt", &why) : std::nullopt;
-  if (!keas || !alt || !ParseDamage(*c->args, &c->damage, &why)) {
+  if (!keas || !alt || !ParseDamageFlag(*c->args, "damage", &c->damage, &why)) {
     std::cerr << "safetune sim aircraft " << name << ": " << why << "\n";
     return 2;
   }
@@ -172,14 +139,14 @@ int RunSimAircraftRun(const std::vector<std::string>& argv) {
     }
     *field = *v;
   }
-  if (!ParseDamage(*args, &damage, &why) || !o.IsValid(&why)) {
+  if (!ParseDamageFlag(*args, "damage", &damage, &why) || !o.IsValid(&why)) {
     std::cerr << "safetune sim aircraft run: " << why << "\n";
     return 2;
   }
   std::optional<ac::ControlSchedule> schedule;
   if (args->Get("controls") != "hold") {
     std::string text;
-    if (!ReadFile(args->Get("controls"), &text, &why) ||
+    if (!ReadTextFile(args->Get("controls"), &text, &why) ||
         !(schedule = ac::ParseControlSchedule(text, &why))) {
       std::cerr << "safetune sim aircraft run: " << why << "\n";
       return 2;

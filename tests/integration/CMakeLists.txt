@@ -21,7 +21,8 @@ set(safetune_integration_tests
   connections
   tokens
   declared_safe
-  aircraft)
+  aircraft
+  fly)
 
 foreach(name IN LISTS safetune_integration_tests)
   add_test(NAME integration_${name}

@@ -10,6 +10,7 @@ set(server_test_sources
   group_commit_test.cc
   faulty_vfs.cc
   health_probe_test.cc
+  http_client_test.cc
   http_server_test.cc
   json_input_test.cc
   page_token_test.cc
