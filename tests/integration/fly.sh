@@ -2,7 +2,8 @@
 # The service's own clients against a real server (issue 13 item 5): `safetune sim aircraft fly`
 # flies a damaged GTM T2 over HTTP (ask, apply, tell) and `safetune sim admets fly` stimulates a
 # rat twin. Checks, on their JSON output and on the server's records:
-#   - aircraft: the decisions asked for were flown; every suggested step is inside the control box
+#   - aircraft: the decisions asked for were flown (fewer only when the plant ended the flight,
+#     whose last decision is then told as failed); every suggested step is inside the control box
 #     (|u| <= 1 in half ranges) and the rate limit from the action before it; the return rate is
 #     returned / flown, in [0, 1]; one learning-curve entry per decision; the server holds the
 #     excitation and every decision as observations, and every suggestion flown is consumed;
@@ -24,8 +25,16 @@ J="$WORK/aircraft.json"
   >"$J" 2>"$WORK/aircraft.err" || fail "sim aircraft fly exited $?: $(cat "$WORK/aircraft.err")"
 ok
 expect_eq "$(jq -r .error "$J")" null "no error"
-expect_eq "$(jq '.decisions | length' "$J")" "$DECISIONS" "decisions flown"
-expect_eq "$(jq '.learning_curve | length' "$J")" "$DECISIONS" "one learning-curve entry per decision"
+FLOWN="$(jq '.decisions | length' "$J")"
+if [[ "$(jq -r .ended "$J")" == "" ]]; then
+  expect_eq "$FLOWN" "$DECISIONS" "decisions flown"
+else
+  # The plant may end a flight (alpha at its hard limit, which the L1 sphere does not exclude):
+  # then the last decision is told as failed (no outcome) and the run stops there, without error.
+  echo "note: the flight ended after $FLOWN decisions: $(jq -c '[.ended, .decisions[-1].status]' "$J")"
+  expect_eq "$(jq -r '.decisions[-1].status' "$J")" failed "an ended flight's last decision"
+fi
+expect_eq "$(jq '.learning_curve | length' "$J")" "$FLOWN" "one learning-curve entry per decision"
 expect_eq "$(jq -r .model_type "$J")" aircraft "model type"
 jq -e '.return_rate >= 0 and .return_rate <= 1 and
        .return_rate == (if .decisions_flown > 0 then .returned / .decisions_flown else 0 end)' "$J" >/dev/null ||
@@ -38,17 +47,17 @@ jq -e '.max_rate as $rate | [.decisions[] | select(.kind == "suggested") |
          ((($a[$s][$c] - (if $s == 0 then $prev[$c] else $a[$s - 1][$c] end)) | fabs) <= $rate + 1e-6)] |
        all' "$J" >/dev/null || fail "a suggested step outside the control or rate limits: $(jq -c '[.decisions[] | {u_prev, actions}]' "$J")"
 ok
-jq -e '[.decisions[] | select(.kind == "suggested") | (.return_probability >= 0.95 - 1e-9) and
+jq -e '[.decisions[] | select(.kind == "suggested" and .status != "failed") | (.return_probability >= 0.95 - 1e-9) and
          (.prediction_error_l1 | type == "number")] | all' "$J" >/dev/null ||
   fail "a suggested decision without its return probability or prediction error"
 ok
 suggested="$(jq .suggested "$J")"
-(( suggested + $(jq .no_safe_setting "$J") == DECISIONS )) || fail "suggested + no_safe_setting != decisions"
+(( suggested + $(jq .no_safe_setting "$J") == FLOWN )) || fail "suggested + no_safe_setting != decisions"
 ok
 SID="$(jq -r .session_id "$J")"
 req GET "/v1/sessions/$SID/observations?page_size=100"
 expect_status 200
-expect_eq "$(jbody '.items | length')" "$(( $(jq '.excitation_actions / .horizon | ceil' "$J") + DECISIONS ))" \
+expect_eq "$(jbody '.items | length')" "$(( $(jq '.excitation_actions / .horizon | ceil' "$J") + FLOWN ))" \
   "observations stored (excitation + decisions)"
 req GET "/v1/sessions/$SID/suggestions?page_size=100"
 expect_status 200
