@@ -133,8 +133,9 @@ void AppendServiceFlags(std::vector<FlagSpec>* flags) {
 }
 
 // Parses the flags and the service flags; returns an exit code >= 0 when done already.
-int ParseFlyFlags(const std::string& command, const std::vector<std::string>& argv,
-                  const std::vector<FlagSpec>& flags, std::optional<ParsedArgs>* args,
+int ParseFlyFlags(const std::string& command, const char* description,
+                  const std::vector<std::string>& argv, const std::vector<FlagSpec>& flags,
+                  std::optional<ParsedArgs>* args,
                   std::optional<ServiceCalls>* calls) {
   std::string why;
   *args = ParsedArgs::Parse(argv, flags, &why);
@@ -143,7 +144,8 @@ int ParseFlyFlags(const std::string& command, const std::vector<std::string>& ar
     return 2;
   }
   if ((*args)->help_requested()) {
-    std::cout << "usage: " << command << " --server URL --token T [FLAGS]\n\n" << FlagHelp(flags);
+    std::cout << "usage: " << command << " --server URL --token T [FLAGS]\n\n" << description
+              << "\n\n" << FlagHelp(flags);
     return 0;
   }
   for (const char* required : {"server", "token"}) {
@@ -346,7 +348,14 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
   }();
   std::optional<ParsedArgs> args;
   std::optional<ServiceCalls> calls;
-  if (const int rc = ParseFlyFlags(command, argv, kFlags, &args, &calls); rc >= 0) return rc;
+  static constexpr const char* kAbout =
+      "Flies the damaged GTM T2 against a running service over HTTP: creates an aircraft session,\n"
+      "tells a few seeded excitations, then per decision asks with the plant's state, flies the\n"
+      "suggested actions and tells the states flown (adverse outside the L1 sphere). A 409\n"
+      "no_safe_setting is answered by holding the damaged aircraft's trim (counted). Prints the\n"
+      "learning curve (the service's prediction error, L1 in sphere radii) and the return rate.\n"
+      "Exit 0 when the run finished, 1 when the service or the connection failed, 2 on bad flags.";
+  if (const int rc = ParseFlyFlags(command, kAbout, argv, kFlags, &args, &calls); rc >= 0) return rc;
   std::string why;
   ac::DamageVector damage;
   const std::optional<long long> decisions = args->GetInt("decisions", &why);
@@ -567,7 +576,14 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
   }();
   std::optional<ParsedArgs> args;
   std::optional<ServiceCalls> calls;
-  if (const int rc = ParseFlyFlags(command, argv, kFlags, &args, &calls); rc >= 0) return rc;
+  static constexpr const char* kAbout =
+      "Stimulates the rat twin of a dataset subject against a running service over HTTP: creates\n"
+      "an ADMETS session, records the declared-safe settings, then per decision asks, applies the\n"
+      "amplitude to the twin (a noisy DS) and tells it. A 409 no_safe_setting ends the run. Prints\n"
+      "the information-gain curve (the replay's metric, from the posterior's optimum estimate)\n"
+      "and the unsafe rate. Needs the six-rat dataset (--dataset; a missing file is named).\n"
+      "Exit 0 when the run finished, 1 when the service or the connection failed, 2 on bad flags.";
+  if (const int rc = ParseFlyFlags(command, kAbout, argv, kFlags, &args, &calls); rc >= 0) return rc;
   std::string why;
   const std::optional<long long> decisions = args->GetInt("decisions", &why);
   const std::optional<long long> seed = decisions ? args->GetInt("seed", &why) : std::nullopt;

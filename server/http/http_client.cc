@@ -198,14 +198,27 @@ HttpResult HttpClient::Call(std::string_view method, std::string_view target,
     bhttp::response_parser<bhttp::string_body> parser;
     parser.body_limit(options_.max_body);
     parser.header_limit(64 * 1024);
-    bhttp::async_read(stream, buffer, parser, [&](beast::error_code e, std::size_t) { ec = e; });
-    RunOne(ioc);
-    if (ec == beast::error::timeout) return timed_out();
-    if (ec == bhttp::error::body_limit) {
+    const auto too_large = [&] {
       return Failure(HttpResult::Status::kProtocolError,
                      "the answer's body is over " + std::to_string(options_.max_body) + " bytes");
-    }
+    };
+    // The header first, and the declared length checked here: with one async_read of the whole
+    // message, Beast 1.74 let a Content-Length over body_limit through (HttpClientTest.
+    // BodyOverTheLimitIsAProtocolError); the body's size is checked again at the end.
+    bhttp::async_read_header(stream, buffer, parser, [&](beast::error_code e, std::size_t) { ec = e; });
+    RunOne(ioc);
+    if (ec == beast::error::timeout) return timed_out();
+    if (ec == bhttp::error::body_limit) return too_large();
     if (ec) return Failure(HttpResult::Status::kProtocolError, "reading from " + where + ": " + ec.message());
+    if (parser.content_length() && *parser.content_length() > options_.max_body) return too_large();
+    if (!parser.is_done()) {
+      bhttp::async_read(stream, buffer, parser, [&](beast::error_code e, std::size_t) { ec = e; });
+      RunOne(ioc);
+    }
+    if (ec == beast::error::timeout) return timed_out();
+    if (ec == bhttp::error::body_limit) return too_large();
+    if (ec) return Failure(HttpResult::Status::kProtocolError, "reading from " + where + ": " + ec.message());
+    if (parser.get().body().size() > options_.max_body) return too_large();
     beast::error_code ignored;
     stream.socket().shutdown(tcp::socket::shutdown_both, ignored);
 

@@ -213,6 +213,16 @@ TEST(HttpClientTest, BodyOverTheLimitIsAProtocolError) {
   EXPECT_NE(r.message.find("over 16 bytes"), std::string::npos) << r.message;
 }
 
+TEST(HttpClientTest, ChunkedBodyOverTheLimitIsAProtocolError) {
+  OneShotServer server("HTTP/1.1 200 OK\r\nTransfer-Encoding: chunked\r\n\r\n40\r\n" + std::string(64, 'x') +
+                       "\r\n0\r\n\r\n");
+  HttpClientOptions o;
+  o.max_body = 16;
+  const HttpResult r = ClientFor(server.url(), o).Call("GET", "/v1/sessions");
+  EXPECT_EQ(r.status, Status::kProtocolError) << r.BriefReport();
+  EXPECT_NE(r.message.find("over 16 bytes"), std::string::npos) << r.message;
+}
+
 TEST(HttpClientTest, EmptyBodyIsUsableWithNullJson) {
   OneShotServer server("HTTP/1.1 204 No Content\r\n\r\n");
   const HttpResult r = ClientFor(server.url()).Call("DELETE", "/v1/x");
