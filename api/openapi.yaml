@@ -594,6 +594,65 @@ paths:
         '503':
           $ref: '#/components/responses/Unavailable'
 
+  /v1/sessions/{id}/audit:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    get:
+      tags: [sessions]
+      operationId: listSessionAudit
+      security: [{bearerAuth: [read]}]
+      summary: The session's audit trail, oldest first.
+      description: |
+        Every audit-log row about the session, in the order written: its creation, limit
+        changes (`session.patch`, with the limits before and after), archive, its observations
+        (`observation.create`) and suggestions (`suggestion.create`), and every successful read
+        of its data (`session.read`, `observations.read`, `suggestions.read`, `suggestion.read`,
+        `suggestion_milp.read`, `posterior.read`, `audit.read`), each with the principal, the
+        time and the request id. Reading the trail is itself audited (`audit.read`), so each
+        read adds a row at the end. The log is append-only; rows never change. No row holds
+        token material (secrets are never stored; token ids appear only in token rows, which
+        are not about a session). Paginated like the other lists (`page_size`, `page_token`);
+        `changes_only=true` leaves the reads out (the rows that changed something remain).
+      parameters:
+        - $ref: '#/components/parameters/RequestId'
+        - name: changes_only
+          in: query
+          required: false
+          description: '`true`: without the reads (actions ending in `.read`). Default `false`.'
+          schema:
+            type: string
+            enum: ['true', 'false']
+        - $ref: '#/components/parameters/PageSize'
+        - $ref: '#/components/parameters/PageToken'
+      responses:
+        '200':
+          description: One page of audit rows (read from one consistent snapshot).
+          headers:
+            X-Request-Id:
+              $ref: '#/components/headers/X-Request-Id'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/AuditList'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '401':
+          $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
   /v1/sessions/{id}/observations:
     parameters:
       - $ref: '#/components/parameters/SessionId'
@@ -1965,6 +2024,57 @@ components:
         next_page_token:
           type: [string, 'null']
           description: Null on the last page.
+
+    AuditList:
+      type: object
+      required: [items, next_page_token]
+      properties:
+        items:
+          type: array
+          items:
+            $ref: '#/components/schemas/AuditEntry'
+        next_page_token:
+          type: [string, 'null']
+          description: Null on the last page.
+
+    AuditEntry:
+      type: object
+      additionalProperties: false
+      required: [id, at, principal, action, resource, request_id, detail]
+      properties:
+        id:
+          type: integer
+          description: The row's position in the append-only log (increasing).
+        at:
+          type: string
+          format: date-time
+        principal:
+          description: Who acted (null for a row written without a principal).
+          oneOf:
+            - type: 'null'
+            - type: object
+              additionalProperties: false
+              required: [id, name]
+              properties:
+                id: {type: integer}
+                name: {type: [string, 'null']}
+        action:
+          type: string
+          description: e.g. session.create, session.patch, session.archive, observation.create, suggestion.create, session.read, audit.read.
+          example: observation.create
+        resource:
+          type: [string, 'null']
+          description: The id the action is about (the session, an observation or a suggestion).
+        request_id:
+          type: [string, 'null']
+          description: The X-Request-Id of the request that wrote the row.
+        detail:
+          description: |
+            What the action recorded, as stored: `session.create` the model type and subject;
+            `session.patch` the limits before and after; `observation.create` the session, seq
+            and status; `suggestion.create` the session, seq, setting and policy; a read the
+            query it used (and, for one suggestion, the session). Null when there is none.
+          type: [object, 'null']
 
     ModelType:
       type: object

@@ -1,8 +1,8 @@
-// Page tokens of the list routes (GET /v1/sessions, .../observations, .../suggestions).
+// Page tokens of the list routes (GET /v1/sessions, .../observations, .../suggestions, .../audit).
 //
 // A token is opaque to clients: lowercase hex of "<kind>:<position>", where `kind` names the list
-// ('s' sessions, 'o' observations, 'g' suggestions) and `position` is the last row of the page
-// (a rowid or seq, >= 0). The decoder accepts exactly what the encoder produces (hex digits in
+// ('s' sessions, 'o' observations, 'g' suggestions, 'a' a session's audit trail) and `position`
+// is the last row of the page (a rowid, seq or audit id, >= 0). The decoder accepts exactly what the encoder produces (hex digits in
 // either case): a token of another list, a negative or overflowing position, or anything else is
 // not one this server issued.
 //

@@ -80,6 +80,13 @@ PageRequest ReadPage(const RouteParams& params, char kind, const PageLimits& lim
   return page;
 }
 
+bool BoolQuery(const RouteParams& params, const std::string& name) {
+  const auto it = params.query.find(name);
+  if (it == params.query.end() || it->second == "false") return false;
+  if (it->second == "true") return true;
+  throw ApiError::BadRequest("invalid_argument", name + " must be true or false", name);
+}
+
 nlohmann::json PageBody(nlohmann::json items, bool more, char kind, std::int64_t last_position) {
   return {{"items", std::move(items)},
           {"next_page_token",

@@ -53,6 +53,9 @@ struct PageRequest {
 // 400 invalid_argument (page_size) or invalid_page_token.
 PageRequest ReadPage(const RouteParams& params, char kind, const PageLimits& limits);
 
+// A boolean query parameter: false when absent; "true" or "false", or 400 invalid_argument.
+bool BoolQuery(const RouteParams& params, const std::string& name);
+
 // {"items": [...], "next_page_token": token | null} from `rows` fetched with limit
 // page.size + 1: the extra row only says that there is a next page.
 template <typename Row>

@@ -1,4 +1,4 @@
-// /v1/sessions: create, list, get, patch the limits, archive.
+// /v1/sessions: create, list, get, patch the limits, archive, and a session's audit trail.
 #include "server/api/routes.h"
 
 namespace safetune::api {
@@ -54,6 +54,19 @@ void AddSessionRoutes(RouteSink& sink, const service::SessionService& sessions,
                  200, SessionJson(Unwrap(sessions.Archive(c.actor(), c.path("id"))),
                                   sessions.types()));
            });
+  // Reading the trail is itself a read of the session's data, so it is audited too.
+  sink.Add(
+      "GET", "/v1/sessions/{id}/audit", Execution::kWorker, Scope::kRead,
+      [&sessions, pages](const Call& c) {
+        RejectUnknownQuery(c.params, {"changes_only", "page_size", "page_token"});
+        const PageRequest page = ReadPage(c.params, 'a', pages);
+        const bool changes_only = BoolQuery(c.params, "changes_only");
+        return PageResponse<store::AuditRow>(
+            Unwrap(sessions.ListAudit(c.actor(), c.path("id"), page.after, page.size + 1,
+                                      changes_only)),
+            page, 'a', [](const store::AuditRow& r) { return r.id; }, AuditJson);
+      },
+      {.read_audit = "audit.read"});
 }
 
 }  // namespace safetune::api

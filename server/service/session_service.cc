@@ -254,4 +254,17 @@ Expected<std::vector<store::ObservationRow>> SessionService::ListObservations(
   return rows;
 }
 
+Expected<std::vector<store::AuditRow>> SessionService::ListAudit(const Actor& actor,
+                                                                 const std::string& id,
+                                                                 std::int64_t after, int limit,
+                                                                 bool changes_only) const {
+  store::Database::Lease conn = db_.Acquire();
+  store::Transaction tx(*conn, store::TxMode::kDeferred);  // one consistent snapshot
+  Expected<store::SessionRow> session = Load(*conn, actor, id);
+  if (!session) return Unexpected(session.error());
+  std::vector<store::AuditRow> rows = store::ListSessionAudit(*conn, session->id, after, limit, changes_only);
+  tx.Commit();
+  return rows;
+}
+
 }  // namespace safetune::service

@@ -63,6 +63,12 @@ class SessionService {
                                                                 const std::string& id,
                                                                 std::int64_t after,
                                                                 int limit) const;
+  // The session's audit trail after `after` (audit row id), oldest first, at most `limit`,
+  // without the reads when `changes_only` (store::ListSessionAudit); 404 unless the session is
+  // the actor's.
+  Expected<std::vector<store::AuditRow>> ListAudit(const Actor& actor, const std::string& id,
+                                                   std::int64_t after, int limit,
+                                                   bool changes_only) const;
 
   // The model types sessions are validated against (the renderers normalize stored documents
   // with them).

@@ -392,22 +392,43 @@ void AppendAudit(Connection& db, const AuditEntry& e, const std::string& now) {
   AuditAppender(db).Append(e, now);
 }
 
+namespace {
+constexpr const char* kAuditColumns =
+    "a.id, a.at, a.principal_id, p.name, a.action, a.resource, a.request_id, a.detail "
+    "FROM audit_log a LEFT JOIN principals p ON p.id = a.principal_id";
+
+AuditRow ReadAudit(const Statement& st) {
+  AuditRow r;
+  r.id = st.Int(0);
+  r.at = st.Text(1);
+  if (!st.IsNull(2)) r.principal_id = st.Int(2);
+  r.principal_name = st.OptionalText(3);
+  r.action = st.Text(4);
+  r.resource = st.OptionalText(5);
+  r.request_id = st.OptionalText(6);
+  r.detail_json = st.OptionalText(7);
+  return r;
+}
+}  // namespace
+
 std::vector<AuditRow> ListAudit(Connection& db, int limit) {
-  Statement st = db.Prepare(
-      "SELECT id, at, principal_id, action, resource, request_id FROM audit_log "
-      "ORDER BY id LIMIT ?1");
+  Statement st = db.Prepare(std::string("SELECT ") + kAuditColumns + " ORDER BY a.id LIMIT ?1");
   st.Bind(1, limit);
   std::vector<AuditRow> out;
-  while (st.Step()) {
-    AuditRow r;
-    r.id = st.Int(0);
-    r.at = st.Text(1);
-    if (!st.IsNull(2)) r.principal_id = st.Int(2);
-    r.action = st.Text(3);
-    r.resource = st.OptionalText(4);
-    r.request_id = st.OptionalText(5);
-    out.push_back(std::move(r));
-  }
+  while (st.Step()) out.push_back(ReadAudit(st));
+  return out;
+}
+
+std::vector<AuditRow> ListSessionAudit(Connection& db, const std::string& session_id,
+                                       std::int64_t after, int limit, bool changes_only) {
+  // The expression of the index audit_log_session (migration 0006), so a page is an index range.
+  Statement st = db.Prepare(
+      std::string("SELECT ") + kAuditColumns +
+      " WHERE coalesce(json_extract(a.detail, '$.session_id'), a.resource) = ?1 AND a.id > ?2"
+      " AND (?4 = 0 OR a.action NOT LIKE '%.read') ORDER BY a.id LIMIT ?3");
+  st.Bind(1, session_id).Bind(2, after).Bind(3, limit).Bind(4, changes_only ? 1 : 0);
+  std::vector<AuditRow> out;
+  while (st.Step()) out.push_back(ReadAudit(st));
   return out;
 }
 

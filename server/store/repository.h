@@ -172,10 +172,20 @@ struct AuditRow {
   std::int64_t id = 0;
   std::string at;
   std::optional<std::int64_t> principal_id;
+  std::optional<std::string> principal_name;  // null when the row names no principal
   std::string action;
   std::optional<std::string> resource;
   std::optional<std::string> request_id;
+  std::optional<std::string> detail_json;
 };
 std::vector<AuditRow> ListAudit(Connection& db, int limit);
+// The audit trail of one session, oldest first: the rows whose detail names it as session_id
+// (its observations and suggestions, reads of one suggestion) and, among those without one, the
+// rows whose resource is the session (create, patch, archive, reads of it and of its lists),
+// with id > `after`, at most `limit`; with `changes_only`, without the reads (actions ending in
+// ".read"). One index range (audit_log_session, migration 0006). The caller checks that the
+// session is the principal's.
+std::vector<AuditRow> ListSessionAudit(Connection& db, const std::string& session_id,
+                                       std::int64_t after, int limit, bool changes_only = false);
 
 }  // namespace safetune::store

@@ -497,6 +497,83 @@ TEST_F(AuthTest, ReadsOfASessionsDataAreAuditedWithPrincipalAndRequestId) {
   EXPECT_EQ(i, reads.size());
 }
 
+// GET /v1/sessions/{id}/audit: the session's trail for whoever may read the session (read
+// scope is enough), oldest first, paged like the other lists, itself audited, 404 for other
+// principals, and no token material anywhere in it.
+TEST_F(AuthTest, TheSessionsAuditTrailIsReadableWithReadScopeAndHoldsNoTokenSecrets) {
+  const std::string s = CreateSession(clinician_);
+  const std::string other = CreateSession(clinician_);
+  ASSERT_EQ(Call("PATCH", "/v1/sessions/" + s, clinician_, R"({"safety": {"epsilon": 0.1}})").status, 200);
+  ASSERT_EQ(Call("POST", "/v1/sessions/" + s + "/observations", clinician_, kObservation).status, 201);
+  ASSERT_EQ(Call("POST", "/v1/sessions/" + other + "/observations", clinician_, kObservation).status, 201);
+  ASSERT_EQ(Call("GET", "/v1/sessions/" + s, reader_).status, 200);
+  ASSERT_TRUE(api_->FlushAccessRecords());
+
+  const std::string target = "/v1/sessions/" + s + "/audit";
+  ApiResponse r = Call("GET", target, reader_);
+  ASSERT_EQ(r.status, 200) << r.body;
+  const json items = Body(r).at("items");
+  std::vector<std::string> actions;
+  for (const json& row : items) {
+    actions.push_back(row.at("action"));
+    EXPECT_EQ(row.at("principal").at("name"), "alice");
+    EXPECT_EQ(row.at("principal").at("id"), PrincipalId("alice"));
+  }
+  EXPECT_EQ(actions, (std::vector<std::string>{"session.create", "session.patch",
+                                               "observation.create", "session.read"}));
+  EXPECT_TRUE(Body(r).at("next_page_token").is_null());
+  EXPECT_EQ(items.at(0).at("resource"), s);
+  EXPECT_EQ(items.at(0).at("detail").at("subject_id"), "r1");
+  EXPECT_EQ(items.at(1).at("detail").at("after").at("epsilon"), 0.1);
+  EXPECT_EQ(items.at(2).at("detail").at("session_id"), s);
+  EXPECT_EQ(items.at(3).at("request_id"), "req-6");
+  for (const std::string& t : {admin_, clinician_, reader_}) {
+    // st_<token id>_<secret>: neither the secret nor the id is in the trail.
+    EXPECT_EQ(r.body.find(t.substr(20)), std::string::npos) << "a token secret in the audit";
+    EXPECT_EQ(r.body.find(t.substr(3, 16)), std::string::npos) << "a token id in the audit";
+  }
+
+  // The read of the trail is audited: the next page holds it.
+  ASSERT_TRUE(api_->FlushAccessRecords());
+  ApiResponse p1 = Call("GET", target + "?page_size=3", reader_);
+  ASSERT_EQ(p1.status, 200) << p1.body;
+  EXPECT_EQ(Body(p1).at("items").size(), 3u);
+  const std::string token = Body(p1).at("next_page_token");
+  ApiResponse p2 = Call("GET", target + "?page_size=3&page_token=" + token, reader_);
+  ASSERT_EQ(p2.status, 200) << p2.body;
+  ASSERT_EQ(Body(p2).at("items").size(), 2u);
+  EXPECT_EQ(Body(p2).at("items").at(0).at("action"), "session.read");
+  EXPECT_EQ(Body(p2).at("items").at(1).at("action"), "audit.read");
+  EXPECT_EQ(Body(p2).at("items").at(1).at("resource"), s);
+  EXPECT_GT(Body(p2).at("items").at(0).at("id").get<std::int64_t>(),
+            Body(p1).at("items").at(2).at("id").get<std::int64_t>());
+
+  // changes_only leaves the reads out; anything but true / false is refused.
+  ApiResponse changes = Call("GET", target + "?changes_only=true", reader_);
+  ASSERT_EQ(changes.status, 200) << changes.body;
+  const json changes_items = Body(changes).at("items");
+  std::vector<std::string> changed;
+  for (const json& row : changes_items) changed.push_back(row.at("action"));
+  EXPECT_EQ(changed, (std::vector<std::string>{"session.create", "session.patch", "observation.create"}))
+      << changes.body;
+  ApiResponse bad = Call("GET", target + "?changes_only=yes", reader_);
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_EQ(Body(bad).at("error").at("field"), "changes_only");
+
+  // Refusals: another principal, another list's token, an unknown parameter, no token.
+  EXPECT_EQ(Call("GET", target, Issue("bob", Scope::kAdmin)).status, 404);
+  ApiResponse foreign = Call("GET", target + "?page_token=" +
+                                        Body(Call("GET", "/v1/sessions?page_size=1", reader_))
+                                            .at("next_page_token")
+                                            .get<std::string>(),
+                             reader_);
+  EXPECT_EQ(foreign.status, 400);
+  EXPECT_EQ(Code(foreign), "invalid_page_token");
+  EXPECT_EQ(Code(Call("GET", target + "?subject=r1", reader_)), "unknown_parameter");
+  EXPECT_EQ(Call("GET", target, "").status, 401);
+  EXPECT_EQ(Call("POST", target, clinician_).status, 405);
+}
+
 TEST_F(AuthTest, ReadsAreRefusedWhenTheirAuditCannotBeWritten) {
   // A file database (the writer and the handler each need a connection) whose write lock this
   // test holds, so the writer cannot commit. It takes one row (a batch of 1) and blocks; two

@@ -152,6 +152,70 @@ TEST(Repository, AuditLogIsAppendOnly) {
   EXPECT_EQ(ListAudit(db, 10).at(0).action, "test.action");
 }
 
+// A session's trail: its own rows (resource = the session) and its observations' and
+// suggestions' (detail.session_id), oldest first and paged by id; never another session's rows,
+// token rows or list reads without a session.
+TEST(Repository, SessionAuditHoldsTheSessionsRowsOnlyInOrderAndPages) {
+  Connection db = MigratedMemory();
+  const PrincipalRow alice = UpsertPrincipal(db, "alice", "t0");
+  InsertSession(db, MakeSession(alice.id, "ses_1"));
+  InsertSession(db, MakeSession(alice.id, "ses_2"));
+  const auto add = [&](const std::string& action, std::optional<std::string> resource,
+                       std::optional<std::string> detail) {
+    AppendAudit(db, {alice.id, action, std::move(resource), std::string("req-") + action, std::move(detail)},
+                "t1");
+  };
+  add("session.create", "ses_1", R"({"model_type":"admets","subject_id":"rat1"})");  // id 1
+  add("session.create", "ses_2", std::nullopt);                                   // 2
+  add("observation.create", "obs_a", R"({"session_id":"ses_1","seq":1})");          // 3
+  add("observation.create", "obs_b", R"({"session_id":"ses_2","seq":1})");          // 4
+  add("token.create", "token:abc", R"({"scope":"admin"})");                        // 5
+  add("sessions.list", std::nullopt, R"({"query":{"subject":"ses_1"}})");          // 6
+  add("suggestion.read", "sug_x", R"({"session_id":"ses_1"})");                     // 7
+  add("session.patch", "ses_1", R"({"before":{},"after":{}})");                    // 8
+  AppendAudit(db, {std::nullopt, "session.archive", std::string("ses_1"), std::nullopt, std::nullopt},
+              "t2");  // 9
+
+  const std::vector<AuditRow> all = ListSessionAudit(db, "ses_1", 0, 100);
+  std::vector<std::int64_t> ids;
+  for (const AuditRow& r : all) ids.push_back(r.id);
+  EXPECT_EQ(ids, (std::vector<std::int64_t>{1, 3, 7, 8, 9}));
+  ASSERT_EQ(all.size(), 5u);
+  EXPECT_EQ(all[0].action, "session.create");
+  EXPECT_EQ(all[0].principal_name, "alice");
+  EXPECT_EQ(all[0].request_id, "req-session.create");
+  EXPECT_EQ(all[0].detail_json, R"({"model_type":"admets","subject_id":"rat1"})");
+  EXPECT_EQ(all[1].resource, "obs_a");
+  EXPECT_FALSE(all[4].principal_id);
+  EXPECT_FALSE(all[4].principal_name);
+  EXPECT_FALSE(all[4].detail_json);
+
+  const std::vector<AuditRow> first = ListSessionAudit(db, "ses_1", 0, 2);
+  ASSERT_EQ(first.size(), 2u);
+  EXPECT_EQ(first[1].id, 3);
+  const std::vector<AuditRow> rest = ListSessionAudit(db, "ses_1", first[1].id, 100);
+  ASSERT_EQ(rest.size(), 3u);
+  EXPECT_EQ(rest[0].id, 7);
+  EXPECT_TRUE(ListSessionAudit(db, "ses_1", 9, 100).empty());
+  EXPECT_EQ(ListSessionAudit(db, "ses_2", 0, 100).size(), 2u);
+  std::vector<std::int64_t> changes;
+  for (const AuditRow& r : ListSessionAudit(db, "ses_1", 0, 100, /*changes_only=*/true)) {
+    changes.push_back(r.id);
+  }
+  EXPECT_EQ(changes, (std::vector<std::int64_t>{1, 3, 8, 9})) << "without suggestion.read";
+  EXPECT_TRUE(ListSessionAudit(db, "ses_none", 0, 100).empty());
+  EXPECT_EQ(ListAudit(db, 100).size(), 9u);
+  // One index range, not a scan of the whole log (which grows by a row per read).
+  Statement plan = db.Prepare(
+      "EXPLAIN QUERY PLAN SELECT a.id FROM audit_log a WHERE coalesce(json_extract(a.detail, "
+      "'$.session_id'), a.resource) = 'ses_1' AND a.id > 0 ORDER BY a.id LIMIT 10");
+  std::string steps;
+  while (plan.Step()) steps += plan.Text(3) + "\n";
+  EXPECT_NE(steps.find("USING INDEX audit_log_session"), std::string::npos) << steps;
+  EXPECT_EQ(steps.find("SCAN a\n"), std::string::npos) << steps;
+  EXPECT_EQ(ListAudit(db, 100).at(4).detail_json, R"({"scope":"admin"})");
+}
+
 TEST(Repository, ForeignKeysAreEnforced) {
   Connection db = MigratedMemory();
   ObservationRow o;
