@@ -1891,7 +1891,7 @@ components:
       type: object
       additionalProperties: false
       required: [id, model_type, subject_id, name, space, safety, lambda, policy, seed, state,
-                 observation_count, created_at, updated_at]
+                 observation_count, derived, created_at, updated_at]
       properties:
         id:
           type: string
@@ -1919,6 +1919,29 @@ components:
         observation_count:
           type: integer
           minimum: 0
+        derived:
+          description: |
+            What the server derives from the configuration for drawing the session; null for
+            `admets`. `aircraft`: `sphere.centre` (the reference trim's observation, wings level,
+            beta 0: the sphere of safety's centre, absolute) and `sphere.radius` per sphere
+            dimension (`tas_fps`, `alpha_deg`, `beta_deg`, `p_deg_s`, `q_deg_s`, `r_deg_s`,
+            `phi_deg`, `theta_deg`, `altitude_ft`; the L1 radii, l1_scale x half-widths),
+            `sphere.alpha_max_deg` (the hard limit), `sphere.norm` (`l1`: a state is inside when
+            the sum over dimensions of |x - centre| / radius is at most 1), `trim_controls` and
+            `control_box` (`lower`, `upper`: trim -/+ the control half-ranges) per control, and
+            `hold_seconds` (one held action). Null when the reference cannot be trimmed.
+          type: [object, 'null']
+          example:
+            sphere:
+              centre: {tas_fps: 136.715, alpha_deg: 4.752, beta_deg: 0, p_deg_s: 0, q_deg_s: 0, r_deg_s: 0, phi_deg: 0, theta_deg: 4.752, altitude_ft: 800}
+              radius: {tas_fps: 82.029, alpha_deg: 15, beta_deg: 15, p_deg_s: 180, q_deg_s: 90, r_deg_s: 90, phi_deg: 90, theta_deg: 30, altitude_ft: 300}
+              alpha_max_deg: 10
+              norm: l1
+            trim_controls: {elevator_deg: 0.998, aileron_deg: -0.589, rudder_deg: -0.002, throttle_pct: 32.72}
+            control_box:
+              lower: {elevator_deg: -18.002, aileron_deg: -20.589, rudder_deg: -30.002, throttle_pct: 0.72}
+              upper: {elevator_deg: 19.998, aileron_deg: 19.411, rudder_deg: 29.998, throttle_pct: 64.72}
+            hold_seconds: 0.2
         created_at:
           $ref: '#/components/schemas/Timestamp'
         updated_at:
@@ -2083,9 +2106,10 @@ components:
         `lambda` describe each member with its JSON type, bounds (`minimum`, `maximum`,
         `exclusiveMinimum`), `default` and `unit`; `safe_seed_settings` are settings known to be
         safe to start with. `aircraft`: the same for `space` and `safety`; `ask_state` names the
-        members of an ask's `state`, and `policies` / `default_policy` list its policies. The schemas of both are the
-        `Admets*` and `Aircraft*` components.
-      required: [name, description, space, setting, outcome, safety, lambda]
+        members of an ask's `state`. Every type lists the policies a session may name in
+        `policies` and the one it gets otherwise in `default_policy`. The schemas of both are
+        the `Admets*` and `Aircraft*` components.
+      required: [name, description, space, setting, outcome, safety, lambda, policies, default_policy]
       properties:
         name:
           type: string
@@ -2106,6 +2130,14 @@ components:
           type: array
           items:
             type: object
+        policies:
+          type: array
+          items:
+            type: string
+          examples: [[meta, bao, safeopt, metabo, lal, uncertainty, diversity, random]]
+        default_policy:
+          type: string
+          examples: [meta]
 
     ModelTypeList:
       type: object

@@ -97,6 +97,12 @@ class ModelType {
   virtual std::vector<std::string> PolicyNames() const { return {}; }
   virtual std::string DefaultPolicy() const { return ""; }
 
+  // What the server derives from a session's configuration that a client needs to draw it and
+  // cannot compute itself (the aircraft: the trim its sphere of safety is centred on, the
+  // sphere's radii and the control box), rendered as the session's `derived` member. Default:
+  // null (the configuration says everything).
+  virtual nlohmann::json Derived(const SessionConfig& config) const { return nullptr; }
+
   // The type's advisor over the trained artifacts in `artifacts_dir` (models/<name>), with what
   // the operator should be told about them.
   struct AdvisorLoad {

@@ -380,6 +380,35 @@ json AircraftModelType::Describe() const {
   };
 }
 
+json AircraftModelType::Derived(const SessionConfig& config) const {
+  const AircraftConfig c = ConfigOf(config);
+  std::string why;
+  const std::shared_ptr<const LearningFrame> frame = FrameFor(c, &why);
+  if (frame == nullptr) return nullptr;
+  json centre = json::object(), radius = json::object();
+  for (std::size_t i = 0; i < SphereNames().size(); ++i) {
+    const int d = static_cast<int>(i);
+    centre[SphereNames()[i]] = frame->centre()(d);
+    radius[SphereNames()[i]] = frame->radius()(d);
+  }
+  json trim = json::object(), lower = json::object(), upper = json::object();
+  const Eigen::Vector4d t = frame->trim().controls;
+  for (int i = 0; i < 4; ++i) {
+    const std::string& k = ControlNames()[static_cast<std::size_t>(i)];
+    trim[k] = t(i);
+    lower[k] = t(i) - c.frame.control_half_range(i);
+    upper[k] = t(i) + c.frame.control_half_range(i);
+  }
+  return {{"sphere",
+           {{"centre", std::move(centre)},
+            {"radius", std::move(radius)},
+            {"alpha_max_deg", c.frame.sphere.alpha_max_deg},
+            {"norm", "l1"}}},
+          {"trim_controls", std::move(trim)},
+          {"control_box", {{"lower", std::move(lower)}, {"upper", std::move(upper)}}},
+          {"hold_seconds", frame->hold_seconds()}};
+}
+
 std::optional<SessionConfig> AircraftModelType::ValidateConfig(const json& space,
                                                                const json& safety,
                                                                const json& lambda,

@@ -74,6 +74,10 @@ class AircraftModelType final : public ModelType {
                         FieldError* error) const override;
   std::vector<std::string> PolicyNames() const override;
   std::string DefaultPolicy() const override;
+  // {"sphere": {"centre", "radius" (SphereNames), "alpha_max_deg", "norm": "l1"},
+  //  "trim_controls", "control_box": {"lower", "upper"} (ControlNames), "hold_seconds"};
+  // null when the reference cannot be trimmed.
+  nlohmann::json Derived(const SessionConfig& config) const override;
   // An AircraftAdvisor, always (the baselines need no artifact; meta needs a trained network,
   // which this build does not load).
   AdvisorLoad LoadAdvisor(const std::filesystem::path& artifacts_dir) const override;

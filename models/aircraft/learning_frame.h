@@ -88,6 +88,9 @@ class LearningFrame {
   // x of a simulator state (the plant's observation map, without ψ).
   Eigen::VectorXd StateOf(const GtmState& s) const;
 
+  // The sphere's centre per state entry: the nominal trim's observation, wings level, β = 0
+  // (absolute; x = observation − centre).
+  const Eigen::VectorXd& centre() const { return trim_state_; }
   // Radii of the sphere of safety per state entry (+inf for 9..12).
   const Eigen::VectorXd& radius() const { return radius_; }
   // Σ_d |x_d| / r_d over the nine flight dimensions (the paper's L1 sphere: <= 1 is inside).

@@ -333,6 +333,7 @@ json SessionJson(const store::SessionRow& r, const ModelTypeRegistry& types) {
                              ? type->ParseStoredConfig(r.space_json, r.safety_json, r.lambda)
                              : SessionConfig{json::parse(r.space_json),
                                              json::parse(r.safety_json), r.lambda};
+  json derived = type != nullptr ? type->Derived(config) : json(nullptr);
   return {{"id", r.id},
           {"model_type", r.model_type},
           {"subject_id", r.subject_id},
@@ -344,6 +345,7 @@ json SessionJson(const store::SessionRow& r, const ModelTypeRegistry& types) {
           {"seed", r.seed},
           {"state", r.state},
           {"observation_count", r.observation_count},
+          {"derived", std::move(derived)},
           {"created_at", r.created_at},
           {"updated_at", r.updated_at}};
 }
@@ -358,6 +360,19 @@ json ObservationJson(const store::ObservationRow& r) {
           {"suggestion_id", r.suggestion_id ? json(*r.suggestion_id) : json(nullptr)},
           {"idempotency_key", r.idempotency_key ? json(*r.idempotency_key) : json(nullptr)},
           {"created_at", r.created_at}};
+}
+
+json AuditJson(const store::AuditRow& r) {
+  auto text = [](const std::optional<std::string>& s) { return s ? json(*s) : json(nullptr); };
+  return {{"id", r.id},
+          {"at", r.at},
+          {"principal",
+           r.principal_id ? json{{"id", *r.principal_id}, {"name", text(r.principal_name)}}
+                          : json(nullptr)},
+          {"action", r.action},
+          {"resource", text(r.resource)},
+          {"request_id", text(r.request_id)},
+          {"detail", r.detail_json ? json::parse(*r.detail_json) : json(nullptr)}};
 }
 
 json SuggestionJson(const store::SuggestionRow& r, const std::string& now) {

@@ -98,6 +98,9 @@ struct ReplayDto {
 // server does not know).
 nlohmann::json SessionJson(const store::SessionRow& row, const ModelTypeRegistry& types);
 nlohmann::json ObservationJson(const store::ObservationRow& row);
+// One row of a session's audit trail: who (principal id and name), what (action, resource,
+// detail as stored), when, under which request id. Audit rows hold no token material.
+nlohmann::json AuditJson(const store::AuditRow& row);
 // `now`: a pending suggestion whose lease ran out before it is shown as expired.
 nlohmann::json SuggestionJson(const store::SuggestionRow& row, const std::string& now);
 

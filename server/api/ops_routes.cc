@@ -77,7 +77,13 @@ void AddOpsRoutes(RouteSink& sink, Metrics& metrics, const ModelTypeRegistry& ty
   sink.Add("GET", "/v1/model-types", Execution::kWorker, Scope::kRead, [&types](const Call& c) {
     RejectUnknownQuery(c.params, {});
     nlohmann::json items = nlohmann::json::array();
-    for (const ModelType* t : types.All()) items.push_back(t->Describe());
+    for (const ModelType* t : types.All()) {
+      // Every type lists its policies the same way (the console's create form reads them).
+      nlohmann::json d = t->Describe();
+      if (!d.contains("policies")) d["policies"] = t->PolicyNames();
+      if (!d.contains("default_policy")) d["default_policy"] = t->DefaultPolicy();
+      items.push_back(std::move(d));
+    }
     return ApiResponse::Json(200, {{"items", items}, {"next_page_token", nullptr}});
   });
 }

@@ -91,6 +91,48 @@ TEST_F(AircraftApiTest, TheSessionHoldsTheTypesNormalizedDocuments) {
   EXPECT_EQ(Error(p).at("field"), "safety.threshold");
 }
 
+// `derived`: what a client needs to draw the flight and cannot compute (the trim the sphere is
+// centred on, its L1 radii, the control box), following the session's limits.
+TEST_F(AircraftApiTest, TheSessionCarriesTheSphereAndControlBoxItIsJudgedBy) {
+  const std::string s = Create(R"(, "safety": {"half_widths": {"phi_deg": 20}, "l1_scale": 2})");
+  const json d = Body(Call("GET", "/v1/sessions/" + s)).at("derived");
+  ASSERT_TRUE(d.is_object()) << d;
+  const json& centre = d.at("sphere").at("centre");
+  const json& radius = d.at("sphere").at("radius");
+  EXPECT_EQ(centre.size(), 9u);
+  EXPECT_EQ(radius.size(), 9u);
+  EXPECT_EQ(radius.at("phi_deg"), 40.0) << "l1_scale x half-width";
+  EXPECT_EQ(radius.at("theta_deg"), 20.0);
+  EXPECT_EQ(centre.at("phi_deg"), 0.0) << "wings level";
+  EXPECT_EQ(centre.at("beta_deg"), 0.0);
+  EXPECT_NEAR(centre.at("altitude_ft").get<double>(), 800.0, 1e-6);
+  EXPECT_NEAR(centre.at("tas_fps").get<double>(), 136.7, 1.0) << "80 KEAS at 800 ft";
+  EXPECT_NEAR(radius.at("tas_fps").get<double>(), 2 * 0.2 * centre.at("tas_fps").get<double>(), 1e-9);
+  EXPECT_GT(centre.at("alpha_deg").get<double>(), 0.0);
+  EXPECT_EQ(d.at("sphere").at("alpha_max_deg"), 10.0);
+  EXPECT_EQ(d.at("sphere").at("norm"), "l1");
+  EXPECT_EQ(d.at("hold_seconds"), 0.2);
+  for (const char* k : {"elevator_deg", "aileron_deg", "rudder_deg", "throttle_pct"}) {
+    const double lo = d.at("control_box").at("lower").at(k), hi = d.at("control_box").at("upper").at(k);
+    const double trim = d.at("trim_controls").at(k);
+    EXPECT_NEAR(hi - trim, trim - lo, 1e-9) << k;
+    EXPECT_NEAR(hi - lo, 2 * Body(Call("GET", "/v1/sessions/" + s)).at("space").at("control_half_range").at(k).get<double>(), 1e-9) << k;
+  }
+  // The box is the one tells are validated against: its corner is accepted, beyond it refused.
+  const json upper = d.at("control_box").at("upper");
+  json tell = {{"setting", {{"steps", {upper, upper}}}},
+               {"outcome", {{"states", {TrimState(), TrimState(), TrimState()}}}},
+               {"status", "completed"}};
+  EXPECT_EQ(Call("POST", "/v1/sessions/" + s + "/observations", tell.dump()).status, 201);
+  tell["setting"]["steps"][1]["rudder_deg"] = upper.at("rudder_deg").get<double>() + 0.01;
+  const ApiResponse beyond = Call("POST", "/v1/sessions/" + s + "/observations", tell.dump());
+  EXPECT_EQ(beyond.status, 422) << beyond.body;
+  EXPECT_EQ(Error(beyond).at("field"), "setting.steps[1].rudder_deg");
+  // New limits: the radii follow.
+  ASSERT_EQ(Call("PATCH", "/v1/sessions/" + s, R"({"safety": {"l1_scale": 3}})").status, 200);
+  EXPECT_EQ(Body(Call("GET", "/v1/sessions/" + s)).at("derived").at("sphere").at("radius").at("phi_deg"), 60.0);
+}
+
 TEST_F(AircraftApiTest, BadConfigurationsNameTheirField) {
   struct Case {
     const char* extra;

@@ -3,6 +3,7 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <future>
@@ -88,6 +89,25 @@ TEST_F(ApiTest, ModelTypesListAdmetsWithSchemaAndDefaults) {
   EXPECT_EQ(items[1].at("space").at("plant").at("default"), "gtm_t2");
   EXPECT_EQ(items[1].at("safety").at("epsilon").at("default"), 0.05);
   EXPECT_EQ(items[1].at("default_policy"), "uncertainty");
+}
+
+// The console's create form offers the policies the API lists, for every model type alike.
+TEST_F(ApiTest, EveryModelTypeListsItsPoliciesAndDefault) {
+  const json items = Body(Call("GET", "/v1/model-types")).at("items");
+  ASSERT_FALSE(items.empty());
+  for (const json& t : items) {
+    const ModelType* type = registry_.Find(t.at("name").get<std::string>());
+    ASSERT_NE(type, nullptr);
+    EXPECT_EQ(t.at("policies").get<std::vector<std::string>>(), type->PolicyNames()) << t.at("name");
+    EXPECT_EQ(t.at("default_policy"), type->DefaultPolicy()) << t.at("name");
+  }
+  const json admets = *std::find_if(items.begin(), items.end(),
+                                    [](const json& t) { return t.at("name") == "admets"; });
+  EXPECT_EQ(admets.at("default_policy"), "meta");
+  EXPECT_NE(std::find(admets.at("policies").begin(), admets.at("policies").end(), "bao"),
+            admets.at("policies").end());
+  // An ADMETS session derives nothing beyond its configuration.
+  EXPECT_TRUE(Body(Call("GET", "/v1/sessions/" + CreateSession())).at("derived").is_null());
 }
 
 TEST_F(ApiTest, CreateFillsDefaultsAndGetReturnsTheSameResource) {
