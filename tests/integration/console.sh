@@ -46,7 +46,7 @@ ok
 # No inline script or style anywhere in the page (the CSP would refuse it anyway).
 if grep -Eiq '<script>|<script [^>]*>[^<]|<style|\sstyle=|\son[a-z]+=' "$BODY"; then fail "inline script or style in index.html"; fi
 ok
-for asset in app.js api.js dom.js forms.js sessions.js session_page.js plot.js replays.js console.css icon.svg; do
+for asset in app.js api.js dom.js forms.js sessions.js session_page.js plot.js replays.js labels.js audit.js aircraft.js console.css icon.svg; do
   req GET "/ui/$asset"
   expect_status 200
   expect_header Content-Security-Policy "$CSP"
@@ -76,7 +76,7 @@ expect_eq "$HV" "" "Access-Control-Allow-Origin on a preflight"
 # --- The browser ----------------------------------------------------------------------------
 ARTIFACTS="${SAFETUNE_UI_ARTIFACTS:-$WORK/artifacts}"
 mkdir -p "$ARTIFACTS"
-SAFETUNE_TEST_TOKEN="$TOKEN" "$PY" "$HERE/console_browser.py" --base "$BASE" --out "$ARTIFACTS" \
+SAFETUNE_TEST_TOKEN="$TOKEN" "$PY" "$HERE/console_browser.py" --base "$BASE" --out "$ARTIFACTS" --safetune "$SAFETUNE" \
   || fail "the browser test failed (screenshots so far in $ARTIFACTS)"
 ok
 for shot in console-desktop.png console-narrow.png; do

@@ -7,7 +7,11 @@ field error must appear next to that field) for the subject `<img src=x onerror=
 records the three safe seeds through the "Record outcome" form, asks for the next setting and
 checks that the page shows exactly the API's pending suggestion, records its outcome, and checks
 that the chart (markers, suggestion line) and the posterior table updated and equal the API's
-numbers. Along the way: the subject renders as text everywhere (no <img>, no alert), the token
+numbers, and that the audit trail shows the recorded outcomes (the API's rows, the subject as
+text). Then an aircraft session: created from the same form (its own fields and the policies the
+API lists), one excitation told through its record form and two through the API (a damaged GTM
+flown by `safetune sim aircraft run`), and one ask from the state form, shown exactly as the API
+stored it, with the traces and their bounds. Along the way: the subject renders as text everywhere (no <img>, no alert), the token
 lives only in sessionStorage (not in the URL, localStorage or a cookie), every control has a
 label, the form's Idempotency-Key makes a replay of its request record nothing, the browser logs
 no error or CSP violation, and sign-out clears the token. Saves desktop and narrow screenshots.
@@ -17,6 +21,7 @@ import argparse
 import json
 import math
 import os
+import subprocess
 import sys
 import time
 import urllib.error
@@ -33,6 +38,8 @@ from selenium.webdriver.support.select import Select
 from selenium.webdriver.support.ui import WebDriverWait
 
 XSS = "<img src=x onerror=alert(1)>"
+CONTROLS = ["elevator_deg", "aileron_deg", "rudder_deg", "throttle_pct"]
+HALF_RANGE = {"elevator_deg": 19, "aileron_deg": 20, "rudder_deg": 30, "throttle_pct": 32}  # the defaults
 SEEDS = [(0, 0.05), (0.5, 0.21), (1, 0.34)]  # (amplitude V, DS): a rat still improving at 1 V
 CHECKS = 0
 
@@ -52,6 +59,28 @@ def fmt_amp(x):
     """The console's fmtAmp: rounded to 1e-6, shortest form (0.15000000000000002 -> 0.15)."""
     v = round(x * 1e6) / 1e6
     return str(int(v)) if v == int(v) else repr(v)
+
+
+def aircraft_fixture(safetune, workdir):
+    """Three told decisions (2 held actions of 0.2 s each) of a GTM with a 5 % wing-tip loss flown
+    from the nominal trim by `safetune sim aircraft run`, as tests/integration/aircraft.sh does:
+    small deterministic deviations from trim (the excitation an ask needs first)."""
+    run = lambda *a: json.loads(subprocess.run([safetune, "sim", "aircraft", *a, "--json"], check=True,
+                                               capture_output=True, text=True, timeout=120).stdout)
+    trim = run("trim")
+    scaled = [(0.1, 0, 0, 0), (-0.1, 0.1, 0, 0), (0, -0.1, 0.1, 0), (0.05, 0, -0.1, 0.05), (0, 0.05, 0, -0.05), (0, 0, 0, 0)]
+    steps = [{k: trim[k] + HALF_RANGE[k] * u for k, u in zip(CONTROLS, s)} for s in scaled]
+    schedule = os.path.join(workdir, "aircraft-schedule.json")
+    with open(schedule, "w") as f:
+        json.dump([dict(st, t_s=0 if i == 0 else i * 0.2 - 0.025) for i, st in enumerate(steps)], f)
+    flown = run("run", "--damage", '{"wing_tip": {"fraction": 0.05}}', "--controls", schedule, "--seconds", "1.20")
+    check(flown["ok"], f"the plant flew the excitation ({flown.get('message')})")
+    obs = flown["observations"]
+    state = lambda row: {k: v[row] for k, v in obs.items()}  # plant rows every 0.05 s: 4 per action
+    tells = [{"setting": {"steps": steps[2 * i:2 * i + 2]},
+              "outcome": {"states": [state(4 * (2 * i + j)) for j in range(3)]}, "status": "completed"}
+             for i in range(3)]
+    return trim, tells
 
 
 class Api:
@@ -76,6 +105,7 @@ class Console:
     def __init__(self, args):
         self.base = args.base
         self.out = args.out
+        self.safetune = args.safetune
         opts = webdriver.ChromeOptions()
         opts.binary_location = "/usr/bin/chromium"
         for a in ["--headless=new", "--disable-gpu", "--window-size=1440,1000", "--disable-dev-shm-usage",
@@ -283,6 +313,25 @@ def run(c, api):
     check(len(c.qa(".posterior-chart .safe-set rect")) >= 1, "the safe set is drawn")
     check(c.qa(".posterior-chart .hard-max") and c.qa(".posterior-chart .max-step"), "hard max and max-step window drawn")
 
+    # --- The audit trail: the recorded outcomes are in it, exactly the API's rows, as text.
+    c.until(lambda: len(c.qa('.audit-table [data-action="observation.create"]')) == 4, "four outcomes in the audit trail")
+    status, trail = api.call("GET", f"/v1/sessions/{sid}/audit?changes_only=true")
+    check(status == 200, f"the audit route ({status})")
+    shown_rows = c.js("""return [...document.querySelectorAll('.audit-table tbody tr')]
+                           .map(r => [r.cells[0].textContent, r.querySelector('[data-action]').dataset.action,
+                                      r.cells[6].textContent]);""")
+    check(shown_rows == [[str(r["id"]), r["action"], r["request_id"]] for r in reversed(trail["items"])],
+          f"the trail shown is the API's, newest first ({shown_rows[:3]} vs {trail['items'][-3:]})")
+    check([r["action"] for r in trail["items"]].count("suggestion.create") == 1, "the ask is in the trail")
+    create_row = c.q('.audit-table [data-action="session.create"]').find_element(By.XPATH, "./ancestor::tr")
+    check(XSS in create_row.text, "the subject id is text in the audit detail")
+    check(c.js("return document.querySelectorAll('img').length") == 0, "no <img> from the audit trail")
+    c.no_alert("with the audit trail shown")
+    toggle = c.q('.card input[name="changes_only"]')
+    toggle.click()
+    c.until(lambda: c.qa('.audit-table [data-action="posterior.read"]'), "the reads once 'changes only' is off")
+    check(not c.unlabelled_controls(), f"unlabelled controls: {c.unlabelled_controls()}")
+
     # --- The sessions list: the subject as text, the observation count.
     d.get(c.base + "/ui/#/sessions")
     c.until(lambda: c.qa(".sessions tbody tr"), "the sessions list")
@@ -355,6 +404,77 @@ def run(c, api):
     status, none = api.call("GET", f"/v1/sessions/{closed['id']}/suggestions")
     check(status == 200 and none["items"] == [], "nothing was stored")
 
+    # --- An aircraft session: the same create form, its own fields and policies.
+    trim, tells = aircraft_fixture(c.safetune, c.out)
+    aircraft = next(t for t in types["items"] if t["name"] == "aircraft")
+    d.get(c.base + "/ui/#/sessions")
+    c.until(lambda: c.qa("#create-session"), "the create form")
+    Select(c.field(form, "model_type")).select_by_value("aircraft")
+    c.until(lambda: c.qa(f'{form} [data-field="space.horizon"]'), "the aircraft's fields")
+    check(not c.qa(f'{form} [data-field="safety.hard_max"]'), "no ADMETS field in the aircraft form")
+    policy = Select(c.field(form, "policy"))
+    check([o.get_attribute("value") for o in policy.options] == aircraft["policies"], "the policies the API lists")
+    check(policy.first_selected_option.get_attribute("value") == aircraft["default_policy"], "its default chosen")
+    check(not c.unlabelled_controls(), f"unlabelled controls: {c.unlabelled_controls()}")
+    c.field(form, "subject_id").send_keys("gtm-browser")
+    c.field(form, "seed").send_keys("7")
+    c.q(f"{form} button[type=submit]").click()
+    c.until(lambda: "#/sessions/ses_" in d.current_url and d.current_url.split("#/sessions/")[1] != sid, "the aircraft session's page")
+    asid = d.current_url.split("#/sessions/")[1]
+    status, asession = api.call("GET", f"/v1/sessions/{asid}")
+    check(status == 200 and asession["model_type"] == "aircraft" and asession["policy"] == aircraft["default_policy"],
+          f"an aircraft session ({asession.get('model_type')}, {asession.get('policy')})")
+    centre = asession["derived"]["sphere"]["centre"]
+    check(abs(centre["alpha_deg"] - trim["alpha_deg"]) < 1e-6 and abs(centre["tas_fps"] - trim["tas_fps"]) < 1e-6,
+          "the sphere is centred on the simulator's trim")
+    c.until(lambda: c.qa("#record-form") and c.qa("#ask-form"), "the aircraft's record and ask forms")
+    check(len(c.qa(".trace-panel")) == 10, "nine sphere dimensions and the L1 distance")
+    check(not c.unlabelled_controls(), f"unlabelled controls: {c.unlabelled_controls()}")
+
+    # One excitation through the record form, two through the API.
+    first = tells[0]
+    for k, step in enumerate(first["setting"]["steps"]):
+        for ctl in CONTROLS:
+            c.type_into(c.field("#record-form", f"setting.steps[{k}].{ctl}"), repr(step[ctl]))
+    c.js("arguments[0].value = arguments[1];", c.field("#record-form", "outcome.states"),
+         json.dumps(first["outcome"]["states"]))
+    c.q("#record").click()
+    c.until(lambda: len(c.qa(".observations-table tbody tr")) == 1, "the first aircraft observation")
+    status, aobs = api.call("GET", f"/v1/sessions/{asid}/observations")
+    check(aobs["items"][0]["setting"] == first["setting"] and aobs["items"][0]["outcome"] == first["outcome"],
+          "the form told exactly the steps and states entered")
+    check(len(c.qa(".trace-alpha_deg .state-point")) == 3, "x_t and the two states after it on the α trace")
+    for t in tells[1:]:
+        status, _ = api.call("POST", f"/v1/sessions/{asid}/observations", t)
+        check(status == 201, f"an excitation told through the API ({status})")
+    d.refresh()
+    c.until(lambda: c.qa("#ask-form") and len(c.qa(".observations-table tbody tr")) == 3, "the page with three tells")
+    last = tells[-1]["outcome"]["states"][-1]
+    check(float(c.field("#ask-form", "state.tas_fps").get_attribute("value")) == last["tas_fps"],
+          "the ask form holds the last state told")
+    rows = c.js("return [...document.querySelectorAll('.states-table tbody tr')].map(r => r.cells[2].textContent)")
+    check(len(rows) == 9 and rows[-1] == f"{last['tas_fps']:.2f}", f"the states table ({rows[-1:]})")
+
+    # Ask: the steps shown are the API's, with the predicted return and the traces' bounds.
+    c.q("#ask").click()
+    c.until(lambda: c.qa("#suggestion .steps-table") or c.qa("#no-safe-setting"), "the aircraft suggestion")
+    status, asugs = api.call("GET", f"/v1/sessions/{asid}/suggestions")
+    apending = [s for s in asugs["items"] if s["state"] == "pending"]
+    if apending:
+        shown_steps = c.js("""return [...document.querySelectorAll('#suggestion .steps-table tbody tr')].map(r =>
+            Object.fromEntries([...r.querySelectorAll('[data-control]')].map(e => [e.dataset.control, Number(e.dataset.value)])));""")
+        check(shown_steps == apending[0]["setting"]["steps"], f"the steps shown are the API's ({shown_steps})")
+        check(c.q("#suggestion").get_attribute("data-suggestion-id") == apending[0]["id"], "the API's suggestion")
+        check("back in the sphere of safety" in c.q("#suggestion .provenance").text, "the return probability in words")
+        check(len(c.qa(".trace-chart .predicted")) >= 9, "the predicted state drawn on the traces")
+        check(float(c.field("#record-form", "setting.steps[0].elevator_deg").get_attribute("value"))
+              == apending[0]["setting"]["steps"][0]["elevator_deg"], "the record form holds the suggested steps")
+    else:
+        check("no_safe" in c.q("#no-safe-setting").text, "no pending suggestion: the reason is shown")
+    check(len(c.qa(".trace-panel .bound")) == 10, "every trace has its bound")
+    c.screenshot("console-aircraft.png", 1440, 1000)
+    d.set_window_size(1440, 1000)
+
     # --- Replays: a CSV from this computer, the info-gain curve, the API's numbers.
     csv_path = os.path.join(c.out, "replay-rat.csv")  # kept beside the screenshots
     with open(csv_path, "w") as f:
@@ -405,13 +525,14 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--base", required=True)
     parser.add_argument("--out", required=True)
+    parser.add_argument("--safetune", required=True, help="the binary (its aircraft simulator flies the excitation)")
     args = parser.parse_args()
     token = os.environ.get("SAFETUNE_TEST_TOKEN", "")
     if not token:
         print("SAFETUNE_TEST_TOKEN is not set", file=sys.stderr)
         return 2
     os.makedirs(args.out, exist_ok=True)
-    for stale in ("console-desktop.png", "console-narrow.png", "console-failure.png"):
+    for stale in ("console-desktop.png", "console-narrow.png", "console-aircraft.png", "console-failure.png"):
         if os.path.exists(os.path.join(args.out, stale)):
             os.remove(os.path.join(args.out, stale))
     c = Console(args)

@@ -61,8 +61,9 @@ export function uid(prefix) {
 
 // A labelled form control with a slot for the API's error about it (aria-describedby).
 // `field` is the API's JSON path ("safety.epsilon"); errors for it are shown in the slot.
+// type 'textarea': a multi-line control of `rows` lines.
 export function field({label, name, field, type = 'text', value = '', placeholder, hint,
-                       required = false, options, inputmode, autocomplete}) {
+                       required = false, options, inputmode, autocomplete, rows = 4}) {
   const id = uid('f');
   const errorId = `${id}-error`;
   const hintId = hint ? `${id}-hint` : null;
@@ -73,6 +74,10 @@ export function field({label, name, field, type = 'text', value = '', placeholde
       if (String(o.value) === String(value)) opt.selected = true;
       return opt;
     }));
+  } else if (type === 'textarea') {
+    control = el('textarea', {id, name, rows, placeholder, spellcheck: 'false',
+                              required: required || undefined});
+    control.value = value === null || value === undefined ? '' : String(value);
   } else {
     control = el('input', {id, name, type, placeholder, inputmode, autocomplete,
                            required: required || undefined});

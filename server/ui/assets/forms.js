@@ -11,7 +11,8 @@ export function clearErrors(form) {
 }
 
 // Shows `err` (an ApiError) next to the control whose data-field is err.field (an array
-// index such as safety.safe_settings[1] goes to its list), else in the form's .form-error.
+// index such as safety.safe_settings[1] goes to its list; a member inside a control's JSON,
+// outcome.states[2].q_deg_s, goes to that control), else in the form's .form-error.
 export function showError(form, err) {
   const path = (err.field || '').replace(/\[\d+\]$/, '');
   // The control of that path, else the first one under it ('outcome' -> 'outcome.ds').
@@ -19,7 +20,9 @@ export function showError(form, err) {
   if (path) {
     const controls = [...form.querySelectorAll('[data-field]')];
     target = controls.find(c => c.dataset.field === path) ||
-             controls.find(c => c.dataset.field.startsWith(path + '.')) || null;
+             controls.find(c => c.dataset.field.startsWith(path + '.')) ||
+             controls.find(c => path.startsWith(c.dataset.field + '[') || path.startsWith(c.dataset.field + '.')) ||
+             null;
   }
   const text = `${err.message}${err.code ? ` (${err.code})` : ''}`;
   const slot = target && target.id ? form.querySelector(`#${CSS.escape(target.id + '-error')}`) : null;

@@ -5,15 +5,26 @@ import {request} from './api.js';
 import {el, field, replace, table, uid, fmtNumber, fmtPercent} from './dom.js';
 import {clearErrors, showError, readValue} from './forms.js';
 import {lineChart} from './plot.js';
+import {policyWords} from './labels.js';
 
-const POLICIES = ['meta', 'bao', 'safeopt', 'metabo', 'lal', 'uncertainty', 'diversity', 'random'];
-
-export function renderReplays(main) {
+// Replays run ADMETS: its policies as GET /v1/model-types lists them.
+export async function renderReplays(main) {
+  replace(main, el('p', {class: 'muted'}, 'Loading…'));
+  let admets;
+  try {
+    admets = (await request('GET', '/v1/model-types')).items.find(t => t.name === 'admets');
+  } catch (e) {
+    replace(main, el('h1', {}, 'Replays'), el('p', {class: 'error', role: 'alert'}, e.message));
+    return;
+  }
+  const policies = (admets && admets.policies) || [];
   const file = field({label: 'Dataset (CSV)', name: 'csv', type: 'file',
                       hint: 'Columns rat_id, amplitude_v, ds (e.g. amplitude_ds_6rats.csv). Read in this browser and sent as the request body.'});
   file.control.setAttribute('accept', '.csv,text/csv');
   const subject = field({label: 'Subject', name: 'subject', field: 'subject', options: [{value: '', label: '(choose a CSV first)'}]});
-  const policy = field({label: 'Policy', name: 'policy', field: 'policy', options: POLICIES.map(p => ({value: p})), value: 'meta'});
+  const policy = field({label: 'Policy', name: 'policy', field: 'policy',
+                        options: policies.map(p => ({value: p, label: policyWords(p)})),
+                        value: (admets && admets.default_policy) || policies[0]});
   const trials = field({label: 'Trials', name: 'trials', field: 'trials', value: '10', inputmode: 'numeric'});
   const steps = field({label: 'Steps per trial', name: 'steps', field: 'steps', value: '15', inputmode: 'numeric'});
   const seed = field({label: 'Seed', name: 'seed', field: 'seed', value: '0', inputmode: 'numeric'});

@@ -1,11 +1,16 @@
 // One session: the posterior chart and its table, "Ask for the next setting" with the
 // suggestion's provenance in words, "Record outcome" (one Idempotency-Key per form), the
-// observations, the suggestions (every ask, with its MILP as LP), the limits (PATCH) and
-// archive. ADMETS sessions get the chart and the forms; other model types their data.
+// observations, the suggestions (every ask, with its MILP as LP), the audit trail, the limits
+// (PATCH) and archive. ADMETS sessions get the posterior chart; aircraft sessions the state
+// traces against the sphere of safety, the suggested control steps, and ask / record forms of
+// their own (aircraft.js); another model type its data.
 import {request, listAll, idempotencyKey, sessionPath} from './api.js';
 import {el, field, replace, table, uid, announce, fmtAmp, fmtNumber, fmtPercent, fmtTime} from './dom.js';
 import {clearErrors, showError, readValue} from './forms.js';
 import {posteriorChart, posteriorLegend} from './plot.js';
+import {bindingWords, noSafeReasonWords, policyWords} from './labels.js';
+import {renderAuditTrail} from './audit.js';
+import {aircraftTraces, aircraftSuggestion, stateFields, stepFields, lastState, CONTROLS} from './aircraft.js';
 
 const STATUSES = [
   {value: 'completed', label: 'completed (outcome measured)'},
@@ -13,26 +18,6 @@ const STATUSES = [
   {value: 'failed', label: 'failed (the device could not deliver; no data)'},
   {value: 'aborted', label: 'aborted (stopped by the clinician; no data)'},
 ];
-
-const BINDING = {
-  chance: 'the chance constraint (the probability of safety) bounds the choice',
-  hard_limit: 'the hard maximum bounds the choice',
-  hard_max: 'the hard maximum bounds the choice',
-  max_step: 'the maximum step from the last safe setting bounds the choice',
-  none: 'no constraint was binding',
-};
-
-const NO_SAFE_REASON = {
-  no_safe_anchor: 'there is no safe observation yet to anchor the step limit, and no declared-safe setting is reachable',
-  risk_budget_spent: 'the session\'s risk budget is spent and no declared-safe setting is reachable',
-};
-
-// Suggestions of the policy `meta` come from a MILP; the others are baselines.
-const POLICY_WORDS = {
-  meta: 'meta (the MILP over the meta-learned Q-network)',
-  bao: 'bao (Bayesian optimization baseline)',
-  safeopt: 'safeopt (SafeOpt baseline)',
-};
 
 export function renderSession(main, id) {
   const page = new SessionPage(main, id);
@@ -44,6 +29,7 @@ class SessionPage {
     this.main = main;
     this.id = id;
     this.session = null;
+    this.modelType = null;
     this.posterior = null;
     this.posteriorError = null;
     this.observations = [];
@@ -51,7 +37,7 @@ class SessionPage {
     this.askError = null;
     this.slots = {
       header: el('div'), chart: el('div', {class: 'chart-slot'}), ask: el('div'), record: el('div'),
-      observations: el('div'), suggestions: el('div'), limits: el('div'), archive: el('div'),
+      observations: el('div'), suggestions: el('div'), audit: el('div'), limits: el('div'), archive: el('div'),
     };
     replace(main, el('p', {class: 'muted'}, 'Loading…'));
   }
@@ -62,6 +48,10 @@ class SessionPage {
 
   get isAdmets() {
     return this.session && this.session.model_type === 'admets';
+  }
+
+  get isAircraft() {
+    return this.session && this.session.model_type === 'aircraft';
   }
 
   async load() {
@@ -77,7 +67,8 @@ class SessionPage {
       s.header,
       el('div', {class: 'session-layout'},
         el('section', {class: 'card chart-card', 'aria-labelledby': 'chart-title'},
-          el('h2', {id: 'chart-title'}, 'What the model believes'), s.chart),
+          el('h2', {id: 'chart-title'}, this.isAircraft ? 'The flight against the sphere of safety' : 'What the model believes'),
+          s.chart),
         el('div', {class: 'side'},
           el('section', {class: 'card', 'aria-labelledby': 'ask-title'},
             el('h2', {id: 'ask-title'}, 'Next setting'), s.ask),
@@ -86,7 +77,9 @@ class SessionPage {
       el('section', {class: 'card', 'aria-labelledby': 'obs-title'},
         el('h2', {id: 'obs-title'}, 'Observations'), s.observations),
       el('section', {class: 'card', 'aria-labelledby': 'sug-title'},
-        el('h2', {id: 'sug-title'}, 'Suggestions (audit trail of every ask)'), s.suggestions),
+        el('h2', {id: 'sug-title'}, 'Suggestions (every ask)'), s.suggestions),
+      el('section', {class: 'card', 'aria-labelledby': 'audit-title'},
+        el('h2', {id: 'audit-title'}, 'Audit trail'), s.audit),
       el('div', {class: 'two'},
         el('section', {class: 'card', 'aria-labelledby': 'limits-title'},
           el('h2', {id: 'limits-title'}, 'Limits'), s.limits),
@@ -102,6 +95,11 @@ class SessionPage {
     const [session, observations, suggestions] = await Promise.all([
       request('GET', base), listAll(`${base}/observations`), listAll(`${base}/suggestions`)]);
     this.session = session;
+    if (!this.modelType) {
+      // The type's description (the aircraft ask form's state members); once per page.
+      const types = await request('GET', '/v1/model-types');
+      this.modelType = types.items.find(t => t.name === session.model_type) || null;
+    }
     this.observations = observations;
     this.suggestions = suggestions;
     this.posterior = null;
@@ -127,6 +125,7 @@ class SessionPage {
     this.renderObservations();
     this.renderSuggestions();
     this.renderArchive();
+    renderAuditTrail(this.slots.audit, this.id);
   }
 
   renderHeader() {
@@ -143,6 +142,10 @@ class SessionPage {
 
   renderChart() {
     const slot = this.slots.chart;
+    if (this.isAircraft) {
+      replace(slot, aircraftTraces({session: this.session, observations: this.observations, suggestion: this.pending}));
+      return;
+    }
     if (!this.isAdmets) {
       replace(slot, el('p', {}, `The chart is drawn for ADMETS sessions; this session's model type is ${this.session.model_type}.`));
       return;
@@ -181,8 +184,9 @@ class SessionPage {
 
   renderAsk() {
     const slot = this.slots.ask;
+    if (this.isAircraft) return this.renderAircraftAsk(slot);
     if (!this.isAdmets) {
-      replace(slot, el('p', {}, 'Suggestions over HTTP are served for ADMETS sessions.'));
+      replace(slot, el('p', {}, 'The console asks for ADMETS and aircraft sessions; use the API for this model type.'));
       return;
     }
     const button = el('button', {type: 'button', id: 'ask', disabled: this.session.state !== 'active'},
@@ -197,21 +201,60 @@ class SessionPage {
       pending ? this.provenance(pending) : el('p', {class: 'muted', id: 'no-pending'}, 'No pending suggestion.'));
   }
 
-  async ask(button) {
+  // `body`: the ask's JSON (the aircraft's carries the current state); `form`: where a field
+  // error goes (null: shown as the ask's error).
+  async ask(button, body, form = null) {
     button.disabled = true;
     this.askError = null;
+    if (form) clearErrors(form);
     try {
-      const s = await request('POST', `${sessionPath(this.id)}/suggestions`);
+      const s = await request('POST', `${sessionPath(this.id)}/suggestions`, body ? {json: body} : {});
       await this.refresh();
       this.renderRecordForm();
-      announce(`Suggested amplitude ${fmtAmp(s.setting.amplitude)} volts`);
+      announce(s.setting.amplitude !== undefined ? `Suggested amplitude ${fmtAmp(s.setting.amplitude)} volts`
+                                                 : `Suggested ${s.setting.steps.length} control steps`);
     } catch (e) {
-      this.askError = e;
-      this.renderAsk();
+      if (form && e.field && e.field.startsWith('state')) {
+        showError(form, e);
+      } else {
+        this.askError = e;
+        this.renderAsk();
+      }
       announce(e.message);
     } finally {
       button.disabled = false;
     }
+  }
+
+  renderAircraftAsk(slot) {
+    const type = this.modelType;
+    const members = (type && type.ask_state && type.ask_state.members) || [];
+    const state = lastState(this.observations);
+    const fields = stateFields(members, state);
+    const button = el('button', {type: 'submit', id: 'ask', disabled: this.session.state !== 'active'},
+                      'Ask for the next control steps');
+    const form = el('form', {id: 'ask-form', class: 'state-form', novalidate: true, 'aria-labelledby': 'ask-title'},
+      el('p', {class: 'hint'}, 'The aircraft\'s current state (the plant\'s observation; every member is required). ' +
+        (state ? 'Prefilled with the last state told.' : 'Nothing told yet: enter it.') +
+        ' The server learns the dynamics from every told transition and proposes the next held actions.'),
+      el('details', {open: !state},
+        el('summary', {}, 'Current state'),
+        el('div', {class: 'grid'}, fields.map(x => x.f.wrap))),
+      button);
+    form.addEventListener('submit', ev => {
+      ev.preventDefault();
+      const body = {state: {}};
+      for (const {k, f} of fields) {
+        const v = readValue(f.control, 'number');
+        if (v !== undefined) body.state[k] = v;
+      }
+      this.ask(button, body, form);
+    });
+    const pending = this.pending;
+    replace(slot, form,
+      this.askError ? this.noSafeSetting(this.askError) : null,
+      pending ? aircraftSuggestion(pending, this.session)
+              : el('p', {class: 'muted', id: 'no-pending'}, 'No pending suggestion.'));
   }
 
   noSafeSetting(e) {
@@ -219,10 +262,10 @@ class SessionPage {
       return el('p', {class: 'error', role: 'alert'}, `${e.message} (${e.code})`);
     }
     const reason = e.details && e.details.reason;
+    const words = noSafeReasonWords(reason);
     return el('div', {class: 'error no-safe', role: 'alert', id: 'no-safe-setting'},
       el('p', {}, el('strong', {}, 'No safe setting. '), 'Nothing is offered instead (the service fails closed).'),
-      el('p', {}, 'Reason: ', el('code', {}, reason || 'unspecified'),
-         NO_SAFE_REASON[reason] ? ` — ${NO_SAFE_REASON[reason]}.` : ''),
+      el('p', {}, 'Reason: ', el('code', {}, reason || 'unspecified'), words ? ` — ${words}.` : ''),
       el('p', {}, e.message));
   }
 
@@ -249,9 +292,9 @@ class SessionPage {
       words.push(`Certified: the chance constraint holds at ${fmtAmp(amp)} V${lowerEdge} — the band's lower edge is at or above the threshold.`);
     }
     if (pv.binding_constraint) {
-      words.push(`Binding constraint: ${BINDING[pv.binding_constraint] || pv.binding_constraint}.`);
+      words.push(`Binding constraint: ${bindingWords(pv.binding_constraint)} (${pv.binding_constraint}).`);
     }
-    const policy = POLICY_WORDS[pv.policy] || pv.policy;
+    const policy = pv.policy ? policyWords(pv.policy) : '';
     if (pv.milp) {
       words.push(`Policy ${policy}: solver ${pv.milp.solver_status} in ${fmtNumber(1000 * pv.milp.solver_seconds, 1)} ms, ` +
                  `${pv.milp.nodes} nodes, gap ${pv.milp.mip_gap.toExponential(1)}.`);
@@ -273,12 +316,13 @@ class SessionPage {
 
   renderRecordForm() {
     const slot = this.slots.record;
-    if (!this.isAdmets) {
-      replace(slot, el('p', {}, 'Record observations of this model type through the API.'));
-      return;
-    }
     if (this.session.state !== 'active') {
       replace(slot, el('p', {class: 'muted'}, 'An archived session takes no new observations.'));
+      return;
+    }
+    if (this.isAircraft) return this.renderAircraftRecord(slot);
+    if (!this.isAdmets) {
+      replace(slot, el('p', {}, 'Record observations of this model type through the API.'));
       return;
     }
     const pending = this.pending;
@@ -334,29 +378,105 @@ class SessionPage {
     replace(slot, form);
   }
 
+  // The aircraft's tell: the held actions applied (prefilled with the pending suggestion's) and
+  // the states flown, x_t and one after each step, as JSON from the flight computer.
+  renderAircraftRecord(slot) {
+    const pending = this.pending;
+    const horizon = this.session.space.horizon;
+    const key = idempotencyKey();
+    const steps = stepFields(horizon, pending ? pending.setting.steps : null);
+    const states = field({label: `States flown (JSON: ${horizon + 1} states, x_t and one after each step)`,
+                          name: 'states', field: 'outcome.states', type: 'textarea', rows: 5,
+                          hint: 'A JSON array of objects with every member of the ask\'s state; none for failed and aborted.'});
+    const status = field({label: 'Status', name: 'status', field: 'status', options: STATUSES, value: 'completed'});
+    const answers = pending
+      ? el('label', {class: 'check'},
+           el('input', {type: 'checkbox', name: 'answers', checked: true, 'data-field': 'suggestion_id', id: uid('answers')}),
+           ` These are the steps of suggestion ${pending.id}`)
+      : null;
+    const answersBox = answers ? answers.querySelector('input') : null;
+    const syncStatus = () => {
+      const noData = status.control.value === 'failed' || status.control.value === 'aborted';
+      states.control.disabled = noData;
+    };
+    status.control.addEventListener('change', syncStatus);
+    const submit = el('button', {type: 'submit', id: 'record'}, 'Record outcome');
+    const form = el('form', {id: 'record-form', class: 'steps-form', novalidate: true, 'aria-labelledby': 'record-title',
+                             dataset: {idempotencyKey: key}},
+      el('fieldset', {}, el('legend', {}, 'Held actions applied'), el('div', {class: 'grid'}, steps.map(x => x.f.wrap))),
+      states.wrap, status.wrap, answers,
+      el('p', {class: 'hint'}, 'This form carries its own Idempotency-Key: sending it twice records once.'),
+      submit);
+    form.addEventListener('submit', async ev => {
+      ev.preventDefault();
+      if (submit.disabled) return;
+      clearErrors(form);
+      const body = {setting: {steps: Array.from({length: horizon}, () => ({}))}, status: status.control.value};
+      for (const {s, k, f} of steps) {
+        const v = readValue(f.control, 'number');
+        if (v !== undefined) body.setting.steps[s][k] = v;
+      }
+      if (!states.control.disabled) {
+        const raw = states.control.value.trim();
+        if (!raw) {
+          body.outcome = null;
+        } else {
+          try {
+            body.outcome = {states: JSON.parse(raw)};
+          } catch (e) {
+            showError(form, {field: 'outcome.states', message: `not JSON: ${e.message}`, code: 'invalid_json'});
+            return;
+          }
+        }
+      }
+      if (answersBox && answersBox.checked) body.suggestion_id = pending.id;
+      submit.disabled = true;
+      try {
+        const obs = await request('POST', `${sessionPath(this.id)}/observations`,
+                                  {json: body, headers: {'Idempotency-Key': key}});
+        announce(`Recorded observation ${obs.seq}: ${obs.status}`);
+        await this.refresh();
+        this.renderRecordForm();
+        this.renderLimitsForm();
+      } catch (e) {
+        showError(form, e);
+        submit.disabled = false;
+      }
+    });
+    syncStatus();
+    replace(slot, form);
+  }
+
   renderObservations() {
-    const rows = this.observations.map(o => [String(o.seq),
-      o.setting && o.setting.amplitude !== undefined ? fmtAmp(o.setting.amplitude) : JSON.stringify(o.setting),
-      o.outcome ? (o.outcome.ds !== undefined ? fmtNumber(o.outcome.ds) : JSON.stringify(o.outcome)) : '—',
+    const rows = this.observations.map(o => [String(o.seq), settingText(o.setting),
+      o.outcome ? (o.outcome.ds !== undefined ? fmtNumber(o.outcome.ds)
+                   : Array.isArray(o.outcome.states) ? `${o.outcome.states.length} states` : JSON.stringify(o.outcome)) : '—',
       el('span', {class: `status status-${o.status}`}, o.status), o.suggestion_id ?? '—', fmtTime(o.created_at)]);
     replace(this.slots.observations, rows.length
       ? table({caption: `${rows.length} observations, oldest first`, className: 'observations-table',
-               columns: ['#', 'Amplitude (V)', 'DS', 'Status', 'Suggestion', 'Recorded'], rows, numeric: [0, 1, 2]})
-      : el('p', {class: 'muted'}, 'No observations yet. Record the safe seeds first (by default 0, 0.5 and 1 V).'));
+               columns: ['#', this.isAircraft ? 'Held actions' : 'Amplitude (V)', this.isAircraft ? 'Outcome' : 'DS',
+                         'Status', 'Suggestion', 'Recorded'], rows, numeric: this.isAircraft ? [0] : [0, 1, 2]})
+      : el('p', {class: 'muted'}, this.isAircraft
+          ? 'No observations yet. Tell a few transitions flown (an excitation) before the first ask: the model learns from them.'
+          : 'No observations yet. Record the safe seeds first (by default 0, 0.5 and 1 V).'));
   }
 
   renderSuggestions() {
     const rows = this.suggestions.slice().reverse().map(s => {
       const pv = s.provenance || {};
-      return [String(s.seq), fmtAmp(s.setting.amplitude), s.state, pv.safety_basis ?? '—',
-        pv.predicted ? fmtPercent(pv.predicted.probability_safe) : '—', pv.binding_constraint ?? '—',
+      return [String(s.seq), settingText(s.setting), s.state, pv.safety_basis ?? '—',
+        pv.predicted && pv.predicted.probability_safe !== undefined ? fmtPercent(pv.predicted.probability_safe)
+          : pv.return_probability !== undefined ? fmtPercent(pv.return_probability) : '—',
+        (pv.binding_constraint ?? pv.binding)
+          ? el('abbr', {title: bindingWords(pv.binding_constraint ?? pv.binding)}, pv.binding_constraint ?? pv.binding) : '—',
         pv.policy ?? '—', fmtTime(s.created_at),
         s.milp_url ? el('button', {type: 'button', class: 'link', on: {click: () => downloadLp(s)},
                                    'aria-label': `Download the MILP of suggestion ${s.seq} as LP`}, 'LP') : '—'];
     });
     replace(this.slots.suggestions, rows.length
       ? table({caption: `${rows.length} suggestions, newest first`, className: 'suggestions-table',
-               columns: ['#', 'Amplitude (V)', 'State', 'Basis', 'P(safe)', 'Binding', 'Policy', 'Asked', 'MILP'],
+               columns: ['#', this.isAircraft ? 'Held actions' : 'Amplitude (V)', 'State', 'Basis',
+                         this.isAircraft ? 'P(return)' : 'P(safe)', 'Binding', 'Policy', 'Asked', 'MILP'],
                rows, numeric: [0, 1, 4]})
       : el('p', {class: 'muted'}, 'No suggestions yet.'));
   }
@@ -454,6 +574,16 @@ class SessionPage {
     replace(slot, el('p', {class: 'hint'}, 'An archived session keeps its data but takes no new observations or limit changes.'),
             start, ' ', confirm, ' ', cancel, error);
   }
+}
+
+// A setting in a table cell: an amplitude in V, a sequence of held actions by its controls.
+function settingText(setting) {
+  if (!setting) return '—';
+  if (setting.amplitude !== undefined) return fmtAmp(setting.amplitude);
+  if (Array.isArray(setting.steps)) {
+    return setting.steps.map((st, i) => `${i + 1}: ` + CONTROLS.map(([k, t]) => `${t.toLowerCase()} ${fmtNumber(st[k], 2)}`).join(', ')).join(' · ');
+  }
+  return JSON.stringify(setting);
 }
 
 // Fetches a suggestion's LP text with the bearer token and saves it as a file.

@@ -1,14 +1,15 @@
 // The sessions list (filter by subject, paginated) and the create form, generated from
-// GET /v1/model-types (each model type's schema, defaults and units).
+// GET /v1/model-types (each model type's schema, defaults, units and policies), for every type
+// the server lists (ADMETS, aircraft).
 import {request} from './api.js';
 import {el, field, replace, table, fmtTime, announce} from './dom.js';
 import {clearErrors, showError, readValue, setPath} from './forms.js';
+import {policyWords} from './labels.js';
 
 const PAGE_SIZE = 20;
-// ADMETS acquisition policies (api/openapi.yaml, SessionCreate.policy).
-const ADMETS_POLICIES = ['meta', 'bao', 'safeopt', 'metabo', 'lal', 'uncertainty', 'diversity', 'random'];
 // Members of a model type's description that are not create-form fields.
-const NOT_FIELDS = new Set(['name', 'description', 'outcome', 'setting', 'safe_seed_settings']);
+const NOT_FIELDS = new Set(['name', 'description', 'outcome', 'setting', 'safe_seed_settings', 'ask_state',
+                            'policies', 'default_policy']);
 
 export function renderSessions(main, {subject}) {
   const listSlot = el('div', {'aria-live': 'polite'});
@@ -130,7 +131,7 @@ async function renderCreateForm(slot, subject) {
     controls = [];
     const fixed = [
       {path: 'subject_id', label: 'Subject id', required: true, value: subject,
-       hint: 'The patient or animal (1 to 128 characters).'},
+       hint: 'The patient, animal or airframe (1 to 128 characters).'},
       {path: 'name', label: 'Session name', hint: 'Optional, unique per user: creating the same name again returns that session.'},
     ];
     const groups = new Map();
@@ -147,17 +148,25 @@ async function renderCreateForm(slot, subject) {
     for (const leaf of schemaLeaves(type || {})) {
       const kind = kindOf(leaf.schema);
       const def = leaf.schema.default;
-      const w = field({label: humanize(leaf.path) + (leaf.unit ? ` (${leaf.unit})` : ''),
-                       name: leaf.path, field: leaf.path, hint: hintFor(leaf.schema),
-                       inputmode: kind === 'number' ? 'decimal' : kind === 'integer' ? 'numeric' : undefined,
-                       placeholder: def === undefined ? '' : Array.isArray(def) ? def.join(', ') : String(def)});
+      const label = humanize(leaf.path) + (leaf.unit ? ` (${leaf.unit})` : '');
+      // A member with an enum is a choice (its default preselected; '' sends nothing).
+      const w = Array.isArray(leaf.schema.enum)
+        ? field({label, name: leaf.path, field: leaf.path, hint: hintFor(leaf.schema), value: '',
+                 options: [{value: '', label: def === undefined ? '(default)' : `(default: ${def})`},
+                           ...leaf.schema.enum.map(v => ({value: v}))]})
+        : field({label, name: leaf.path, field: leaf.path, hint: hintFor(leaf.schema),
+                 inputmode: kind === 'number' ? 'decimal' : kind === 'integer' ? 'numeric' : undefined,
+                 placeholder: def === undefined ? '' : Array.isArray(def) ? def.join(', ') : String(def)});
       controls.push({path: leaf.path, kind, control: w.control});
       add(leaf.path.includes('.') ? leaf.path.split('.')[0] : '', w.wrap);
     }
-    if (type && type.name === 'admets' && !controls.some(c => c.path === 'policy')) {
+    const policies = type && Array.isArray(type.policies) ? type.policies : [];
+    if (policies.length && !controls.some(c => c.path === 'policy')) {
+      // The type's policies as the API lists them (GET /v1/model-types), its default first chosen.
       const w = field({label: 'Policy', name: 'policy', field: 'policy',
-                       options: ADMETS_POLICIES.map(p => ({value: p})), value: 'meta',
-                       hint: 'meta: the MILP over the meta-learned Q-network; the others are baselines.'});
+                       options: policies.map(p => ({value: p, label: policyWords(p)})),
+                       value: type.default_policy || policies[0],
+                       hint: `The rule that chooses each suggestion; default ${type.default_policy || policies[0]}.`});
       controls.push({path: 'policy', kind: 'string', control: w.control});
       add('', w.wrap);
     }
