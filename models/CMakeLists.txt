@@ -8,7 +8,8 @@ target_link_libraries(safetune_models
 
 target_sources(safetune_models PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/advisor.cc
-  ${CMAKE_CURRENT_SOURCE_DIR}/model_type.cc)
+  ${CMAKE_CURRENT_SOURCE_DIR}/model_type.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/sha256.cc)
 
 foreach(area admets aircraft)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/CMakeLists.txt)

@@ -4,31 +4,14 @@
 #include <fstream>
 #include <iterator>
 
-#include <openssl/evp.h>
-
 #include "engine/policy/meta_policy.h"
 #include "models/admets/admets_training.h"
 #include "models/admets/metabo_prior.h"
+#include "models/sha256.h"
 
 namespace safetune::admets {
 
 namespace {
-
-// Lower-case hex SHA-256 of `bytes`; empty when OpenSSL fails.
-std::string Sha256Hex(const std::string& bytes) {
-  unsigned char digest[EVP_MAX_MD_SIZE];
-  unsigned int length = 0;
-  if (EVP_Digest(bytes.data(), bytes.size(), digest, &length, EVP_sha256(), nullptr) != 1) {
-    return "";
-  }
-  static const char* kHex = "0123456789abcdef";
-  std::string out;
-  for (unsigned int i = 0; i < length; ++i) {
-    out += kHex[digest[i] >> 4];
-    out += kHex[digest[i] & 15];
-  }
-  return out;
-}
 
 // Reads acquisition.json when present into *artifacts; false (and *why) when malformed.
 bool LoadAcquisition(const std::filesystem::path& directory, AdmetsArtifacts* artifacts,

@@ -2,8 +2,12 @@
 
 #include <chrono>
 #include <cmath>
+#include <fstream>
+#include <iterator>
 
 #include "engine/eval/metrics.h"
+#include "models/aircraft/aircraft_training.h"
+#include "models/sha256.h"
 
 namespace safetune::aircraft {
 
@@ -95,6 +99,40 @@ json MilpJson(const Decision& d) {
 
 }  // namespace
 
+std::optional<AircraftMetaArtifact> LoadAircraftMetaArtifact(const std::filesystem::path& directory,
+                                                             std::string* why) {
+  const std::filesystem::path file = directory / kAircraftMetaFile;
+  auto fail = [&](const std::string& msg) -> std::optional<AircraftMetaArtifact> {
+    if (why) *why = file.string() + ": " + msg;
+    return std::nullopt;
+  };
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(file, ec)) {
+    return fail(std::filesystem::exists(file, ec) ? "not a regular file" : "does not exist");
+  }
+  std::ifstream in(file, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (!in.good() && !in.eof()) return fail("cannot be read");
+  const nlohmann::json doc = nlohmann::json::parse(bytes, nullptr, /*allow_exceptions=*/false);
+  if (doc.is_discarded()) return fail("not valid JSON");
+  std::string inner;
+  std::optional<AircraftArtifact> artifact = AircraftArtifactFromJson(doc, &inner);
+  if (!artifact) return fail(inner);
+  AircraftMetaArtifact meta;
+  meta.sha256 = Sha256Hex(bytes);
+  if (meta.sha256.empty()) return fail("SHA-256 failed");
+  meta.horizon = artifact->network.architecture().query_size / LearningFrame::kControlSize;
+  meta.metadata = std::move(artifact->metadata);
+  meta.network =
+      std::make_shared<const acquisition::AcquisitionNetwork>(std::move(artifact->network));
+  return meta;
+}
+
+AircraftAdvisor::AircraftAdvisor(std::optional<AircraftMetaArtifact> meta, std::string meta_error)
+    : meta_(std::move(meta)) {
+  if (!meta_ && !meta_error.empty()) meta_error_ = std::move(meta_error);
+}
+
 std::vector<std::string> AircraftAdvisor::PolicyNames() const {
   return AircraftModelType().PolicyNames();
 }
@@ -112,9 +150,10 @@ PolicyCheck AircraftAdvisor::CheckPolicy(const std::string& name, double lambda)
     c.field = "policy";
     return c;
   }
-  if (p == AircraftPolicy::kMeta) {
+  if (p == AircraftPolicy::kMeta && !meta_) {
     c.status = PolicyCheck::Status::kUnavailable;
-    c.message = "policy 'meta' needs a trained aircraft acquisition network; none is loaded";
+    c.message = "policy 'meta' needs the trained aircraft acquisition network (" + meta_error_ +
+                "; use uncertainty, passive, diversity or random)";
     c.field = "policy";
     return c;
   }
@@ -158,15 +197,25 @@ Advice AircraftAdvisor::Suggest(const SessionSnapshot& s) const {
     return Failure(Advice::Status::kInvalidInput, "policy_failure",
                    "unknown aircraft policy '" + s.policy + "'");
   }
-  if (policy == AircraftPolicy::kMeta) {
+  if (policy == AircraftPolicy::kMeta && !meta_) {
     return Failure(Advice::Status::kPolicyUnavailable, "policy_unavailable",
-                   "policy 'meta' cannot run on this server: no trained aircraft acquisition "
-                   "network is loaded (use uncertainty, passive, diversity or random)");
+                   "policy 'meta' cannot run on this server: it needs the trained aircraft "
+                   "acquisition network (" + meta_error_ +
+                   "; use uncertainty, passive, diversity or random)");
   }
   if (!s.state.is_object()) {
     return Failure(Advice::Status::kInvalidInput, "policy_failure", "the ask carries no state");
   }
   const AircraftConfig config = AircraftModelType::ConfigOf(s.config);
+  if (policy == AircraftPolicy::kMeta && config.horizon != meta_->horizon) {
+    return Failure(Advice::Status::kPolicyUnavailable, "policy_unavailable",
+                   "policy 'meta': the loaded acquisition network (" +
+                       std::string(kAircraftMetaFile) + ", sha256 " + meta_->sha256.substr(0, 12) +
+                       ") was trained for horizon " + std::to_string(meta_->horizon) +
+                       " and this session's space.horizon is " + std::to_string(config.horizon) +
+                       " (use a baseline, or a network trained for that horizon)");
+  }
+  const bool uses_meta = policy == AircraftPolicy::kMeta;
   std::string why;
   const std::shared_ptr<const LearningFrame> frame = AircraftModelType::FrameFor(config, &why);
   if (frame == nullptr) {
@@ -184,7 +233,8 @@ Advice AircraftAdvisor::Suggest(const SessionSnapshot& s) const {
   opt.lambda1 = config.lambda;
   opt.max_rate = config.max_rate;
   opt.seed = SeedFor(s);
-  const Decision d = Decide(*frame, log, x_t, u_prev, opt, /*meta=*/nullptr, solver_);
+  const Decision d =
+      Decide(*frame, log, x_t, u_prev, opt, uses_meta ? meta_->network.get() : nullptr, solver_);
   const double total_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
 
@@ -207,10 +257,12 @@ Advice AircraftAdvisor::Suggest(const SessionSnapshot& s) const {
       {"u_prev", VectorJson(u_prev)},
       {"l1_distance", Finite(frame->L1Distance(x_t))},
       {"fit", FitJson(d.fit)},
-      {"artifact", nullptr},
+      {"artifact", uses_meta ? json{{"file", std::string(kAircraftMetaFile)}, {"sha256", meta_->sha256}}
+                             : json(nullptr)},
       {"timing_ms",
        {{"fit", 1e3 * d.timings.refit_s},
         {"decide", 1e3 * d.timings.decision_s()},
+        {"encode", 1e3 * d.timings.encode_s},
         {"total", total_ms}}},
   };
   if (a.status == Advice::Status::kNoSafeSetting) {

@@ -512,12 +512,20 @@ std::string AircraftModelType::DefaultPolicy() const {
 ModelType::AdvisorLoad AircraftModelType::LoadAdvisor(
     const std::filesystem::path& artifacts_dir) const {
   AdvisorLoad load;
-  load.warning = true;
-  load.log_message =
-      "aircraft: baselines only; policy 'meta' is unavailable (no trained aircraft acquisition "
-      "network is loaded)";
-  load.log_fields = {{"models", artifacts_dir.string()}};
-  load.advisor = std::make_unique<AircraftAdvisor>();
+  std::string why;
+  std::optional<AircraftMetaArtifact> meta = LoadAircraftMetaArtifact(artifacts_dir, &why);
+  if (meta) {
+    load.log_message = "aircraft models loaded";
+    load.log_fields = {{"models", artifacts_dir.string()},
+                       {"acquisition_sha256", meta->sha256},
+                       {"meta_horizon", meta->horizon}};
+  } else {
+    load.warning = true;
+    load.log_message =
+        "aircraft: policy 'meta' is unavailable (the baselines are served): " + why;
+    load.log_fields = {{"models", artifacts_dir.string()}, {"error", why}};
+  }
+  load.advisor = std::make_unique<AircraftAdvisor>(std::move(meta), why);
   return load;
 }
 

@@ -74,8 +74,11 @@ class AircraftModelType final : public ModelType {
                         FieldError* error) const override;
   std::vector<std::string> PolicyNames() const override;
   std::string DefaultPolicy() const override;
-  // An AircraftAdvisor, always (the baselines need no artifact; meta needs a trained network,
-  // which this build does not load).
+  // An AircraftAdvisor, always (the baselines need no artifact), with meta over
+  // `artifacts_dir`/acquisition.json when that file is a valid aircraft acquisition network
+  // (LoadAircraftMetaArtifact); otherwise a warning naming the file and its fault, and meta
+  // answers 503 policy_unavailable saying so. DefaultPolicy() is `uncertainty` either way
+  // (aircraft_advisor.h says why).
   AdvisorLoad LoadAdvisor(const std::filesystem::path& artifacts_dir) const override;
 
   // The typed view of a validated configuration. Throws nlohmann::json::exception when it is not

@@ -1,5 +1,6 @@
 safetune_add_gtest(models_aircraft_test
   SOURCES
+    aircraft_advisor_test.cc
     aircraft_bench_test.cc
     aircraft_decision_test.cc
     aircraft_training_test.cc
