@@ -868,7 +868,9 @@ paths:
             `models_unavailable`: the server has no trained models of the session's model type
             (the message names it);
             `policy_unavailable` (`field`: `policy`): the session's policy needs an artifact the
-            server did not load (e.g. `meta` without `acquisition.json` under `--models`);
+            server did not load (e.g. `meta` without a valid `acquisition.json` under
+            `--models`; the message names the file and its fault), or the loaded network does
+            not fit the session (aircraft `meta` with a `space.horizon` other than the network's);
             `solver_failure`: the MILP solver failed or its answer did not verify (fail closed);
             `unavailable`: pool full or database busy (`Retry-After`);
             `storage_unavailable`: the storage cannot take the write (see the Unavailable
@@ -2075,7 +2077,8 @@ components:
         `predicted.mean` / `band`: the linearized prediction of x_{t+T} (deviation from the
         reference trim) and its spread bound per sphere dimension. `q` / `q_bar`: the MILP's Q
         and Q̄ (null when no MILP was solved); `milp`: its stats; `fit`: the ensemble refit;
-        `artifact`: the acquisition network's (null: the baselines need none).
+        `artifact`: the trained network meta decided with, `{"file": "acquisition.json",
+        "sha256": ...}` (the SHA-256 of the file's bytes; null for the baselines, which read none).
       required: [policy, seed, lambda1, epsilon, horizon, hold_seconds, max_rate,
                  observation_count, transitions, state, u_prev, fit, artifact, timing_ms]
       properties:
@@ -2107,7 +2110,11 @@ components:
         binding: {type: string}
         time_limited: {type: boolean}
         fit: {type: object}
-        artifact: {type: [object, 'null']}
+        artifact:
+          type: [object, 'null']
+          properties:
+            file: {type: string, examples: [acquisition.json]}
+            sha256: {type: string, pattern: '^[0-9a-f]{64}$'}
         timing_ms: {type: object}
 
     AdmetsProvenance:

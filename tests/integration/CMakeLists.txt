@@ -39,6 +39,14 @@ foreach(name IN LISTS safetune_integration_tests)
     LABELS integration)
 endforeach()
 
+# aircraft.sh again with the shipped trained network flying (POLICY=meta): meta over HTTP,
+# its artifact hash in the provenance, the restart reproducing its suggestion.
+add_test(NAME integration_aircraft_meta
+         COMMAND env POLICY=meta bash ${CMAKE_CURRENT_SOURCE_DIR}/aircraft.sh $<TARGET_FILE:safetune>)
+set_tests_properties(integration_aircraft_meta PROPERTIES
+  TIMEOUT 240 SKIP_RETURN_CODE 77 LABELS integration
+  ENVIRONMENT "SAFETUNE_SHARED_DIR_DEFAULT=${SAFETUNE_SHARED_DIR}")
+
 # api/openapi.yaml as an OpenAPI linter sees it (the router contract test checks only the
 # routes): strict YAML, and only known keywords in every Schema Object. python3-yaml.
 add_test(NAME openapi_lint

@@ -11,11 +11,19 @@
 #   - tells are idempotent (Idempotency-Key: the same observation, nothing new);
 #   - kill -9 in the middle loses nothing, and after the restart the same history and state give
 #     the same suggestion (a lease of 1 s runs out, the next ask recomputes it);
-#   - meta is refused clearly (503 policy_unavailable naming the missing network).
+#   - POLICY=meta (ctest integration_aircraft_meta): the flight is flown by the shipped trained
+#     network (models/aircraft/acquisition.json), every suggestion's provenance names that file's
+#     SHA-256, and the restart reproduces meta's suggestion too;
+#   - the default run (uncertainty) ends by restarting the server over a models directory whose
+#     aircraft network is corrupt: the log warns naming the file, meta is refused (503
+#     policy_unavailable naming it), the baselines are still served.
 # DECISIONS (default 30) decisions of T = 2 held actions of 0.2 s.
 source "$(dirname "$0")/lib.sh" "$1"
 
 DECISIONS="${DECISIONS:-30}"
+POLICY="${POLICY:-uncertainty}"
+SHIPPED_NETWORK="$(cd "$(dirname "$0")/../.." && pwd)/models/aircraft/acquisition.json"
+NETWORK_SHA="$(sha256sum "$SHIPPED_NETWORK" | cut -d' ' -f1)"
 DAMAGE='{"wing_tip": {"fraction": 0.05}}'
 start_server --quiet
 
@@ -26,13 +34,19 @@ TRIM_A="$(jq .aileron_deg "$WORK/trim.json")"
 TRIM_R="$(jq .rudder_deg "$WORK/trim.json")"
 TRIM_T="$(jq .throttle_pct "$WORK/trim.json")"
 
-req POST /v1/sessions '{"model_type": "aircraft", "subject_id": "gtm-wingtip-5", "seed": 7}'
+if [[ "$POLICY" == uncertainty ]]; then  # the default (also with the network loaded)
+  req POST /v1/sessions '{"model_type": "aircraft", "subject_id": "gtm-wingtip-5", "seed": 7}'
+else
+  req POST /v1/sessions "{\"model_type\": \"aircraft\", \"subject_id\": \"gtm-wingtip-5\", \"seed\": 7, \"policy\": \"$POLICY\"}"
+fi
 expect_status 201
 SID="$(jq -r .id "$BODY")"
 expect_json '.space.horizon' 2
 expect_json '.space.plant' '"gtm_t2"'
 expect_json '.safety.max_rate' 0.5
-expect_json '.policy' '"uncertainty"'
+expect_json '.policy' "\"$POLICY\""
+grep '"msg":"aircraft models loaded"' "$SERVER_ERR" | grep -q "$NETWORK_SHA" ||
+  fail "the server did not log loading the shipped aircraft network: $(grep -i aircraft "$SERVER_ERR")"
 HR_E=19 HR_A=20 HR_R=30 HR_T=32 MAX_RATE=0.5
 
 # A bad configuration names its field and creates nothing.
@@ -135,13 +149,13 @@ req POST "/v1/sessions/$SID/observations" "$(jq -c '.outcome.states[2] |= del(.q
 expect_error 400 missing_field 'outcome.states[2].q_deg_s'
 expect_eq "$(count_rows)" "$before" "a refused request wrote nothing"
 
-# meta is refused clearly: no trained network is loaded.
-req POST /v1/sessions '{"model_type": "aircraft", "subject_id": "gtm-meta", "policy": "meta"}'
+# A meta session of another horizon is told the network's (T = 2), and nothing is stored.
+req POST /v1/sessions '{"model_type": "aircraft", "subject_id": "gtm-meta-t3", "policy": "meta", "space": {"horizon": 3}}'
 expect_status 201
-MSID="$(jq -r .id "$BODY")"
-req POST "/v1/sessions/$MSID/suggestions" "{\"state\": $STATE}"
+req POST "/v1/sessions/$(jq -r .id "$BODY")/suggestions" "{\"state\": $STATE}"
 expect_error 503 policy_unavailable policy
-jbody '.error.message' | grep -q "acquisition network" || fail "meta's refusal does not say why"
+jbody '.error.message' | grep -q "trained for horizon 2" || fail "meta's refusal does not say why: $(jbody .error.message)"
+expect_eq "$(count_rows)" "$before" "a refused meta ask wrote nothing"
 
 # The flight: ask with the current state, check the limits, apply, tell (naming the suggestion).
 U_PREV='[0, 0, 0, 0]'
@@ -169,6 +183,7 @@ for ((d = 0; d < DECISIONS; d++)); do
     req POST "/v1/sessions/$SID/suggestions" "{\"state\": $STATE, \"lease_seconds\": 1}"
     expect_status 201
     first_setting="$(jq -c .setting "$BODY")"
+    first_time_limited="$(jq .provenance.time_limited "$BODY")"
     stored_before="$(count_rows)"
     kill_server
     start_server --quiet
@@ -188,7 +203,20 @@ for ((d = 0; d < DECISIONS; d++)); do
   fi
   expect_status 201
   if ((d == DECISIONS / 2)); then
-    expect_eq "$(jq -c .setting "$BODY")" "$first_setting" "the suggestion recomputed after kill -9"
+    if [[ "$first_time_limited" == true || "$(jq .provenance.time_limited "$BODY")" == true ]]; then
+      # The MILP's 1 s limit stopped one of the two: its incumbent depends on the machine's load.
+      echo "note: the MILP hit its time limit around the restart; the recomputed suggestion is not compared"
+    else
+      expect_eq "$(jq -c .setting "$BODY")" "$first_setting" "the suggestion recomputed after kill -9"
+    fi
+  fi
+  expect_json '.provenance.policy' "\"$POLICY\""
+  if [[ "$POLICY" == meta ]]; then
+    expect_json '.provenance.artifact.sha256' "\"$NETWORK_SHA\""
+    jq -e '.provenance.q != null and .provenance.milp != null' "$BODY" >/dev/null ||
+      fail "a meta suggestion without its Q or MILP: $(jq -c .provenance "$BODY" | head -c 600)"
+  else
+    expect_json '.provenance.artifact' null
   fi
   check_limits
   jq -e '.provenance | (.return_probability >= 0.95 - 1e-9) and (.predicted.mean | length == 9)
@@ -216,5 +244,30 @@ expect_status 200
 consumed="$(jbody '[.items[] | select(.state == "consumed")] | length')"
 expect_eq "$consumed" "$suggested" "every applied suggestion consumed"
 sort -n "$WORK/ask_ms" | awk '{ a[NR] = $1 } END { printf "aircraft asks: %d, p50 %d ms, max %d ms\n", NR, a[int((NR + 1) / 2)], a[NR] }'
-echo "decisions $DECISIONS: $suggested suggested, $no_safe no_safe_setting, $returned back in the plant sphere"
+echo "decisions $DECISIONS ($POLICY): $suggested suggested, $no_safe no_safe_setting, $returned back in the plant sphere"
+
+if [[ "$POLICY" == uncertainty ]]; then
+  # A corrupt network: the server starts, warns naming the file, refuses meta naming it, and
+  # still serves the baselines.
+  req POST /v1/sessions '{"model_type": "aircraft", "subject_id": "gtm-meta", "policy": "meta"}'
+  expect_status 201
+  MSID="$(jq -r .id "$BODY")"
+  mkdir -p "$WORK/models/aircraft"
+  head -c 1000 "$SHIPPED_NETWORK" >"$WORK/models/aircraft/acquisition.json"
+  kill_server
+  start_server --quiet --models "$WORK/models"
+  grep '"level":"warn"' "$SERVER_ERR" | grep "policy 'meta' is unavailable" |
+    grep -q "$WORK/models/aircraft/acquisition.json: not valid JSON" ||
+    fail "no warning naming the corrupt network: $(grep -i aircraft "$SERVER_ERR")"
+  STATE="$(current_state)"
+  rows="$(count_rows)"
+  req POST "/v1/sessions/$MSID/suggestions" "{\"state\": $STATE}"
+  expect_error 503 policy_unavailable policy
+  jbody '.error.message' | grep -q "$WORK/models/aircraft/acquisition.json: not valid JSON" ||
+    fail "meta's refusal does not name the file: $(jbody .error.message)"
+  expect_eq "$(count_rows)" "$rows" "a refused meta ask wrote nothing"
+  req POST "/v1/sessions/$SID/suggestions" "{\"state\": $STATE}"
+  [[ "$STATUS" == 201 || "$STATUS" == 409 ]] ||
+    fail "the baseline session is not served beside a corrupt network: $STATUS $(head -c 300 "$BODY")"
+fi
 finish
