@@ -1,6 +1,7 @@
 // The aircraft model type through the one API (issue 13 item 4), driven through Api::Handle:
 // its documents are the type's, validation names the field and writes nothing, the ask's state
-// is the type's business (ADMETS refuses one exactly as before), and meta is refused clearly.
+// is the type's business (ADMETS refuses one exactly as before), and meta is refused clearly
+// by an advisor without a network (the shipped network: tests/unit/models/aircraft).
 // The flight itself (transitions, suggestions, restart) is tests/integration/aircraft.sh.
 #include <memory>
 #include <string>
@@ -170,7 +171,7 @@ TEST_F(AircraftApiTest, AsksAndTellsNameTheFieldAtFaultAndWriteNothing) {
   EXPECT_EQ(Rows(), 1);
 }
 
-TEST_F(AircraftApiTest, MetaIsRefusedClearlyUntilANetworkShips) {
+TEST_F(AircraftApiTest, MetaIsRefusedClearlyWithoutANetwork) {
   const std::string s = Create(R"(, "policy": "meta")");
   const ApiResponse r = Call("POST", "/v1/sessions/" + s + "/suggestions",
                              json{{"state", TrimState()}}.dump());
