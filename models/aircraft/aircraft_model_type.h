@@ -78,8 +78,11 @@ class AircraftModelType final : public ModelType {
   //  "trim_controls", "control_box": {"lower", "upper"} (ControlNames), "hold_seconds"};
   // null when the reference cannot be trimmed.
   nlohmann::json Derived(const SessionConfig& config) const override;
-  // An AircraftAdvisor, always (the baselines need no artifact; meta needs a trained network,
-  // which this build does not load).
+  // An AircraftAdvisor, always (the baselines need no artifact), with meta over
+  // `artifacts_dir`/acquisition.json when that file is a valid aircraft acquisition network
+  // (LoadAircraftMetaArtifact); otherwise a warning naming the file and its fault, and meta
+  // answers 503 policy_unavailable saying so. DefaultPolicy() is `uncertainty` either way
+  // (aircraft_advisor.h says why).
   AdvisorLoad LoadAdvisor(const std::filesystem::path& artifacts_dir) const override;
 
   // The typed view of a validated configuration. Throws nlohmann::json::exception when it is not
