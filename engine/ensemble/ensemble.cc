@@ -9,7 +9,9 @@
 #include <sstream>
 #include <utility>
 
+#include "engine/common/fail.h"
 #include "engine/common/json_double.h"
+#include "engine/common/mean_and_std.h"
 
 namespace safetune::ensemble {
 
@@ -17,11 +19,6 @@ namespace {
 
 constexpr const char* kFormat = "safetune.ensemble";
 constexpr int kVersion = 1;
-
-bool Fail(std::string* why, const std::string& message) {
-  if (why != nullptr) *why = message;
-  return false;
-}
 
 // SplitMix64 finalizer: decorrelates the per-member streams of nearby seeds.
 std::uint64_t MixSeed(std::uint64_t seed, std::uint64_t member) {
@@ -46,19 +43,6 @@ void ColumnScaling(const Eigen::MatrixXd& data, Eigen::VectorXd* mean, Eigen::Ve
       constant->push_back(static_cast<int>(c));
     }
   }
-}
-
-// Element-wise mean and std (K − 1 denominator) of equally shaped matrices.
-void MeanAndStd(const std::vector<Eigen::MatrixXd>& items, Eigen::MatrixXd* mean,
-                Eigen::MatrixXd* std_dev) {
-  assert(!items.empty());
-  *mean = Eigen::MatrixXd::Zero(items[0].rows(), items[0].cols());
-  for (const Eigen::MatrixXd& m : items) *mean += m;
-  *mean /= static_cast<double>(items.size());
-  Eigen::MatrixXd var = Eigen::MatrixXd::Zero(items[0].rows(), items[0].cols());
-  for (const Eigen::MatrixXd& m : items) var += (m - *mean).array().square().matrix();
-  const double denominator = items.size() > 1 ? static_cast<double>(items.size() - 1) : 1.0;
-  *std_dev = (var / denominator).array().sqrt().matrix();
 }
 
 }  // namespace

@@ -4,34 +4,20 @@
 #include <cmath>
 #include <utility>
 
+#include "engine/common/fail.h"
+#include "engine/common/mean_and_std.h"
+
 namespace safetune::ensemble {
 
 namespace {
 
-bool Fail(std::string* why, const std::string& message) {
-  if (why != nullptr) *why = message;
-  return false;
-}
-
-void Summarize(const std::vector<Eigen::MatrixXd>& items, Eigen::MatrixXd* mean,
-               Eigen::MatrixXd* std_dev) {
-  assert(!items.empty());
-  *mean = Eigen::MatrixXd::Zero(items[0].rows(), items[0].cols());
-  for (const Eigen::MatrixXd& m : items) *mean += m;
-  *mean /= static_cast<double>(items.size());
-  Eigen::MatrixXd var = Eigen::MatrixXd::Zero(items[0].rows(), items[0].cols());
-  for (const Eigen::MatrixXd& m : items) var += (m - *mean).array().square().matrix();
-  const double denominator = items.size() > 1 ? static_cast<double>(items.size() - 1) : 1.0;
-  *std_dev = (var / denominator).array().sqrt().matrix();
-}
-
 void SummarizeAll(LinearizedDynamics* lin) {
-  Summarize(lin->a_members, &lin->a_mean, &lin->a_std);
-  Summarize(lin->b_members, &lin->b_mean, &lin->b_std);
+  MeanAndStd(lin->a_members, &lin->a_mean, &lin->a_std);
+  MeanAndStd(lin->b_members, &lin->b_mean, &lin->b_std);
   std::vector<Eigen::MatrixXd> c(lin->c_members.begin(), lin->c_members.end());
   Eigen::MatrixXd c_mean;
   Eigen::MatrixXd c_std;
-  Summarize(c, &c_mean, &c_std);
+  MeanAndStd(c, &c_mean, &c_std);
   lin->c_mean = c_mean.col(0);
   lin->c_std = c_std.col(0);
 }
@@ -112,7 +98,7 @@ Eigen::VectorXd MemberPredictionStd(const LinearizedDynamics& lin, const Eigen::
   for (std::size_t k = 0; k < lin.a_members.size(); ++k)
     predictions.push_back(lin.a_members[k] * x + lin.b_members[k] * U + lin.c_members[k]);
   Eigen::MatrixXd mean, sd;
-  Summarize(predictions, &mean, &sd);
+  MeanAndStd(predictions, &mean, &sd);
   return sd.col(0);
 }
 

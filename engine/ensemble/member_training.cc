@@ -10,18 +10,10 @@
 #include <ceres/problem.h>
 #include <ceres/solver.h>
 
+#include "engine/common/fail.h"
 #include "engine/nn/adam.h"
 
 namespace safetune::ensemble {
-
-namespace {
-
-bool Fail(std::string* why, const std::string& message) {
-  if (why != nullptr) *why = message;
-  return false;
-}
-
-}  // namespace
 
 MlpOutputResidual::MlpOutputResidual(const std::vector<int>* sizes, const double* z, double y,
                                      double scale, bool linear_skip)

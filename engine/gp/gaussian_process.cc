@@ -14,6 +14,7 @@
 #include <ceres/gradient_problem.h>
 #include <ceres/gradient_problem_solver.h>
 
+#include "engine/common/fail.h"
 #include "engine/common/json_double.h"
 #include "engine/gp/marginal_likelihood.h"
 
@@ -627,11 +628,6 @@ nlohmann::json OptionsToJson(const GaussianProcess::Options& o) {
                      {"growth", o.jitter.growth}}}};
   j["initial"] = o.initial ? ToJson(*o.initial) : nlohmann::json(nullptr);
   return j;
-}
-
-bool Fail(std::string* why, const std::string& msg) {
-  if (why) *why = msg;
-  return false;
 }
 
 std::nullopt_t Bad(std::string* why, const std::string& msg) {

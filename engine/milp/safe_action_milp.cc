@@ -9,6 +9,7 @@
 #include <random>
 #include <set>
 
+#include "engine/common/seconds.h"
 #include "engine/safety/normal.h"
 
 namespace safetune {
@@ -72,10 +73,6 @@ SafeMilpOptions GridMilpDefaults() {
 }
 
 namespace {
-
-double Seconds(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
 
 bool Close(double a, double b, double tol) { return std::abs(a - b) <= tol * (1.0 + std::abs(a)); }
 

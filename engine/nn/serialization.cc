@@ -3,16 +3,12 @@
 #include <cmath>
 #include <limits>
 
+#include "engine/common/fail.h"
 #include "engine/common/json_double.h"
 
 namespace safetune::nn {
 
 namespace {
-
-bool Fail(std::string* why, std::string msg) {
-  if (why) *why = std::move(msg);
-  return false;
-}
 
 std::string Shape(Eigen::Index rows, Eigen::Index cols) {
   return std::to_string(rows) + "x" + std::to_string(cols);
