@@ -23,11 +23,18 @@ set(safetune_integration_tests
   declared_safe
   aircraft)
 
+# Under a sanitizer (the `sanitize`, `asan` and `tsan` presets) the server runs several times slower
+# (docs/testing.md), so each script gets more time.
+set(safetune_integration_timeout 180)
+if(SAFETUNE_SANITIZE OR SAFETUNE_FUZZ OR SAFETUNE_TSAN)
+  set(safetune_integration_timeout 900)
+endif()
+
 foreach(name IN LISTS safetune_integration_tests)
   add_test(NAME integration_${name}
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${name}.sh $<TARGET_FILE:safetune>)
   set_tests_properties(integration_${name} PROPERTIES
-    TIMEOUT 180
+    TIMEOUT ${safetune_integration_timeout}
     # A missing curl / jq / sqlite3 exits 2 with a message, and that is a failure, not a skip:
     # the suite must not pass on a machine that cannot run it. 77 (lib.sh `skip`) is a skip:
     # the shared data is absent (bench_cli), or root is needed (storage_readonly, storage_full:

@@ -35,6 +35,16 @@ _cleanup() {
   for pid in "${ALL_PIDS[@]:-}"; do
     if [[ -n "$pid" ]] && kill -9 "$pid" 2>/dev/null; then wait "$pid" 2>/dev/null || true; fi
   done
+  # A sanitizer report (the `sanitize`/`asan`/`tsan` presets' builds) in any server's stderr fails
+  # the test even when every check passed: the report may come from a thread the checks never saw.
+  local f
+  for f in "$WORK"/server*.err; do
+    if [[ -f "$f" ]] && grep -qE 'ERROR: (Address|Leak)Sanitizer|runtime error:|WARNING: ThreadSanitizer' "$f"; then
+      echo "FAIL: sanitizer report in $f:" >&2
+      grep -m1 -A40 -E 'ERROR: (Address|Leak)Sanitizer|runtime error:|WARNING: ThreadSanitizer' "$f" >&2
+      [[ $rc -eq 0 || $rc -eq 77 ]] && rc=1
+    fi
+  done
   if [[ $rc -ne 0 && $rc -ne 77 ]]; then  # 77 is skip: nothing went wrong
     echo "---- last response: HTTP $STATUS" >&2
     [[ -f "$HEADERS" ]] && tr -d '\r' <"$HEADERS" >&2 || true
