@@ -126,7 +126,11 @@ TEST(ReluEncoding, CutoffTighteningKeepsTheOptimum) {
     const ReluNetwork net = RandomQNetwork(3, {16, 16}, 8, 400 + seed);
     Built plain = Build(net, 1.0, true, false);
     SetQObjective(-1.0, &plain);
-    const MilpResult r0 = cbc.Solve(plain.model, MilpSolver::Options{});
+    // Both solves must reach a proven optimum to be compared: the default 10 s wall limit ran out
+    // under ASan + UBSan on a loaded machine (kTimeLimit), so the limit is no part of this test.
+    MilpSolver::Options proven;
+    proven.time_limit_seconds = 600.0;
+    const MilpResult r0 = cbc.Solve(plain.model, proven);
     ASSERT_EQ(r0.model_status, MilpModelStatus::kOptimal);
     // Incumbent: best of 50 random points.
     double best = -1e300;
@@ -143,7 +147,7 @@ TEST(ReluEncoding, CutoffTighteningKeepsTheOptimum) {
     cut.model.AddRow(obj, -kMilpInfinity, -best + 1e-7 - cut.model.objective_offset(), "cutoff");
     const ReluEncodingSummary t = TightenReluEncodingWithCutoff(net, 2, &cut.model, &cut.enc);
     EXPECT_LE(t.num_unstable, cut.summary.num_unstable);
-    const MilpResult r1 = cbc.Solve(cut.model, MilpSolver::Options{});
+    const MilpResult r1 = cbc.Solve(cut.model, proven);
     ASSERT_EQ(r1.model_status, MilpModelStatus::kOptimal) << r1.BriefReport();
     EXPECT_NEAR(r1.objective, r0.objective, 1e-7) << seed;
     Eigen::VectorXd u(3);
