@@ -594,6 +594,65 @@ paths:
         '503':
           $ref: '#/components/responses/Unavailable'
 
+  /v1/sessions/{id}/audit:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    get:
+      tags: [sessions]
+      operationId: listSessionAudit
+      security: [{bearerAuth: [read]}]
+      summary: The session's audit trail, oldest first.
+      description: |
+        Every audit-log row about the session, in the order written: its creation, limit
+        changes (`session.patch`, with the limits before and after), archive, its observations
+        (`observation.create`) and suggestions (`suggestion.create`), and every successful read
+        of its data (`session.read`, `observations.read`, `suggestions.read`, `suggestion.read`,
+        `suggestion_milp.read`, `posterior.read`, `audit.read`), each with the principal, the
+        time and the request id. Reading the trail is itself audited (`audit.read`), so each
+        read adds a row at the end. The log is append-only; rows never change. No row holds
+        token material (secrets are never stored; token ids appear only in token rows, which
+        are not about a session). Paginated like the other lists (`page_size`, `page_token`);
+        `changes_only=true` leaves the reads out (the rows that changed something remain).
+      parameters:
+        - $ref: '#/components/parameters/RequestId'
+        - name: changes_only
+          in: query
+          required: false
+          description: '`true`: without the reads (actions ending in `.read`). Default `false`.'
+          schema:
+            type: string
+            enum: ['true', 'false']
+        - $ref: '#/components/parameters/PageSize'
+        - $ref: '#/components/parameters/PageToken'
+      responses:
+        '200':
+          description: One page of audit rows (read from one consistent snapshot).
+          headers:
+            X-Request-Id:
+              $ref: '#/components/headers/X-Request-Id'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/AuditList'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '401':
+          $ref: '#/components/responses/Unauthorized'
+        '403':
+          $ref: '#/components/responses/Forbidden'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '429':
+          $ref: '#/components/responses/TooManyRequests'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
   /v1/sessions/{id}/observations:
     parameters:
       - $ref: '#/components/parameters/SessionId'
@@ -868,7 +927,9 @@ paths:
             `models_unavailable`: the server has no trained models of the session's model type
             (the message names it);
             `policy_unavailable` (`field`: `policy`): the session's policy needs an artifact the
-            server did not load (e.g. `meta` without `acquisition.json` under `--models`);
+            server did not load (e.g. `meta` without a valid `acquisition.json` under
+            `--models`; the message names the file and its fault), or the loaded network does
+            not fit the session (aircraft `meta` with a `space.horizon` other than the network's);
             `solver_failure`: the MILP solver failed or its answer did not verify (fail closed);
             `unavailable`: pool full or database busy (`Retry-After`);
             `storage_unavailable`: the storage cannot take the write (see the Unavailable
@@ -1832,7 +1893,7 @@ components:
       type: object
       additionalProperties: false
       required: [id, model_type, subject_id, name, space, safety, lambda, policy, seed, state,
-                 observation_count, created_at, updated_at]
+                 observation_count, derived, created_at, updated_at]
       properties:
         id:
           type: string
@@ -1860,6 +1921,29 @@ components:
         observation_count:
           type: integer
           minimum: 0
+        derived:
+          description: |
+            What the server derives from the configuration for drawing the session; null for
+            `admets`. `aircraft`: `sphere.centre` (the reference trim's observation, wings level,
+            beta 0: the sphere of safety's centre, absolute) and `sphere.radius` per sphere
+            dimension (`tas_fps`, `alpha_deg`, `beta_deg`, `p_deg_s`, `q_deg_s`, `r_deg_s`,
+            `phi_deg`, `theta_deg`, `altitude_ft`; the L1 radii, l1_scale x half-widths),
+            `sphere.alpha_max_deg` (the hard limit), `sphere.norm` (`l1`: a state is inside when
+            the sum over dimensions of |x - centre| / radius is at most 1), `trim_controls` and
+            `control_box` (`lower`, `upper`: trim -/+ the control half-ranges) per control, and
+            `hold_seconds` (one held action). Null when the reference cannot be trimmed.
+          type: [object, 'null']
+          example:
+            sphere:
+              centre: {tas_fps: 136.715, alpha_deg: 4.752, beta_deg: 0, p_deg_s: 0, q_deg_s: 0, r_deg_s: 0, phi_deg: 0, theta_deg: 4.752, altitude_ft: 800}
+              radius: {tas_fps: 82.029, alpha_deg: 15, beta_deg: 15, p_deg_s: 180, q_deg_s: 90, r_deg_s: 90, phi_deg: 90, theta_deg: 30, altitude_ft: 300}
+              alpha_max_deg: 10
+              norm: l1
+            trim_controls: {elevator_deg: 0.998, aileron_deg: -0.589, rudder_deg: -0.002, throttle_pct: 32.72}
+            control_box:
+              lower: {elevator_deg: -18.002, aileron_deg: -20.589, rudder_deg: -30.002, throttle_pct: 0.72}
+              upper: {elevator_deg: 19.998, aileron_deg: 19.411, rudder_deg: 29.998, throttle_pct: 64.72}
+            hold_seconds: 0.2
         created_at:
           $ref: '#/components/schemas/Timestamp'
         updated_at:
@@ -1966,6 +2050,57 @@ components:
           type: [string, 'null']
           description: Null on the last page.
 
+    AuditList:
+      type: object
+      required: [items, next_page_token]
+      properties:
+        items:
+          type: array
+          items:
+            $ref: '#/components/schemas/AuditEntry'
+        next_page_token:
+          type: [string, 'null']
+          description: Null on the last page.
+
+    AuditEntry:
+      type: object
+      additionalProperties: false
+      required: [id, at, principal, action, resource, request_id, detail]
+      properties:
+        id:
+          type: integer
+          description: The row's position in the append-only log (increasing).
+        at:
+          type: string
+          format: date-time
+        principal:
+          description: Who acted (null for a row written without a principal).
+          oneOf:
+            - type: 'null'
+            - type: object
+              additionalProperties: false
+              required: [id, name]
+              properties:
+                id: {type: integer}
+                name: {type: [string, 'null']}
+        action:
+          type: string
+          description: e.g. session.create, session.patch, session.archive, observation.create, suggestion.create, session.read, audit.read.
+          example: observation.create
+        resource:
+          type: [string, 'null']
+          description: The id the action is about (the session, an observation or a suggestion).
+        request_id:
+          type: [string, 'null']
+          description: The X-Request-Id of the request that wrote the row.
+        detail:
+          description: |
+            What the action recorded, as stored: `session.create` the model type and subject;
+            `session.patch` the limits before and after; `observation.create` the session, seq
+            and status; `suggestion.create` the session, seq, setting and policy; a read the
+            query it used (and, for one suggestion, the session). Null when there is none.
+          type: [object, 'null']
+
     ModelType:
       type: object
       description: |
@@ -1973,9 +2108,10 @@ components:
         `lambda` describe each member with its JSON type, bounds (`minimum`, `maximum`,
         `exclusiveMinimum`), `default` and `unit`; `safe_seed_settings` are settings known to be
         safe to start with. `aircraft`: the same for `space` and `safety`; `ask_state` names the
-        members of an ask's `state`, and `policies` / `default_policy` list its policies. The schemas of both are the
-        `Admets*` and `Aircraft*` components.
-      required: [name, description, space, setting, outcome, safety, lambda]
+        members of an ask's `state`. Every type lists the policies a session may name in
+        `policies` and the one it gets otherwise in `default_policy`. The schemas of both are
+        the `Admets*` and `Aircraft*` components.
+      required: [name, description, space, setting, outcome, safety, lambda, policies, default_policy]
       properties:
         name:
           type: string
@@ -1996,6 +2132,14 @@ components:
           type: array
           items:
             type: object
+        policies:
+          type: array
+          items:
+            type: string
+          examples: [[meta, bao, safeopt, metabo, lal, uncertainty, diversity, random]]
+        default_policy:
+          type: string
+          examples: [meta]
 
     ModelTypeList:
       type: object
@@ -2075,7 +2219,8 @@ components:
         `predicted.mean` / `band`: the linearized prediction of x_{t+T} (deviation from the
         reference trim) and its spread bound per sphere dimension. `q` / `q_bar`: the MILP's Q
         and Q̄ (null when no MILP was solved); `milp`: its stats; `fit`: the ensemble refit;
-        `artifact`: the acquisition network's (null: the baselines need none).
+        `artifact`: the trained network meta decided with, `{"file": "acquisition.json",
+        "sha256": ...}` (the SHA-256 of the file's bytes; null for the baselines, which read none).
       required: [policy, seed, lambda1, epsilon, horizon, hold_seconds, max_rate,
                  observation_count, transitions, state, u_prev, fit, artifact, timing_ms]
       properties:
@@ -2107,7 +2252,11 @@ components:
         binding: {type: string}
         time_limited: {type: boolean}
         fit: {type: object}
-        artifact: {type: [object, 'null']}
+        artifact:
+          type: [object, 'null']
+          properties:
+            file: {type: string, examples: [acquisition.json]}
+            sha256: {type: string, pattern: '^[0-9a-f]{64}$'}
         timing_ms: {type: object}
 
     AdmetsProvenance:

@@ -24,11 +24,18 @@ set(safetune_integration_tests
   aircraft
   fly)
 
+# Under a sanitizer (the `sanitize`, `asan` and `tsan` presets) the server runs several times slower
+# (docs/testing.md), so each script gets more time.
+set(safetune_integration_timeout 180)
+if(SAFETUNE_SANITIZE OR SAFETUNE_FUZZ OR SAFETUNE_TSAN)
+  set(safetune_integration_timeout 900)
+endif()
+
 foreach(name IN LISTS safetune_integration_tests)
   add_test(NAME integration_${name}
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${name}.sh $<TARGET_FILE:safetune>)
   set_tests_properties(integration_${name} PROPERTIES
-    TIMEOUT 180
+    TIMEOUT ${safetune_integration_timeout}
     # A missing curl / jq / sqlite3 exits 2 with a message, and that is a failure, not a skip:
     # the suite must not pass on a machine that cannot run it. 77 (lib.sh `skip`) is a skip:
     # the shared data is absent (bench_cli), or root is needed (storage_readonly, storage_full:
@@ -39,6 +46,14 @@ foreach(name IN LISTS safetune_integration_tests)
     ENVIRONMENT "SAFETUNE_SHARED_DIR_DEFAULT=${SAFETUNE_SHARED_DIR}"
     LABELS integration)
 endforeach()
+
+# aircraft.sh again with the shipped trained network flying (POLICY=meta): meta over HTTP,
+# its artifact hash in the provenance, the restart reproducing its suggestion.
+add_test(NAME integration_aircraft_meta
+         COMMAND env POLICY=meta bash ${CMAKE_CURRENT_SOURCE_DIR}/aircraft.sh $<TARGET_FILE:safetune>)
+set_tests_properties(integration_aircraft_meta PROPERTIES
+  TIMEOUT 240 SKIP_RETURN_CODE 77 LABELS integration
+  ENVIRONMENT "SAFETUNE_SHARED_DIR_DEFAULT=${SAFETUNE_SHARED_DIR}")
 
 # api/openapi.yaml as an OpenAPI linter sees it (the router contract test checks only the
 # routes): strict YAML, and only known keywords in every Schema Object. python3-yaml.
