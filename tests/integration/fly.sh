@@ -8,7 +8,8 @@
 #     returned / flown, in [0, 1]; one learning-curve entry per decision; the server holds the
 #     excitation and every decision as observations, and every suggestion flown is consumed;
 #   - the CLI's failures: a refused port, a bad URL, a wrong token each exit non-zero naming why;
-#   - admets (skipped, 77, when the shared rat data is absent; the message names the path): the
+#   - admets (left out, with a note naming the path, when the shared rat data is absent; the
+#     aircraft part still runs and counts): the
 #     decisions, the amplitudes inside [0, hard_max], the unsafe rate in [0, 1], the curve.
 # DECISIONS (default 4) aircraft decisions, ADMETS_DECISIONS (default 5).
 source "$(dirname "$0")/lib.sh" "$1"
@@ -99,7 +100,12 @@ grep -q "absent at $WORK/absent.csv" "$WORK/absent.err" || fail "absent dataset:
 ok
 
 SHARED_DATA="$(shared_data_path data/rats/amplitude_ds_6rats.csv)"
-[[ -f "$SHARED_DATA" ]] || skip "shared data absent: $SHARED_DATA (set SAFETUNE_SHARED_DIR)"
+# Without the rat data the aircraft part above still counts (a fresh clone's run checks it); only
+# the ADMETS flight is left out, said on stdout.
+if [[ ! -f "$SHARED_DATA" ]]; then
+  echo "note: ADMETS flight left out: shared data absent: $SHARED_DATA (set SAFETUNE_SHARED_DIR)"
+  finish
+fi
 A="$WORK/admets.json"
 "$SAFETUNE" sim admets fly --server "$BASE" --token "@$WORK/token" --subject ARN052 \
   --dataset "$SHARED_DATA" --decisions "$ADMETS_DECISIONS" --seed 1 --json >"$A" 2>"$WORK/admets.err" ||
