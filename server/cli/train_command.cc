@@ -59,6 +59,18 @@ std::string ProgressBar(int done, int total, double seconds, int resumed_at) {
   return line;
 }
 
+// --checkpoint-dir for either model type: created when absent; false (said on stderr) when it
+// cannot be.
+bool CreateCheckpointDir(const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) {
+    std::cerr << "safetune train: cannot create " << dir << ": " << ec.message() << "\n";
+    return false;
+  }
+  return true;
+}
+
 bool IsAircraft(const std::vector<std::string>& argv) {
   for (std::size_t i = 0; i < argv.size(); ++i) {
     if (argv[i] == "--model-type=aircraft") return true;
@@ -167,15 +179,7 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
     }
     std::cerr << "resuming after episode " << resume->episodes_done << "\n";
   }
-  if (have_dir) {
-    std::error_code ec;
-    std::filesystem::create_directories(args->Get("checkpoint-dir"), ec);
-    if (ec) {
-      std::cerr << "safetune train: cannot create " << args->Get("checkpoint-dir") << ": "
-                << ec.message() << "\n";
-      return 1;
-    }
-  }
+  if (have_dir && !CreateCheckpointDir(args->Get("checkpoint-dir"))) return 1;
   const bool quiet = args->Has("quiet");
   const int resumed_at = resume ? resume->episodes_done : 0;
   aircraft::AircraftTrainingHooks hooks;
@@ -360,15 +364,7 @@ int RunTrain(const std::vector<std::string>& argv) {
     }
     std::cerr << "resuming after episode " << resume->episodes_done << "\n";
   }
-  if (have_dir) {
-    std::error_code ec;
-    std::filesystem::create_directories(args->Get("checkpoint-dir"), ec);
-    if (ec) {
-      std::cerr << "safetune train: cannot create " << args->Get("checkpoint-dir") << ": "
-                << ec.message() << "\n";
-      return 1;
-    }
-  }
+  if (have_dir && !CreateCheckpointDir(args->Get("checkpoint-dir"))) return 1;
 
   const bool quiet = args->Has("quiet");
   admets::TrainingHooks hooks;

@@ -361,18 +361,7 @@ class SessionPage {
       if (!ds.control.disabled) body.outcome = dsValue === undefined ? null : {ds: dsValue};
       if (answersBox && answersBox.checked) body.suggestion_id = pending.id;
       if (body.setting.amplitude === undefined) delete body.setting.amplitude;
-      submit.disabled = true;
-      try {
-        const obs = await request('POST', `${sessionPath(this.id)}/observations`,
-                                  {json: body, headers: {'Idempotency-Key': key}});
-        announce(`Recorded observation ${obs.seq}: ${obs.status}`);
-        await this.refresh();
-        this.renderRecordForm();
-        this.renderLimitsForm();
-      } catch (e) {
-        showError(form, e);
-        submit.disabled = false;
-      }
+      await this.postObservation(form, submit, body, key);
     });
     syncStatus();
     replace(slot, form);
@@ -430,21 +419,28 @@ class SessionPage {
         }
       }
       if (answersBox && answersBox.checked) body.suggestion_id = pending.id;
-      submit.disabled = true;
-      try {
-        const obs = await request('POST', `${sessionPath(this.id)}/observations`,
-                                  {json: body, headers: {'Idempotency-Key': key}});
-        announce(`Recorded observation ${obs.seq}: ${obs.status}`);
-        await this.refresh();
-        this.renderRecordForm();
-        this.renderLimitsForm();
-      } catch (e) {
-        showError(form, e);
-        submit.disabled = false;
-      }
+      await this.postObservation(form, submit, body, key);
     });
     syncStatus();
     replace(slot, form);
+  }
+
+  // Records one observation from a record form (either model type), under the form's
+  // Idempotency-Key, so a double click cannot record twice; on success the page refreshes and the
+  // form is rebuilt with a new key, on failure the error is shown on the form and it stays usable.
+  async postObservation(form, submit, body, key) {
+    submit.disabled = true;
+    try {
+      const obs = await request('POST', `${sessionPath(this.id)}/observations`,
+                                {json: body, headers: {'Idempotency-Key': key}});
+      announce(`Recorded observation ${obs.seq}: ${obs.status}`);
+      await this.refresh();
+      this.renderRecordForm();
+      this.renderLimitsForm();
+    } catch (e) {
+      showError(form, e);
+      submit.disabled = false;
+    }
   }
 
   renderObservations() {
