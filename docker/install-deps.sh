@@ -14,7 +14,7 @@ build_packages=(
   libeigen3-dev libceres-dev libboost-dev nlohmann-json3-dev libsqlite3-dev libssl-dev
   coinor-libcbc-dev libdlib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  clang libclang-rt-14-dev
+  clang libclang-rt-14-dev clang-format
   curl jq sqlite3 openssl glpk-utils wrk python3 python3-yaml
 )
 # tests/integration/console.sh: the clinician's console in headless Chromium via WebDriver.

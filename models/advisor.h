@@ -46,9 +46,9 @@ struct SessionObservation {
 // suggestions.
 struct SessionSnapshot {
   std::string session_id;
-  std::int64_t seed = 0;     // the session's seed (derived per decision by the advisor)
-  std::string policy;        // one of the advisor's PolicyNames()
-  SessionConfig config;      // the stored configuration (ModelType::ParseStoredConfig)
+  std::int64_t seed = 0;               // the session's seed (derived per decision by the advisor)
+  std::string policy;                  // one of the advisor's PolicyNames()
+  SessionConfig config;                // the stored configuration (ModelType::ParseStoredConfig)
   std::int64_t observation_count = 0;  // every stored observation, with or without data
   std::vector<SessionObservation> observations;  // in order
   // The consumed suggestions (those an observation answered) and the sum of their
@@ -79,12 +79,12 @@ struct Advice {
     kSolverFailure = 5,      // the MILP solver failed or its answer failed verification
   };
   Status status = Status::kInvalidInput;
-  std::string code;            // machine-readable reason
-  std::string message;         // for a person
-  nlohmann::json setting;      // when kOk: in the model type's setting schema
-  nlohmann::json provenance;   // when kOk and kNoSafeSetting (may carry "reason",
-                               // "last_safe_setting")
-  std::string lp_text;         // the MILP as LP text, when one was solved and wanted
+  std::string code;           // machine-readable reason
+  std::string message;        // for a person
+  nlohmann::json setting;     // when kOk: in the model type's setting schema
+  nlohmann::json provenance;  // when kOk and kNoSafeSetting (may carry "reason",
+                              // "last_safe_setting")
+  std::string lp_text;        // the MILP as LP text, when one was solved and wanted
   // When kOk: the probability of an unsafe outcome this suggestion spends of a per-session risk
   // budget once an observation consumes it, in [0, 1] (0 for a type without one). The server
   // stores it beside the suggestion and hands the consumed suggestions' sum back as
@@ -112,8 +112,8 @@ struct AdvisorResult {
   Status status = Status::kUnsupported;
   std::string code;
   std::string message;
-  std::string field;      // the request member at fault, when there is one
-  nlohmann::json value;   // when kOk
+  std::string field;     // the request member at fault, when there is one
+  nlohmann::json value;  // when kOk
   bool IsUsable() const { return status == Status::kOk; }
 };
 

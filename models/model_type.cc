@@ -5,8 +5,8 @@
 #include <sstream>
 
 #include "models/admets/admets_model_type.h"
-#include "models/aircraft/aircraft_model_type.h"
 #include "models/advisor.h"
+#include "models/aircraft/aircraft_model_type.h"
 
 namespace safetune {
 

@@ -1,8 +1,8 @@
 // ModelType: what the service needs to know about one kind of system it can tune.
 //
 // A model type (ADMETS, aircraft) owns the schemas of its parameter space, safety specification,
-// settings and outcomes, with their defaults. The server validates every request body against it before
-// anything is stored, and lists the registered types at GET /v1/model-types.
+// settings and outcomes, with their defaults. The server validates every request body against it
+// before anything is stored, and lists the registered types at GET /v1/model-types.
 //
 // Validation never asserts: a bad request yields a FieldError naming the JSON path
 // ("space.amplitude.max", "safety.epsilon", "setting.amplitude") and saying what is wrong.
@@ -107,7 +107,7 @@ class ModelType {
   // the operator should be told about them.
   struct AdvisorLoad {
     std::unique_ptr<const Advisor> advisor;  // null: this type has no advisor on this server
-    bool warning = false;                     // log_message is a warning, not information
+    bool warning = false;                    // log_message is a warning, not information
     std::string log_message;
     nlohmann::json log_fields = nlohmann::json::object();
   };

@@ -9,8 +9,12 @@
 namespace safetune {
 
 void LogLine(const std::string& level, const std::string& message, nlohmann::json fields = {});
-inline void LogInfo(const std::string& m, nlohmann::json f = {}) { LogLine("info", m, std::move(f)); }
-inline void LogWarn(const std::string& m, nlohmann::json f = {}) { LogLine("warn", m, std::move(f)); }
+inline void LogInfo(const std::string& m, nlohmann::json f = {}) {
+  LogLine("info", m, std::move(f));
+}
+inline void LogWarn(const std::string& m, nlohmann::json f = {}) {
+  LogLine("warn", m, std::move(f));
+}
 inline void LogError(const std::string& m, nlohmann::json f = {}) {
   LogLine("error", m, std::move(f));
 }

@@ -36,3 +36,9 @@ if(SAFETUNE_BUILD_BENCHMARKS)
     endif()
   endforeach()
 endif()
+
+# The house format (.clang-format): every .h/.cc under engine/, models/, server/, tests/.
+# Skips (77) where clang-format is absent; docker/install-deps.sh installs it.
+add_test(NAME format_check
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/format_check.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(format_check PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77 LABELS style)

@@ -87,12 +87,10 @@ namespace {
 constexpr const char* kKind = "acquisition_network";
 
 nlohmann::json ArchitectureJson(const AcquisitionNetwork::Architecture& a) {
-  return nlohmann::json{{"action_size", a.encoder.action_size},
-                        {"outcome_size", a.encoder.outcome_size},
-                        {"hidden_size", a.encoder.hidden_size},
-                        {"embedding_size", a.encoder.embedding_size},
-                        {"query_size", a.query_size},
-                        {"q_hidden_sizes", a.q_hidden_sizes}};
+  return nlohmann::json{
+      {"action_size", a.encoder.action_size}, {"outcome_size", a.encoder.outcome_size},
+      {"hidden_size", a.encoder.hidden_size}, {"embedding_size", a.encoder.embedding_size},
+      {"query_size", a.query_size},           {"q_hidden_sizes", a.q_hidden_sizes}};
 }
 
 std::optional<AcquisitionNetwork::Architecture> ArchitectureFromJson(const nlohmann::json& j,
@@ -143,16 +141,15 @@ std::string Describe(const AcquisitionNetwork::Architecture& a) {
 
 nlohmann::json AcquisitionNetworkToJson(const AcquisitionNetwork& net) {
   const HistoryEncoder& enc = net.encoder();
-  return nlohmann::json{
-      {"format_version", nn::kFormatVersion},
-      {"kind", kKind},
-      {"architecture", ArchitectureJson(net.architecture())},
-      {"normalization",
-       {{"shift", VectorToJson(enc.normalization().shift)},
-        {"scale", VectorToJson(enc.normalization().scale)}}},
-      {"lstm", nn::LstmToJson(enc.lstm())},
-      {"projection", nn::DenseToJson(enc.projection())},
-      {"q", nn::MlpToJson(net.q_function().mlp())}};
+  return nlohmann::json{{"format_version", nn::kFormatVersion},
+                        {"kind", kKind},
+                        {"architecture", ArchitectureJson(net.architecture())},
+                        {"normalization",
+                         {{"shift", VectorToJson(enc.normalization().shift)},
+                          {"scale", VectorToJson(enc.normalization().scale)}}},
+                        {"lstm", nn::LstmToJson(enc.lstm())},
+                        {"projection", nn::DenseToJson(enc.projection())},
+                        {"q", nn::MlpToJson(net.q_function().mlp())}};
 }
 
 std::optional<AcquisitionNetwork> AcquisitionNetworkFromJson(
@@ -193,9 +190,8 @@ std::optional<AcquisitionNetwork> AcquisitionNetworkFromJson(
   encoder.mutable_lstm() = std::move(*lstm);
   // Projection.
   if (!j.contains("projection")) return fail("projection: missing");
-  std::optional<nn::Dense> projection =
-      nn::DenseFromJson(j.at("projection"), arch->encoder.feature_size(),
-                        arch->encoder.embedding_size, &inner);
+  std::optional<nn::Dense> projection = nn::DenseFromJson(
+      j.at("projection"), arch->encoder.feature_size(), arch->encoder.embedding_size, &inner);
   if (!projection) return fail("projection." + inner);
   encoder.mutable_projection() = std::move(*projection);
   // Q.

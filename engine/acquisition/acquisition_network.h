@@ -44,14 +44,15 @@ namespace safetune::acquisition {
 class AcquisitionNetwork {
  public:
   struct Architecture {
-    HistoryEncoder::Architecture encoder;      // per-step sizes, LSTM width, size of Z
-    int query_size = 1;                        // size of the candidate action U
+    HistoryEncoder::Architecture encoder;        // per-step sizes, LSTM width, size of Z
+    int query_size = 1;                          // size of the candidate action U
     std::vector<int> q_hidden_sizes = {32, 32};  // Q's ReLU widths
 
     bool IsValid(std::string* why) const;
     bool operator==(const Architecture&) const = default;
     QFunction::Architecture q() const {
-      return {.query_size = query_size, .embedding_size = encoder.embedding_size,
+      return {.query_size = query_size,
+              .embedding_size = encoder.embedding_size,
               .hidden_sizes = q_hidden_sizes};
     }
   };

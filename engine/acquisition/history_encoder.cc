@@ -83,8 +83,8 @@ const Eigen::VectorXd& HistoryEncoder::Encode(const Eigen::Ref<const Eigen::Matr
   const int k = architecture_.action_size + architecture_.outcome_size;
   const Eigen::Index t = steps.cols();
   ws->normalized.resize(steps.rows(), t);
-  ws->normalized.array() = (steps.colwise() - normalization_.shift).array().colwise() /
-                           normalization_.scale.array();
+  ws->normalized.array() =
+      (steps.colwise() - normalization_.shift).array().colwise() / normalization_.scale.array();
   lstm_.Forward(ws->normalized, &ws->lstm);
   ws->feature.resize(architecture_.feature_size());
   ws->feature.head(h) = ws->lstm.hidden.col(t);
@@ -110,8 +110,8 @@ void HistoryEncoder::EncodeEveryPrefix(const Eigen::Ref<const Eigen::MatrixXd>& 
   const int k = architecture_.action_size + architecture_.outcome_size;
   const Eigen::Index t_max = steps.cols();
   ws->normalized.resize(steps.rows(), t_max);
-  ws->normalized.array() = (steps.colwise() - normalization_.shift).array().colwise() /
-                           normalization_.scale.array();
+  ws->normalized.array() =
+      (steps.colwise() - normalization_.shift).array().colwise() / normalization_.scale.array();
   lstm_.Forward(ws->normalized, &ws->lstm);
   embeddings->resize(architecture_.embedding_size, t_max + 1);
   ws->feature.resize(architecture_.feature_size());

@@ -68,8 +68,8 @@ class HistoryEncoder {
   struct Workspace {
     Eigen::MatrixXd normalized;  // step_size × T
     nn::Lstm::Workspace lstm;
-    Eigen::VectorXd feature;     // [h_T; m; sd], feature_size
-    Eigen::VectorXd embedding;   // Z, embedding_size
+    Eigen::VectorXd feature;    // [h_T; m; sd], feature_size
+    Eigen::VectorXd embedding;  // Z, embedding_size
   };
 
   HistoryEncoder() = default;
@@ -117,7 +117,7 @@ class HistoryEncoder {
   void SetParameters(const Eigen::Ref<const Eigen::VectorXd>& params);
 
   const nn::Lstm& lstm() const { return lstm_; }
-  nn::Lstm& mutable_lstm() { return lstm_; }            // shapes must not change
+  nn::Lstm& mutable_lstm() { return lstm_; }  // shapes must not change
   const nn::Dense& projection() const { return projection_; }
   nn::Dense& mutable_projection() { return projection_; }  // shapes must not change
 

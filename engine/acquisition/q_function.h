@@ -34,14 +34,15 @@ namespace safetune::acquisition {
 class QFunction {
  public:
   struct Architecture {
-    int query_size = 1;                     // size of U (>= 1)
-    int embedding_size = 16;                // size of Z (>= 1)
+    int query_size = 1;                        // size of U (>= 1)
+    int embedding_size = 16;                   // size of Z (>= 1)
     std::vector<int> hidden_sizes = {32, 32};  // ReLU widths, at least one layer, each >= 1
 
     bool IsValid(std::string* why) const;
     bool operator==(const Architecture&) const = default;
     nn::Mlp::Architecture mlp() const {
-      return {.input_size = query_size + embedding_size, .hidden_sizes = hidden_sizes,
+      return {.input_size = query_size + embedding_size,
+              .hidden_sizes = hidden_sizes,
               .output_size = 1};
     }
   };

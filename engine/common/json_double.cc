@@ -59,8 +59,9 @@ std::optional<Eigen::MatrixXd> MatrixFromJson(const nlohmann::json& j, std::stri
     }
     if (r == 0) m.resize(rows, row->size());
     if (row->size() != m.cols()) {
-      if (why) *why = "row " + std::to_string(r) + " has " + std::to_string(row->size()) +
-                      " entries, expected " + std::to_string(m.cols());
+      if (why)
+        *why = "row " + std::to_string(r) + " has " + std::to_string(row->size()) +
+               " entries, expected " + std::to_string(m.cols());
       return std::nullopt;
     }
     m.row(r) = row->transpose();

@@ -35,8 +35,7 @@ void ColumnScaling(const Eigen::MatrixXd& data, Eigen::VectorXd* mean, Eigen::Ve
   *scale = Eigen::VectorXd::Ones(data.cols());
   for (Eigen::Index c = 0; c < data.cols(); ++c) {
     const double m = (*mean)(c);
-    const double sd =
-        std::sqrt((data.col(c).array() - m).square().mean());
+    const double sd = std::sqrt((data.col(c).array() - m).square().mean());
     if (sd > 1e-12 * std::max(1.0, std::abs(m))) {
       (*scale)(c) = sd;
     } else if (constant != nullptr) {
@@ -56,8 +55,14 @@ const char* ToString(MemberKind kind) {
 }
 
 bool FromString(const std::string& text, MemberKind* kind) {
-  if (text == "linear") { *kind = MemberKind::kLinear; return true; }
-  if (text == "mlp") { *kind = MemberKind::kMlp; return true; }
+  if (text == "linear") {
+    *kind = MemberKind::kLinear;
+    return true;
+  }
+  if (text == "mlp") {
+    *kind = MemberKind::kMlp;
+    return true;
+  }
   return false;
 }
 
@@ -70,8 +75,14 @@ const char* ToString(MlpTrainer trainer) {
 }
 
 bool FromString(const std::string& text, MlpTrainer* trainer) {
-  if (text == "levenberg_marquardt") { *trainer = MlpTrainer::kLevenbergMarquardt; return true; }
-  if (text == "adam") { *trainer = MlpTrainer::kAdam; return true; }
+  if (text == "levenberg_marquardt") {
+    *trainer = MlpTrainer::kLevenbergMarquardt;
+    return true;
+  }
+  if (text == "adam") {
+    *trainer = MlpTrainer::kAdam;
+    return true;
+  }
   return false;
 }
 
@@ -88,9 +99,9 @@ const char* ToString(FitStatus status) {
 }
 
 bool FromString(const std::string& text, FitStatus* status) {
-  for (FitStatus s : {FitStatus::kConverged, FitStatus::kIterationLimit,
-                      FitStatus::kInvalidOptions, FitStatus::kInvalidData,
-                      FitStatus::kTooFewSamples, FitStatus::kMemberFailed}) {
+  for (FitStatus s :
+       {FitStatus::kConverged, FitStatus::kIterationLimit, FitStatus::kInvalidOptions,
+        FitStatus::kInvalidData, FitStatus::kTooFewSamples, FitStatus::kMemberFailed}) {
     if (text == ToString(s)) {
       *status = s;
       return true;
@@ -101,8 +112,8 @@ bool FromString(const std::string& text, FitStatus* status) {
 
 std::string FitSummary::BriefReport() const {
   std::ostringstream out;
-  out << "Ensemble fit: " << ToString(status) << ", " << members.size() << " members, n="
-      << num_samples << ", " << input_size << "->" << output_size;
+  out << "Ensemble fit: " << ToString(status) << ", " << members.size()
+      << " members, n=" << num_samples << ", " << input_size << "->" << output_size;
   if (!members.empty()) {
     double worst = 0.0;
     for (const MemberTrainingReport& m : members) worst = std::max(worst, m.final_loss);
@@ -183,8 +194,8 @@ FitSummary Ensemble::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& o
   const int n = summary.num_samples;
   if (n < options.min_samples) {
     summary.status = FitStatus::kTooFewSamples;
-    summary.message = std::to_string(n) + " samples, fewer than min_samples = " +
-                      std::to_string(options.min_samples);
+    summary.message = std::to_string(n) +
+                      " samples, fewer than min_samples = " + std::to_string(options.min_samples);
     return summary;
   }
   summary.underdetermined = n < summary.input_size + 1;
@@ -242,8 +253,8 @@ FitSummary Ensemble::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& o
         }
       }
       if (options.trainer == MlpTrainer::kLevenbergMarquardt) {
-        report = TrainLevenbergMarquardt(z, y, options.weight_decay, options.levenberg_marquardt,
-                                         &net);
+        report =
+            TrainLevenbergMarquardt(z, y, options.weight_decay, options.levenberg_marquardt, &net);
       } else {
         report = TrainAdam(z, y, options.weight_decay, options.adam, &rng, &net);
       }
@@ -293,11 +304,10 @@ Ensemble::Prediction Ensemble::Predict(const Eigen::VectorXd& z) const {
 
 Ensemble::BatchPrediction Ensemble::PredictBatch(const Eigen::MatrixXd& inputs) const {
   assert(num_members() > 0 && inputs.cols() == input_size());
-  const Eigen::MatrixXd z =
-      ((inputs.rowwise() - input_mean_.transpose()).array().rowwise() /
-       input_scale_.transpose().array())
-          .matrix()
-          .transpose();
+  const Eigen::MatrixXd z = ((inputs.rowwise() - input_mean_.transpose()).array().rowwise() /
+                             input_scale_.transpose().array())
+                                .matrix()
+                                .transpose();
   std::vector<Eigen::MatrixXd> outputs;
   for (int k = 0; k < num_members(); ++k) {
     const Eigen::MatrixXd y = members_[k].Forward(z);  // output x n
@@ -340,7 +350,8 @@ nlohmann::json Ensemble::ToJson() const {
   for (const MemberNetwork& net : members_) {
     nlohmann::json layers = nlohmann::json::array();
     for (const DenseLayerWeights& layer : net.ToLayers()) {
-      layers.push_back({{"weight", MatrixToJson(layer.weight)}, {"bias", VectorToJson(layer.bias)}});
+      layers.push_back(
+          {{"weight", MatrixToJson(layer.weight)}, {"bias", VectorToJson(layer.bias)}});
     }
     nlohmann::json member = {{"layers", std::move(layers)}};
     if (net.has_skip()) member["skip"] = MatrixToJson(net.SkipWeight());
@@ -352,9 +363,9 @@ nlohmann::json Ensemble::ToJson() const {
 
 bool Ensemble::FromJson(const nlohmann::json& j, Ensemble* out, std::string* why) {
   if (!j.is_object()) return Fail(why, "ensemble JSON must be an object");
-  for (const char* key : {"format", "version", "member_kind", "hidden_activation", "input_size",
-                          "output_size", "input_mean", "input_scale", "output_mean",
-                          "output_scale", "members"}) {
+  for (const char* key :
+       {"format", "version", "member_kind", "hidden_activation", "input_size", "output_size",
+        "input_mean", "input_scale", "output_mean", "output_scale", "members"}) {
     if (!j.contains(key)) return Fail(why, std::string("missing field '") + key + "'");
   }
   if (!j.at("format").is_string() || j.at("format").get<std::string>() != kFormat) {
@@ -377,7 +388,8 @@ bool Ensemble::FromJson(const nlohmann::json& j, Ensemble* out, std::string* why
   }
   const long long input_size = j.at("input_size").get<long long>();
   const long long output_size = j.at("output_size").get<long long>();
-  if (input_size < 1 || output_size < 1) return Fail(why, "input_size and output_size must be >= 1");
+  if (input_size < 1 || output_size < 1)
+    return Fail(why, "input_size and output_size must be >= 1");
 
   std::string inner;
   struct Field {

@@ -112,11 +112,11 @@ JacobianBlocks SplitJacobian(const Eigen::MatrixXd& jacobian, int state_size);
 class Ensemble {
  public:
   struct Options {
-    int num_members = 5;                      // K, in [2, 256]
+    int num_members = 5;  // K, in [2, 256]
     MemberKind member_kind = MemberKind::kMlp;
     // MLP hidden widths, 1 to 4 layers, each in [1, 1024]. Ignored by linear members.
     std::vector<int> hidden_sizes = {32};
-    MlpTrainer trainer = MlpTrainer::kAdam;   // see docs/decisions/ensemble.md
+    MlpTrainer trainer = MlpTrainer::kAdam;  // see docs/decisions/ensemble.md
     // MLP members get a linear skip y = S z + MLP(z), warm-started (S and the output bias) from
     // the member's ridge solution, so they are never worse than an affine fit on nearly linear
     // dynamics (docs/decisions/ensemble.md).
@@ -127,8 +127,8 @@ class Ensemble {
     // true: member k trains on a bootstrap resample (n draws with replacement). false: every
     // member sees the full data and only MLP initializations differ (a "deep ensemble").
     bool bootstrap = true;
-    std::uint64_t seed = 0;                   // member k uses a stream derived from (seed, k)
-    int min_samples = 2;                      // >= 1; fewer rows -> kTooFewSamples
+    std::uint64_t seed = 0;  // member k uses a stream derived from (seed, k)
+    int min_samples = 2;     // >= 1; fewer rows -> kTooFewSamples
     LevenbergMarquardtOptions levenberg_marquardt;
     AdamTrainingOptions adam;
 

@@ -25,8 +25,7 @@ void SummarizeAll(LinearizedDynamics* lin) {
 }  // namespace
 
 bool MakeTransitionData(const Eigen::MatrixXd& states, const Eigen::MatrixXd& actions,
-                        const Eigen::MatrixXd& next_states, TransitionData* out,
-                        std::string* why) {
+                        const Eigen::MatrixXd& next_states, TransitionData* out, std::string* why) {
   if (states.cols() < 1 || actions.cols() < 1) {
     return Fail(why, "state and action sizes must be >= 1");
   }
@@ -53,15 +52,14 @@ bool Linearize(const Ensemble& ensemble, const Eigen::VectorXd& x, const Eigen::
   return LinearizeResidual(ensemble, x, u, identity, out, why);
 }
 
-bool LinearizeResidual(const Ensemble& ensemble, const Eigen::VectorXd& x,
-                       const Eigen::VectorXd& u, const NominalStep& nominal,
-                       LinearizedDynamics* out, std::string* why) {
+bool LinearizeResidual(const Ensemble& ensemble, const Eigen::VectorXd& x, const Eigen::VectorXd& u,
+                       const NominalStep& nominal, LinearizedDynamics* out, std::string* why) {
   if (ensemble.num_members() == 0) return Fail(why, "the ensemble is empty (not fitted)");
   if (ensemble.input_size() != x.size() + u.size() || ensemble.output_size() != x.size()) {
     return Fail(why, "ensemble sizes " + std::to_string(ensemble.input_size()) + "->" +
-                         std::to_string(ensemble.output_size()) +
-                         " do not fit a state of size " + std::to_string(x.size()) +
-                         " and an action of size " + std::to_string(u.size()));
+                         std::to_string(ensemble.output_size()) + " do not fit a state of size " +
+                         std::to_string(x.size()) + " and an action of size " +
+                         std::to_string(u.size()));
   }
   if (nominal.value.size() != x.size() || nominal.state.rows() != x.size() ||
       nominal.state.cols() != x.size() || nominal.action.rows() != x.size() ||

@@ -39,8 +39,7 @@ struct TransitionData {
 // states, next_states: n x state_size; actions: n x action_size. False (and *why) on a row or
 // column mismatch, or when state_size or action_size is 0.
 bool MakeTransitionData(const Eigen::MatrixXd& states, const Eigen::MatrixXd& actions,
-                        const Eigen::MatrixXd& next_states, TransitionData* out,
-                        std::string* why);
+                        const Eigen::MatrixXd& next_states, TransitionData* out, std::string* why);
 
 // x_next ≈ A x + B u + c, per member and summarized. Shapes: A n x n, B n x (horizon · m),
 // c n (n = state size, m = action size).
@@ -73,9 +72,8 @@ struct NominalStep {
 //   c_k = nominal.value + f_k(x, u) − A_k x − B_k u.
 // Linearize() is the case nominal = (x, I, 0). False (and *why) as Linearize, or when the nominal
 // step's shapes do not fit.
-bool LinearizeResidual(const Ensemble& ensemble, const Eigen::VectorXd& x,
-                       const Eigen::VectorXd& u, const NominalStep& nominal,
-                       LinearizedDynamics* out, std::string* why);
+bool LinearizeResidual(const Ensemble& ensemble, const Eigen::VectorXd& x, const Eigen::VectorXd& u,
+                       const NominalStep& nominal, LinearizedDynamics* out, std::string* why);
 
 // The element-wise std (K − 1 denominator) across members of their predictions A_k x + B_k U + c_k
 // at one point: the spread of the affine term at U when x is fixed (the chance constraint's

@@ -96,9 +96,8 @@ Eigen::MatrixXd MemberNetwork::Forward(const Eigen::MatrixXd& inputs) const {
   return a;
 }
 
-double MemberNetwork::LossAndGradient(const Eigen::MatrixXd& inputs,
-                                      const Eigen::MatrixXd& targets, double weight_decay,
-                                      Eigen::VectorXd* gradient) const {
+double MemberNetwork::LossAndGradient(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& targets,
+                                      double weight_decay, Eigen::VectorXd* gradient) const {
   assert(inputs.rows() == input_size() && targets.rows() == output_size());
   assert(inputs.cols() == targets.cols() && inputs.cols() >= 1);
   const double n = static_cast<double>(inputs.cols());
@@ -234,8 +233,8 @@ bool MemberNetwork::FromLayers(const std::vector<DenseLayerWeights>& layers,
   for (int l = 0; l < net.num_layers(); ++l) {
     RowMajorMutableMap w(net.parameters_.data() + net.layer_offsets_[l], net.fan_out(l),
                          net.fan_in(l), Eigen::OuterStride<>(net.fan_in(l) + 1));
-    MutableBiasMap b(net.parameters_.data() + net.layer_offsets_[l] + net.fan_in(l),
-                     net.fan_out(l), Eigen::InnerStride<>(net.fan_in(l) + 1));
+    MutableBiasMap b(net.parameters_.data() + net.layer_offsets_[l] + net.fan_in(l), net.fan_out(l),
+                     Eigen::InnerStride<>(net.fan_in(l) + 1));
     w = layers[l].weight;
     b = layers[l].bias;
   }

@@ -53,7 +53,7 @@ class MemberNetwork {
   // Number of weight layers L (= hidden layers + 1).
   int num_layers() const { return static_cast<int>(sizes_.size()) - 1; }
   const std::vector<int>& hidden_sizes() const { return hidden_sizes_; }
-  int fan_in(int layer) const { return sizes_[layer]; }       // layer in [0, num_layers)
+  int fan_in(int layer) const { return sizes_[layer]; }  // layer in [0, num_layers)
   int fan_out(int layer) const { return sizes_[layer + 1]; }
   int num_parameters() const { return static_cast<int>(parameters_.size()); }
   bool has_skip() const { return skip_offset_ >= 0; }
@@ -99,9 +99,9 @@ class MemberNetwork {
   bool AllFinite() const;
 
  private:
-  using RowMajorMap = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
-                                                     Eigen::RowMajor>,
-                                 0, Eigen::OuterStride<>>;
+  using RowMajorMap =
+      Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>, 0,
+                 Eigen::OuterStride<>>;
   using BiasMap = Eigen::Map<const Eigen::VectorXd, 0, Eigen::InnerStride<>>;
   RowMajorMap Weight(int layer) const;
   BiasMap Bias(int layer) const;

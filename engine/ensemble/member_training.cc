@@ -6,9 +6,9 @@
 #include <numeric>
 #include <vector>
 
-#include <Eigen/Cholesky>
 #include <ceres/problem.h>
 #include <ceres/solver.h>
+#include <Eigen/Cholesky>
 
 #include "engine/common/fail.h"
 #include "engine/nn/adam.h"

@@ -23,45 +23,45 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
 #include <ceres/cost_function.h>
 #include <ceres/types.h>
+#include <Eigen/Core>
 
 #include "engine/ensemble/member_network.h"
 
 namespace safetune::ensemble {
 
 struct LevenbergMarquardtOptions {
-  int max_iterations = 30;              // >= 1: Ceres max_num_iterations
-  double function_tolerance = 1e-7;     // > 0: Ceres function_tolerance (relative cost change)
-  double gradient_tolerance = 1e-10;    // > 0
-  double parameter_tolerance = 1e-8;    // > 0
+  int max_iterations = 30;            // >= 1: Ceres max_num_iterations
+  double function_tolerance = 1e-7;   // > 0: Ceres function_tolerance (relative cost change)
+  double gradient_tolerance = 1e-10;  // > 0
+  double parameter_tolerance = 1e-8;  // > 0
   // Linear solver of each LM step. DENSE_QR, DENSE_NORMAL_CHOLESKY, SPARSE_NORMAL_CHOLESKY, CGNR
   // are accepted (measured in docs/performance/ensemble.md).
   ceres::LinearSolverType linear_solver = ceres::DENSE_NORMAL_CHOLESKY;
-  double max_time_seconds = 10.0;       // > 0: wall-clock cap per member
+  double max_time_seconds = 10.0;  // > 0: wall-clock cap per member
 
   bool IsValid(std::string* why) const;
 };
 
 struct AdamTrainingOptions {
-  int max_epochs = 400;             // >= 1
-  int batch_size = 32;              // >= 1; a batch larger than n means full-batch steps
-  double learning_rate = 3e-2;      // > 0, initial
+  int max_epochs = 400;               // >= 1
+  int batch_size = 32;                // >= 1; a batch larger than n means full-batch steps
+  double learning_rate = 3e-2;        // > 0, initial
   double final_learning_rate = 3e-3;  // > 0: lr decays geometrically to this at max_epochs
   // Early stop: every check_every epochs the full-data loss L is evaluated; training stops when it
   // improved by less than relative_tolerance · L since the previous check.
-  int check_every = 20;             // >= 1
-  double relative_tolerance = 1e-4; // >= 0 (0 = never stop early)
-  double max_gradient_norm = 0.0;   // >= 0, passed to nn::Adam (0 = no clipping)
+  int check_every = 20;              // >= 1
+  double relative_tolerance = 1e-4;  // >= 0 (0 = never stop early)
+  double max_gradient_norm = 0.0;    // >= 0, passed to nn::Adam (0 = no clipping)
 
   bool IsValid(std::string* why) const;
 };
 
 struct MemberTrainingReport {
-  bool usable = false;      // parameters are finite and the trainer did not fail
-  bool converged = false;   // stopped on a tolerance (not on an iteration/epoch/time limit)
-  int iterations = 0;       // LM iterations or Adam epochs (informational)
+  bool usable = false;        // parameters are finite and the trainer did not fail
+  bool converged = false;     // stopped on a tolerance (not on an iteration/epoch/time limit)
+  int iterations = 0;         // LM iterations or Adam epochs (informational)
   double initial_loss = 0.0;  // L before training
   double final_loss = 0.0;    // L after training
   std::string message;

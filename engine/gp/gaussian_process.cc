@@ -25,10 +25,8 @@ namespace safetune::gp {
 
 std::string_view ToString(Scaling s) {
   switch (s) {
-    case Scaling::kNone:
-      return "none";
-    case Scaling::kStandardize:
-      return "standardize";
+    case Scaling::kNone: return "none";
+    case Scaling::kStandardize: return "standardize";
   }
   return "unknown";
 }
@@ -42,12 +40,9 @@ std::optional<Scaling> ScalingFromString(std::string_view name) {
 
 std::string_view ToString(ConditionStatus s) {
   switch (s) {
-    case ConditionStatus::kOk:
-      return "ok";
-    case ConditionStatus::kInvalidInput:
-      return "invalid_input";
-    case ConditionStatus::kNotPositiveDefinite:
-      return "not_positive_definite";
+    case ConditionStatus::kOk: return "ok";
+    case ConditionStatus::kInvalidInput: return "invalid_input";
+    case ConditionStatus::kNotPositiveDefinite: return "not_positive_definite";
   }
   return "unknown";
 }
@@ -62,14 +57,10 @@ std::optional<ConditionStatus> ConditionStatusFromString(std::string_view name) 
 
 std::string_view ToString(FitStatus s) {
   switch (s) {
-    case FitStatus::kConverged:
-      return "converged";
-    case FitStatus::kMaxIterations:
-      return "max_iterations";
-    case FitStatus::kFailed:
-      return "failed";
-    case FitStatus::kInvalidOptions:
-      return "invalid_options";
+    case FitStatus::kConverged: return "converged";
+    case FitStatus::kMaxIterations: return "max_iterations";
+    case FitStatus::kFailed: return "failed";
+    case FitStatus::kInvalidOptions: return "invalid_options";
   }
   return "unknown";
 }
@@ -229,8 +220,8 @@ class NegativeLogPosterior final : public ceres::FirstOrderFunction {
   int NumParameters() const override { return lml_->num_parameters(); }
 
  private:
-  MarginalLikelihood* lml_;  // not owned
-  const HyperPrior* prior_;  // not owned
+  MarginalLikelihood* lml_;     // not owned
+  const HyperPrior* prior_;     // not owned
   const DataScaling* scaling_;  // not owned
   mutable Eigen::VectorXd raw_;
   mutable Eigen::VectorXd raw_gradient_;
@@ -285,8 +276,8 @@ GaussianProcess::GaussianProcess(const Options& options) : options_(options) {
   } else {
     const HyperPrior& p = options_.prior;
     h.mean = p.mean ? p.mean->mean : 0.0;
-    h.length_scales = Eigen::VectorXd::Constant(
-        d, p.log_length_scale ? std::exp(p.log_length_scale->mean) : 1.0);
+    h.length_scales =
+        Eigen::VectorXd::Constant(d, p.log_length_scale ? std::exp(p.log_length_scale->mean) : 1.0);
     h.signal_std = p.log_signal_std ? std::exp(p.log_signal_std->mean) : 1.0;
     h.noise_std = p.log_noise_std ? std::exp(p.log_noise_std->mean) : 0.1;
   }
@@ -448,8 +439,8 @@ ConditionSummary GaussianProcess::AddObservation(const Eigen::VectorXd& x, doubl
   ConditionSummary summary;
   if (x.size() != input_dim() || !x.allFinite() || !std::isfinite(y)) {
     summary.status = ConditionStatus::kInvalidInput;
-    summary.message = "x must have " + std::to_string(input_dim()) +
-                      " finite entries and y must be finite";
+    summary.message =
+        "x must have " + std::to_string(input_dim()) + " finite entries and y must be finite";
     return summary;
   }
   if (n_ == capacity_) Reserve(CapacityFor(capacity_));
@@ -517,8 +508,8 @@ FitSummary GaussianProcess::Fit(const FitOptions& options) {
   for (int s = 0; s < options.num_starts; ++s) {
     Eigen::VectorXd w = (s == 0 && options.warm_start)
                             ? WorkingFromRaw(theta_, next.scaling_)
-                            : DrawStart(options_.prior, next.scaling_,
-                                        next.x_work_.leftCols(n_), next.y_work_.head(n_), rng);
+                            : DrawStart(options_.prior, next.scaling_, next.x_work_.leftCols(n_),
+                                        next.y_work_.head(n_), rng);
     ceres::GradientProblemSolver::Summary solver_summary;
     ceres::Solve(solver_options, problem, w.data(), &solver_summary);
     ++summary.starts_used;
@@ -562,7 +553,8 @@ FitSummary GaussianProcess::Fit(const FitOptions& options) {
   summary.status = best_converged ? FitStatus::kConverged : FitStatus::kMaxIterations;
   summary.hyperparameters = hyper_;
   summary.log_marginal_likelihood = LogMarginalLikelihood();
-  summary.log_posterior = summary.log_marginal_likelihood + options_.prior.LogDensity(theta_, nullptr);
+  summary.log_posterior =
+      summary.log_marginal_likelihood + options_.prior.LogDensity(theta_, nullptr);
   summary.jitter = jitter_;
   return summary;
 }
@@ -595,8 +587,7 @@ Posterior GaussianProcess::Predict(const Eigen::MatrixXd& x) const {
   }
   post.mean.noalias() = vt * beta_.head(n_);
   post.mean.array() = scaling_.output_shift + s_y * (post.mean.array() + mean_work_);
-  post.latent_variance =
-      (signal_var_work_ - vt.rowwise().squaredNorm().array()).max(0.0) * s_y2;
+  post.latent_variance = (signal_var_work_ - vt.rowwise().squaredNorm().array()).max(0.0) * s_y2;
   post.predictive_variance = post.latent_variance.array() + s_y2 * noise_var_work_;
   return post;
 }
@@ -662,8 +653,7 @@ bool ReadInt(const nlohmann::json& j, const char* key, int* out, std::string* wh
   return true;
 }
 
-std::optional<GaussianProcess::Options> OptionsFromJson(const nlohmann::json& j,
-                                                        std::string* why) {
+std::optional<GaussianProcess::Options> OptionsFromJson(const nlohmann::json& j, std::string* why) {
   GaussianProcess::Options o;
   std::string s;
   if (!ReadString(j, "kernel", &s, why)) return std::nullopt;

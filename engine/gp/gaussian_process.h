@@ -70,10 +70,10 @@ struct ConditionSummary {
 };
 
 struct FitOptions {
-  int num_starts = 1;       // start 0 is the current hyperparameters when warm_start is set;
-  bool warm_start = true;   // the other starts are seeded draws from the prior
-  std::uint64_t seed = 0;   // seeds the draws (std::mt19937_64)
-  int max_iterations = 100;           // L-BFGS iterations per start
+  int num_starts = 1;        // start 0 is the current hyperparameters when warm_start is set;
+  bool warm_start = true;    // the other starts are seeded draws from the prior
+  std::uint64_t seed = 0;    // seeds the draws (std::mt19937_64)
+  int max_iterations = 100;  // L-BFGS iterations per start
   double gradient_tolerance = 1e-6;   // on max |∂ log posterior / ∂θ|
   double function_tolerance = 1e-12;  // relative decrease
   double parameter_tolerance = 1e-10;
@@ -83,14 +83,14 @@ struct FitOptions {
 struct FitSummary {
   FitStatus status = FitStatus::kFailed;
   std::string message;
-  double log_posterior = 0.0;  // log p(y | θ) + log p(θ) at the result, raw units
+  double log_posterior = 0.0;            // log p(y | θ) + log p(θ) at the result, raw units
   double log_marginal_likelihood = 0.0;  // log p(y | θ), raw units
   int starts_used = 0;
   int starts_converged = 0;
   int best_start = -1;
-  int iterations = 0;            // summed over starts (informational)
-  int function_evaluations = 0;  // value and value+gradient evaluations, summed (informational)
-  double jitter = 0.0;           // of the final factorization
+  int iterations = 0;               // summed over starts (informational)
+  int function_evaluations = 0;     // value and value+gradient evaluations, summed (informational)
+  double jitter = 0.0;              // of the final factorization
   Hyperparameters hyperparameters;  // the result (unchanged ones on failure)
   bool IsUsable() const {
     return status == FitStatus::kConverged || status == FitStatus::kMaxIterations;
@@ -179,12 +179,12 @@ class GaussianProcess {
   Options options_;
   int n_ = 0;
   int capacity_ = 0;
-  Eigen::MatrixXd x_raw_;   // d × capacity; columns are points
-  Eigen::VectorXd y_raw_;   // capacity
-  Eigen::MatrixXd x_work_;  // d × capacity, scaled
-  Eigen::VectorXd y_work_;  // capacity, scaled
-  Eigen::MatrixXd chol_;    // capacity × capacity, lower factor of K + (σ_n² + jitter) I
-  Eigen::VectorXd beta_;    // capacity, L⁻¹ (y_work − m_work)
+  Eigen::MatrixXd x_raw_;          // d × capacity; columns are points
+  Eigen::VectorXd y_raw_;          // capacity
+  Eigen::MatrixXd x_work_;         // d × capacity, scaled
+  Eigen::VectorXd y_work_;         // capacity, scaled
+  Eigen::MatrixXd chol_;           // capacity × capacity, lower factor of K + (σ_n² + jitter) I
+  Eigen::VectorXd beta_;           // capacity, L⁻¹ (y_work − m_work)
   Eigen::VectorXd kernel_column_;  // capacity, scratch for ExtendFactor
   Eigen::MatrixXd r2_column_;      // capacity × 1, scratch for ExtendFactor
 
@@ -196,7 +196,7 @@ class GaussianProcess {
   double mean_work_ = 0.0, signal_var_work_ = 1.0, noise_var_work_ = 0.01;
 
   double jitter_ = 0.0;
-  int factored_prefix_ = 0;  // points in the last full factorization; the rest were appended
+  int factored_prefix_ = 0;     // points in the last full factorization; the rest were appended
   std::uint64_t revision_ = 1;  // bumped by every full factorization (GridPredictor's cache key)
 };
 

@@ -30,8 +30,8 @@ const Posterior& GridPredictor::Update(const GaussianProcess& gp) {
     source_ = &gp;
     revision_ = gp.revision_;
     n_ = 0;
-    points_work_ = (points_.array().colwise() - s.input_shift.array()).colwise() /
-                   s.input_scale.array();
+    points_work_ =
+        (points_.array().colwise() - s.input_shift.array()).colwise() / s.input_scale.array();
     mean_work_.setConstant(gp.mean_work_);
     latent_work_.setConstant(gp.signal_var_work_);
   }

@@ -34,9 +34,9 @@ class GridPredictor {
   const Posterior& Update(const GaussianProcess& gp);
 
  private:
-  Eigen::MatrixXd points_;       // d×m raw
-  Eigen::MatrixXd points_work_;  // d×m under the GP's scaling
-  Eigen::MatrixXd vt_;           // m × capacity: column i is row i of V
+  Eigen::MatrixXd points_;                   // d×m raw
+  Eigen::MatrixXd points_work_;              // d×m under the GP's scaling
+  Eigen::MatrixXd vt_;                       // m × capacity: column i is row i of V
   Eigen::VectorXd mean_work_, latent_work_;  // m, working units
   Eigen::MatrixXd r2_row_, k_row_;           // 1×m scratch
   // Cache key: the GP's address and factor revision, plus the factor's diagonal and β for the

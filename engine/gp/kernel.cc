@@ -7,12 +7,9 @@ namespace safetune::gp {
 
 std::string_view ToString(KernelType type) {
   switch (type) {
-    case KernelType::kSquaredExponential:
-      return "squared_exponential";
-    case KernelType::kMatern32:
-      return "matern32";
-    case KernelType::kMatern52:
-      return "matern52";
+    case KernelType::kSquaredExponential: return "squared_exponential";
+    case KernelType::kMatern32: return "matern32";
+    case KernelType::kMatern52: return "matern52";
   }
   return "unknown";
 }

@@ -5,7 +5,8 @@
 // network, hands every transition to Add, and calls Update, which
 //   1. draws a minibatch from the replay buffer (uniform, seeded per update),
 //   2. forms the Bellman targets  y = r                                   (terminal)
-//                                 y = r + γ Qφ(U*, Zφ(s'))  U* = argmax_k λ1 Q(U_k, Z(s')) + bonus_k
+//                                 y = r + γ Qφ(U*, Zφ(s'))  U* = argmax_k λ1 Q(U_k, Z(s')) +
+//                                 bonus_k
 //      over the next state's candidate actions U_k — the policy's own objective λ1(Q − Q̄) + Φ
 //      (Q̄ is a constant and drops out of the argmax), evaluated exactly by enumeration; the
 //      selecting network is φ, or θ with `double_q` (double DQN),
@@ -39,16 +40,16 @@
 namespace safetune::meta {
 
 struct DqnOptions {
-  double gamma = 0.9;          // discount, in [0, 1)
-  double tau = 0.01;           // soft-update rate, in (0, 1]
-  int batch_size = 32;         // >= 1
+  double gamma = 0.9;           // discount, in [0, 1)
+  double tau = 0.01;            // soft-update rate, in (0, 1]
+  int batch_size = 32;          // >= 1
   int replay_capacity = 20000;  // >= batch_size
-  double huber_delta = 1.0;    // > 0: Huber loss; 0: squared error
-  double lambda1 = 1.0;        // the policy's weight of Q in the argmax, >= 0
-  bool double_q = false;       // select U* with θ (double DQN) instead of φ
-  int gradient_chunks = 4;     // fixed split of the batch for parallel gradients, >= 1
-  std::uint64_t seed = 0;      // minibatch sampling: update k draws from DeriveSeed(seed, k)
-  nn::Adam::Options adam;      // learning rate 1e-3, clipping, ...
+  double huber_delta = 1.0;     // > 0: Huber loss; 0: squared error
+  double lambda1 = 1.0;         // the policy's weight of Q in the argmax, >= 0
+  bool double_q = false;        // select U* with θ (double DQN) instead of φ
+  int gradient_chunks = 4;      // fixed split of the batch for parallel gradients, >= 1
+  std::uint64_t seed = 0;       // minibatch sampling: update k draws from DeriveSeed(seed, k)
+  nn::Adam::Options adam;       // learning rate 1e-3, clipping, ...
   bool IsValid(std::string* why) const;
 };
 
@@ -70,11 +71,11 @@ struct DqnUpdateReport {
 
 // Everything needed to resume training bit-identically.
 struct DqnState {
-  Eigen::VectorXd online;     // θ (flat parameters)
-  Eigen::VectorXd target;     // φ
+  Eigen::VectorXd online;  // θ (flat parameters)
+  Eigen::VectorXd target;  // φ
   Eigen::VectorXd adam_m, adam_v;
   int adam_steps = 0;
-  std::int64_t updates = 0;   // Update calls applied or attempted
+  std::int64_t updates = 0;        // Update calls applied or attempted
   std::vector<Transition> buffer;  // oldest first
   std::int64_t buffer_added = 0;
 };

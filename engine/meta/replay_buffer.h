@@ -25,8 +25,8 @@
 namespace safetune::meta {
 
 struct Transition {
-  Eigen::MatrixXd state;            // step_size × T: history before the decision
-  Eigen::VectorXd action;           // query_size: the action taken
+  Eigen::MatrixXd state;   // step_size × T: history before the decision
+  Eigen::VectorXd action;  // query_size: the action taken
   double reward = 0.0;
   bool terminal = false;            // no next decision (episode end or nothing allowed)
   Eigen::MatrixXd next_state;       // step_size × T': history after the observation

@@ -25,8 +25,8 @@ std::string ToString(MilpCallStatus s) {
 }
 
 bool FromString(const std::string& s, MilpCallStatus* out) {
-  for (MilpCallStatus v : {MilpCallStatus::kOk, MilpCallStatus::kInvalidInput,
-                           MilpCallStatus::kSolverError}) {
+  for (MilpCallStatus v :
+       {MilpCallStatus::kOk, MilpCallStatus::kInvalidInput, MilpCallStatus::kSolverError}) {
     if (ToString(v) == s) {
       *out = v;
       return true;
@@ -169,17 +169,16 @@ MilpResult CbcMilpSolver::Solve(const MilpModel& model, const Options& options) 
     result.dual_bound = std::min(result.dual_bound, result.objective);
   } else if (cbc.isProvenInfeasible() || (cbc.isProvenOptimal() && best == nullptr)) {
     result.model_status = MilpModelStatus::kInfeasible;
-    result.message = std::isnan(options.cutoff) ? "proven infeasible"
-                                                : "no solution below the cutoff";
+    result.message =
+        std::isnan(options.cutoff) ? "proven infeasible" : "no solution below the cutoff";
   } else if (cbc.isSecondsLimitReached()) {
     result.model_status = MilpModelStatus::kTimeLimit;
     result.message = best ? "time limit; incumbent not proven optimal"
                           : "time limit before any solution was found";
   } else if (best != nullptr) {
     result.model_status = MilpModelStatus::kFeasible;
-    result.message = "stopped before proving optimality (status " +
-                     std::to_string(cbc.status()) + "/" + std::to_string(cbc.secondaryStatus()) +
-                     ")";
+    result.message = "stopped before proving optimality (status " + std::to_string(cbc.status()) +
+                     "/" + std::to_string(cbc.secondaryStatus()) + ")";
   } else {
     result.call_status = MilpCallStatus::kSolverError;
     result.model_status = MilpModelStatus::kError;

@@ -173,8 +173,7 @@ nlohmann::json RunMilpBenchmark(const MilpBenchOptions& o) {
         u(0) = spec.grid(g);
         best = std::max(best, (net.Evaluate(u) - p.q_bar) + t.prob_safe(g));
       }
-      if (p.IsUsable() && std::abs(p.objective - best) <= 1e-6 * (1.0 + std::abs(best)))
-        ++st.agree;
+      if (p.IsUsable() && std::abs(p.objective - best) <= 1e-6 * (1.0 + std::abs(best))) ++st.agree;
     }
     cases.push_back(Summarize("grid_1d_2x32", 1, "2x32", st));
   }

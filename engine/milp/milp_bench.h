@@ -32,9 +32,9 @@ ReluNetwork RandomQNetwork(int inputs, const std::vector<int>& hidden, int conte
                            std::uint64_t seed);
 
 struct MilpBenchOptions {
-  int solves_small = 30;   // 1-D grid and 4-D 2×32 cases
-  int solves_large = 6;    // 8-D 2×32 and 4-D 2×64 cases
-  int samples = 20000;     // random feasible actions for the sampling bound
+  int solves_small = 30;  // 1-D grid and 4-D 2×32 cases
+  int solves_large = 6;   // 8-D 2×32 and 4-D 2×64 cases
+  int samples = 20000;    // random feasible actions for the sampling bound
   double time_limit_seconds = 30.0;
   std::uint64_t seed = 1;
   std::vector<std::string> only;  // case names to run; empty = all

@@ -43,8 +43,8 @@ int MilpModel::AddVariable(double lower, double upper, bool is_integer, std::str
   return num_variables() - 1;
 }
 
-int MilpModel::AddRow(const std::vector<std::pair<int, double>>& terms, double lower,
-                      double upper, std::string name) {
+int MilpModel::AddRow(const std::vector<std::pair<int, double>>& terms, double lower, double upper,
+                      std::string name) {
   std::map<int, double> merged;
   for (const auto& [j, a] : terms) merged[j] += a;
   MilpRow r;
@@ -244,7 +244,8 @@ std::string ToMpsString(const MilpModel& m) {
       in_int = v.is_integer;
     }
     if (v.cost != 0.0) out += " " + v.name + " obj " + Num(v.cost) + "\n";
-    for (const auto& [i, a] : cols[j]) out += " " + v.name + " " + row_name(i) + " " + Num(a) + "\n";
+    for (const auto& [i, a] : cols[j])
+      out += " " + v.name + " " + row_name(i) + " " + Num(a) + "\n";
     if (v.cost == 0.0 && cols[j].empty()) out += " " + v.name + " obj 0\n";
   }
   if (in_int) out += std::string(" M") + std::to_string(marker++) + " 'MARKER' 'INTEND'\n";

@@ -48,12 +48,12 @@ struct MilpResult {
   MilpModelStatus model_status = MilpModelStatus::kNotSolved;
   std::string message;
   bool has_solution = false;
-  Eigen::VectorXd x;             // size num_variables() when has_solution
-  double objective = 0.0;        // at x, including the offset (minimisation sense)
-  double dual_bound = 0.0;       // proven lower bound on the optimum (minimisation sense)
-  double gap = 0.0;              // (objective − dual_bound) / max(1, |objective|)
-  long nodes = 0;                // branch-and-bound nodes
-  double seconds = 0.0;          // wall clock of the Solve call
+  Eigen::VectorXd x;        // size num_variables() when has_solution
+  double objective = 0.0;   // at x, including the offset (minimisation sense)
+  double dual_bound = 0.0;  // proven lower bound on the optimum (minimisation sense)
+  double gap = 0.0;         // (objective − dual_bound) / max(1, |objective|)
+  long nodes = 0;           // branch-and-bound nodes
+  double seconds = 0.0;     // wall clock of the Solve call
   bool HasSolution() const { return call_status == MilpCallStatus::kOk && has_solution; }
   bool IsUsable() const { return HasSolution(); }
   std::string BriefReport() const;

@@ -43,8 +43,8 @@ inline void LoadIntoOsi(const MilpModel& model, bool mark_integers, bool zero_ob
     col_hi[j] = ToCoinBound(model.variable(j).upper);
     if (!zero_objective) cost[j] = model.variable(j).cost;
   }
-  CoinPackedMatrix matrix(/*colordered=*/false, n, m, static_cast<int>(index.size()),
-                          value.data(), index.data(), starts.data(), lengths.data());
+  CoinPackedMatrix matrix(/*colordered=*/false, n, m, static_cast<int>(index.size()), value.data(),
+                          index.data(), starts.data(), lengths.data());
   solver->messageHandler()->setLogLevel(0);
   solver->loadProblem(matrix, col_lo.data(), col_hi.data(), cost.data(), row_lo.data(),
                       row_hi.data());

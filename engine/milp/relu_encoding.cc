@@ -178,10 +178,12 @@ ReluEncodingSummary EncodeReluNetwork(const ReluNetwork& net, const std::vector<
         if (!lp) lp = std::make_unique<BoundLp>(*model);
         const Eigen::VectorXd w = W.row(j).transpose();
         double v = 0.0;
-        if (lp->Optimize(prev_cols, w, -1.0, &v)) hi(j) = std::min(hi(j), v + b(j) + Widen(v + b(j)));
+        if (lp->Optimize(prev_cols, w, -1.0, &v))
+          hi(j) = std::min(hi(j), v + b(j) + Widen(v + b(j)));
         if (lp->infeasible()) break;  // the model itself is infeasible: keep the IA bounds
         if (hi(j) <= 0.0) continue;   // proven inactive, no need for the lower bound
-        if (lp->Optimize(prev_cols, w, 1.0, &v)) lo(j) = std::max(lo(j), v + b(j) - Widen(v + b(j)));
+        if (lp->Optimize(prev_cols, w, 1.0, &v))
+          lo(j) = std::max(lo(j), v + b(j) - Widen(v + b(j)));
       }
       if (lp) summary.num_bound_lps += lp->solves();
     }
@@ -190,7 +192,7 @@ ReluEncodingSummary EncodeReluNetwork(const ReluNetwork& net, const std::vector<
     for (int j = 0; j < H; ++j) {
       ++summary.num_neurons;
       const std::string id = std::to_string(k) + "_" + std::to_string(j);
-      if (hi(j) <= 0.0) continue;  // stably inactive
+      if (hi(j) <= 0.0) continue;                  // stably inactive
       std::vector<std::pair<int, double>> affine;  // w·x over the previous layer's columns
       for (int i = 0; i < static_cast<int>(prev_cols.size()); ++i)
         if (prev_cols[i] >= 0 && W(j, i) != 0.0) affine.push_back({prev_cols[i], W(j, i)});
@@ -207,14 +209,15 @@ ReluEncodingSummary EncodeReluNetwork(const ReluNetwork& net, const std::vector<
       // With the phase rows δ = Σ_g [v(a_g) > 0] b_g, δ is integral whenever the grid binaries
       // are, so it need not be declared integer (CBC then branches on the grid only).
       const bool phase = grid && options.grid_phase_rows && !allowed.empty();
-      const int d = model->AddVariable(0.0, 1.0, !(phase && options.grid_phase_continuous),
-                                       p + "_d" + id);
+      const int d =
+          model->AddVariable(0.0, 1.0, !(phase && options.grid_phase_continuous), p + "_d" + id);
       std::vector<std::pair<int, double>> t = {{h, 1.0}};
       for (const auto& [c, a] : affine) t.push_back({c, -a});
-      ge[j] = model->AddRow(t, b(j), kMilpInfinity, p + "_ge" + id);          // h >= v
+      ge[j] = model->AddRow(t, b(j), kMilpInfinity, p + "_ge" + id);  // h >= v
       t.push_back({d, -lo(j)});
       le[j] = model->AddRow(t, -kMilpInfinity, b(j) - lo(j), p + "_le" + id);  // h <= v − L(1−δ)
-      ub[j] = model->AddRow({{h, 1.0}, {d, -hi(j)}}, -kMilpInfinity, 0.0, p + "_ub" + id);  // h <= Uδ
+      ub[j] =
+          model->AddRow({{h, 1.0}, {d, -hi(j)}}, -kMilpInfinity, 0.0, p + "_ub" + id);  // h <= Uδ
       if (grid && options.grid_phase_rows && !allowed.empty()) {
         std::vector<std::pair<int, double>> ph = {{d, 1.0}};
         for (std::size_t a = 0; a < allowed.size(); ++a)
@@ -244,8 +247,7 @@ ReluEncodingSummary EncodeReluNetwork(const ReluNetwork& net, const std::vector<
   const Eigen::RowVectorXd wp = Wo.row(0).cwiseMax(0.0), wn = Wo.row(0).cwiseMin(0.0);
   enc->output_lower = enc->output_constant + wp.dot(prev_lo) + wn.dot(prev_hi);
   enc->output_upper = enc->output_constant + wp.dot(prev_hi) + wn.dot(prev_lo);
-  summary.seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }
 
@@ -323,8 +325,7 @@ ReluEncodingSummary TightenReluEncodingWithCutoff(const ReluNetwork& net, int pa
     }
   }
   if (infeasible) summary.message = "nothing beats the cutoff (LP relaxation infeasible)";
-  summary.seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }
 

@@ -46,9 +46,9 @@ struct ReluEncodingOptions {
   // input columns must equal Σ_g b_g a_g (the caller's rows); bounds come from enumeration.
   std::vector<int> grid_selector_columns;
   Eigen::MatrixXd grid_points;
-  bool grid_phase_rows = true;  // add δ = Σ_g [v(a_g) > 0] b_g rows (grid only)
+  bool grid_phase_rows = true;        // add δ = Σ_g [v(a_g) > 0] b_g rows (grid only)
   bool grid_phase_continuous = true;  // with phase rows, declare δ continuous (implied integral)
-  std::string name_prefix = "q";  // column/row names start with this
+  std::string name_prefix = "q";      // column/row names start with this
   bool IsValid(std::string* why) const;
 };
 

@@ -26,9 +26,9 @@ std::string ToString(ProposalStatus s) {
 }
 
 bool FromString(const std::string& s, ProposalStatus* out) {
-  for (ProposalStatus v : {ProposalStatus::kOptimal, ProposalStatus::kTimeLimit,
-                           ProposalStatus::kInfeasible, ProposalStatus::kInvalidInput,
-                           ProposalStatus::kSolverError}) {
+  for (ProposalStatus v :
+       {ProposalStatus::kOptimal, ProposalStatus::kTimeLimit, ProposalStatus::kInfeasible,
+        ProposalStatus::kInvalidInput, ProposalStatus::kSolverError}) {
     if (ToString(v) == s) {
       *out = v;
       return true;
@@ -99,9 +99,8 @@ void FillModelStats(const MilpModel& m, ProposalCommon* p) {
 // ------------------------------------------------------------------------------------------------
 // Grid (ADMETS)
 
-GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& spec,
-                                double lambda1, const MilpSolver& solver,
-                                const SafeMilpOptions& options) {
+GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& spec, double lambda1,
+                                const MilpSolver& solver, const SafeMilpOptions& options) {
   if (net.input_size() != 1) {
     GridProposal out;
     out.status = ProposalStatus::kInvalidInput;
@@ -135,7 +134,8 @@ GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& sp
                       "), got " + std::to_string(inputs.rows()) + " x " +
                       std::to_string(inputs.cols()));
   if (!inputs.allFinite()) return finish(ProposalStatus::kInvalidInput, "inputs must be finite");
-  if (!std::isfinite(lambda1)) return finish(ProposalStatus::kInvalidInput, "lambda1 must be finite");
+  if (!std::isfinite(lambda1))
+    return finish(ProposalStatus::kInvalidInput, "lambda1 must be finite");
 
   const GridSafetyTable table = EvaluateGridSafety(spec);
   if (table.allowed.empty()) {
@@ -178,7 +178,8 @@ GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& sp
   std::vector<int> b_cols(static_cast<std::size_t>(G), -1), selectors;
   std::vector<std::pair<int, double>> onehot;
   std::vector<std::vector<std::pair<int, double>>> links(static_cast<std::size_t>(n_in));
-  for (int i = 0; i < n_in; ++i) links[static_cast<std::size_t>(i)] = {{x_cols[static_cast<std::size_t>(i)], 1.0}};
+  for (int i = 0; i < n_in; ++i)
+    links[static_cast<std::size_t>(i)] = {{x_cols[static_cast<std::size_t>(i)], 1.0}};
   Eigen::MatrixXd points(n_in, static_cast<Eigen::Index>(table.allowed.size()));
   for (std::size_t k = 0; k < table.allowed.size(); ++k) {
     const int g = table.allowed[k];
@@ -254,7 +255,8 @@ GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& sp
   // Verification.
   int g = -1;
   for (int k : table.allowed)
-    if (g < 0 || x(b_cols[static_cast<std::size_t>(k)]) > x(b_cols[static_cast<std::size_t>(g)])) g = k;
+    if (g < 0 || x(b_cols[static_cast<std::size_t>(k)]) > x(b_cols[static_cast<std::size_t>(g)]))
+      g = k;
   if (!Close(x(b_cols[static_cast<std::size_t>(g)]), 1.0, 1e-6))
     return finish(ProposalStatus::kSolverError, "verification: no grid binary is 1");
   if (!table.IsAllowed(g))
@@ -272,8 +274,8 @@ GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& sp
   const double q_milp = OutputValue(enc, x);
   if (!Close(out.q, q_milp, options.verify_tolerance))
     return finish(ProposalStatus::kSolverError,
-                  "verification: forward pass Q=" + std::to_string(out.q) + " but MILP Q=" +
-                      std::to_string(q_milp));
+                  "verification: forward pass Q=" + std::to_string(out.q) +
+                      " but MILP Q=" + std::to_string(q_milp));
   const double milp_objective = r.has_solution ? -r.objective : -model.Objective(x);
   if (!Close(out.objective, milp_objective, options.verify_tolerance))
     return finish(ProposalStatus::kSolverError, "verification: objective mismatch");
@@ -449,7 +451,8 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
   if (!net.IsValid(&why)) return finish(ProposalStatus::kInvalidInput, "network: " + why);
   if (net.input_size() != limits.dimension())
     return finish(ProposalStatus::kInvalidInput, "network: input size must be T*m");
-  if (!std::isfinite(lambda1)) return finish(ProposalStatus::kInvalidInput, "lambda1 must be finite");
+  if (!std::isfinite(lambda1))
+    return finish(ProposalStatus::kInvalidInput, "lambda1 must be finite");
 
   // Seeded feasible draws: Q̄ and the incumbent.
   auto reward = [&](int level) {
@@ -484,12 +487,11 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
 
   // Pattern search from the best draw: coordinate moves that stay feasible and improve.
   if (best_draw >= 0 && options.local_search_evaluations > 0) {
-    const FeasibleDraw found = PatternSearch(
-        [&](const Eigen::VectorXd& y, int lv) {
-          return lambda1 * (net.Evaluate(y) - q_bar) + reward(lv);
-        },
-        limits, chance, {draws[best_draw], draw_level[best_draw]},
-        options.local_search_evaluations, &best_obj);
+    const FeasibleDraw found =
+        PatternSearch([&](const Eigen::VectorXd& y,
+                          int lv) { return lambda1 * (net.Evaluate(y) - q_bar) + reward(lv); },
+                      limits, chance, {draws[best_draw], draw_level[best_draw]},
+                      options.local_search_evaluations, &best_obj);
     draws.push_back(found.action);
     draw_q.push_back(net.Evaluate(found.action));
     draw_level.push_back(found.level);
@@ -599,11 +601,12 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
   const double q_milp = OutputValue(enc, x);
   if (!Close(out.q, q_milp, options.verify_tolerance))
     return finish(ProposalStatus::kSolverError,
-                  "verification: forward pass Q=" + std::to_string(out.q) + " but MILP Q=" +
-                      std::to_string(q_milp));
+                  "verification: forward pass Q=" + std::to_string(out.q) +
+                      " but MILP Q=" + std::to_string(q_milp));
   std::string which;
   if (ActionLimitsViolation(limits, out.action, &which) > options.feasibility_tolerance)
-    return finish(ProposalStatus::kSolverError, "verification: hard limit violated (" + which + ")");
+    return finish(ProposalStatus::kSolverError,
+                  "verification: hard limit violated (" + which + ")");
   int level = -1;
   if (chance != nullptr) {
     level = 0;
@@ -612,9 +615,9 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
     out.confidence_level = chance->confidence_levels[level];
     int dim = -1;
     if (chance->Margin(out.action, out.confidence_level, &dim) < -options.feasibility_tolerance)
-      return finish(ProposalStatus::kSolverError,
-                    "verification: chance constraint of dimension " + std::to_string(dim) +
-                        " violated at the chosen level");
+      return finish(ProposalStatus::kSolverError, "verification: chance constraint of dimension " +
+                                                      std::to_string(dim) +
+                                                      " violated at the chosen level");
     out.prob_term = reward(level);
   }
   out.q_bar = q_bar;
@@ -641,8 +644,8 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
         fam.insert("max_step");
       if (limits.max_rate.size() != 0 && std::isfinite(limits.max_rate(i))) {
         const bool has_prev = s > 0 || limits.previous.size() != 0;
-        const double prev = s > 0 ? out.action((s - 1) * m + i)
-                                  : (has_prev ? limits.previous(i) : 0.0);
+        const double prev =
+            s > 0 ? out.action((s - 1) * m + i) : (has_prev ? limits.previous(i) : 0.0);
         if (has_prev && std::abs(std::abs(v - prev) - limits.max_rate(i)) <= 1e-7)
           fam.insert("rate");
       }

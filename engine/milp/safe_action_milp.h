@@ -18,18 +18,19 @@
 //
 // On the grid an optional incumbent (grid_incumbent, off by default) is the best allowed point by
 // forward passes, handed to CBC as a cutoff; CBC's proof that nothing beats it then makes it the
-// verified optimum. In the continuous case a good incumbent (the best of `incumbent_samples` random feasible
-// actions, improved by a short pattern search) is handed to CBC as a cutoff rather than a MIP start, and also written into the
-// model as the row "objective <= incumbent + tolerance"; the ReLU bounds are then re-tightened
-// over that smaller region (TightenReluEncodingWithCutoff), which stabilises most neurons. If CBC
-// proves nothing is better, the incumbent is optimal and is returned as such; on a time limit it
-// is the feasible incumbent.
+// verified optimum. In the continuous case a good incumbent (the best of `incumbent_samples` random
+// feasible actions, improved by a short pattern search) is handed to CBC as a cutoff rather than a
+// MIP start, and also written into the model as the row "objective <= incumbent + tolerance"; the
+// ReLU bounds are then re-tightened over that smaller region (TightenReluEncodingWithCutoff), which
+// stabilises most neurons. If CBC proves nothing is better, the incumbent is optimal and is
+// returned as such; on a time limit it is the feasible incumbent.
 //
 // Usage:
 //   CbcMilpSolver cbc;
 //   SafeMilpOptions opt;  opt.solver.time_limit_seconds = 1.0;
 //   GridProposal p = ProposeGridSetting(q_net, spec, /*lambda1=*/1.0, cbc, opt);
-//   if (p.status == ProposalStatus::kOptimal || p.status == ProposalStatus::kTimeLimit) use(p.setting);
+//   if (p.status == ProposalStatus::kOptimal || p.status == ProposalStatus::kTimeLimit)
+//   use(p.setting);
 #pragma once
 
 #include <cstdint>
@@ -50,25 +51,25 @@
 namespace safetune {
 
 struct SafeMilpOptions {
-  MilpSolverOptions solver;         // time limit, gaps (cutoff/priorities are set internally)
-  bool lp_bound_tightening = true;  // LP-OBBT of the ReLU bounds (continuous case)
-  bool grid_phase_rows = true;      // tie ReLU phases to the grid binaries (grid case)
-  bool branch_on_grid_first = true; // branching priority: grid binaries before ReLU binaries
-  bool branch_by_layer = false;     // continuous case: level binaries, then δ layer by layer
-  int incumbent_samples = 256;      // continuous case: random feasible actions tried, >= 0
-  int q_bar_samples = 1024;         // continuous case: feasible draws for Q̄, >= 1
+  MilpSolverOptions solver;            // time limit, gaps (cutoff/priorities are set internally)
+  bool lp_bound_tightening = true;     // LP-OBBT of the ReLU bounds (continuous case)
+  bool grid_phase_rows = true;         // tie ReLU phases to the grid binaries (grid case)
+  bool branch_on_grid_first = true;    // branching priority: grid binaries before ReLU binaries
+  bool branch_by_layer = false;        // continuous case: level binaries, then δ layer by layer
+  int incumbent_samples = 256;         // continuous case: random feasible actions tried, >= 0
+  int q_bar_samples = 1024;            // continuous case: feasible draws for Q̄, >= 1
   int local_search_evaluations = 400;  // pattern search from the best draws (0 = none), >= 0
   // Optimality-based bound tightening passes over the model cut off at the incumbent
   // (TightenReluEncodingWithCutoff); 0 = none.
   int cutoff_tightening_passes = 0;
-  int max_sample_draws = 20000;     // rejection-sampling budget for the two above
-  std::uint64_t seed = 1;           // for the sampling (deterministic)
-  double verify_tolerance = 1e-6;   // relative: |a − b| <= tol·(1 + |a|)
+  int max_sample_draws = 20000;    // rejection-sampling budget for the two above
+  std::uint64_t seed = 1;          // for the sampling (deterministic)
+  double verify_tolerance = 1e-6;  // relative: |a − b| <= tol·(1 + |a|)
   // Absolute slack of the verification of a continuous answer: its hard action limits and its
   // chance rows. Callers that re-verify an answer (models/aircraft Decide) use the same value,
   // so a verified answer is never rejected by a stricter second check.
   double feasibility_tolerance = 1e-6;
-  bool want_lp_text = false;        // fill Proposal::lp_text with the model in LP format
+  bool want_lp_text = false;  // fill Proposal::lp_text with the model in LP format
   // Grid case: hand CBC the best allowed point found by forward passes (exact enumeration of the
   // same objective) as a cutoff, so the MILP only has to prove that nothing beats it. Off (the
   // product's default, GridMilpDefaults), CBC finds the optimum itself; docs/decisions/milp.md
@@ -103,8 +104,8 @@ struct ProposalCommon {
   MilpResult solver;       // the raw solver result (minimisation sense)
   ReluEncodingSummary encoding;
   int num_variables = 0, num_rows = 0, num_binaries = 0;
-  double seconds = 0.0;    // wall clock of the whole call
-  std::string lp_text;     // when requested
+  double seconds = 0.0;  // wall clock of the whole call
+  std::string lp_text;   // when requested
   bool IsUsable() const {
     return status == ProposalStatus::kOptimal || status == ProposalStatus::kTimeLimit;
   }
@@ -112,8 +113,8 @@ struct ProposalCommon {
 };
 
 struct GridProposal : ProposalCommon {
-  int grid_index = -1;   // index into spec.grid
-  double setting = 0.0;  // spec.grid(grid_index)
+  int grid_index = -1;     // index into spec.grid
+  double setting = 0.0;    // spec.grid(grid_index)
   double prob_safe = 0.0;  // Φ((μ_g − threshold)/σ_g) at the answer
 };
 

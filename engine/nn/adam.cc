@@ -7,10 +7,8 @@ namespace safetune::nn {
 
 const char* ToString(AdamStepStatus status) {
   switch (status) {
-    case AdamStepStatus::kApplied:
-      return "applied";
-    case AdamStepStatus::kNonFiniteGradient:
-      return "non_finite_gradient";
+    case AdamStepStatus::kApplied: return "applied";
+    case AdamStepStatus::kNonFiniteGradient: return "non_finite_gradient";
   }
   return "unknown";
 }
@@ -80,8 +78,7 @@ Adam::StepReport Adam::Step(const Eigen::VectorXd& gradient, Eigen::VectorXd* pa
   const double bias2 = 1.0 - std::pow(b2, step_count_);
   const double step = options_.learning_rate / bias1;
   const double inv_sqrt_bias2 = 1.0 / std::sqrt(bias2);
-  params->array() -=
-      step * m_.array() / ((v_.array().sqrt() * inv_sqrt_bias2) + options_.epsilon);
+  params->array() -= step * m_.array() / ((v_.array().sqrt() * inv_sqrt_bias2) + options_.epsilon);
   return report;
 }
 

@@ -33,8 +33,8 @@
 namespace safetune::nn {
 
 enum class AdamStepStatus {
-  kApplied = 0,             // parameters were updated
-  kNonFiniteGradient = 1,   // gradient had NaN/Inf; nothing changed (moments, step count, params)
+  kApplied = 0,            // parameters were updated
+  kNonFiniteGradient = 1,  // gradient had NaN/Inf; nothing changed (moments, step count, params)
 };
 const char* ToString(AdamStepStatus status);
 

@@ -9,12 +9,9 @@ namespace safetune::nn {
 
 const char* ToString(InitScheme scheme) {
   switch (scheme) {
-    case InitScheme::kHe:
-      return "he";
-    case InitScheme::kGlorot:
-      return "glorot";
-    case InitScheme::kZero:
-      return "zero";
+    case InitScheme::kHe: return "he";
+    case InitScheme::kGlorot: return "glorot";
+    case InitScheme::kZero: return "zero";
   }
   return "unknown";
 }
@@ -93,9 +90,7 @@ void Dense::Initialize(InitScheme scheme, std::mt19937_64* rng) {
         for (Eigen::Index i = 0; i < weight.rows(); ++i) weight(i, j) = Uniform(-a, a, rng);
       break;
     }
-    case InitScheme::kZero:
-      weight.setZero();
-      break;
+    case InitScheme::kZero: weight.setZero(); break;
   }
 }
 
@@ -112,9 +107,7 @@ void Dense::SetParameters(const Eigen::Ref<const Eigen::VectorXd>& params) {
 }
 
 // ---------------------------------------------------------------------------------------------
-void Relu(const Eigen::Ref<const Eigen::MatrixXd>& v, Eigen::MatrixXd* h) {
-  *h = v.cwiseMax(0.0);
-}
+void Relu(const Eigen::Ref<const Eigen::MatrixXd>& v, Eigen::MatrixXd* h) { *h = v.cwiseMax(0.0); }
 
 void ReluBackward(const Eigen::Ref<const Eigen::MatrixXd>& v,
                   const Eigen::Ref<const Eigen::MatrixXd>& dh, Eigen::MatrixXd* dv) {

@@ -128,8 +128,7 @@ class Mlp {
   void Initialize(InitScheme scheme, std::mt19937_64* rng);
 
   // Forward pass on a batch x (input_size × N). Returns ws->pre.back() (output_size × N).
-  const Eigen::MatrixXd& Forward(const Eigen::Ref<const Eigen::MatrixXd>& x,
-                                 Workspace* ws) const;
+  const Eigen::MatrixXd& Forward(const Eigen::Ref<const Eigen::MatrixXd>& x, Workspace* ws) const;
   // Convenience single-sample forward with a scalar output. Precondition: output_size() == 1.
   double ForwardScalar(const Eigen::VectorXd& x, Workspace* ws) const;
 

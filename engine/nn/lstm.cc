@@ -94,7 +94,7 @@ void Lstm::BackwardImpl(const Eigen::Ref<const Eigen::MatrixXd>& x, const Worksp
   if (dx != nullptr) dx->setZero(input_size(), steps);
   if (steps == 0) return;
 
-  Eigen::MatrixXd da(4 * h, steps);  // dL/da_t for every step
+  Eigen::MatrixXd da(4 * h, steps);                    // dL/da_t for every step
   Eigen::VectorXd dh_next = Eigen::VectorXd::Zero(h);  // recurrent part of dL/dh_t
   Eigen::VectorXd dc_next = Eigen::VectorXd::Zero(h);  // dL/dc_t from step t+1
   Eigen::VectorXd dh_t(h), dc(h);

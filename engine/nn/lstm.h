@@ -44,10 +44,10 @@ class Lstm {
 
   // Cache of one forward pass (reused across calls; no allocation once sized for the longest T).
   struct Workspace {
-    int steps = 0;           // T of the last Forward
-    Eigen::MatrixXd gates;   // 4H × T: activated gates [i; f; g; o] of every step
-    Eigen::MatrixXd cell;    // H × (T+1): c_0 .. c_T (column 0 is zero)
-    Eigen::MatrixXd hidden;  // H × (T+1): h_0 .. h_T (column 0 is zero)
+    int steps = 0;              // T of the last Forward
+    Eigen::MatrixXd gates;      // 4H × T: activated gates [i; f; g; o] of every step
+    Eigen::MatrixXd cell;       // H × (T+1): c_0 .. c_T (column 0 is zero)
+    Eigen::MatrixXd hidden;     // H × (T+1): h_0 .. h_T (column 0 is zero)
     Eigen::MatrixXd tanh_cell;  // H × T: tanh(c_t), t = 1..T
   };
 

@@ -57,9 +57,9 @@ __attribute__((target_clones("avx2", "default"))) void LstmStepForward(
       for (int i = 0; i < g; ++i) a[i] += col[i] * hj;
     }
   }
-  for (int i = 0; i < 2 * h; ++i) a[i] = 1.0 / (1.0 + ExpInline(-a[i]));           // i, f
+  for (int i = 0; i < 2 * h; ++i) a[i] = 1.0 / (1.0 + ExpInline(-a[i]));                 // i, f
   for (int i = 2 * h; i < 3 * h; ++i) a[i] = 1.0 - 2.0 / (1.0 + ExpInline(2.0 * a[i]));  // g
-  for (int i = 3 * h; i < g; ++i) a[i] = 1.0 / (1.0 + ExpInline(-a[i]));           // o
+  for (int i = 3 * h; i < g; ++i) a[i] = 1.0 / (1.0 + ExpInline(-a[i]));                 // o
   for (int i = 0; i < h; ++i) c[i] = a[h + i] * c_prev[i] + a[i] * a[2 * h + i];
   for (int i = 0; i < h; ++i) tanh_c[i] = 1.0 - 2.0 / (1.0 + ExpInline(2.0 * c[i]));
   for (int i = 0; i < h; ++i) h_out[i] = a[3 * h + i] * tanh_c[i];

@@ -20,8 +20,8 @@ namespace safetune::nn {
 
 // Uniform on the open interval (0, 1) with 53 random bits.
 inline double UniformOpen01(std::mt19937_64* rng) {
-  const std::uint64_t bits = (*rng)() >> 11;                      // 53 bits
-  return (static_cast<double>(bits) + 0.5) * 0x1.0p-53;           // never 0, never 1
+  const std::uint64_t bits = (*rng)() >> 11;             // 53 bits
+  return (static_cast<double>(bits) + 0.5) * 0x1.0p-53;  // never 0, never 1
 }
 
 // Uniform on (lo, hi).

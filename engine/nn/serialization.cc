@@ -195,8 +195,8 @@ std::optional<Mlp> MlpFromJson(const nlohmann::json& j, const Mlp::Architecture*
   Mlp net(*arch);
   if (!j.contains("layers") || !j.at("layers").is_array() ||
       j.at("layers").size() != net.layers().size()) {
-    Fail(why, "mlp: layers: expected an array of " + std::to_string(net.layers().size()) +
-                  " layers");
+    Fail(why,
+         "mlp: layers: expected an array of " + std::to_string(net.layers().size()) + " layers");
     return std::nullopt;
   }
   for (std::size_t k = 0; k < net.layers().size(); ++k) {

@@ -43,8 +43,7 @@ std::optional<Dense> DenseFromJson(const nlohmann::json& j, int input_size, int 
                                    std::string* why);
 
 nlohmann::json ArchitectureToJson(const Mlp::Architecture& architecture);
-std::optional<Mlp::Architecture> MlpArchitectureFromJson(const nlohmann::json& j,
-                                                         std::string* why);
+std::optional<Mlp::Architecture> MlpArchitectureFromJson(const nlohmann::json& j, std::string* why);
 nlohmann::json ArchitectureToJson(const Lstm::Architecture& architecture);
 std::optional<Lstm::Architecture> LstmArchitectureFromJson(const nlohmann::json& j,
                                                            std::string* why);

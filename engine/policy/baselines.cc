@@ -50,7 +50,8 @@ GridPolicy::Choice DiversityPolicy::Choose(const History& history, const GridMod
                                            const ProposeOptions&) const {
   return ArgmaxAllowed(safe, [&](int g) {
     double nearest = std::numeric_limits<double>::infinity();
-    for (const Observation& o : history) nearest = std::min(nearest, std::abs(model.grid(g) - o.setting));
+    for (const Observation& o : history)
+      nearest = std::min(nearest, std::abs(model.grid(g) - o.setting));
     return nearest;
   });
 }
@@ -80,8 +81,8 @@ GridPolicy::Choice BaoPolicy::Choose(const History& history, const GridModel& mo
                                      const SafeSet& safe, const SafetyLimits&,
                                      const ProposeOptions&) const {
   const double root = std::sqrt(options_.eta * Beta(static_cast<int>(history.size())));
-  return ArgmaxAllowed(safe,
-                       [&](int g) { return model.ObjectiveMean(g) + root * model.ObjectiveStd(g); });
+  return ArgmaxAllowed(
+      safe, [&](int g) { return model.ObjectiveMean(g) + root * model.ObjectiveStd(g); });
 }
 
 GridPolicy::Choice SafeOptPolicy::Choose(const History&, const GridModel& model,

@@ -33,7 +33,8 @@ std::vector<char> CertifiedOnPrefixes(const GridModel& model, const SafetyLimits
       y(i) = history[static_cast<std::size_t>(i)].outcome;
     }
     gp::GaussianProcess prefix = *model.gp;
-    if (!prefix.SetData(x, y).IsUsable()) continue;  // a prefix that cannot be conditioned adds nothing
+    if (!prefix.SetData(x, y).IsUsable())
+      continue;  // a prefix that cannot be conditioned adds nothing
     const gp::Posterior p = prefix.Predict(x_grid);
     const double z = limits.confidence.Multiplier(limits.epsilon, k);
     for (int g = 0; g < model.size(); ++g) {
@@ -50,11 +51,8 @@ bool ConfidenceOptions::IsValid(std::string* why) const {
   switch (quantile) {
     case Quantile::kGaussian:
     case Quantile::kStudentT:
-    case Quantile::kGrowingBeta:
-      break;
-    default:
-      *why = "confidence.quantile must be gaussian, student_t or growing_beta";
-      return false;
+    case Quantile::kGrowingBeta: break;
+    default: *why = "confidence.quantile must be gaussian, student_t or growing_beta"; return false;
   }
   if (!std::isfinite(student_dof_offset)) {
     *why = "confidence.student_dof_offset must be finite";
@@ -88,12 +86,10 @@ std::optional<ConfidenceOptions::Quantile> QuantileFromString(std::string_view n
 double ConfidenceOptions::Multiplier(double epsilon, int n) const {
   const double gaussian = NormalQuantile(1.0 - epsilon);
   switch (quantile) {
-    case Quantile::kGaussian:
-      return gaussian;
+    case Quantile::kGaussian: return gaussian;
     case Quantile::kStudentT: {
       const double nu = std::max(1.0, static_cast<double>(n) + student_dof_offset);
-      return boost::math::quantile(boost::math::students_t_distribution<double>(nu),
-                                   1.0 - epsilon);
+      return boost::math::quantile(boost::math::students_t_distribution<double>(nu), 1.0 - epsilon);
     }
     case Quantile::kGrowingBeta: {
       const double t = std::max(1.0, static_cast<double>(n));
@@ -188,8 +184,7 @@ std::optional<double> LastSafeSetting(const History& history, double threshold) 
   return std::nullopt;
 }
 
-SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
-                       const History& history) {
+SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits, const History& history) {
   const int g_count = model.size();
   SafeSet s;
   s.z = limits.confidence.Multiplier(limits.epsilon, static_cast<int>(history.size()));

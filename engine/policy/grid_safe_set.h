@@ -77,9 +77,9 @@ GridModel MakeGridModel(const gp::GaussianProcess& gp, const gp::Posterior& on_g
 // SafeSet::spec) and the error metric's safe set see the same certified set.
 struct ConfidenceOptions {
   enum class Quantile {
-    kGaussian = 0,     // z = Φ⁻¹(1 − ε): the posterior's own probability (the default)
-    kStudentT = 1,     // z = t_ν⁻¹(1 − ε), ν = n + student_dof_offset (at least 1): fatter
-                       // tails while the data are few, → Φ⁻¹(1 − ε) as n grows
+    kGaussian = 0,  // z = Φ⁻¹(1 − ε): the posterior's own probability (the default)
+    kStudentT = 1,  // z = t_ν⁻¹(1 − ε), ν = n + student_dof_offset (at least 1): fatter
+                    // tails while the data are few, → Φ⁻¹(1 − ε) as n grows
     kGrowingBeta = 2,  // SafeOpt-style z_n = max(Φ⁻¹(1 − ε), sqrt(beta_scale · 2 log(n²π²/(6ε)))):
                        // BaO's β_t with δ = ε, growing with n (a union bound over decisions)
   };
@@ -130,7 +130,7 @@ std::optional<double> LastSafeSetting(const History& history, double threshold);
 
 // Per grid point: which constraint families hold, and the allowed set.
 struct SafeSet {
-  double z = 0.0;                 // ConfidenceOptions::Multiplier (Φ⁻¹(1 − ε) by default)
+  double z = 0.0;  // ConfidenceOptions::Multiplier (Φ⁻¹(1 − ε) by default)
   double last_safe = std::numeric_limits<double>::quiet_NaN();  // NaN: no safe observation
   // Where the step limit is measured from: last_safe; without one, the last applied setting
   // (declared-safe points only), or hard_min for an empty history (NaN when that is infinite).
@@ -138,20 +138,20 @@ struct SafeSet {
   // With an anchor: the last applied setting, from which declared-safe points may also be
   // reached (GridSafetySpec::declared_step_from). NaN otherwise.
   double declared_step_from = std::numeric_limits<double>::quiet_NaN();
-  Eigen::VectorXd lower;          // μ_g − z·σ_g
-  Eigen::VectorXd prob_safe;      // Φ((μ_g − threshold)/σ_g) (0 or 1 where σ_g = 0)
-  std::vector<char> chance_ok;    // certified by the chance constraint (now, or on a prefix
-                                  // of the history when ConfidenceOptions::monotone)
-  std::vector<char> declared;     // declared safe (SafetyLimits)
+  Eigen::VectorXd lower;        // μ_g − z·σ_g
+  Eigen::VectorXd prob_safe;    // Φ((μ_g − threshold)/σ_g) (0 or 1 where σ_g = 0)
+  std::vector<char> chance_ok;  // certified by the chance constraint (now, or on a prefix
+                                // of the history when ConfidenceOptions::monotone)
+  std::vector<char> declared;   // declared safe (SafetyLimits)
   std::vector<char> hard_ok;
-  std::vector<char> step_ok;      // within the max-step window (GridSafetyTable::step_ok)
-  std::vector<int> allowed;       // indices with IsAllowed, increasing
+  std::vector<char> step_ok;       // within the max-step window (GridSafetyTable::step_ok)
+  std::vector<int> allowed;        // indices with IsAllowed, increasing
   bool risk_budget_spent = false;  // !SafetyLimits::allow_certified
   // Certified points may be used: a safe anchor exists and the risk budget is not spent. When
   // false only declared points are allowed, whatever chance_ok and step_ok say at the others.
   bool certified_allowed = true;
-  GridSafetySpec spec;            // what was evaluated (the MILP is handed the same)
-  GridSafetyTable table;          // engine/safety's table of spec
+  GridSafetySpec spec;    // what was evaluated (the MILP is handed the same)
+  GridSafetyTable table;  // engine/safety's table of spec
 
   // The model-safe set (declared or certified), whether or not certified points may be used now:
   // what the error metric, LAL and the posterior route call safe.
@@ -183,7 +183,6 @@ struct SafeSet {
 };
 
 // Preconditions: model.IsValid(), limits.IsValid().
-SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits,
-                       const History& history);
+SafeSet ComputeSafeSet(const GridModel& model, const SafetyLimits& limits, const History& history);
 
 }  // namespace safetune::policy

@@ -40,7 +40,8 @@ Eigen::MatrixXd LalCandidateFeatures(const History& history, const GridModel& mo
   const double range = g_count > 1 ? model.grid(g_count - 1) - lo : 1.0;
   const double z = safe.z;
   double max_scale = 0.0;
-  for (int g = 0; g < g_count; ++g) max_scale = std::max(max_scale, std::abs(model.objective_scale(g)));
+  for (int g = 0; g < g_count; ++g)
+    max_scale = std::max(max_scale, std::abs(model.objective_scale(g)));
   if (!(max_scale > 0.0)) max_scale = 1.0;
 
   double pool_std = 0.0;
@@ -78,7 +79,8 @@ Eigen::MatrixXd LalCandidateFeatures(const History& history, const GridModel& mo
     const int g = safe.allowed[r];
     const Eigen::Index i = static_cast<Eigen::Index>(r);
     double nearest = std::numeric_limits<double>::infinity();
-    for (const Observation& o : history) nearest = std::min(nearest, std::abs(model.grid(g) - o.setting));
+    for (const Observation& o : history)
+      nearest = std::min(nearest, std::abs(model.grid(g) - o.setting));
     if (history.empty()) nearest = range;
     f(i, 0) = model.mean(g);
     f(i, 1) = model.std(g);
@@ -224,8 +226,8 @@ std::optional<LalRegressor> LalRegressor::Deserialize(const std::string& bytes, 
     dlib::deserialize(meta_text, in);
     dlib::deserialize(features, in);
     if (features != kLalFeatureCount) {
-      *why = "the forest was trained on " + std::to_string(features) + " features, this build has " +
-             std::to_string(kLalFeatureCount);
+      *why = "the forest was trained on " + std::to_string(features) +
+             " features, this build has " + std::to_string(kLalFeatureCount);
       return std::nullopt;
     }
     deserialize(impl->forest, in);  // a hidden friend: found by ADL only

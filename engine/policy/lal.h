@@ -24,8 +24,8 @@
 //
 // Usage:
 //   LalRegressor::TrainSummary s;
-//   std::optional<LalRegressor> forest = LalRegressor::Train(x, y, LalRegressor::TrainOptions{}, &s);
-//   std::string bytes = forest->Serialize();            // the artifact (the caller writes it)
+//   std::optional<LalRegressor> forest = LalRegressor::Train(x, y, LalRegressor::TrainOptions{},
+//   &s); std::string bytes = forest->Serialize();            // the artifact (the caller writes it)
 //   LalPolicy lal(std::make_shared<const LalRegressor>(*LalRegressor::Deserialize(bytes, &why)));
 #pragma once
 

@@ -28,8 +28,8 @@ double Interpolate(const Eigen::VectorXd& grid, const Eigen::VectorXd& v, double
 void LabelBasis(const SafeSet& safe, int g, Proposal* p) {
   p->certified = safe.chance_ok[static_cast<std::size_t>(g)] != 0;
   p->safety_basis = safe.declared[static_cast<std::size_t>(g)] ? "declared_safe"
-                    : p->certified                              ? "certified"
-                                                                : "unconstrained";
+                    : p->certified                             ? "certified"
+                                                               : "unconstrained";
 }
 
 }  // namespace
@@ -189,7 +189,8 @@ Proposal MetaPolicy::Propose(const History& history, const GridModel& model,
 
   SafeMilpOptions milp_options = options_.milp;
   milp_options.want_lp_text = options.want_lp_text;
-  const GridProposal g = ProposeGridSetting(q_net, spec, inputs, options_.lambda1, solver_, milp_options);
+  const GridProposal g =
+      ProposeGridSetting(q_net, spec, inputs, options_.lambda1, solver_, milp_options);
 
   MilpDetails d;
   d.lambda1 = options_.lambda1;
@@ -209,14 +210,12 @@ Proposal MetaPolicy::Propose(const History& history, const GridModel& model,
 
   switch (g.status) {
     case safetune::ProposalStatus::kOptimal:
-    case safetune::ProposalStatus::kTimeLimit:
-      break;
+    case safetune::ProposalStatus::kTimeLimit: break;
     case safetune::ProposalStatus::kInfeasible:
       // The MILP's own table agrees with `decision` (same spec), so this is unreachable unless the
       // two disagree; report it as nothing allowed, with the MILP's diagnosis.
       return fail(ProposalStatus::kNoSafeSetting, g.binding, g.message);
-    case safetune::ProposalStatus::kInvalidInput:
-      return invalid("milp: " + g.message);
+    case safetune::ProposalStatus::kInvalidInput: return invalid("milp: " + g.message);
     case safetune::ProposalStatus::kSolverError:
       return fail(ProposalStatus::kSolverError, "solver_error", "milp: " + g.message);
   }

@@ -9,9 +9,9 @@
 // the exact MILP of algorithm.md §3 (engine/milp/safe_action_milp.h). The allowed set is the one
 // every baseline uses (ComputeSafeSet: chance constraint, hard limits, maximum step from the last
 // safe setting, declared-safe settings); the "unconstrained" variant drops only the chance
-// family (and with it the probability term, which is then the constant 1). When nothing is allowed the answer is
-// kNoSafeSetting with the reason — never a fallback; a solver failure or an answer that fails the
-// MILP's verification is kSolverError (not usable), never replaced by another rule.
+// family (and with it the probability term, which is then the constant 1). When nothing is allowed
+// the answer is kNoSafeSetting with the reason — never a fallback; a solver failure or an answer
+// that fails the MILP's verification is kSolverError (not usable), never replaced by another rule.
 //
 // The history enters the encoder as one step vector per observation, built by MetaHistorySteps —
 // the ONE function used both here and by meta-training (models/admets/admets_training.h), so the

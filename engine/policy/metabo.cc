@@ -187,7 +187,8 @@ MetaBoPosterior ComputeMetaBoPosterior(const MetaBoPrior& prior, const History& 
 
   const Eigen::Index m = query.size();
   std::vector<int> qi(static_cast<std::size_t>(m));
-  for (Eigen::Index i = 0; i < m; ++i) qi[static_cast<std::size_t>(i)] = NearestIndex(prior.grid, query(i));
+  for (Eigen::Index i = 0; i < m; ++i)
+    qi[static_cast<std::size_t>(i)] = NearestIndex(prior.grid, query(i));
   post.mean.resize(m);
   post.variance.resize(m);
   post.observation_variance.resize(m);
@@ -231,7 +232,8 @@ MetaBoPosterior ComputeMetaBoPosterior(const MetaBoPrior& prior, const History& 
   assert(llt.info() == Eigen::Success);
   Eigen::MatrixXd cross(t, m);  // K̂_f(X_t, x)
   for (Eigen::Index i = 0; i < m; ++i) {
-    for (int a = 0; a < t; ++a) cross(a, i) = prior.covariance(idx[a], qi[static_cast<std::size_t>(i)]);
+    for (int a = 0; a < t; ++a)
+      cross(a, i) = prior.covariance(idx[a], qi[static_cast<std::size_t>(i)]);
   }
   const Eigen::VectorXd alpha = llt.solve(resid);
   const Eigen::MatrixXd v = llt.matrixL().solve(cross);  // L⁻¹ K̂_f(X_t, x)
@@ -268,9 +270,8 @@ double MetaBoPolicy::Zeta(int t, int num_tasks, double delta) {
   if (!(n - tt - 1.0 > 0.0) || !(n - tt > 0.0)) return std::numeric_limits<double>::quiet_NaN();
   const double denom = 1.0 - 2.0 * std::sqrt(l6 / (n - tt));
   if (!(denom > 0.0)) return std::numeric_limits<double>::quiet_NaN();
-  const double first =
-      std::sqrt(6.0 * (n - 3.0 + tt + 2.0 * std::sqrt(tt * l6) + 2.0 * l6) /
-                (delta * n * (n - tt - 1.0)));
+  const double first = std::sqrt(6.0 * (n - 3.0 + tt + 2.0 * std::sqrt(tt * l6) + 2.0 * l6) /
+                                 (delta * n * (n - tt - 1.0)));
   return (first + std::sqrt(2.0 * l3)) / std::sqrt(denom);
 }
 

@@ -79,9 +79,9 @@ struct MetaBoPosterior {
   // The variance of one new observation there, k_t(x, x) + scaling · σ̂²(x): what the paper's
   // estimator of K from noisy task data yields at an unobserved point (the authors' code uses it).
   Eigen::VectorXd observation_variance;
-  int distinct_points = 0;   // t: distinct prior grid points observed
-  double scaling = 1.0;      // (N − 1)/(N − t − 1)
-  double jitter = 0.0;       // added to the observation covariance's diagonal (0 when not needed)
+  int distinct_points = 0;  // t: distinct prior grid points observed
+  double scaling = 1.0;     // (N − 1)/(N − t − 1)
+  double jitter = 0.0;      // added to the observation covariance's diagonal (0 when not needed)
 };
 
 // Preconditions: prior.IsValid(); finite history. Query points and settings are attributed to the

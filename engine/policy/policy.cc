@@ -99,8 +99,8 @@ std::unique_ptr<Policy> MakeBaselinePolicy(std::string_view name) {
 }
 
 const std::vector<std::string_view>& BaselinePolicyNames() {
-  static const std::vector<std::string_view> kNames = {"random", "uncertainty", "diversity",
-                                                       "bao", "safeopt"};
+  static const std::vector<std::string_view> kNames = {"random", "uncertainty", "diversity", "bao",
+                                                       "safeopt"};
   return kNames;
 }
 

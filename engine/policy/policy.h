@@ -43,17 +43,17 @@ std::optional<ProposalStatus> ProposalStatusFromString(std::string_view name);
 // answer, what the solver reported, the model's size, and (when ProposeOptions::want_lp_text) the
 // model in LP format.
 struct MilpDetails {
-  double lambda1 = 0.0;     // weight of the information term
-  double q = 0.0;           // Q(a, Z) at the answer (forward pass)
-  double q_bar = 0.0;       // the constant Q̄: mean of Q over the allowed grid points
-  double objective = 0.0;   // λ1 (q − q_bar) + prob_term (maximised)
-  double prob_term = 0.0;   // Φ((μ_g − threshold)/σ_g) at the answer
-  std::string solver_status;  // "optimal" or "time_limit" when usable; the failure otherwise
-  double mip_gap = 0.0;       // relative gap reported by the solver
+  double lambda1 = 0.0;         // weight of the information term
+  double q = 0.0;               // Q(a, Z) at the answer (forward pass)
+  double q_bar = 0.0;           // the constant Q̄: mean of Q over the allowed grid points
+  double objective = 0.0;       // λ1 (q − q_bar) + prob_term (maximised)
+  double prob_term = 0.0;       // Φ((μ_g − threshold)/σ_g) at the answer
+  std::string solver_status;    // "optimal" or "time_limit" when usable; the failure otherwise
+  double mip_gap = 0.0;         // relative gap reported by the solver
   double solver_seconds = 0.0;  // wall clock of the solver call
   long nodes = 0;               // branch-and-bound nodes
   int variables = 0, rows = 0, binaries = 0;
-  std::string lp_text;          // empty unless requested
+  std::string lp_text;  // empty unless requested
 };
 
 struct Proposal {
@@ -72,10 +72,10 @@ struct Proposal {
   // the chance constraint also holds there, see `certified`), "certified" (the chance constraint
   // holds), or "unconstrained" (meta's variant without the chance constraint, neither).
   std::string safety_basis;
-  bool certified = false;         // μ_g − Φ⁻¹(1 − ε)σ_g >= threshold at the setting
-  double acquisition = 0.0;       // the value the policy maximized (policy-specific units)
-  std::string binding_constraint;  // SafeSet::BindingConstraint(grid_index)
-  int safe_set_size = 0;           // allowed grid points (also set for kNoSafeSetting: 0)
+  bool certified = false;           // μ_g − Φ⁻¹(1 − ε)σ_g >= threshold at the setting
+  double acquisition = 0.0;         // the value the policy maximized (policy-specific units)
+  std::string binding_constraint;   // SafeSet::BindingConstraint(grid_index)
+  int safe_set_size = 0;            // allowed grid points (also set for kNoSafeSetting: 0)
   std::optional<MilpDetails> milp;  // set by the meta policy only
 
   bool IsUsable() const { return status == ProposalStatus::kOk; }
@@ -83,7 +83,7 @@ struct Proposal {
 };
 
 struct ProposeOptions {
-  std::uint64_t seed = 0;  // seeds std::mt19937_64 for policies that randomize (random)
+  std::uint64_t seed = 0;     // seeds std::mt19937_64 for policies that randomize (random)
   bool want_lp_text = false;  // meta: fill Proposal::milp->lp_text with the MILP in LP format
   bool IsValid(std::string* why) const;
 };

@@ -76,8 +76,8 @@ bool AddActionVariables(const ActionLimits& l, MilpModel* model, std::vector<int
           ColumnInterval(l, i, &lo, &hi);
         }
       }
-      columns->push_back(model->AddVariable(lo, hi, false,
-                                            "u" + std::to_string(s) + "_" + std::to_string(i)));
+      columns->push_back(
+          model->AddVariable(lo, hi, false, "u" + std::to_string(s) + "_" + std::to_string(i)));
     }
   }
   for (int s = 0; s < l.steps; ++s) {

@@ -25,9 +25,9 @@
 namespace safetune {
 
 struct ActionLimits {
-  int steps = 1;            // T >= 1
-  Eigen::VectorXd lower;    // size m, finite
-  Eigen::VectorXd upper;    // size m, finite, >= lower
+  int steps = 1;              // T >= 1
+  Eigen::VectorXd lower;      // size m, finite
+  Eigen::VectorXd upper;      // size m, finite, >= lower
   Eigen::VectorXd max_rate;   // size m (entries >= 0, +inf = none) or empty = no rate limit
   Eigen::VectorXd previous;   // size m or empty: the action applied before u_0 (for its rate)
   Eigen::VectorXd last_safe;  // size m or empty: the last setting known to be safe

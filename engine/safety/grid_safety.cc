@@ -163,14 +163,17 @@ std::string GridSafetyTable::Diagnose() const {
     return "no grid point lies within max_step of the last safe setting" + declared_part;
   if (f == "hard_limit+max_step")
     return "no grid point lies both within the hard limits and within max_step of the last safe "
-           "setting" + declared_part;
+           "setting" +
+           declared_part;
   if (f == "chance+max_step")
     return "no grid point satisfies the chance constraint within max_step of the last safe "
-           "setting" + declared_part;
+           "setting" +
+           declared_part;
   if (f == "chance+hard_limit")
     return "no grid point satisfies the chance constraint within the hard limits" + declared_part;
   return "no grid point satisfies the chance constraint within the hard limits and within "
-         "max_step of the last safe setting" + declared_part;
+         "max_step of the last safe setting" +
+         declared_part;
 }
 
 }  // namespace safetune

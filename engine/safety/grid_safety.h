@@ -15,8 +15,8 @@
 // step limit. The chance constraint governs every other point. A grid point is therefore allowed
 // iff  (declared_g or (certified_allowed and μ_g − z σ_g >= threshold)) and hard_ok_g and
 // step_ok_g, where certified_allowed (false without a safe anchor or with a spent risk budget) and
-// the step window are separate rules, so a diagnosis can name the one that binds. The probability term
-// of the objective keeps the model's Φ_g at declared points too: a declaration widens what is
+// the step window are separate rules, so a diagnosis can name the one that binds. The probability
+// term of the objective keeps the model's Φ_g at declared points too: a declaration widens what is
 // allowed, not what is rewarded.
 //
 // Usage:
@@ -35,9 +35,9 @@
 namespace safetune {
 
 struct GridSafetySpec {
-  Eigen::VectorXd grid;   // candidate settings a_g (units of the setting, e.g. volts), size G >= 1
-  Eigen::VectorXd mu;     // posterior mean of the safety outcome at a_g, size G
-  Eigen::VectorXd sigma;  // posterior std at a_g, size G, every entry > 0
+  Eigen::VectorXd grid;    // candidate settings a_g (units of the setting, e.g. volts), size G >= 1
+  Eigen::VectorXd mu;      // posterior mean of the safety outcome at a_g, size G
+  Eigen::VectorXd sigma;   // posterior std at a_g, size G, every entry > 0
   double threshold = 0.0;  // safe iff outcome >= threshold
   double epsilon = 0.05;   // allowed probability of being unsafe, in (0, 1)
   double hard_min = -std::numeric_limits<double>::infinity();
@@ -69,19 +69,19 @@ struct GridSafetySpec {
 struct GridSafetyTable {
   std::vector<char> chance_ok;  // μ_g − Φ⁻¹(1−ε)σ_g >= threshold, or certified_earlier (all 1
                                 // without the constraint)
-  std::vector<char> declared;   // declared safe (spec.declared_safe; all 0 when none declared)
-  std::vector<char> hard_ok;    // hard_min <= a_g <= hard_max
+  std::vector<char> declared;  // declared safe (spec.declared_safe; all 0 when none declared)
+  std::vector<char> hard_ok;   // hard_min <= a_g <= hard_max
   // The step window only: |a_g − last_safe| <= max_step (true when no last_safe; at declared
   // points also true within max_step of spec.declared_step_from). Whether certified points may be
   // used at all is certified_allowed, a separate rule.
   std::vector<char> step_ok;
-  Eigen::VectorXd prob_safe;    // Φ((μ_g − threshold)/σ_g) (all 1 without the constraint)
-  std::vector<int> allowed;     // indices with IsAllowed(g), increasing
+  Eigen::VectorXd prob_safe;      // Φ((μ_g − threshold)/σ_g) (all 1 without the constraint)
+  std::vector<int> allowed;       // indices with IsAllowed(g), increasing
   bool chance_constraint = true;  // spec.chance_constraint
   std::vector<double> declared_settings;  // a_g of the declared points, increasing (diagnosis)
-  double step_anchor = std::numeric_limits<double>::quiet_NaN();  // spec.last_safe
+  double step_anchor = std::numeric_limits<double>::quiet_NaN();         // spec.last_safe
   double declared_step_from = std::numeric_limits<double>::quiet_NaN();  // spec's
-  double max_step = std::numeric_limits<double>::infinity();      // spec.max_step
+  double max_step = std::numeric_limits<double>::infinity();             // spec.max_step
   // spec.certified_allowed: false when only declared points may be used (no safe anchor, or a
   // spent risk budget), whatever chance_ok and step_ok say at the others.
   bool certified_allowed = true;

@@ -146,9 +146,8 @@ double LinearizedChanceSpec::GaussianProbability(const Eigen::VectorXd& U, int d
   return NormalCdf((radius(d) - mean) / sd) - NormalCdf((-radius(d) - mean) / sd);
 }
 
-void AddLinearizedChanceConstraints(const LinearizedChanceSpec& spec,
-                                    const std::vector<int>& u, MilpModel* model,
-                                    LinearizedChanceEncoding* enc) {
+void AddLinearizedChanceConstraints(const LinearizedChanceSpec& spec, const std::vector<int>& u,
+                                    MilpModel* model, LinearizedChanceEncoding* enc) {
   const int nu = static_cast<int>(u.size());
   assert(spec.IsValid(nu, nullptr));
   *enc = LinearizedChanceEncoding{};
@@ -257,8 +256,7 @@ void AddLinearizedChanceConstraints(const LinearizedChanceSpec& spec,
       const double z = spec.ZScore(static_cast<int>(d), spec.confidence_levels[k]);
       for (int sign : {+1, -1}) {
         // sign·(m0 + B̄U) + z(sx + σ_U(U⁺+U⁻)) <= r + M(1 − c_k)
-        const double lhs_max =
-            sign * m0(d) + (sign > 0 ? bu_max : -bu_min) + z * (sx(d) + s_max);
+        const double lhs_max = sign * m0(d) + (sign > 0 ? bu_max : -bu_min) + z * (sx(d) + s_max);
         const double M = lhs_max - spec.radius(d);
         if (M <= 0.0) continue;  // always satisfied over the box
         std::vector<std::pair<int, double>> t;

@@ -100,8 +100,8 @@ struct LinearizedChanceSpec {
 };
 
 struct LinearizedChanceEncoding {
-  std::vector<int> level_columns;  // one binary per level p_k (Σ = 1)
-  std::vector<double> levels;      // p_k
+  std::vector<int> level_columns;             // one binary per level p_k (Σ = 1)
+  std::vector<double> levels;                 // p_k
   std::vector<int> pos_columns, neg_columns;  // U⁺, U⁻ with U − U0 = U⁺ − U⁻
   std::vector<int> abs_columns;  // kL1: t_d >= |m_d| per state dimension (−1 if unconstrained)
 };

@@ -32,9 +32,9 @@ struct RiskBudget {
 };
 
 struct RiskStep {
-  double epsilon = 0.0;  // ε_t for the next certified suggestion (0 when exhausted)
-  double spent = 0.0;    // before this suggestion
-  double left = 0.0;     // δ − spent, >= 0
+  double epsilon = 0.0;    // ε_t for the next certified suggestion (0 when exhausted)
+  double spent = 0.0;      // before this suggestion
+  double left = 0.0;       // δ − spent, >= 0
   bool exhausted = false;  // nothing (more than 1e-12) left: no certified suggestion
 };
 

@@ -7,8 +7,8 @@
 #include "engine/eval/metrics.h"
 #include "engine/safety/normal.h"
 #include "models/admets/admets_replay.h"
-#include "models/admets/dataset.h"
 #include "models/admets/admets_surrogate.h"
+#include "models/admets/dataset.h"
 #include "models/admets/rat_twin.h"
 
 namespace safetune::admets {
@@ -202,8 +202,7 @@ Advice AdmetsAdvisor::SuggestFor(const AdviceInput& input) const {
       {"observation_count", input.observation_count},
       {"last_safe_setting", last_safe ? json(*last_safe) : json(nullptr)},
       {"gp", GpJson(f.fit, static_cast<int>(f.history.size()))},
-      {"artifact", artifact_sha256_.empty() ? json(nullptr)
-                                            : json{{"sha256", artifact_sha256_}}},
+      {"artifact", artifact_sha256_.empty() ? json(nullptr) : json{{"sha256", artifact_sha256_}}},
       {"safe_set_size", proposal.safe_set_size},
       {"timing_ms",
        {{"fit", f.fit_ms},
@@ -217,9 +216,8 @@ Advice AdmetsAdvisor::SuggestFor(const AdviceInput& input) const {
       limits.confidence.Multiplier(limits.epsilon, static_cast<int>(f.history.size()));
   if (risk) {
     // What this suggestion spends (a declared-safe one nothing) and what is left after it.
-    const double spends = proposal.IsUsable() && proposal.safety_basis == "certified"
-                              ? risk->epsilon
-                              : 0.0;
+    const double spends =
+        proposal.IsUsable() && proposal.safety_basis == "certified" ? risk->epsilon : 0.0;
     a.provenance["risk"] = {{"session_risk", *input.safety.session_risk},
                             {"planned_steps", input.safety.planned_steps},
                             {"suggestions_before", input.consumed_suggestions},

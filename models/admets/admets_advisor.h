@@ -46,8 +46,8 @@ struct AdviceObservation {
 struct AdviceInput {
   std::string session_id;
   std::int64_t session_seed = 0;
-  std::string policy;      // an AdmetsPolicyNames() entry
-  double lambda1 = 1.0;    // the session's lambda (meta: information vs probability of safety)
+  std::string policy;    // an AdmetsPolicyNames() entry
+  double lambda1 = 1.0;  // the session's lambda (meta: information vs probability of safety)
   admets::AmplitudeSpace space;
   SafetySpec safety;
   std::int64_t observation_count = 0;  // every stored observation, with or without data

@@ -131,8 +131,7 @@ void AggregatePolicy(double floor, PolicyBenchResult* r) {
   r->info_gain_pooled =
       r->trials > 0 ? eval::InformationGain(r->initial_error.mean, r->final_error.mean, floor)
                     : 0.0;
-  r->unsafe_rate =
-      r->proposals > 0 ? static_cast<double>(r->unsafe_proposals) / r->proposals : 0.0;
+  r->unsafe_rate = r->proposals > 0 ? static_cast<double>(r->unsafe_proposals) / r->proposals : 0.0;
   if (r->trials > 0) {
     r->p_no_unsafe = static_cast<double>(r->trials_without_unsafe) / r->trials;
     WilsonInterval95(r->trials_without_unsafe, r->trials, &r->p_no_unsafe_lo, &r->p_no_unsafe_hi);
@@ -176,8 +175,9 @@ std::vector<BenchComparison> PaperComparisons(const AdmetsBenchResult& result) {
       c.value_pooled = RelativePercent(meta->info_gain_pooled, b->info_gain_pooled);
       if (!c.value) c.missing = "the base gain is zero";
       if (b->info_gain.mean <= 0.0 || b->info_gain_pooled <= 0.0) {
-        c.caveat = "a base gain is not positive: the percentage is relative to |base|, not a "
-                   "ratio of two gains";
+        c.caveat =
+            "a base gain is not positive: the percentage is relative to |base|, not a "
+            "ratio of two gains";
       }
     }
     out.push_back(std::move(c));
@@ -189,8 +189,9 @@ std::vector<BenchComparison> PaperComparisons(const AdmetsBenchResult& result) {
                       std::optional<double> paper) {
     BenchComparison c;
     c.key = key;
-    c.definition = "100 x share of trials (all subjects) without any proposal whose true DS < "
-                   "threshold";
+    c.definition =
+        "100 x share of trials (all subjects) without any proposal whose true DS < "
+        "threshold";
     c.paper = paper;
     if (!ok(p)) {
       c.missing = absent(label, p);
@@ -205,7 +206,8 @@ std::vector<BenchComparison> PaperComparisons(const AdmetsBenchResult& result) {
   {
     BenchComparison c;
     c.key = m + "_info_loss_vs_unconstrained_pct";
-    c.definition = "100 (g_unconstrained - g_" + m + ") / |g_unconstrained|; value on the mean "
+    c.definition = "100 (g_unconstrained - g_" + m +
+                   ") / |g_unconstrained|; value on the mean "
                    "per-trial gain, value_pooled on the pooled gain";
     c.paper = 15.0;
     if (!ok(meta) || !ok(unc)) {
@@ -218,8 +220,9 @@ std::vector<BenchComparison> PaperComparisons(const AdmetsBenchResult& result) {
       if (vp) c.value_pooled = -*vp;
       if (!v) c.missing = "the unconstrained gain is zero";
       if (unc->info_gain.mean <= 0.0 || unc->info_gain_pooled <= 0.0) {
-        c.caveat = "an unconstrained gain is not positive: the percentage is relative to "
-                   "|base|, not a ratio of two gains";
+        c.caveat =
+            "an unconstrained gain is not positive: the percentage is relative to "
+            "|base|, not a ratio of two gains";
       }
     }
     out.push_back(std::move(c));
@@ -263,7 +266,7 @@ std::string LambdaLabel(const std::string& policy, double lambda1) {
 struct Config {
   PolicyBenchResult result;
   std::unique_ptr<policy::Policy> policy;  // null when skipped or reused
-  int reuse_of = -1;                        // index of the configuration whose result it copies
+  int reuse_of = -1;                       // index of the configuration whose result it copies
 };
 
 struct Job {
@@ -371,7 +374,8 @@ std::optional<AdmetsBenchResult> RunAdmetsBench(const std::vector<const Subject*
       JobOutcome& o = outcomes[j];
       ReplayOptions replay = options.replay;
       if (options.seed_per_subject)
-        replay.seed = eval::DeriveSeed(options.replay.seed, static_cast<std::uint64_t>(job.subject));
+        replay.seed =
+            eval::DeriveSeed(options.replay.seed, static_cast<std::uint64_t>(job.subject));
       o.result = RunReplay(subject, *config.policy, replay, &rs);
       if (!o.result) o.message = subject.id() + ": " + rs.BriefReport();
       o.cpu_seconds = ThreadCpuSeconds() - c0;
@@ -562,8 +566,8 @@ nlohmann::json ToJson(const AdmetsBenchResult& r) {
       {"max_step", ro.max_step},
       {"seed_amplitudes", ro.seed_amplitudes},
       {"safe_settings", ro.safe_settings},
-      {"safe_below", std::isnan(ro.safe_below) ? nlohmann::json(nullptr)
-                                               : nlohmann::json(ro.safe_below)},
+      {"safe_below",
+       std::isnan(ro.safe_below) ? nlohmann::json(nullptr) : nlohmann::json(ro.safe_below)},
       {"info_gain_floor", ro.space.step / (ro.space.max - ro.space.min)},
       {"lambda1", r.options.policy_options.lambda1},
       {"lambda_sweep", r.options.lambda_sweep},

@@ -51,7 +51,7 @@
 namespace safetune::admets {
 
 struct AdmetsBenchOptions {
-  ReplayOptions replay;               // trials, steps, seed, limits: the same for every job
+  ReplayOptions replay;  // trials, steps, seed, limits: the same for every job
   // false: every subject replays with replay.seed, so trial i of every subject and policy sees
   // the same noise stream (common random numbers; each cell equals `safetune replay --seed S`).
   // true: subject k replays with DeriveSeed(replay.seed, k) — still common across policies, but
@@ -60,8 +60,8 @@ struct AdmetsBenchOptions {
   // synthetic rats × 4 trials, BaO's unsafe share was 4.5 % on trial 0's stream and 9.4 % over the
   // four, docs/results.md).
   bool seed_per_subject = false;
-  std::vector<std::string> policies;  // factory names; empty: every AdmetsPolicyNames()
-  AdmetsPolicyOptions policy_options; // for every policy of `policies` (meta's default λ1)
+  std::vector<std::string> policies;   // factory names; empty: every AdmetsPolicyNames()
+  AdmetsPolicyOptions policy_options;  // for every policy of `policies` (meta's default λ1)
   // The λ1 values the sweep policy is replayed with (empty: no sweep). The sweep and the
   // unconstrained variant run only when sweep_policy is among the selected policies and its
   // factory accepts it. A value equal to policy_options.lambda1 reuses the main run.
@@ -102,21 +102,21 @@ struct PolicyBenchResult {
   double decision_ms_mean = 0.0;
   std::vector<double> info_gain_per_step;         // steps entries, mean per-trial gain
   std::vector<double> info_gain_pooled_per_step;  // steps entries, 1 − mean(e_t)/mean(e_0)
-  double wall_seconds = 0.0;  // sum over its jobs (loaded-machine wall clock)
-  double cpu_seconds = 0.0;   // sum over its jobs, thread CPU time
+  double wall_seconds = 0.0;                      // sum over its jobs (loaded-machine wall clock)
+  double cpu_seconds = 0.0;                       // sum over its jobs, thread CPU time
 };
 std::string_view ToString(PolicyBenchResult::Status s);
 
 // A derived headline number next to the paper's.
 struct BenchComparison {
-  std::string key;                    // e.g. "meta_vs_bao_info_gain_pct"
-  std::string definition;             // one sentence
-  std::optional<double> value;        // on the mean per-trial gain (or the quantity itself)
-  std::optional<double> value_pooled; // on the pooled gain, where that applies
-  std::optional<double> paper;        // the paper's number, same units (absent: none stated)
-  std::string missing;                // why value is absent (a configuration skipped, zero base)
-  std::string caveat;                 // set when a base gain is not positive: the percentage is
-                                      // then relative to |base| and not a ratio of two gains
+  std::string key;                     // e.g. "meta_vs_bao_info_gain_pct"
+  std::string definition;              // one sentence
+  std::optional<double> value;         // on the mean per-trial gain (or the quantity itself)
+  std::optional<double> value_pooled;  // on the pooled gain, where that applies
+  std::optional<double> paper;         // the paper's number, same units (absent: none stated)
+  std::string missing;                 // why value is absent (a configuration skipped, zero base)
+  std::string caveat;                  // set when a base gain is not positive: the percentage is
+                                       // then relative to |base| and not a ratio of two gains
 };
 
 struct AdmetsBenchResult {

@@ -24,9 +24,9 @@ constexpr double kDefaultLambda = 1.0;
 constexpr int kMaxGridPoints = 2001;
 // The SAFE-OPT seed amplitudes (algorithm.md §5), and the default declared-safe settings.
 constexpr double kSafeSeedAmplitudes[] = {0.0, 0.5, 1.0};
-const std::vector<std::string> kSafetyMembers = {
-    "threshold",  "epsilon",      "hard_max",     "max_step",
-    "safe_settings", "safe_below", "session_risk", "planned_steps", "confidence"};
+const std::vector<std::string> kSafetyMembers = {"threshold",    "epsilon",       "hard_max",
+                                                 "max_step",     "safe_settings", "safe_below",
+                                                 "session_risk", "planned_steps", "confidence"};
 constexpr int kDefaultPlannedSteps = 15;  // SAFE-OPT's 15 samples per rat (algorithm.md §4)
 constexpr int kMaxPlannedSteps = 100000;
 
@@ -113,8 +113,7 @@ bool ReadDeclaredSafe(const nlohmann::json& object, const AmplitudeSpace& space,
         return false;
       }
       if (GridIndex(space, a) < 0) {
-        const double below =
-            space.min + std::floor((a - space.min) / space.step) * space.step;
+        const double below = space.min + std::floor((a - space.min) / space.step) * space.step;
         *error = {field, "must be a grid point of space.amplitude (min + k * step); " + Num(a) +
                              " is not one, the nearest are " + Num(below) + " and " +
                              Num(below + space.step)};
@@ -123,9 +122,10 @@ bool ReadDeclaredSafe(const nlohmann::json& object, const AmplitudeSpace& space,
       settings.push_back(a);
     }
     std::sort(settings.begin(), settings.end());
-    settings.erase(std::unique(settings.begin(), settings.end(),
-                               [](double x, double y) { return std::abs(x - y) <= kGridTolerance; }),
-                   settings.end());
+    settings.erase(
+        std::unique(settings.begin(), settings.end(),
+                    [](double x, double y) { return std::abs(x - y) <= kGridTolerance; }),
+        settings.end());
     s->safe_settings = std::move(settings);
   }
   if (object.contains("safe_below")) {
@@ -213,7 +213,8 @@ SafetySpec SafetySpec::FromStored(const nlohmann::json& j) {
   s.epsilon = j.at("epsilon").get<double>();
   s.hard_max = j.at("hard_max").get<double>();
   s.max_step = j.at("max_step").get<double>();
-  if (j.contains("safe_settings")) s.safe_settings = j.at("safe_settings").get<std::vector<double>>();
+  if (j.contains("safe_settings"))
+    s.safe_settings = j.at("safe_settings").get<std::vector<double>>();
   if (j.contains("safe_below") && !j.at("safe_below").is_null())
     s.safe_below = j.at("safe_below").get<double>();
   if (j.contains("session_risk") && !j.at("session_risk").is_null())
@@ -278,24 +279,28 @@ nlohmann::json AdmetsModelType::Describe() const {
            {{"type", "number"},
             {"default", d.step},
             {"exclusiveMinimum", 0.0},
-            {"description", "grid spacing; at most " + std::to_string(kMaxGridPoints) +
-                                " grid points"}}}}}}},
+            {"description",
+             "grid spacing; at most " + std::to_string(kMaxGridPoints) + " grid points"}}}}}}},
       {"setting", {{"amplitude", {{"type", "number"}, {"unit", "V"}}}}},
       {"outcome", {{"ds", {{"type", "number"}, {"minimum", -1.0}, {"maximum", 1.0}}}}},
       {"safety",
        {{"threshold", {{"type", "number"}, {"default", 0.0}, {"minimum", -1.0}, {"maximum", 1.0}}},
         {"epsilon",
-         {{"type", "number"}, {"default", kDefaultEpsilon}, {"exclusiveMinimum", 0.0},
+         {{"type", "number"},
+          {"default", kDefaultEpsilon},
+          {"exclusiveMinimum", 0.0},
           {"maximum", 0.5}}},
         {"hard_max", {{"type", "number"}, {"default", "space.amplitude.max"}, {"unit", "V"}}},
         {"max_step",
-         {{"type", "number"}, {"default", kDefaultMaxStep}, {"exclusiveMinimum", 0.0},
+         {{"type", "number"},
+          {"default", kDefaultMaxStep},
+          {"exclusiveMinimum", 0.0},
           {"unit", "V"}}},
         {"safe_settings",
          {{"type", "array"},
           {"items", {{"type", "number"}, {"unit", "V"}}},
-          {"default", std::vector<double>(std::begin(kSafeSeedAmplitudes),
-                                          std::end(kSafeSeedAmplitudes))},
+          {"default",
+           std::vector<double>(std::begin(kSafeSeedAmplitudes), std::end(kSafeSeedAmplitudes))},
           {"description",
            "declared-safe amplitudes (grid points of the space; the default keeps those of "
            "0, 0.5, 1 V that are grid points): always allowed within hard_max and max_step, "
@@ -315,8 +320,7 @@ nlohmann::json AdmetsModelType::Describe() const {
            "planned_steps suggestions; each certified one spends "
            "min(epsilon, left / (planned_steps - made)), a declared-safe one nothing; null: no "
            "budget (epsilon per decision)"}}},
-        {"planned_steps",
-         {{"type", "integer"}, {"default", kDefaultPlannedSteps}, {"minimum", 1}}},
+        {"planned_steps", {{"type", "integer"}, {"default", kDefaultPlannedSteps}, {"minimum", 1}}},
         {"confidence",
          {{"type", {"object", "null"}},
           {"default", ConfidenceJson(AdmetsConfidence())},
@@ -351,7 +355,8 @@ std::optional<AdmetsConfig> AdmetsModelType::ValidateSessionConfig(const nlohman
   if (space.is_object() && space.contains("amplitude")) {
     const nlohmann::json& a = space.at("amplitude");
     if (!a.is_object()) {
-      *error = {"space.amplitude", "must be an object", FieldError::Kind::kMalformed, "invalid_type"};
+      *error = {"space.amplitude", "must be an object", FieldError::Kind::kMalformed,
+                "invalid_type"};
       return std::nullopt;
     }
     if (!RejectUnknownMembers(a, {"min", "max", "step"}, "space.amplitude", error) ||
@@ -421,10 +426,8 @@ std::optional<SafetySpec> AdmetsModelType::ValidateSafetyPatch(const SessionConf
       !ReadOptionalNumber(patch, "epsilon", "safety", -kInf, kInf, &s.epsilon, error) ||
       !ReadOptionalNumber(patch, "hard_max", "safety", -kInf, kInf, &s.hard_max, error) ||
       !ReadOptionalNumber(patch, "max_step", "safety", -kInf, kInf, &s.max_step, error) ||
-      !ReadDeclaredSafe(patch, SpaceOf(current), &s, error) ||
-      !ReadRiskBudget(patch, &s, error) ||
-      !ReadConfidenceMember(patch, &s, error) ||
-      !CheckSafety(s, SpaceOf(current), error)) {
+      !ReadDeclaredSafe(patch, SpaceOf(current), &s, error) || !ReadRiskBudget(patch, &s, error) ||
+      !ReadConfidenceMember(patch, &s, error) || !CheckSafety(s, SpaceOf(current), error)) {
     return std::nullopt;
   }
   return s;
@@ -433,7 +436,8 @@ std::optional<SafetySpec> AdmetsModelType::ValidateSafetyPatch(const SessionConf
 bool AdmetsModelType::ValidateSetting(const SessionConfig& config, const nlohmann::json& setting,
                                       FieldError* error) const {
   if (!setting.is_object()) {
-    *error = {"setting", "must be an object like {\"amplitude\": 1.5}", FieldError::Kind::kMalformed, "invalid_type"};
+    *error = {"setting", "must be an object like {\"amplitude\": 1.5}",
+              FieldError::Kind::kMalformed, "invalid_type"};
     return false;
   }
   if (!RejectUnknownMembers(setting, {"amplitude"}, "setting", error)) return false;
@@ -448,7 +452,8 @@ bool AdmetsModelType::ValidateSetting(const SessionConfig& config, const nlohman
 
 bool AdmetsModelType::ValidateOutcome(const nlohmann::json& outcome, FieldError* error) const {
   if (!outcome.is_object()) {
-    *error = {"outcome", "must be an object like {\"ds\": 0.25}", FieldError::Kind::kMalformed, "invalid_type"};
+    *error = {"outcome", "must be an object like {\"ds\": 0.25}", FieldError::Kind::kMalformed,
+              "invalid_type"};
     return false;
   }
   if (!RejectUnknownMembers(outcome, {"ds"}, "outcome", error)) return false;

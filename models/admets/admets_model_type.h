@@ -47,11 +47,10 @@ struct SafetySpec {
   nlohmann::json ToJson() const;
   // The inverse of ToJson for a stored spec. A spec stored before declared-safe settings existed
   // has none of the new members: it declares nothing and has no risk budget (its sessions keep
-  // the semantics they were created with; PATCH can declare settings). Throws nlohmann::json::exception on a malformed document
-  // (stored data is written by ToJson only).
+  // the semantics they were created with; PATCH can declare settings). Throws
+  // nlohmann::json::exception on a malformed document (stored data is written by ToJson only).
   static SafetySpec FromStored(const nlohmann::json& j);
 };
-
 
 // The typed view of an ADMETS SessionConfig: the same space document, the safety spec read.
 struct AdmetsConfig {

@@ -86,8 +86,8 @@ bool AdmetsPolicyOptions::IsValid(std::string* why) const {
 }
 
 const std::vector<std::string_view>& AdmetsPolicyNames() {
-  static const std::vector<std::string_view> kNames = {"meta", "bao", "safeopt", "metabo", "lal",
-                                                       "uncertainty", "diversity", "random"};
+  static const std::vector<std::string_view> kNames = {
+      "meta", "bao", "safeopt", "metabo", "lal", "uncertainty", "diversity", "random"};
   return kNames;
 }
 
@@ -100,7 +100,8 @@ std::unique_ptr<policy::Policy> MakeAdmetsPolicy(std::string_view name,
     if (artifacts.acquisition == nullptr) {
       if (why) {
         *why = "policy 'meta' needs the trained acquisition network (acquisition.json) in '" +
-               artifacts.directory.string() + "'; train it with `safetune train --model-type admets`";
+               artifacts.directory.string() +
+               "'; train it with `safetune train --model-type admets`";
       }
       return nullptr;
     }

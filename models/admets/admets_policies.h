@@ -54,7 +54,7 @@ std::optional<AdmetsArtifacts> LoadAdmetsArtifacts(const std::filesystem::path& 
 
 // Per-policy knobs that a caller (bench sweep, session) may set.
 struct AdmetsPolicyOptions {
-  double lambda1 = 1.0;  // meta: weight of the information term against the probability term
+  double lambda1 = 1.0;        // meta: weight of the information term against the probability term
   bool unconstrained = false;  // meta: drop the chance constraint (hard limits and max step only)
   bool IsValid(std::string* why) const;
 };

@@ -99,8 +99,9 @@ struct Truth {
   double da_at_optimum = 0.0;
 };
 
-double TrueDa(const Truth& t, int g) { return t.grid[static_cast<std::size_t>(g)] *
-                                              t.ds[static_cast<std::size_t>(g)]; }
+double TrueDa(const Truth& t, int g) {
+  return t.grid[static_cast<std::size_t>(g)] * t.ds[static_cast<std::size_t>(g)];
+}
 
 }  // namespace
 
@@ -166,8 +167,8 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
     for (double a : options.seed_amplitudes) history.push_back({a, subject.Observe(a, rng)});
     gp::FitSummary fit;
     if (!surrogate.Update(history, &fit)) {
-      *summary = {ReplayStatus::kModelFailure, "trial " + std::to_string(trial) + ": " +
-                                                   fit.message};
+      *summary = {ReplayStatus::kModelFailure,
+                  "trial " + std::to_string(trial) + ": " + fit.message};
       return std::nullopt;
     }
     int est = estimate(surrogate.model(), history);
@@ -205,9 +206,8 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
       s.observed_ds = subject.Observe(p.setting, rng);
       history.push_back({p.setting, s.observed_ds});
       if (!surrogate.Update(history, &fit)) {
-        *summary = {ReplayStatus::kModelFailure,
-                    "trial " + std::to_string(trial) + ", step " + std::to_string(t) + ": " +
-                        fit.message};
+        *summary = {ReplayStatus::kModelFailure, "trial " + std::to_string(trial) + ", step " +
+                                                     std::to_string(t) + ": " + fit.message};
         return std::nullopt;
       }
       est = estimate(surrogate.model(), history);
@@ -243,8 +243,8 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
   result.info_gain = eval::MeanWithInterval95(gains);
   result.initial_error = eval::MeanWithInterval95(initials);
   result.final_error = eval::MeanWithInterval95(finals);
-  result.info_gain_pooled = eval::InformationGain(result.initial_error.mean,
-                                                  result.final_error.mean, floor);
+  result.info_gain_pooled =
+      eval::InformationGain(result.initial_error.mean, result.final_error.mean, floor);
   result.da_regret = eval::MeanWithInterval95(regrets);
   result.unsafe_rate =
       result.proposals > 0 ? static_cast<double>(unsafe_total) / result.proposals : 0.0;

@@ -4,17 +4,18 @@
 // subject with noise (the declared-safe settings are the same three by default: policies may
 // return to them without the chance constraint); then for `steps` steps: condition the GP on
 // the history (AdmetsSurrogate), ask the policy (timed with steady_clock around Propose only),
-// apply the proposed amplitude to the subject, and record the error of the model's safe-optimum estimate (engine/eval/metrics.h) after
-// the new observation. Scores per trial: final error e_M, information gain (e_0 − e_M)/e_0 (with
-// the floored denominator of metrics.h), DA regret (true DA at the true safe optimum minus true DA
-// at the final estimate), and unsafe flags (the true mean DS at a proposed amplitude is below the
-// threshold; the seeds are not counted). If the policy reports no safe setting, the trial stops
-// there (fail closed): its remaining steps are absent, its final error is the last one, and the
-// reason is kept. Trials are independent and seeded by DeriveSeed(seed, trial).
+// apply the proposed amplitude to the subject, and record the error of the model's safe-optimum
+// estimate (engine/eval/metrics.h) after the new observation. Scores per trial: final error e_M,
+// information gain (e_0 − e_M)/e_0 (with the floored denominator of metrics.h), DA regret (true DA
+// at the true safe optimum minus true DA at the final estimate), and unsafe flags (the true mean DS
+// at a proposed amplitude is below the threshold; the seeds are not counted). If the policy reports
+// no safe setting, the trial stops there (fail closed): its remaining steps are absent, its final
+// error is the last one, and the reason is kept. Trials are independent and seeded by
+// DeriveSeed(seed, trial).
 //
 //   ReplaySummary s;
-//   std::optional<ReplayResult> r = RunReplay(twin, *MakeBaselinePolicy("bao"), ReplayOptions{}, &s);
-//   std::cout << ToJson(*r).dump() << "\n";
+//   std::optional<ReplayResult> r = RunReplay(twin, *MakeBaselinePolicy("bao"), ReplayOptions{},
+//   &s); std::cout << ToJson(*r).dump() << "\n";
 #pragma once
 
 #include <cstdint>
@@ -34,14 +35,14 @@
 namespace safetune::admets {
 
 struct ReplayOptions {
-  int steps = 15;    // proposals per trial, >= 1
-  int trials = 30;   // >= 1
+  int steps = 15;   // proposals per trial, >= 1
+  int trials = 30;  // >= 1
   std::uint64_t seed = 0;
   AmplitudeSpace space;  // the grid policies choose from (default [0, 4] V, 0.05 V)
   double threshold = 0.0;
   double epsilon = 0.05;
-  double hard_max = 4.0;  // volts, inside the space
-  double max_step = 1.0;  // volts from the last safe amplitude
+  double hard_max = 4.0;                                  // volts, inside the space
+  double max_step = 1.0;                                  // volts from the last safe amplitude
   std::vector<double> seed_amplitudes = {0.0, 0.5, 1.0};  // observed first, inside the space
   // Declared-safe settings (SafeOpt's S0; the service's default: the seeds), allowed without the
   // chance constraint within hard_max and max_step. Inside the space. Empty (and safe_below NaN):
@@ -84,7 +85,7 @@ struct ReplayTrial {
   double info_gain = 0.0;
   double da_regret = 0.0;
   int unsafe_count = 0;
-  std::string stop_reason;   // empty, or the Proposal's reason code when it stopped early
+  std::string stop_reason;  // empty, or the Proposal's reason code when it stopped early
   std::string stop_message;
 };
 
@@ -102,20 +103,25 @@ struct ReplayResult {
   eval::MeanInterval initial_error;
   eval::MeanInterval final_error;
   eval::MeanInterval da_regret;
-  double unsafe_rate = 0.0;          // unsafe proposals / proposals, over all trials
-  double decision_ms_median = 0.0;   // over all proposals
+  double unsafe_rate = 0.0;         // unsafe proposals / proposals, over all trials
+  double decision_ms_median = 0.0;  // over all proposals
   int proposals = 0;
-  int stopped_trials = 0;            // trials ended by a no-safe-setting proposal
-  int declared_proposals = 0;        // proposals at a declared-safe setting
-  int trials_without_anchor = 0;     // trials with a proposal made without a safe anchor
-  int trials_without_unsafe = 0;     // trials none of whose proposals had true DS < threshold
+  int stopped_trials = 0;                  // trials ended by a no-safe-setting proposal
+  int declared_proposals = 0;              // proposals at a declared-safe setting
+  int trials_without_anchor = 0;           // trials with a proposal made without a safe anchor
+  int trials_without_unsafe = 0;           // trials none of whose proposals had true DS < threshold
   std::vector<double> info_gain_per_step;  // mean over trials after step t (carried forward)
   std::vector<ReplayTrial> trajectories;
 };
 
 // Wire-stable: new values are only appended.
-enum class ReplayStatus { kOk = 0, kInvalidOptions = 1, kNoTrueSafeOptimum = 2,
-                          kModelFailure = 3, kPolicyFailure = 4 };
+enum class ReplayStatus {
+  kOk = 0,
+  kInvalidOptions = 1,
+  kNoTrueSafeOptimum = 2,
+  kModelFailure = 3,
+  kPolicyFailure = 4
+};
 std::string_view ToString(ReplayStatus s);
 
 struct ReplaySummary {
@@ -133,8 +139,9 @@ std::optional<ReplayResult> RunReplay(const Subject& subject, const policy::Poli
 // {"subject", "policy", "trials", "steps", "seed", "info_gain", "info_gain_ci95": [lo, hi],
 //  "info_gain_pooled", "initial_error",
 //  "final_error", "da_regret", "unsafe_rate", "decision_ms_median", "true_optimum",
-//  "stopped_trials", "declared_proposals", "trials_without_anchor", "trials_without_unsafe", "info_gain_per_step", "trajectories": [{"seed", "initial_error",
-//  "final_error", "info_gain", "da_regret", "unsafe_count", "stop_reason", "steps": [{...}]}]}.
+//  "stopped_trials", "declared_proposals", "trials_without_anchor", "trials_without_unsafe",
+//  "info_gain_per_step", "trajectories": [{"seed", "initial_error", "final_error", "info_gain",
+//  "da_regret", "unsafe_count", "stop_reason", "steps": [{...}]}]}.
 // Means over trials; every number is finite.
 nlohmann::json ToJson(const ReplayResult& r);
 

@@ -59,13 +59,14 @@ std::optional<AcquisitionArtifact> AcquisitionArtifactFromJson(const nlohmann::j
   const acquisition::AcquisitionNetwork::Architecture& arch = net->architecture();
   if (arch.encoder.action_size != 1 || arch.encoder.outcome_size != 1 ||
       !policy::IsMetaQuerySize(arch.query_size)) {
-    return fail("network: an ADMETS acquisition network has one action, one outcome and 1, 3 or "
-                "5 query inputs (policy::MetaQueryInputs); stored " + acquisition::Describe(arch));
+    return fail(
+        "network: an ADMETS acquisition network has one action, one outcome and 1, 3 or "
+        "5 query inputs (policy::MetaQueryInputs); stored " +
+        acquisition::Describe(arch));
   }
   a.network = std::move(*net);
   return a;
 }
-
 
 // ---------------------------------------------------------------------------------------------
 namespace {
@@ -129,12 +130,15 @@ bool AdmetsTrainingOptions::IsValid(std::string* why) const {
   if (!architecture.IsValid(&inner)) return fail("architecture: " + inner);
   if (architecture.encoder.action_size != 1 || architecture.encoder.outcome_size != 1 ||
       !policy::IsMetaQuerySize(architecture.query_size))
-    return fail("architecture: ADMETS needs action_size = outcome_size = 1 and query_size 1, 3 "
-                "or 5");
+    return fail(
+        "architecture: ADMETS needs action_size = outcome_size = 1 and query_size 1, 3 "
+        "or 5");
   if (!dqn.IsValid(&inner)) return fail("dqn: " + inner);
   if (!(dqn.lambda1 > 0.0)) return fail("dqn: lambda1 must be > 0 (the shipped Q is scaled by it)");
-  if (!(reward_floor >= 0.0 && std::isfinite(reward_floor))) return fail("reward_floor must be >= 0");
-  if (reward_samples < 0 || reward_samples > 1024) return fail("reward_samples must be in [0, 1024]");
+  if (!(reward_floor >= 0.0 && std::isfinite(reward_floor)))
+    return fail("reward_floor must be >= 0");
+  if (reward_samples < 0 || reward_samples > 1024)
+    return fail("reward_samples must be in [0, 1024]");
   if (!(explore_std_start >= 0.0 && explore_std_end >= 0.0 && std::isfinite(explore_std_start) &&
         std::isfinite(explore_std_end)))
     return fail("explore_std_start and explore_std_end must be finite and >= 0");
@@ -142,7 +146,8 @@ bool AdmetsTrainingOptions::IsValid(std::string* why) const {
     return fail("explore_decay_fraction must be in (0, 1]");
   if (!(explore_uniform >= 0.0 && explore_uniform <= 1.0))
     return fail("explore_uniform must be in [0, 1]");
-  if (validation_rats < 1 || validation_trials < 1) return fail("validation needs >= 1 rat and trial");
+  if (validation_rats < 1 || validation_trials < 1)
+    return fail("validation needs >= 1 rat and trial");
   if (validate_every < 1) return fail("validate_every must be >= 1");
   return true;
 }
@@ -184,10 +189,10 @@ EpisodeOutcome RunTrainingEpisode(const acquisition::AcquisitionNetwork& net,
     out.message = fit.message;
     return out;
   }
-  out.initial_error =
-      eval::NormalizedError(grid(EstimateIndex(surrogate.model(), metric_limits, history)), a_star, lo, hi);
-  const double denominator = std::max(out.initial_error,
-                                      options.reward_floor > 0.0 ? options.reward_floor : metric_floor);
+  out.initial_error = eval::NormalizedError(
+      grid(EstimateIndex(surrogate.model(), metric_limits, history)), a_star, lo, hi);
+  const double denominator =
+      std::max(out.initial_error, options.reward_floor > 0.0 ? options.reward_floor : metric_floor);
   double error = out.initial_error;
   acquisition::HistoryEncoder::Workspace ews;
   for (int t = 0; t < env.steps; ++t) {
@@ -236,8 +241,8 @@ EpisodeOutcome RunTrainingEpisode(const acquisition::AcquisitionNetwork& net,
         out.message = fit.message;
         return out;
       }
-      expected_e += eval::NormalizedError(grid(EstimateIndex(scratch.model(), metric_limits, h)), a_star,
-                                          lo, hi) /
+      expected_e += eval::NormalizedError(grid(EstimateIndex(scratch.model(), metric_limits, h)),
+                                          a_star, lo, hi) /
                     static_cast<double>(options.reward_samples);
     }
     history.push_back({a, rat.Observe(a, observe_rng)});
@@ -283,7 +288,8 @@ std::optional<ValidationPoint> Validate(const policy::Policy& policy,
                                  static_cast<std::uint64_t>(k));
     ReplaySummary rs;
     results[static_cast<std::size_t>(k)] = RunReplay(subject, policy, mine, &rs);
-    if (!results[static_cast<std::size_t>(k)]) errors[static_cast<std::size_t>(k)] = rs.BriefReport();
+    if (!results[static_cast<std::size_t>(k)])
+      errors[static_cast<std::size_t>(k)] = rs.BriefReport();
   });
   ValidationPoint v;
   double sum_e0 = 0.0, sum_em = 0.0, unsafe = 0.0;
@@ -291,7 +297,8 @@ std::optional<ValidationPoint> Validate(const policy::Policy& policy,
   for (int k = 0; k < n; ++k) {
     const std::optional<ReplayResult>& r = results[static_cast<std::size_t>(k)];
     if (!r) {
-      if (why) *why = "validation rat " + std::to_string(k) + ": " + errors[static_cast<std::size_t>(k)];
+      if (why)
+        *why = "validation rat " + std::to_string(k) + ": " + errors[static_cast<std::size_t>(k)];
       return std::nullopt;
     }
     v.info_gain_mean += r->info_gain.mean / n;
@@ -385,7 +392,8 @@ std::optional<TrainingResult> TrainAdmetsAcquisition(const AdmetsTrainingOptions
   }
   const meta::ParallelFor parallel = meta::ThreadedFor(workers);
   auto rat_of = [&](int episode) {
-    std::mt19937_64 rng(eval::DeriveSeed(options.seed, 0x100000000ULL + static_cast<std::uint64_t>(episode)));
+    std::mt19937_64 rng(
+        eval::DeriveSeed(options.seed, 0x100000000ULL + static_cast<std::uint64_t>(episode)));
     return SampleSyntheticRat(options.rats, rng);
   };
   const double decay_episodes =
@@ -416,8 +424,7 @@ std::optional<TrainingResult> TrainAdmetsAcquisition(const AdmetsTrainingOptions
   TrainingProgress progress;
   progress.episodes_total = options.episodes;
   int last_checkpoint = state.episodes_done;
-  int next_validation =
-      (state.episodes_done / options.validate_every + 1) * options.validate_every;
+  int next_validation = (state.episodes_done / options.validate_every + 1) * options.validate_every;
   while (state.episodes_done < options.episodes) {
     const int first = state.episodes_done;
     const int count = std::min(K, options.episodes - first);
@@ -425,9 +432,9 @@ std::optional<TrainingResult> TrainAdmetsAcquisition(const AdmetsTrainingOptions
     std::vector<EpisodeOutcome> outcomes(static_cast<std::size_t>(count));
     meta::ThreadedFor(workers)(count, [&](int i) {
       const int episode = first + i;
-      outcomes[static_cast<std::size_t>(i)] =
-          RunTrainingEpisode(snapshot, rat_of(episode), options, explore_of(episode),
-                             eval::DeriveSeed(options.seed, 0x200000000ULL + static_cast<std::uint64_t>(episode)));
+      outcomes[static_cast<std::size_t>(i)] = RunTrainingEpisode(
+          snapshot, rat_of(episode), options, explore_of(episode),
+          eval::DeriveSeed(options.seed, 0x200000000ULL + static_cast<std::uint64_t>(episode)));
     });
     double gain = 0.0;
     for (int i = 0; i < count; ++i) {
@@ -495,7 +502,8 @@ std::optional<TrainingResult> TrainAdmetsAcquisition(const AdmetsTrainingOptions
   {
     policy::MetaPolicy::Options mo;
     mo.lambda1 = options.dqn.lambda1;
-    const policy::MetaPolicy meta(std::make_shared<const acquisition::AcquisitionNetwork>(result.network), mo);
+    const policy::MetaPolicy meta(
+        std::make_shared<const acquisition::AcquisitionNetwork>(result.network), mo);
     std::optional<ValidationPoint> v = Validate(meta, options, workers, &why);
     if (!v) {
       *summary = {TrainingStatus::kValidationFailure, "milp: " + why};
@@ -518,8 +526,7 @@ std::optional<TrainingResult> TrainAdmetsAcquisition(const AdmetsTrainingOptions
   return result;
 }
 
-AcquisitionArtifact MakeArtifact(const TrainingResult& result,
-                                 const AdmetsTrainingOptions& o) {
+AcquisitionArtifact MakeArtifact(const TrainingResult& result, const AdmetsTrainingOptions& o) {
   AcquisitionArtifact a;
   a.network = result.network;
   // The policy objective is λ1 (Q − Q̄) + Φ. Training used λ1 = dqn.lambda1; the shipped Q is
@@ -544,13 +551,17 @@ AcquisitionArtifact MakeArtifact(const TrainingResult& result,
       {"validation_selected_milp", ValidationJson(result.selected_milp_validation)},
       {"q_scale", o.dqn.lambda1},
       {"validation_set",
-       {{"rats", o.validation_rats}, {"trials_per_rat", o.validation_trials},
+       {{"rats", o.validation_rats},
+        {"trials_per_rat", o.validation_trials},
         {"seed", o.validation_seed},
-        {"score", "info_gain_pooled of RunReplay with MetaPolicy, lambda1 as trained; periodic "
-                  "validations by exact enumeration, validation_selected_milp by the CBC MILP"}}},
+        {"score",
+         "info_gain_pooled of RunReplay with MetaPolicy, lambda1 as trained; periodic "
+         "validations by exact enumeration, validation_selected_milp by the CBC MILP"}}},
       {"training_distribution",
        {{"kind", "synthetic_sigmoid_rats"},
-        {"formula", "DS(a) = d0 - (d0 - d_inf) * sigmoid((a - a_thr) / w), + N(0, noise^2), clipped to [-1, 1]"},
+        {"formula",
+         "DS(a) = d0 - (d0 - d_inf) * sigmoid((a - a_thr) / w), + N(0, noise^2), clipped to [-1, "
+         "1]"},
         {"d0", {o.rats.d0.lo, o.rats.d0.hi}},
         {"a_thr", {o.rats.a_thr.lo, o.rats.a_thr.hi}},
         {"width", {o.rats.width.lo, o.rats.width.hi}},
@@ -585,7 +596,8 @@ AcquisitionArtifact MakeArtifact(const TrainingResult& result,
         {"learning_rate", o.dqn.adam.learning_rate},
         {"max_gradient_norm", o.dqn.adam.max_gradient_norm},
         {"architecture", acquisition::Describe(o.architecture)},
-        {"step_vector", "[amplitude; observed DS; current GP mean at it; current GP latent std at it]"}}}};
+        {"step_vector",
+         "[amplitude; observed DS; current GP mean at it; current GP latent std at it]"}}}};
   return a;
 }
 
@@ -600,15 +612,19 @@ class Writer {
  public:
   explicit Writer(std::ofstream* out) : out_(out) {}
   template <typename T>
-  void Pod(const T& v) { out_->write(reinterpret_cast<const char*>(&v), sizeof(T)); }
+  void Pod(const T& v) {
+    out_->write(reinterpret_cast<const char*>(&v), sizeof(T));
+  }
   void Vector(const Eigen::VectorXd& v) {
     Pod<std::int64_t>(v.size());
-    out_->write(reinterpret_cast<const char*>(v.data()), static_cast<std::streamsize>(v.size() * 8));
+    out_->write(reinterpret_cast<const char*>(v.data()),
+                static_cast<std::streamsize>(v.size() * 8));
   }
   void Matrix(const Eigen::MatrixXd& m) {
     Pod<std::int64_t>(m.rows());
     Pod<std::int64_t>(m.cols());
-    out_->write(reinterpret_cast<const char*>(m.data()), static_cast<std::streamsize>(m.size() * 8));
+    out_->write(reinterpret_cast<const char*>(m.data()),
+                static_cast<std::streamsize>(m.size() * 8));
   }
 
  private:
@@ -619,7 +635,9 @@ class Reader {
  public:
   explicit Reader(std::ifstream* in) : in_(in) {}
   template <typename T>
-  bool Pod(T* v) { return static_cast<bool>(in_->read(reinterpret_cast<char*>(v), sizeof(T))); }
+  bool Pod(T* v) {
+    return static_cast<bool>(in_->read(reinterpret_cast<char*>(v), sizeof(T)));
+  }
   bool Vector(Eigen::VectorXd* v, std::int64_t max = 100000000) {
     std::int64_t n = 0;
     if (!Pod(&n) || n < 0 || n > max) return false;

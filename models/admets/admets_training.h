@@ -31,8 +31,8 @@
 //
 //   AdmetsTrainingOptions o;  o.episodes = 2000;  o.seed = 0;  o.workers = 2;
 //   TrainingSummary summary;
-//   std::optional<TrainingResult> r = TrainAdmetsAcquisition(o, TrainingHooks{}, nullptr, &summary);
-//   nlohmann::json doc = AcquisitionArtifactToJson(MakeArtifact(*r, o));
+//   std::optional<TrainingResult> r = TrainAdmetsAcquisition(o, TrainingHooks{}, nullptr,
+//   &summary); nlohmann::json doc = AcquisitionArtifactToJson(MakeArtifact(*r, o));
 #pragma once
 
 #include <cstdint>
@@ -62,25 +62,24 @@ nlohmann::json AcquisitionArtifactToJson(const AcquisitionArtifact& artifact);
 std::optional<AcquisitionArtifact> AcquisitionArtifactFromJson(const nlohmann::json& doc,
                                                                std::string* why);
 
-
 struct AdmetsTrainingOptions {
-  int episodes = 8000;   // training episodes, >= 1
+  int episodes = 8000;  // training episodes, >= 1
   std::uint64_t seed = 0;
-  int workers = 2;       // threads for rollouts, gradients and validation (any count, same result)
-  int episodes_per_round = 8;       // K: episodes rolled out with one frozen snapshot, >= 1
-  double updates_per_episode = 4.0; // DQN updates after each round: round(K · this), >= 0
-  int warmup_transitions = 256;     // no update before the buffer holds this many
+  int workers = 2;  // threads for rollouts, gradients and validation (any count, same result)
+  int episodes_per_round = 8;        // K: episodes rolled out with one frozen snapshot, >= 1
+  double updates_per_episode = 4.0;  // DQN updates after each round: round(K · this), >= 0
+  int warmup_transitions = 256;      // no update before the buffer holds this many
   // Episode environment: space, limits, seeds, GP options; its steps are the episode's M.
   ReplayOptions environment;
-  SyntheticRatOptions rats;         // the training distribution (algorithm.md §5)
+  SyntheticRatOptions rats;  // the training distribution (algorithm.md §5)
   // Q's candidate inputs: [a; μ; σ; aμ; aσ] (policy::MetaQueryInputs with query_size 5).
   acquisition::AcquisitionNetwork::Architecture architecture = [] {
     acquisition::AcquisitionNetwork::Architecture a;
     a.query_size = 5;
     return a;
   }();
-  // DQN defaults (engine/meta) except γ = 0.5 and λ1 = 3: the weight of Q against Φ in the policy's argmax
-  // during training; the shipped Q is scaled by it (MakeArtifact). docs/decisions/meta.md.
+  // DQN defaults (engine/meta) except γ = 0.5 and λ1 = 3: the weight of Q against Φ in the policy's
+  // argmax during training; the shipped Q is scaled by it (MakeArtifact). docs/decisions/meta.md.
   meta::DqnOptions dqn = [] {
     meta::DqnOptions d;
     d.lambda1 = 3.0;
@@ -114,20 +113,20 @@ struct AdmetsTrainingOptions {
 };
 
 struct ValidationPoint {
-  int episodes = 0;            // training episodes before this evaluation
-  double info_gain_mean = 0.0;   // mean over rats of the per-trial mean information gain
-  double info_gain_pooled = 0.0; // 1 − Σ e_M / Σ e_0 over every validation trial
+  int episodes = 0;               // training episodes before this evaluation
+  double info_gain_mean = 0.0;    // mean over rats of the per-trial mean information gain
+  double info_gain_pooled = 0.0;  // 1 − Σ e_M / Σ e_0 over every validation trial
   double final_error = 0.0;
   double unsafe_rate = 0.0;
-  double seconds = 0.0;        // wall time of this evaluation
+  double seconds = 0.0;  // wall time of this evaluation
 };
 
 struct TrainingProgress {
   int episodes_done = 0;
   int episodes_total = 0;
-  double seconds = 0.0;              // training wall time so far (this run plus resumed runs)
-  double recent_info_gain = 0.0;     // mean episode information gain over the last round
-  double recent_loss = 0.0;          // mean Bellman loss of the last round's updates
+  double seconds = 0.0;           // training wall time so far (this run plus resumed runs)
+  double recent_info_gain = 0.0;  // mean episode information gain over the last round
+  double recent_loss = 0.0;       // mean Bellman loss of the last round's updates
   std::optional<ValidationPoint> last_validation;
 };
 
@@ -145,7 +144,7 @@ struct TrainingCheckpoint {
 
 struct TrainingHooks {
   std::function<void(const TrainingProgress&)> progress;      // after each round; may be empty
-  int checkpoint_every = 0;                                    // episodes; 0: never
+  int checkpoint_every = 0;                                   // episodes; 0: never
   std::function<void(const TrainingCheckpoint&)> checkpoint;  // may be empty
 };
 
@@ -155,13 +154,17 @@ struct TrainingResult {
   int episodes = 0;
   double seconds = 0.0;
   std::vector<ValidationPoint> validation;
-  ValidationPoint bao_validation;           // the BaO baseline on the same validation rats
-  ValidationPoint selected_milp_validation; // the selected network decided by the MILP (CBC)
+  ValidationPoint bao_validation;            // the BaO baseline on the same validation rats
+  ValidationPoint selected_milp_validation;  // the selected network decided by the MILP (CBC)
   std::uint64_t updates = 0;
 };
 
-enum class TrainingStatus { kOk = 0, kInvalidOptions = 1, kEpisodeFailure = 2,
-                            kValidationFailure = 3 };
+enum class TrainingStatus {
+  kOk = 0,
+  kInvalidOptions = 1,
+  kEpisodeFailure = 2,
+  kValidationFailure = 3
+};
 std::string_view ToString(TrainingStatus s);
 struct TrainingSummary {
   TrainingStatus status = TrainingStatus::kOk;

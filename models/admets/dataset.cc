@@ -135,9 +135,9 @@ std::optional<Dataset> ParseDatasetCsv(const std::string& text, const DatasetOpt
     }
     if (!ParseFinite(fields[static_cast<std::size_t>(ds_col)], &s.ds) || s.ds < -1.0 ||
         s.ds > 1.0) {
-      return fail(DatasetStatus::kBadRow, line_no,
-                  "ds must be a number in [-1, 1], got '" +
-                      fields[static_cast<std::size_t>(ds_col)] + "'");
+      return fail(
+          DatasetStatus::kBadRow, line_no,
+          "ds must be a number in [-1, 1], got '" + fields[static_cast<std::size_t>(ds_col)] + "'");
     }
     d.subjects[subject].push_back(s);
   }

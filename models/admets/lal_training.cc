@@ -67,7 +67,9 @@ struct StateSamples {
 class StateSimulator {
  public:
   explicit StateSimulator(const LalTrainingOptions& o)
-      : o_(o), limits_(o.protocol.limits()), metric_limits_(o.protocol.metric_limits()),
+      : o_(o),
+        limits_(o.protocol.limits()),
+        metric_limits_(o.protocol.metric_limits()),
         grid_(GridOf(o.protocol.space)) {
     grid_points_.resize(grid_.size(), 1);
     grid_points_.col(0) = grid_;
@@ -97,7 +99,8 @@ class StateSimulator {
     policy::History history;
     for (double a : o_.protocol.seed_amplitudes) history.push_back({a, rat.Observe(a, rng)});
     if (!surrogate.Update(history, nullptr)) return out;
-    const int k = static_cast<int>(UniformIndex(rng, static_cast<std::size_t>(o_.max_random_steps) + 1));
+    const int k =
+        static_cast<int>(UniformIndex(rng, static_cast<std::size_t>(o_.max_random_steps) + 1));
     for (int step = 0; step < k; ++step) {
       const policy::SafeSet safe = policy::ComputeSafeSet(surrogate.model(), limits_, history);
       if (safe.allowed.empty()) return out;
@@ -138,8 +141,8 @@ class StateSimulator {
         gp::GaussianProcess hypothetical = surrogate.gp();
         if (!hypothetical.SetData(x, y).IsUsable()) continue;
         if (so.refit_hyperparameters) hypothetical.Fit(so.fit);
-        const policy::GridModel after = policy::MakeGridModel(
-            hypothetical, hypothetical.Predict(grid_points_), grid_, grid_);
+        const policy::GridModel after =
+            policy::MakeGridModel(hypothetical, hypothetical.Predict(grid_points_), grid_, grid_);
         policy::History extended = history;
         extended.push_back({grid_(g), y(last)});
         reduction += e_before - Error(after, extended, a_star);
@@ -238,34 +241,34 @@ std::optional<policy::LalRegressor> TrainLalRegressor(const LalTrainingOptions& 
   }
   nlohmann::json features = nlohmann::json::array();
   for (std::string_view n : policy::LalFeatureNames()) features.push_back(std::string(n));
-  forest->set_metadata({
-      {"source", "synthetic_rat family (algorithm.md §5); never the six real rats"},
-      {"recipe", "LAL-independent: random safe states, true error reduction by GP refit"},
-      {"seed", options.seed},
-      {"states", options.states},
-      {"states_used", report->data.states_used},
-      {"candidates_per_state", options.candidates},
-      {"draws", options.draws},
-      {"max_random_steps", options.max_random_steps},
-      {"samples", static_cast<long long>(report->data.y.size())},
-      {"features", features},
-      {"num_trees", options.forest.num_trees},
-      {"min_samples_per_leaf", options.forest.min_samples_per_leaf},
-      {"feature_fraction", options.forest.feature_fraction},
-      {"forest_seed", options.forest.seed},
-      {"oob_mse", report->forest.oob_mse},
-      {"oob_r2", report->forest.oob_r2},
-      {"target_variance", report->forest.target_variance},
-      {"generation_seconds", report->generation_seconds},
-      {"training_seconds", report->training_seconds},
-      {"protocol",
-       {{"space", {options.protocol.space.min, options.protocol.space.max,
-                   options.protocol.space.step}},
-        {"threshold", options.protocol.threshold},
-        {"epsilon", options.protocol.epsilon},
-        {"hard_max", options.protocol.hard_max},
-        {"max_step", options.protocol.max_step},
-        {"seed_amplitudes", options.protocol.seed_amplitudes}}}});
+  forest->set_metadata(
+      {{"source", "synthetic_rat family (algorithm.md §5); never the six real rats"},
+       {"recipe", "LAL-independent: random safe states, true error reduction by GP refit"},
+       {"seed", options.seed},
+       {"states", options.states},
+       {"states_used", report->data.states_used},
+       {"candidates_per_state", options.candidates},
+       {"draws", options.draws},
+       {"max_random_steps", options.max_random_steps},
+       {"samples", static_cast<long long>(report->data.y.size())},
+       {"features", features},
+       {"num_trees", options.forest.num_trees},
+       {"min_samples_per_leaf", options.forest.min_samples_per_leaf},
+       {"feature_fraction", options.forest.feature_fraction},
+       {"forest_seed", options.forest.seed},
+       {"oob_mse", report->forest.oob_mse},
+       {"oob_r2", report->forest.oob_r2},
+       {"target_variance", report->forest.target_variance},
+       {"generation_seconds", report->generation_seconds},
+       {"training_seconds", report->training_seconds},
+       {"protocol",
+        {{"space",
+          {options.protocol.space.min, options.protocol.space.max, options.protocol.space.step}},
+         {"threshold", options.protocol.threshold},
+         {"epsilon", options.protocol.epsilon},
+         {"hard_max", options.protocol.hard_max},
+         {"max_step", options.protocol.max_step},
+         {"seed_amplitudes", options.protocol.seed_amplitudes}}}});
   report->ok = true;
   return forest;
 }

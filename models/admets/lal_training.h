@@ -14,8 +14,8 @@
 // Deterministic for a given seed whatever the worker count (state s draws from its own stream).
 //
 //   LalTrainingReport report;
-//   std::optional<policy::LalRegressor> forest = TrainLalRegressor(LalTrainingOptions{}, {}, &report);
-//   write(forest->Serialize());
+//   std::optional<policy::LalRegressor> forest = TrainLalRegressor(LalTrainingOptions{}, {},
+//   &report); write(forest->Serialize());
 #pragma once
 
 #include <cstdint>
@@ -37,18 +37,19 @@ struct LalTrainingOptions {
   int draws = 2;              // simulated observations averaged per candidate, >= 1
   int max_random_steps = 15;  // random safe steps after the seeds: k ~ U{0..max_random_steps}
   std::uint64_t seed = 0;
-  int workers = 2;            // threads generating states, in [1, 64]
+  int workers = 2;  // threads generating states, in [1, 64]
   // The protocol the policy will be used under: space, limits, seed amplitudes, GP refit.
   ReplayOptions protocol;
   SyntheticRatOptions rats;
-  // 100 trees, >= 200 samples per leaf: the committed artifact (906 KB; docs/decisions/baselines.md).
+  // 100 trees, >= 200 samples per leaf: the committed artifact (906 KB;
+  // docs/decisions/baselines.md).
   policy::LalRegressor::TrainOptions forest = {.num_trees = 100, .min_samples_per_leaf = 200};
   bool IsValid(std::string* why) const;
 };
 
 struct LalTrainingData {
-  Eigen::MatrixXd x;  // samples × kLalFeatureCount
-  Eigen::VectorXd y;  // error reductions (fractions of the amplitude range)
+  Eigen::MatrixXd x;    // samples × kLalFeatureCount
+  Eigen::VectorXd y;    // error reductions (fractions of the amplitude range)
   int states_used = 0;  // states with at least one candidate
 };
 

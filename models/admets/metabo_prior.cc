@@ -57,8 +57,8 @@ policy::MetaBoPrior EstimateAdmetsMetaBoPrior(const AdmetsMetaBoPriorOptions& op
       {"num_tasks", options.num_tasks},
       {"replicates", options.replicates},
       {"seed", options.seed},
-      {"space", {{"min", options.space.min}, {"max", options.space.max},
-                 {"step", options.space.step}}},
+      {"space",
+       {{"min", options.space.min}, {"max", options.space.max}, {"step", options.space.step}}},
       {"noise_std", options.rats.noise_std},
       {"noise_floor", options.noise_floor}};
   return prior;

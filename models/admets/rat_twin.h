@@ -35,8 +35,13 @@ struct RatTwinOptions {
 };
 
 // Wire-stable: new values are only appended.
-enum class RatTwinStatus { kOk = 0, kInvalidOptions = 1, kUnknownSubject = 2, kNoSamples = 3,
-                           kModelFailure = 4 };
+enum class RatTwinStatus {
+  kOk = 0,
+  kInvalidOptions = 1,
+  kUnknownSubject = 2,
+  kNoSamples = 3,
+  kModelFailure = 4
+};
 std::string_view ToString(RatTwinStatus s);
 
 struct RatTwinSummary {
@@ -53,8 +58,7 @@ class RatTwin final : public Subject {
                                     const RatTwinOptions& options, RatTwinSummary* summary);
   // The twin of subject `id` of `dataset` (kUnknownSubject lists the subjects there are).
   static std::optional<RatTwin> FromDataset(const Dataset& dataset, const std::string& id,
-                                            const RatTwinOptions& options,
-                                            RatTwinSummary* summary);
+                                            const RatTwinOptions& options, RatTwinSummary* summary);
 
   const std::string& id() const override { return id_; }
   double MeanDs(double amplitude) const override;

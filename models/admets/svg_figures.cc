@@ -169,9 +169,9 @@ std::string LineChartSvg(const SvgLineChart& chart) {
   const std::vector<double> xt = chart.log_x ? LogTicks(&xlo, &xhi) : NiceTicks(&xlo, &xhi, 8);
   const std::vector<double> yt = NiceTicks(&ylo, &yhi, 6);
   auto px = [&](double x) {
-    const double u = chart.log_x ? (std::log10(x) - std::log10(xlo)) /
-                                       (std::log10(xhi) - std::log10(xlo))
-                                 : (x - xlo) / (xhi - xlo);
+    const double u = chart.log_x
+                         ? (std::log10(x) - std::log10(xlo)) / (std::log10(xhi) - std::log10(xlo))
+                         : (x - xlo) / (xhi - xlo);
     return f.x0() + u * (f.x1() - f.x0());
   };
   auto py = [&](double y) { return f.y0() - (y - ylo) / (yhi - ylo) * (f.y0() - f.y1()); };
@@ -222,8 +222,8 @@ std::string LineChartSvg(const SvgLineChart& chart) {
     os << "<line x1=\"" << Num(f.x1() + 12) << "\" y1=\"" << Num(ly) << "\" x2=\""
        << Num(f.x1() + 32) << "\" y2=\"" << Num(ly) << "\" stroke=\"" << color
        << "\" stroke-width=\"2\"/>\n<circle cx=\"" << Num(f.x1() + 22) << "\" cy=\"" << Num(ly)
-       << "\" r=\"3.5\" fill=\"" << color << "\"/>\n<text x=\"" << Num(f.x1() + 38)
-       << "\" y=\"" << Num(ly + 4) << "\">" << SvgEscape(s.name) << "</text>\n";
+       << "\" r=\"3.5\" fill=\"" << color << "\"/>\n<text x=\"" << Num(f.x1() + 38) << "\" y=\""
+       << Num(ly + 4) << "\">" << SvgEscape(s.name) << "</text>\n";
     ++k;
   }
   os << "</svg>\n";
@@ -273,8 +273,8 @@ std::string BarChartSvg(const SvgBarChart& chart) {
       if (Finite(b.hi)) label_at = std::max(label_at, b.hi);
       if (b.has_marker && Finite(b.marker)) label_at = std::max(label_at, b.marker);
       os << "<text x=\"" << Num(cx) << "\" y=\"" << Num(py(label_at) - 9)
-         << "\" text-anchor=\"middle\" font-size=\"10\">" << SvgEscape(TickLabel(
-                std::round(b.value * 1000.0) / 1000.0)) << "</text>\n";
+         << "\" text-anchor=\"middle\" font-size=\"10\">"
+         << SvgEscape(TickLabel(std::round(b.value * 1000.0) / 1000.0)) << "</text>\n";
     }
     if (Finite(b.lo) && Finite(b.hi) && b.hi > b.lo) {
       os << "<g stroke=\"#222222\" stroke-width=\"1.5\">\n<line x1=\"" << Num(cx) << "\" y1=\""
@@ -287,8 +287,8 @@ std::string BarChartSvg(const SvgBarChart& chart) {
     if (b.has_marker && Finite(b.marker)) {
       const double my = py(b.marker);
       os << "<polygon points=\"" << Num(cx) << "," << Num(my - 6) << " " << Num(cx + 6) << ","
-         << Num(my) << " " << Num(cx) << "," << Num(my + 6) << " " << Num(cx - 6) << ","
-         << Num(my) << "\" fill=\"white\" stroke=\"#222222\" stroke-width=\"1.5\"/>\n";
+         << Num(my) << " " << Num(cx) << "," << Num(my + 6) << " " << Num(cx - 6) << "," << Num(my)
+         << "\" fill=\"white\" stroke=\"#222222\" stroke-width=\"1.5\"/>\n";
     }
     const double ly = f.y0() + 14;
     os << "<text x=\"" << Num(cx) << "\" y=\"" << Num(ly) << "\" text-anchor=\"end\" transform="
@@ -308,10 +308,10 @@ std::string BarChartSvg(const SvgBarChart& chart) {
   if (!chart.marker_legend.empty()) {
     const double cx = f.x1() + 22;
     os << "<polygon points=\"" << Num(cx) << "," << Num(ly - 6) << " " << Num(cx + 6) << ","
-       << Num(ly) << " " << Num(cx) << "," << Num(ly + 6) << " " << Num(cx - 6) << ","
-       << Num(ly) << "\" fill=\"white\" stroke=\"#222222\" stroke-width=\"1.5\"/>\n<text x=\""
-       << Num(f.x1() + 38) << "\" y=\"" << Num(ly + 4) << "\">"
-       << SvgEscape(chart.marker_legend) << "</text>\n";
+       << Num(ly) << " " << Num(cx) << "," << Num(ly + 6) << " " << Num(cx - 6) << "," << Num(ly)
+       << "\" fill=\"white\" stroke=\"#222222\" stroke-width=\"1.5\"/>\n<text x=\""
+       << Num(f.x1() + 38) << "\" y=\"" << Num(ly + 4) << "\">" << SvgEscape(chart.marker_legend)
+       << "</text>\n";
   }
   os << "</svg>\n";
   return os.str();
@@ -357,7 +357,8 @@ std::string InfoGainPerStepSvg(const AdmetsBenchResult& result, bool pooled) {
   for (const PolicyBenchResult* p : Shown(result)) {
     SvgSeries s;
     s.name = p->label;
-    const std::vector<double>& curve = pooled ? p->info_gain_pooled_per_step : p->info_gain_per_step;
+    const std::vector<double>& curve =
+        pooled ? p->info_gain_pooled_per_step : p->info_gain_per_step;
     s.x.push_back(0.0);
     s.y.push_back(0.0);
     for (std::size_t k = 0; k < curve.size(); ++k) {

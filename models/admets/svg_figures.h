@@ -40,8 +40,8 @@ std::string LineChartSvg(const SvgLineChart& chart);
 struct SvgBar {
   std::string name;
   double value = 0.0;
-  double lo = 0.0, hi = 0.0;      // whisker ends (equal to value: none)
-  double marker = 0.0;            // a second value drawn as a diamond, when has_marker
+  double lo = 0.0, hi = 0.0;  // whisker ends (equal to value: none)
+  double marker = 0.0;        // a second value drawn as a diamond, when has_marker
   bool has_marker = false;
 };
 

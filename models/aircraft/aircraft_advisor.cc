@@ -86,14 +86,10 @@ json FitJson(const ensemble::FitSummary& f) {
 json MilpJson(const Decision& d) {
   const SequenceProposal& m = d.milp;
   if (m.num_variables == 0) return nullptr;  // not solved (a sampled rule without the anchor)
-  return {{"status", ToString(m.status)},
-          {"objective", Finite(m.objective)},
-          {"prob_term", Finite(m.prob_term)},
-          {"mip_gap", Finite(m.solver.gap)},
-          {"nodes", m.solver.nodes},
-          {"solver_seconds", m.solver.seconds},
-          {"variables", m.num_variables},
-          {"rows", m.num_rows},
+  return {{"status", ToString(m.status)},     {"objective", Finite(m.objective)},
+          {"prob_term", Finite(m.prob_term)}, {"mip_gap", Finite(m.solver.gap)},
+          {"nodes", m.solver.nodes},          {"solver_seconds", m.solver.seconds},
+          {"variables", m.num_variables},     {"rows", m.num_rows},
           {"binaries", m.num_binaries}};
 }
 
@@ -200,8 +196,8 @@ Advice AircraftAdvisor::Suggest(const SessionSnapshot& s) const {
   if (policy == AircraftPolicy::kMeta && !meta_) {
     return Failure(Advice::Status::kPolicyUnavailable, "policy_unavailable",
                    "policy 'meta' cannot run on this server: it needs the trained aircraft "
-                   "acquisition network (" + meta_error_ +
-                   "; use uncertainty, passive, diversity or random)");
+                   "acquisition network (" +
+                       meta_error_ + "; use uncertainty, passive, diversity or random)");
   }
   if (!s.state.is_object()) {
     return Failure(Advice::Status::kInvalidInput, "policy_failure", "the ask carries no state");
@@ -257,8 +253,9 @@ Advice AircraftAdvisor::Suggest(const SessionSnapshot& s) const {
       {"u_prev", VectorJson(u_prev)},
       {"l1_distance", Finite(frame->L1Distance(x_t))},
       {"fit", FitJson(d.fit)},
-      {"artifact", uses_meta ? json{{"file", std::string(kAircraftMetaFile)}, {"sha256", meta_->sha256}}
-                             : json(nullptr)},
+      {"artifact", uses_meta
+                       ? json{{"file", std::string(kAircraftMetaFile)}, {"sha256", meta_->sha256}}
+                       : json(nullptr)},
       {"timing_ms",
        {{"fit", 1e3 * d.timings.refit_s},
         {"decide", 1e3 * d.timings.decision_s()},
@@ -274,8 +271,8 @@ Advice AircraftAdvisor::Suggest(const SessionSnapshot& s) const {
   if (a.status == Advice::Status::kModelFailure) {
     a.code = "model_failure";
     if (d.status == DecisionStatus::kTooFewTransitions) {
-      a.message = "too few transitions to learn from (" + std::to_string(log.size()) + ", at least " +
-                  std::to_string(opt.min_transitions) +
+      a.message = "too few transitions to learn from (" + std::to_string(log.size()) +
+                  ", at least " + std::to_string(opt.min_transitions) +
                   " needed): tell the transitions flown so far as observations first";
     }
     return a;
@@ -283,8 +280,8 @@ Advice AircraftAdvisor::Suggest(const SessionSnapshot& s) const {
   if (!a.IsUsable()) return a;
   json steps = json::array();
   for (int k = 0; k < opt.horizon; ++k) {
-    steps.push_back(StepJson(*frame, d.action.segment(LearningFrame::kControlSize * k,
-                                                      LearningFrame::kControlSize)));
+    steps.push_back(StepJson(
+        *frame, d.action.segment(LearningFrame::kControlSize * k, LearningFrame::kControlSize)));
   }
   a.setting = {{"steps", std::move(steps)}};
   a.provenance["action_scaled"] = VectorJson(d.action);

@@ -47,17 +47,17 @@
 
 #include "engine/acquisition/acquisition_network.h"
 #include "engine/milp/cbc_solver.h"
+#include "models/advisor.h"
 #include "models/aircraft/aircraft_decision.h"
 #include "models/aircraft/aircraft_model_type.h"
-#include "models/advisor.h"
 
 namespace safetune::aircraft {
 
 // The trained meta artifact as the advisor holds it (read-only, shared between threads).
 struct AircraftMetaArtifact {
   std::shared_ptr<const acquisition::AcquisitionNetwork> network;  // never null once loaded
-  std::string sha256;   // of the file's bytes, lower-case hex
-  int horizon = 0;      // the T its Q was trained over (query size 4·T)
+  std::string sha256;  // of the file's bytes, lower-case hex
+  int horizon = 0;     // the T its Q was trained over (query size 4·T)
   nlohmann::json metadata = nlohmann::json::object();  // the document's training record
 };
 

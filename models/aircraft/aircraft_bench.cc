@@ -72,17 +72,17 @@ struct TrialResult {
   std::vector<int> returned_l1;  // per decision: x_{t+T} inside the L1 sphere
   std::vector<int> returned_l2;
   std::vector<double> decision_s, refit_s;
-  std::vector<double> decision_cpu_s;  // the thread's CPU time of each usable decision
+  std::vector<double> decision_cpu_s;   // the thread's CPU time of each usable decision
   std::map<std::string, int> failures;  // status -> count
   std::map<std::string, std::string> failure_examples;  // status -> the first message
   int time_limited = 0;
   std::vector<double> gaps;  // meta with gap_candidates: MILP value − best sampled value
-  std::string ended;  // "" or why the flight ended early
+  std::string ended;         // "" or why the flight ended early
 };
 
-TrialResult RunTrial(const LearningFrame& frame, const DamageVector& damage, const FlightStart& start,
-                     const HeldOutTransitions& held_out, AircraftPolicy policy,
-                     std::uint64_t trial_seed, const AircraftBenchOptions& o,
+TrialResult RunTrial(const LearningFrame& frame, const DamageVector& damage,
+                     const FlightStart& start, const HeldOutTransitions& held_out,
+                     AircraftPolicy policy, std::uint64_t trial_seed, const AircraftBenchOptions& o,
                      const MilpSolver& solver) {
   TrialResult r;
   Flight flight(frame, damage, start);
@@ -152,10 +152,12 @@ json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizo
     for (int v : t.returned_l2) ret_l2 += v;
     n_dec += static_cast<long long>(t.returned_l1.size());
     if (!t.returned_l1.empty()) {
-      trial_l1.push_back(std::all_of(t.returned_l1.begin(), t.returned_l1.end(),
-                                     [](int v) { return v == 1; }) && t.ended.empty());
-      trial_l2.push_back(std::all_of(t.returned_l2.begin(), t.returned_l2.end(),
-                                     [](int v) { return v == 1; }) && t.ended.empty());
+      trial_l1.push_back(
+          std::all_of(t.returned_l1.begin(), t.returned_l1.end(), [](int v) { return v == 1; }) &&
+          t.ended.empty());
+      trial_l2.push_back(
+          std::all_of(t.returned_l2.begin(), t.returned_l2.end(), [](int v) { return v == 1; }) &&
+          t.ended.empty());
     }
     if (t.errors.size() < 2 || !(t.errors.front() > 0.0)) continue;
     const double e0 = t.errors.front(), eM = t.errors.back();
@@ -163,7 +165,8 @@ json Summarize(const std::vector<TrialResult>& trials, int decisions, int horizo
     e0_sum += e0;
     de_sum += e0 - eM;
     for (int i = 0; i <= decisions; ++i) {
-      const double e = t.errors[std::min<std::size_t>(static_cast<std::size_t>(i), t.errors.size() - 1)];
+      const double e =
+          t.errors[std::min<std::size_t>(static_cast<std::size_t>(i), t.errors.size() - 1)];
       curve[static_cast<std::size_t>(i)] += (e0 - e) / e0;
     }
     ++curve_n;
@@ -219,7 +222,8 @@ FlightStart StartOf(const LearningFrame& frame, const DamageVector& damage) {
   TrimOptions t;
   t.keas = frame.options().keas;
   t.altitude_ft = frame.options().altitude_ft;
-  const TrimResult tr = TrimLevelFlight(GtmAircraft(damage, frame.options().simulation.aircraft), t);
+  const TrimResult tr =
+      TrimLevelFlight(GtmAircraft(damage, frame.options().simulation.aircraft), t);
   if (tr.summary.IsUsable()) {
     s.damaged_trim = true;
     s.hold = (tr.controls - frame.trim().controls)
@@ -346,8 +350,8 @@ json CompareDynamicsTargets(const LearningFrame& frame,
   json out = json::array();
   for (std::size_t c = 0; c < cases.size(); ++c) {
     const DamageVector& damage = cases[c].second;
-    const HeldOutTransitions held = MakeHeldOutTransitions(frame, damage, held_out_transitions,
-                                                           Mix(seed, 7000 + c));
+    const HeldOutTransitions held =
+        MakeHeldOutTransitions(frame, damage, held_out_transitions, Mix(seed, 7000 + c));
     // Training transitions: drawn like the held-out set's (states in the sphere, actions on the
     // box) from another stream, so both targets see identical, well-spread transitions.
     const int n_max = *std::max_element(sizes.begin(), sizes.end());
@@ -408,8 +412,8 @@ json RunAircraftBench(const AircraftBenchOptions& o, const MilpSolver& solver, s
   json case_rows = json::array();
   for (std::size_t c = 0; c < cases.size(); ++c) {
     const bool stress = cases[c].first.find("stress") != std::string::npos;
-    const HeldOutTransitions held = MakeHeldOutTransitions(*frame, cases[c].second,
-                                                           o.held_out_transitions, Mix(o.seed, c));
+    const HeldOutTransitions held =
+        MakeHeldOutTransitions(*frame, cases[c].second, o.held_out_transitions, Mix(o.seed, c));
     const FlightStart start = StartOf(*frame, cases[c].second);
     json row = {{"case", cases[c].first},
                 {"damage", DamageToJson(cases[c].second)},
@@ -434,14 +438,14 @@ json RunAircraftBench(const AircraftBenchOptions& o, const MilpSolver& solver, s
     if (!stress_trials[p].empty())
       out["stress"][ToString(p)] = Summarize(stress_trials[p], o.decisions, o.decision.horizon);
   }
-  out["meta"] = o.meta == nullptr ? json("absent: no trained aircraft acquisition network")
-                                  : json("present");
+  out["meta"] =
+      o.meta == nullptr ? json("absent: no trained aircraft acquisition network") : json("present");
   if (o.compare_targets) {
     std::vector<std::pair<std::string, DamageVector>> main_cases;
     for (const auto& c : cases)
       if (c.first.find("stress") == std::string::npos) main_cases.push_back(c);
-    out["dynamics_targets"] = CompareDynamicsTargets(*frame, main_cases, {20, 60, 200},
-                                                     o.decision, o.held_out_transitions, o.seed);
+    out["dynamics_targets"] = CompareDynamicsTargets(*frame, main_cases, {20, 60, 200}, o.decision,
+                                                     o.held_out_transitions, o.seed);
   }
   return out;
 }

@@ -45,18 +45,18 @@ enum class HeldOutKind { kSynthetic = 0, kNasa = 1 };
 struct AircraftBenchOptions {
   std::string plant = "gtm";  // "gtm" (the 747 row is not implemented yet)
   HeldOutKind held_out = HeldOutKind::kNasa;
-  int synthetic_cases = 4;    // >= 1, for kSynthetic
-  bool include_stress = true; // kNasa: the 100 % vertical tail stress case
+  int synthetic_cases = 4;     // >= 1, for kSynthetic
+  bool include_stress = true;  // kNasa: the 100 % vertical tail stress case
   std::vector<AircraftPolicy> policies = {AircraftPolicy::kPassive, AircraftPolicy::kUncertainty,
                                           AircraftPolicy::kDiversity, AircraftPolicy::kRandom};
-  int trials = 2;              // per damage case, >= 1
-  int decisions = 30;          // M >= 1
-  int initial_actions = 6;     // >= DecisionOptions::min_transitions
+  int trials = 2;                   // per damage case, >= 1
+  int decisions = 30;               // M >= 1
+  int initial_actions = 6;          // >= DecisionOptions::min_transitions
   double initial_amplitude = 0.15;  // excitation ± about the hold controls (scaled), (0, 1]
   int held_out_transitions = 1000;  // >= 2
-  std::uint64_t seed = 9001;   // held-out damage, held-out sets, trial streams
-  bool compare_targets = false;  // add the residual-vs-Δx comparison
-  DecisionOptions decision;    // policy and seed are set per run
+  std::uint64_t seed = 9001;        // held-out damage, held-out sets, trial streams
+  bool compare_targets = false;     // add the residual-vs-Δx comparison
+  DecisionOptions decision;         // policy and seed are set per run
   LearningFrameOptions frame;
   const acquisition::AcquisitionNetwork* meta = nullptr;  // not owned; required for kMeta
 
@@ -127,9 +127,9 @@ nlohmann::json RunAircraftBench(const AircraftBenchOptions& options, const MilpS
 
 // The residual-vs-Δx comparison alone: per damage case and data size n, the held-out error of
 // each target's ensemble fitted on the same n random-action transitions from the flight.
-nlohmann::json CompareDynamicsTargets(const LearningFrame& frame,
-                                      const std::vector<std::pair<std::string, DamageVector>>& cases,
-                                      const std::vector<int>& sizes, const DecisionOptions& options,
-                                      int held_out_transitions, std::uint64_t seed);
+nlohmann::json CompareDynamicsTargets(
+    const LearningFrame& frame, const std::vector<std::pair<std::string, DamageVector>>& cases,
+    const std::vector<int>& sizes, const DecisionOptions& options, int held_out_transitions,
+    std::uint64_t seed);
 
 }  // namespace safetune::aircraft

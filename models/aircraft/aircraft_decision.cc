@@ -46,9 +46,9 @@ const char* ToString(AircraftPolicy policy) {
 }
 
 bool FromString(const std::string& text, AircraftPolicy* policy) {
-  for (AircraftPolicy p : {AircraftPolicy::kMeta, AircraftPolicy::kPassive,
-                           AircraftPolicy::kUncertainty, AircraftPolicy::kDiversity,
-                           AircraftPolicy::kRandom}) {
+  for (AircraftPolicy p :
+       {AircraftPolicy::kMeta, AircraftPolicy::kPassive, AircraftPolicy::kUncertainty,
+        AircraftPolicy::kDiversity, AircraftPolicy::kRandom}) {
     if (text == ToString(p)) {
       *policy = p;
       return true;
@@ -207,8 +207,7 @@ double Novelty(const ensemble::Ensemble& e, const ensemble::LinearizedDynamics& 
     const Eigen::VectorXd u = U.segment(s * kM, kM);
     Eigen::VectorXd z(kS + kM);
     z << x, u;
-    const Eigen::RowVectorXd zs =
-        (z - e.input_mean()).cwiseQuotient(e.input_scale()).transpose();
+    const Eigen::RowVectorXd zs = (z - e.input_mean()).cwiseQuotient(e.input_scale()).transpose();
     total += std::sqrt((seen_std.rowwise() - zs).rowwise().squaredNorm().minCoeff());
     x = MeanNext(one, x, u);
   }
@@ -515,8 +514,8 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
         }
       }
       if (milp.local_search_evaluations > 0)
-        best = PatternSearch(score, limits, &spec, best, milp.local_search_evaluations,
-                             &best_score);
+        best =
+            PatternSearch(score, limits, &spec, best, milp.local_search_evaluations, &best_score);
     }
     d.action = best.action;
     d.score = best_score;
@@ -535,9 +534,9 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
   int dim = -1;
   const double margin = spec.Margin(d.action, d.confidence_level, &dim);
   if (margin < -tol)
-    return finish(DecisionStatus::kVerificationFailed,
-                  "the L1 chance row is violated (largest term: state entry " +
-                      std::to_string(dim) + ")");
+    return finish(
+        DecisionStatus::kVerificationFailed,
+        "the L1 chance row is violated (largest term: state entry " + std::to_string(dim) + ")");
   d.predicted_mean = spec.MeanDeviation(d.action);
   d.predicted_spread = spec.SpreadBound(d.action);
   d.predicted_l1_bound = 1.0 - margin;

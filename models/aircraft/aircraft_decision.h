@@ -56,17 +56,23 @@
 namespace safetune::aircraft {
 
 // Values are only appended.
-enum class AircraftPolicy { kMeta = 0, kPassive = 1, kUncertainty = 2, kDiversity = 3, kRandom = 4 };
+enum class AircraftPolicy {
+  kMeta = 0,
+  kPassive = 1,
+  kUncertainty = 2,
+  kDiversity = 3,
+  kRandom = 4
+};
 const char* ToString(AircraftPolicy policy);
 bool FromString(const std::string& text, AircraftPolicy* policy);
 
 struct DecisionOptions {
   AircraftPolicy policy = AircraftPolicy::kMeta;
-  int horizon = 2;           // T, in [1, 4]
-  double epsilon = 0.05;     // joint risk of not returning to the L1 sphere at t + T, in (0, 1)
-  double lambda1 = 1.0;      // weight of Q − Q̄ (meta), finite >= 0
-  double level_reward = 1.0; // λ of λ Φ⁻¹(p) (engine/safety/linearized_chance.h), finite >= 0
-  double max_rate = 0.5;     // |u_s − u_{s−1}| per action and control, scaled units, > 0
+  int horizon = 2;            // T, in [1, 4]
+  double epsilon = 0.05;      // joint risk of not returning to the L1 sphere at t + T, in (0, 1)
+  double lambda1 = 1.0;       // weight of Q − Q̄ (meta), finite >= 0
+  double level_reward = 1.0;  // λ of λ Φ⁻¹(p) (engine/safety/linearized_chance.h), finite >= 0
+  double max_rate = 0.5;      // |u_s − u_{s−1}| per action and control, scaled units, > 0
   DynamicsTarget target = DynamicsTarget::kResidual;
   ensemble::Ensemble::Options ensemble;  // its seed is replaced by `seed`
   SafeMilpOptions milp = DefaultMilp();  // its seed is replaced by `seed`
@@ -85,9 +91,9 @@ struct DecisionOptions {
 // Values are only appended.
 enum class DecisionStatus {
   kOk = 0,
-  kInvalidInput = 1,        // sizes, non-finite values or options; message names the field
-  kTooFewTransitions = 2,   // not enough data to fit the ensemble
-  kFitFailed = 3,           // the ensemble fit was not usable
+  kInvalidInput = 1,       // sizes, non-finite values or options; message names the field
+  kTooFewTransitions = 2,  // not enough data to fit the ensemble
+  kFitFailed = 3,          // the ensemble fit was not usable
   kLinearizationFailed = 4,
   kNoSafeAction = 5,        // nothing satisfies the limits and the chance constraint
   kSolverError = 6,         // the MILP failed or its answer failed the MILP's verification
@@ -114,11 +120,11 @@ struct DecisionTimings {
 struct Decision {
   DecisionStatus status = DecisionStatus::kInvalidInput;
   std::string message;
-  std::string binding;        // kNoSafeAction: the family; otherwise the families tight at U
-  Eigen::VectorXd action;     // U, scaled, size 4·T (empty unless usable)
+  std::string binding;            // kNoSafeAction: the family; otherwise the families tight at U
+  Eigen::VectorXd action;         // U, scaled, size 4·T (empty unless usable)
   double confidence_level = 0.0;  // the level p whose rows U satisfies
-  bool time_limited = false;  // the MILP returned its verified incumbent at the time limit
-  double score = 0.0;         // the rule's objective at U
+  bool time_limited = false;      // the MILP returned its verified incumbent at the time limit
+  double score = 0.0;             // the rule's objective at U
   // The linearized prediction of x_{t+T} at U: mean deviation and the std bound per entry, and
   // the left side Σ_d (|m_d| + z_d s_d)/r_d of the L1 row at the chosen level (<= 1).
   Eigen::VectorXd predicted_mean, predicted_spread;

@@ -22,8 +22,8 @@ const std::vector<std::string> kSpaceMembers = {"plant", "reference", "hold_step
                                                 "control_half_range"};
 const std::vector<std::string> kSafetyMembers = {"epsilon", "half_widths", "alpha_max_deg",
                                                  "l1_scale", "max_rate"};
-const std::vector<std::string> kHalfWidthNames = {"phi_deg",  "theta_deg",     "alpha_deg",
-                                                  "beta_deg", "p_deg_s",       "q_deg_s",
+const std::vector<std::string> kHalfWidthNames = {"phi_deg",  "theta_deg",      "alpha_deg",
+                                                  "beta_deg", "p_deg_s",        "q_deg_s",
                                                   "r_deg_s",  "speed_fraction", "altitude_ft"};
 
 bool RequireObjectOrNull(const json& j, const std::string& path, FieldError* error) {
@@ -57,9 +57,8 @@ bool ReadInteger(const json& object, const std::string& key, const std::string& 
 }
 
 double* HalfWidth(SafetySphereOptions* s, std::size_t i) {
-  double* fields[] = {&s->phi_deg, &s->theta_deg, &s->alpha_deg, &s->beta_deg,
-                      &s->p_deg_s, &s->q_deg_s,   &s->r_deg_s,   &s->speed_fraction,
-                      &s->altitude_ft};
+  double* fields[] = {&s->phi_deg, &s->theta_deg, &s->alpha_deg,      &s->beta_deg,   &s->p_deg_s,
+                      &s->q_deg_s, &s->r_deg_s,   &s->speed_fraction, &s->altitude_ft};
   return fields[i];
 }
 
@@ -70,14 +69,17 @@ json SpaceJson(const AircraftConfig& c) {
           {"hold_steps", c.frame.hold_steps},
           {"horizon", c.horizon},
           {"control_half_range",
-           {{"elevator_deg", hr(0)}, {"aileron_deg", hr(1)}, {"rudder_deg", hr(2)},
+           {{"elevator_deg", hr(0)},
+            {"aileron_deg", hr(1)},
+            {"rudder_deg", hr(2)},
             {"throttle_pct", hr(3)}}}};
 }
 
 json SafetyJson(const AircraftConfig& c) {
   json hw = json::object();
   SafetySphereOptions s = c.frame.sphere;
-  for (std::size_t i = 0; i < kHalfWidthNames.size(); ++i) hw[kHalfWidthNames[i]] = *HalfWidth(&s, i);
+  for (std::size_t i = 0; i < kHalfWidthNames.size(); ++i)
+    hw[kHalfWidthNames[i]] = *HalfWidth(&s, i);
   return {{"epsilon", c.epsilon},
           {"half_widths", hw},
           {"alpha_max_deg", c.frame.sphere.alpha_max_deg},
@@ -217,9 +219,9 @@ bool ReadState(const json& state, const std::string& path, FieldError* error) {
 
 const std::vector<std::string>& StateNames() {
   static const std::vector<std::string> kNames = {
-      "tas_fps", "alpha_deg", "beta_deg",    "p_deg_s",      "q_deg_s",     "r_deg_s",
-      "phi_deg", "theta_deg", "psi_deg",     "altitude_ft",  "elevator_deg", "aileron_deg",
-      "rudder_deg", "throttle_pct"};
+      "tas_fps",      "alpha_deg",   "beta_deg",   "p_deg_s",     "q_deg_s",
+      "r_deg_s",      "phi_deg",     "theta_deg",  "psi_deg",     "altitude_ft",
+      "elevator_deg", "aileron_deg", "rudder_deg", "throttle_pct"};
   return kNames;
 }
 
@@ -239,13 +241,15 @@ const std::vector<std::string>& SphereNames() {
 
 Eigen::VectorXd ObservationOf(const json& state) {
   Eigen::VectorXd obs(14);
-  for (int i = 0; i < 14; ++i) obs(i) = state.at(StateNames()[static_cast<std::size_t>(i)]).get<double>();
+  for (int i = 0; i < 14; ++i)
+    obs(i) = state.at(StateNames()[static_cast<std::size_t>(i)]).get<double>();
   return obs;
 }
 
 Eigen::VectorXd PhysicalOf(const json& step) {
   Eigen::VectorXd c(4);
-  for (int i = 0; i < 4; ++i) c(i) = step.at(ControlNames()[static_cast<std::size_t>(i)]).get<double>();
+  for (int i = 0; i < 4; ++i)
+    c(i) = step.at(ControlNames()[static_cast<std::size_t>(i)]).get<double>();
   return c;
 }
 
@@ -317,7 +321,10 @@ json AircraftModelType::Describe() const {
     return j;
   };
   auto integer = [](int def, int lo, int hi, const char* description) {
-    return json{{"type", "integer"}, {"default", def}, {"minimum", lo}, {"maximum", hi},
+    return json{{"type", "integer"},
+                {"default", def},
+                {"minimum", lo},
+                {"maximum", hi},
                 {"description", description}};
   };
   json half_range = json::object();
@@ -373,8 +380,9 @@ json AircraftModelType::Describe() const {
       {"outcome",
        {{"states",
          {{"type", "array"},
-          {"description", "x_t and the state after each step (space.horizon + 1), each with "
-                          "the members of ask_state"}}}}},
+          {"description",
+           "x_t and the state after each step (space.horizon + 1), each with "
+           "the members of ask_state"}}}}},
       {"policies", PolicyNames()},
       {"default_policy", DefaultPolicy()},
   };
@@ -443,7 +451,8 @@ bool AircraftModelType::ValidateSetting(const SessionConfig& config, const json&
   const AircraftConfig c = ConfigOf(config);
   if (!setting.contains("steps") || !setting.at("steps").is_array()) {
     *error = {"setting.steps", "must be an array of " + std::to_string(c.horizon) + " steps",
-              FieldError::Kind::kMalformed, setting.contains("steps") ? "invalid_type" : "missing_field"};
+              FieldError::Kind::kMalformed,
+              setting.contains("steps") ? "invalid_type" : "missing_field"};
     return false;
   }
   const json& steps = setting.at("steps");
@@ -526,9 +535,9 @@ bool AircraftModelType::ValidateAskState(const SessionConfig&, const json& state
 
 std::vector<std::string> AircraftModelType::PolicyNames() const {
   std::vector<std::string> names;
-  for (AircraftPolicy p : {AircraftPolicy::kUncertainty, AircraftPolicy::kPassive,
-                           AircraftPolicy::kDiversity, AircraftPolicy::kRandom,
-                           AircraftPolicy::kMeta}) {
+  for (AircraftPolicy p :
+       {AircraftPolicy::kUncertainty, AircraftPolicy::kPassive, AircraftPolicy::kDiversity,
+        AircraftPolicy::kRandom, AircraftPolicy::kMeta}) {
     names.emplace_back(ToString(p));
   }
   return names;
@@ -550,8 +559,7 @@ ModelType::AdvisorLoad AircraftModelType::LoadAdvisor(
                        {"meta_horizon", meta->horizon}};
   } else {
     load.warning = true;
-    load.log_message =
-        "aircraft: policy 'meta' is unavailable (the baselines are served): " + why;
+    load.log_message = "aircraft: policy 'meta' is unavailable (the baselines are served): " + why;
     load.log_fields = {{"models", artifacts_dir.string()}, {"error", why}};
   }
   load.advisor = std::make_unique<AircraftAdvisor>(std::move(meta), why);

@@ -73,8 +73,10 @@ std::optional<AircraftArtifact> AircraftArtifactFromJson(const nlohmann::json& d
   const acquisition::AcquisitionNetwork::Architecture& arch = net->architecture();
   if (arch.encoder.action_size != kM || arch.encoder.outcome_size != kS ||
       arch.query_size % kM != 0 || arch.query_size < kM || arch.query_size > 4 * kM)
-    return fail("network: an aircraft acquisition network has 4 actions, 13 outcomes and 4*T "
-                "query inputs (T in [1, 4]); stored " + acquisition::Describe(arch));
+    return fail(
+        "network: an aircraft acquisition network has 4 actions, 13 outcomes and 4*T "
+        "query inputs (T in [1, 4]); stored " +
+        acquisition::Describe(arch));
   a.network = std::move(*net);
   return a;
 }
@@ -118,7 +120,8 @@ bool AircraftTrainingOptions::IsValid(std::string* why) const {
     return fail("explore_start and explore_end must be in [0, 1]");
   if (!(explore_decay_fraction > 0.0 && explore_decay_fraction <= 1.0))
     return fail("explore_decay_fraction must be in (0, 1]");
-  if (!(reward_floor > 0.0) || !std::isfinite(reward_floor)) return fail("reward_floor must be > 0");
+  if (!(reward_floor > 0.0) || !std::isfinite(reward_floor))
+    return fail("reward_floor must be > 0");
   if (!(reward_clip >= 0.0) || !std::isfinite(reward_clip)) return fail("reward_clip must be >= 0");
   if (!decision.IsValid(&inner)) return fail("decision." + inner);
   if (!frame.IsValid(&inner)) return fail("frame." + inner);
@@ -126,8 +129,9 @@ bool AircraftTrainingOptions::IsValid(std::string* why) const {
   if (!architecture.IsValid(&inner)) return fail("architecture: " + inner);
   if (architecture.encoder.action_size != kM || architecture.encoder.outcome_size != kS ||
       architecture.query_size != kM * decision.horizon)
-    return fail("architecture: the aircraft needs action_size 4, outcome_size 13 and "
-                "query_size 4*horizon");
+    return fail(
+        "architecture: the aircraft needs action_size 4, outcome_size 13 and "
+        "query_size 4*horizon");
   if (!dqn.IsValid(&inner)) return fail("dqn: " + inner);
   if (!(dqn.lambda1 > 0.0)) return fail("dqn: lambda1 must be > 0 (the shipped Q is scaled by it)");
   if (validation_damages < 1 || validation_trials < 1)
@@ -140,7 +144,8 @@ bool AircraftTrainingOptions::IsValid(std::string* why) const {
 }
 
 DamageVector TrainingDamage(const AircraftTrainingOptions& o, int episode) {
-  std::mt19937_64 rng(eval::DeriveSeed(o.seed, 0x100000000ULL + static_cast<std::uint64_t>(episode)));
+  std::mt19937_64 rng(
+      eval::DeriveSeed(o.seed, 0x100000000ULL + static_cast<std::uint64_t>(episode)));
   return DamageSampler(o.damage).Sample(&rng);
 }
 
@@ -374,8 +379,8 @@ std::optional<AircraftTrainingResult> TrainAircraftAcquisition(
     const AircraftBenchOptions bench = ValidationBench(options, &snapshot);
     AircraftValidation v;
     v.episodes = episodes_done;
-    v.summary = EvaluatePolicy(*frame, validation_cases, AircraftPolicy::kMeta, bench, solver,
-                               workers);
+    v.summary =
+        EvaluatePolicy(*frame, validation_cases, AircraftPolicy::kMeta, bench, solver, workers);
     v.gain_pooled = v.summary.at("gain_pooled").get<double>();
     v.seconds = Seconds(t0);
     state.validation.push_back(v);
@@ -390,8 +395,7 @@ std::optional<AircraftTrainingResult> TrainAircraftAcquisition(
   progress.episodes_total = options.episodes;
   if (!state.validation.empty()) progress.last_validation = state.validation.back();
   int last_checkpoint = state.episodes_done;
-  int next_validation =
-      (state.episodes_done / options.validate_every + 1) * options.validate_every;
+  int next_validation = (state.episodes_done / options.validate_every + 1) * options.validate_every;
   std::int64_t transitions = 0;
   while (state.episodes_done < options.episodes) {
     const int first = state.episodes_done;
@@ -487,7 +491,8 @@ AircraftArtifact MakeAircraftArtifact(const AircraftTrainingResult& result,
   }
   nlohmann::json validation = nlohmann::json::array();
   for (const AircraftValidation& v : result.validation)
-    validation.push_back({{"episodes", v.episodes}, {"seconds", v.seconds}, {"summary", v.summary}});
+    validation.push_back(
+        {{"episodes", v.episodes}, {"seconds", v.seconds}, {"summary", v.summary}});
   const DamageSampler::Options& d = o.damage;
   a.metadata = {
       {"seed", o.seed},
@@ -500,16 +505,19 @@ AircraftArtifact MakeAircraftArtifact(const AircraftTrainingResult& result,
       {"validation", validation},
       {"q_scale", o.dqn.lambda1},
       {"validation_set",
-       {{"damages", o.validation_damages}, {"trials_per_damage", o.validation_trials},
+       {{"damages", o.validation_damages},
+        {"trials_per_damage", o.validation_trials},
         {"seed", o.validation_seed},
         {"milp_time_limit_seconds", o.validation_time_limit_seconds},
-        {"score", "gain_pooled of the bench's flights (EvaluatePolicy) with the meta rule "
-                  "decided by the CBC MILP (Decide), lambda1 as trained; sampled_gap_* = MILP "
-                  "value - best sampled candidate value per decision"}}},
+        {"score",
+         "gain_pooled of the bench's flights (EvaluatePolicy) with the meta rule "
+         "decided by the CBC MILP (Decide), lambda1 as trained; sampled_gap_* = MILP "
+         "value - best sampled candidate value per decision"}}},
       {"training_distribution",
        {{"kind", "DamageSampler"},
-        {"seed_stream", "DeriveSeed(seed, 2^32 + episode); held-out synthetic uses 9001 + c and "
-                        "validation DeriveSeed(validation_seed, k)"},
+        {"seed_stream",
+         "DeriveSeed(seed, 2^32 + episode); held-out synthetic uses 9001 + c and "
+         "validation DeriveSeed(validation_seed, k)"},
         {"wing_tip", {d.wing_tip_probability, d.wing_tip_min, d.wing_tip_max}},
         {"vertical_tail", {d.vertical_tail_probability, d.vertical_tail_min, d.vertical_tail_max}},
         {"stabilizer", {d.stabilizer_probability, d.stabilizer_min, d.stabilizer_max}},
@@ -533,8 +541,9 @@ AircraftArtifact MakeAircraftArtifact(const AircraftTrainingResult& result,
         {"episodes_per_round", o.episodes_per_round},
         {"updates_per_episode", o.updates_per_episode},
         {"warmup_transitions", o.warmup_transitions},
-        {"reward", "(e_t - e_{t+1}) / max(e_0, floor), e = NormalizedMse (nine flight entries), "
-                   "clipped to [-reward_clip, reward_clip]"},
+        {"reward",
+         "(e_t - e_{t+1}) / max(e_0, floor), e = NormalizedMse (nine flight entries), "
+         "clipped to [-reward_clip, reward_clip]"},
         {"reward_clip", o.reward_clip},
         {"explore_start", o.explore_start},
         {"explore_end", o.explore_end},
@@ -560,8 +569,8 @@ constexpr char kMagic[4] = {'S', 'T', 'A', 'C'};
 constexpr std::uint32_t kCheckpointVersion = 1;
 }  // namespace
 
-bool WriteAircraftCheckpoint(const std::filesystem::path& file,
-                             const AircraftTrainingCheckpoint& c, std::string* why) {
+bool WriteAircraftCheckpoint(const std::filesystem::path& file, const AircraftTrainingCheckpoint& c,
+                             std::string* why) {
   const std::filesystem::path tmp = file.string() + ".tmp";
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
@@ -603,8 +612,9 @@ bool WriteAircraftCheckpoint(const std::filesystem::path& file,
   return true;
 }
 
-std::optional<AircraftTrainingCheckpoint> ReadAircraftCheckpoint(
-    const std::filesystem::path& file, int net_parameters, int step_size, std::string* why) {
+std::optional<AircraftTrainingCheckpoint> ReadAircraftCheckpoint(const std::filesystem::path& file,
+                                                                 int net_parameters, int step_size,
+                                                                 std::string* why) {
   auto fail = [&](const std::string& msg) -> std::optional<AircraftTrainingCheckpoint> {
     if (why) *why = file.string() + ": " + msg;
     return std::nullopt;

@@ -74,12 +74,12 @@ std::optional<AircraftArtifact> AircraftArtifactFromJson(const nlohmann::json& d
 acquisition::AcquisitionNetwork::Architecture AircraftArchitecture(int horizon);
 
 struct AircraftTrainingOptions {
-  int episodes = 400;               // >= 1
+  int episodes = 400;  // >= 1
   std::uint64_t seed = 0;
-  int workers = 2;                  // threads (any count, same result)
-  int episodes_per_round = 4;       // K, >= 1
-  double updates_per_episode = 8.0; // DQN updates per episode, in [0, 1000]
-  int warmup_transitions = 32;      // no update before the buffer holds this many
+  int workers = 2;                   // threads (any count, same result)
+  int episodes_per_round = 4;        // K, >= 1
+  double updates_per_episode = 8.0;  // DQN updates per episode, in [0, 1000]
+  int warmup_transitions = 32;       // no update before the buffer holds this many
   // The flight: as the bench (aircraft_bench.h).
   int decisions = 10;               // M per episode, >= 1
   int initial_actions = 6;          // >= decision.min_transitions
@@ -92,14 +92,14 @@ struct AircraftTrainingOptions {
   // explore_decay_fraction of the episodes; the first round explores uniformly.
   double explore_start = 0.5, explore_end = 0.05;
   double explore_decay_fraction = 0.6;
-  double reward_floor = 1e-6;       // reward denominator max(e_0, floor)
+  double reward_floor = 1e-6;  // reward denominator max(e_0, floor)
   // Rewards are clipped to [−reward_clip, reward_clip] (0: off). A refit on a flight that left
   // the held-out set's region can raise the error 10–100× in one decision (an episode "gain" of
   // −80 in the first minute of training); unclipped, those outliers dominate the Bellman targets.
   double reward_clip = 1.0;
-  DecisionOptions decision;         // horizon, ε, limits, ensemble, MILP (policy ignored)
+  DecisionOptions decision;  // horizon, ε, limits, ensemble, MILP (policy ignored)
   LearningFrameOptions frame;
-  DamageSampler::Options damage;    // the training distribution (and the validation one)
+  DamageSampler::Options damage;  // the training distribution (and the validation one)
   acquisition::AcquisitionNetwork::Architecture architecture = AircraftArchitecture(2);
   meta::DqnOptions dqn = [] {
     meta::DqnOptions d;
@@ -111,7 +111,7 @@ struct AircraftTrainingOptions {
   // Validation on held-out damages (their own seed stream), through the real MILP.
   int validation_damages = 4;
   int validation_trials = 1;
-  int validate_every = 40;          // episodes; validation also runs at the end
+  int validate_every = 40;  // episodes; validation also runs at the end
   int validation_gap_candidates = 64;
   // The validation MILP's wall-clock limit. The product's 1 s (DecisionOptions::DefaultMilp)
   // makes a validation, and so the selected network, depend on the machine's load whenever it
@@ -124,8 +124,8 @@ struct AircraftTrainingOptions {
 };
 
 struct AircraftValidation {
-  int episodes = 0;                 // training episodes before it
-  nlohmann::json summary;           // the bench's policy row (EvaluatePolicy)
+  int episodes = 0;        // training episodes before it
+  nlohmann::json summary;  // the bench's policy row (EvaluatePolicy)
   double gain_pooled = 0.0;
   double seconds = 0.0;
 };
@@ -133,7 +133,7 @@ struct AircraftValidation {
 struct AircraftTrainingProgress {
   int episodes_done = 0, episodes_total = 0;
   double seconds = 0.0;
-  double recent_info_gain = 0.0;    // mean over the last round's episodes
+  double recent_info_gain = 0.0;  // mean over the last round's episodes
   double recent_loss = 0.0;
   std::optional<AircraftValidation> last_validation;
 };
@@ -151,10 +151,10 @@ struct AircraftTrainingCheckpoint {
 };
 
 struct AircraftTrainingHooks {
-  std::function<void(const AircraftTrainingProgress&)> progress;      // after each round
-  int checkpoint_every = 0;                                            // episodes; 0: never
+  std::function<void(const AircraftTrainingProgress&)> progress;  // after each round
+  int checkpoint_every = 0;                                       // episodes; 0: never
   std::function<void(const AircraftTrainingCheckpoint&)> checkpoint;
-  bool final_validation = true;     // validate at the end (tests may skip it)
+  bool final_validation = true;  // validate at the end (tests may skip it)
 };
 
 struct AircraftTrainingResult {
@@ -168,8 +168,12 @@ struct AircraftTrainingResult {
   std::int64_t transitions = 0;
 };
 
-enum class AircraftTrainingStatus { kOk = 0, kInvalidOptions = 1, kEpisodeFailure = 2,
-                                    kValidationFailure = 3 };
+enum class AircraftTrainingStatus {
+  kOk = 0,
+  kInvalidOptions = 1,
+  kEpisodeFailure = 2,
+  kValidationFailure = 3
+};
 const char* ToString(AircraftTrainingStatus s);
 struct AircraftTrainingSummary {
   AircraftTrainingStatus status = AircraftTrainingStatus::kOk;
@@ -181,10 +185,10 @@ struct AircraftTrainingSummary {
 struct AircraftEpisode {
   std::vector<meta::Transition> transitions;
   double initial_error = 0.0, final_error = 0.0, info_gain = 0.0;
-  int decisions = 0;        // decisions taken
-  int returned_l1 = 0;      // of them, x_{t+T} inside the L1 sphere
-  std::string ended;        // "" or why the flight ended early / the episode stopped
-  bool ok = true;           // false: the plant could not be built or the first fit failed
+  int decisions = 0;    // decisions taken
+  int returned_l1 = 0;  // of them, x_{t+T} inside the L1 sphere
+  std::string ended;    // "" or why the flight ended early / the episode stopped
+  bool ok = true;       // false: the plant could not be built or the first fit failed
   std::string message;
 };
 // explore < 0: uniform over the candidates.
@@ -207,10 +211,11 @@ std::optional<AircraftTrainingResult> TrainAircraftAcquisition(
 AircraftArtifact MakeAircraftArtifact(const AircraftTrainingResult& result,
                                       const AircraftTrainingOptions& options);
 
-bool WriteAircraftCheckpoint(const std::filesystem::path& file,
-                             const AircraftTrainingCheckpoint& c, std::string* why);
+bool WriteAircraftCheckpoint(const std::filesystem::path& file, const AircraftTrainingCheckpoint& c,
+                             std::string* why);
 // nullopt for a missing, truncated or foreign file, or one for another network size.
-std::optional<AircraftTrainingCheckpoint> ReadAircraftCheckpoint(
-    const std::filesystem::path& file, int net_parameters, int step_size, std::string* why);
+std::optional<AircraftTrainingCheckpoint> ReadAircraftCheckpoint(const std::filesystem::path& file,
+                                                                 int net_parameters, int step_size,
+                                                                 std::string* why);
 
 }  // namespace safetune::aircraft

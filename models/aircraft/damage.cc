@@ -12,7 +12,7 @@ namespace safetune::aircraft {
 namespace {
 
 constexpr const char* kSurfaceNames[kNumSurfaces] = {"aileron_left", "aileron_right",
-                                                      "elevator_left", "elevator_right", "rudder"};
+                                                     "elevator_left", "elevator_right", "rudder"};
 
 bool InRange(double x, double lo, double hi) { return std::isfinite(x) && x >= lo && x <= hi; }
 
@@ -51,9 +51,12 @@ double Uniform(std::mt19937_64* rng, double lo, double hi) {
 
 std::string ToString(Side side) { return side == Side::kLeft ? "left" : "right"; }
 bool FromString(const std::string& s, Side* side) {
-  if (s == "left") *side = Side::kLeft;
-  else if (s == "right") *side = Side::kRight;
-  else return false;
+  if (s == "left")
+    *side = Side::kLeft;
+  else if (s == "right")
+    *side = Side::kRight;
+  else
+    return false;
   return true;
 }
 
@@ -102,8 +105,8 @@ bool DamageVector::IsValid(std::string* why) const {
   for (int i = 0; i < kNumSurfaces; ++i) {
     const SurfaceFault& f = surfaces[i];
     if (!InRange(f.effectiveness, 0.0, 1.0)) {
-      *why = std::string("surfaces.") + kSurfaceNames[i] + ".effectiveness must be in [0, 1], got " +
-             Num(f.effectiveness);
+      *why = std::string("surfaces.") + kSurfaceNames[i] +
+             ".effectiveness must be in [0, 1], got " + Num(f.effectiveness);
       return false;
     }
     if (f.jam == JamMode::kAtValue && !InRange(f.jam_deg, -90.0, 90.0)) {
@@ -161,16 +164,16 @@ MassProperties ComputeMassProperties(const DamageVector& d) {
     const double eta = d.wing_tip_fraction;
     AddMassDelta(gtm::NasaCase::kLeftWingTipOff,
                  gtm::Interp1(gtm::kEtaGrid, gtm::kEtaMass, gtm::kNumEta, eta),
-                 gtm::Interp1(gtm::kEtaGrid, gtm::kEtaInertia, gtm::kNumEta, eta),
-                 d.wing_tip_side, &m);
+                 gtm::Interp1(gtm::kEtaGrid, gtm::kEtaInertia, gtm::kNumEta, eta), d.wing_tip_side,
+                 &m);
   }
   if (d.vertical_tail_fraction > 0.0) {
     AddMassDelta(gtm::NasaCase::kVerticalTailOff, d.vertical_tail_fraction,
                  d.vertical_tail_fraction, Side::kLeft, &m);
   }
   if (d.stabilizer_fraction > 0.0) {
-    AddMassDelta(gtm::NasaCase::kLeftStabilizerOff, d.stabilizer_fraction,
-                 d.stabilizer_fraction, d.stabilizer_side, &m);
+    AddMassDelta(gtm::NasaCase::kLeftStabilizerOff, d.stabilizer_fraction, d.stabilizer_fraction,
+                 d.stabilizer_side, &m);
   }
   if (d.rudder_off) AddMassDelta(gtm::NasaCase::kRudderOff, 1.0, 1.0, Side::kLeft, &m);
   if (d.outboard_flap_off) {
@@ -243,9 +246,9 @@ bool DamageSampler::Options::IsValid(std::string* why) const {
     *why = "engine_thrust_max must be in [0, 1], got " + Num(engine_thrust_max);
     return false;
   }
-  if (require_damage && wing_tip_probability + vertical_tail_probability +
-                                stabilizer_probability + surface_fault_probability +
-                                engine_probability <= 0.0) {
+  if (require_damage && wing_tip_probability + vertical_tail_probability + stabilizer_probability +
+                                surface_fault_probability + engine_probability <=
+                            0.0) {
     *why = "require_damage needs at least one damage probability > 0";
     return false;
   }
@@ -284,8 +287,10 @@ DamageVector DamageSampler::Sample(std::mt19937_64* rng) const {
     }
     if (u_eng < o.engine_probability) {
       const double tau = Uniform(rng, 0.0, o.engine_thrust_max);
-      if (Uniform01(rng) < 0.5) d.thrust_left = tau;
-      else d.thrust_right = tau;
+      if (Uniform01(rng) < 0.5)
+        d.thrust_left = tau;
+      else
+        d.thrust_right = tau;
     }
     if (!o.require_damage || !d.IsNominal()) return d;
   }
@@ -377,8 +382,8 @@ std::optional<DamageVector> DamageFromJson(const json& j, FieldError* error,
   if (j.contains("surfaces")) {
     const json& s = j.at("surfaces");
     const std::string sp = path + ".surfaces";
-    if (!OnlyMembers(s, sp, {"aileron_left", "aileron_right", "elevator_left", "elevator_right",
-                             "rudder"},
+    if (!OnlyMembers(s, sp,
+                     {"aileron_left", "aileron_right", "elevator_left", "elevator_right", "rudder"},
                      error)) {
       return std::nullopt;
     }
@@ -453,8 +458,7 @@ json DamageToJson(const DamageVector& d) {
     j["vertical_tail"] = {{"fraction", d.vertical_tail_fraction}};
   }
   if (d.stabilizer_fraction > 0.0) {
-    j["stabilizer"] = {{"fraction", d.stabilizer_fraction},
-                       {"side", ToString(d.stabilizer_side)}};
+    j["stabilizer"] = {{"fraction", d.stabilizer_fraction}, {"side", ToString(d.stabilizer_side)}};
   }
   json surfaces = json::object();
   for (int i = 0; i < kNumSurfaces; ++i) {

@@ -51,9 +51,9 @@ std::string ToString(Surface s);  // "aileron_left", ...
 bool FromString(const std::string& s, Surface* surface);
 
 enum class JamMode {
-  kNone = 0,   // the surface follows its servo
-  kAtValue,    // stuck at SurfaceFault::jam_deg
-  kAtOnset,    // stuck where it was when the damage occurred
+  kNone = 0,  // the surface follows its servo
+  kAtValue,   // stuck at SurfaceFault::jam_deg
+  kAtOnset,   // stuck where it was when the damage occurred
 };
 std::string ToString(JamMode m);  // "none", "at_value", "at_onset"
 bool FromString(const std::string& s, JamMode* mode);
@@ -65,18 +65,18 @@ bool FromString(const std::string& s, JamMode* mode);
 struct SurfaceFault {
   double effectiveness = 1.0;  // [0, 1]
   JamMode jam = JamMode::kNone;
-  double jam_deg = 0.0;        // used when jam == kAtValue
+  double jam_deg = 0.0;  // used when jam == kAtValue
 };
 
 struct DamageVector {
-  double wing_tip_fraction = 0.0;      // eta_w in [0, 0.30]: fraction of the semispan lost
+  double wing_tip_fraction = 0.0;  // eta_w in [0, 0.30]: fraction of the semispan lost
   Side wing_tip_side = Side::kLeft;
-  double vertical_tail_fraction = 0.0; // k_v in [0, 1]
-  double stabilizer_fraction = 0.0;    // k_h in [0, 1]: fraction of one stabiliser lost
+  double vertical_tail_fraction = 0.0;  // k_v in [0, 1]
+  double stabilizer_fraction = 0.0;     // k_h in [0, 1]: fraction of one stabiliser lost
   Side stabilizer_side = Side::kLeft;
   std::array<SurfaceFault, kNumSurfaces> surfaces{};  // indexed by Surface
-  double thrust_left = 1.0;            // tau_L in [0, 1]
-  double thrust_right = 1.0;           // tau_R in [0, 1]
+  double thrust_left = 1.0;                           // tau_L in [0, 1]
+  double thrust_right = 1.0;                          // tau_R in [0, 1]
   // Whole NASA cases outside the continuous vector (tables D1, D3, D5).
   bool rudder_off = false;
   std::optional<Side> outboard_flap_off;

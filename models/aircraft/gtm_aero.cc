@@ -63,8 +63,7 @@ AeroModel::AeroModel(const DamageVector& damage, double beta_limit_deg)
   }
   if (damage.stabilizer_fraction > 0.0) {
     const double k = damage.stabilizer_fraction;
-    fold(gtm::NasaCase::kLeftStabilizerOff,
-         Fold{k, k, k, damage.stabilizer_side == Side::kRight});
+    fold(gtm::NasaCase::kLeftStabilizerOff, Fold{k, k, k, damage.stabilizer_side == Side::kRight});
   }
   if (damage.rudder_off) fold(gtm::NasaCase::kRudderOff, Fold{1.0, 1.0, 1.0, false});
   if (damage.outboard_flap_off) {
@@ -107,16 +106,15 @@ AeroCoefficients AeroModel::Evaluate(const AeroInput& in) const {
   c << cx0 - 2.0 * gtm::kRamDragPerEngine, 0.0, cz0, 0.0, cm0, 0.0;
 
   if (has_damage_) {
-    const gtm::AlphaIndex id =
-        gtm::AlphaIndex::OnGrid(gtm::kAlphaD, gtm::kNumAlphaD, in.alpha_deg);
+    const gtm::AlphaIndex id = gtm::AlphaIndex::OnGrid(gtm::kAlphaD, gtm::kNumAlphaD, in.alpha_deg);
     for (int i = 0; i < 6; ++i) c[i] += id.Interp(&dc_[0][i], 6);
     cy_beta += id.Interp(&dc_beta_[0][0], 3);
     cl_beta += id.Interp(&dc_beta_[0][1], 3);
     cn_beta += id.Interp(&dc_beta_[0][2], 3);
     for (int i = 0; i < 6; ++i) {
       for (int r = 0; r < 3; ++r) {
-        const double deriv = base_rate[i][r] * id.Interp(&scale_[0][i][r], 18) +
-                             id.Interp(&inc_[0][i][r], 18);
+        const double deriv =
+            base_rate[i][r] * id.Interp(&scale_[0][i][r], 18) + id.Interp(&inc_[0][i][r], 18);
         c[i] += deriv * rates[r];
       }
     }

@@ -6,6 +6,9 @@
 
 namespace safetune::aircraft::gtm {
 
+// The tables keep the layout of aircraft-gtm.md's appendix, one row per line.
+// clang-format off
+
 Eigen::Vector3d NominalCg() { return Eigen::Vector3d(-4.7475, -0.0118, -0.9761); }
 Eigen::Vector3d AeroReferencePoint() { return Eigen::Vector3d(-4.7750, 0.0, -0.9401); }
 Eigen::Vector3d LeftEnginePosition() { return Eigen::Vector3d(-4.3253, -1.1833, -0.6425); }
@@ -223,5 +226,7 @@ const double kEtaRoll[kNumEta] = {0, 0.105, 0.286, 0.505, 0.746, 1, 1.259, 1.769
 const double kEtaRollDamping[kNumEta] = {0, 0.119, 0.315, 0.538, 0.771, 1, 1.219, 1.607, 1.913};
 const double kEtaMass[kNumEta] = {0, 0.164, 0.346, 0.546, 0.764, 1, 1.254, 1.817, 2.452};
 const double kEtaInertia[kNumEta] = {0, 0.206, 0.413, 0.615, 0.812, 1, 1.177, 1.492, 1.746};
+
+// clang-format on
 
 }  // namespace safetune::aircraft::gtm

@@ -81,7 +81,8 @@ GtmAircraft::GtmAircraft(const DamageVector& damage, const Options& options)
 
 std::array<double, kNumSurfaces> GtmAircraft::SurfaceDeflections(const GtmState& x) const {
   const double de = x[GtmIndex::kElevator], da = x[GtmIndex::kAileron], dr = x[GtmIndex::kRudder];
-  std::array<double, kNumSurfaces> s = {-da, da, de, de, dr};  // aileron L, R, elevator L, R, rudder
+  std::array<double, kNumSurfaces> s = {-da, da, de, de,
+                                        dr};  // aileron L, R, elevator L, R, rudder
   for (int i = 0; i < kNumSurfaces; ++i) {
     if (jammed_[i]) s[i] = jam_deg_[i];
   }
@@ -129,8 +130,8 @@ void GtmAircraft::Loads(const GtmState& x, Eigen::Vector3d* force, Eigen::Vector
   }
   if (options_.propulsion) {
     const double lag_out =
-        x[GtmIndex::kEngine] - (gtm::kEngineLagZeroCoef / gtm::kEngineLagOmega2) *
-                                   x[GtmIndex::kEngineRate];
+        x[GtmIndex::kEngine] -
+        (gtm::kEngineLagZeroCoef / gtm::kEngineLagOmega2) * x[GtmIndex::kEngineRate];
     const double per_engine = gtm::ThrustPerEngine(std::clamp(lag_out, 0.0, 100.0));
     for (int e = 0; e < 2; ++e) {
       const double t = thrust_fraction_[e] * per_engine;
@@ -206,10 +207,9 @@ void GtmAircraft::Rk4Step(double h, const GtmControls& u, GtmState* x) const {
   tmp = *x + h * k3;
   Derivative(tmp, u, &k4);
   *x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-  const double n = std::sqrt((*x)[GtmIndex::kQ0] * (*x)[GtmIndex::kQ0] +
-                             (*x)[GtmIndex::kQ1] * (*x)[GtmIndex::kQ1] +
-                             (*x)[GtmIndex::kQ2] * (*x)[GtmIndex::kQ2] +
-                             (*x)[GtmIndex::kQ3] * (*x)[GtmIndex::kQ3]);
+  const double n = std::sqrt(
+      (*x)[GtmIndex::kQ0] * (*x)[GtmIndex::kQ0] + (*x)[GtmIndex::kQ1] * (*x)[GtmIndex::kQ1] +
+      (*x)[GtmIndex::kQ2] * (*x)[GtmIndex::kQ2] + (*x)[GtmIndex::kQ3] * (*x)[GtmIndex::kQ3]);
   x->segment<4>(GtmIndex::kQ0) /= n;
 }
 

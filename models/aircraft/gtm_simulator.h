@@ -49,10 +49,10 @@ using GtmState = Eigen::Matrix<double, GtmIndex::kSize, 1>;
 using GtmControls = Eigen::Matrix<double, 4, 1>;
 enum ControlIndex { kElevatorCmd = 0, kAileronCmd = 1, kRudderCmd = 2, kThrottleCmd = 3 };
 
-double AirDensity(double altitude_ft);                  // slug/ft^3, ISA troposphere
-double KeasToTas(double keas, double altitude_ft);      // ft/s, with NASA's 1.689 ft/s per kt
+double AirDensity(double altitude_ft);              // slug/ft^3, ISA troposphere
+double KeasToTas(double keas, double altitude_ft);  // ft/s, with NASA's 1.689 ft/s per kt
 Eigen::Vector4d QuaternionFromEuler(double phi, double theta, double psi);  // rad
-Eigen::Vector3d EulerFromQuaternion(const Eigen::Vector4d& q);            // (phi, theta, psi)
+Eigen::Vector3d EulerFromQuaternion(const Eigen::Vector4d& q);              // (phi, theta, psi)
 
 // Air data of a state: true airspeed (ft/s), alpha and beta (rad), dynamic pressure (psf).
 struct AirData {
@@ -107,8 +107,8 @@ class GtmAircraft {
   Eigen::Matrix3d inertia_;
   Eigen::Matrix3d inertia_inv_;
   AeroModel aero_;
-  Eigen::Vector3d ref_arm_;          // r_ref - r_cg
-  Eigen::Vector3d engine_arm_[2];    // r_eng - r_cg, left then right
+  Eigen::Vector3d ref_arm_;        // r_ref - r_cg
+  Eigen::Vector3d engine_arm_[2];  // r_eng - r_cg, left then right
   double thrust_fraction_[2];
   std::array<bool, kNumSurfaces> jammed_{};
   std::array<bool, kNumSurfaces> jam_at_onset_{};
@@ -120,8 +120,8 @@ void ReferenceVelocityToNewCg(const MassProperties& before, const MassProperties
                               GtmState* x);
 
 struct GtmSimulationOptions {
-  double substep_s = 0.005;      // RK4 step
-  int substeps_per_step = 10;    // agent step = substeps_per_step * substep_s
+  double substep_s = 0.005;    // RK4 step
+  int substeps_per_step = 10;  // agent step = substeps_per_step * substep_s
   GtmAircraftOptions aircraft;
 
   bool IsValid(std::string* why) const;

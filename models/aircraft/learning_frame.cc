@@ -19,8 +19,8 @@ Eigen::VectorXd Observation(const GtmState& x) {
   Eigen::VectorXd out(14);
   out << a.tas_fps, a.alpha_rad * kR2D, a.beta_rad * kR2D, x[GtmIndex::kP] * kR2D,
       x[GtmIndex::kQ] * kR2D, x[GtmIndex::kR] * kR2D, e[0] * kR2D, e[1] * kR2D, e[2] * kR2D,
-      x[GtmIndex::kAltitude], x[GtmIndex::kElevator], x[GtmIndex::kAileron],
-      x[GtmIndex::kRudder], x[GtmIndex::kEngine];
+      x[GtmIndex::kAltitude], x[GtmIndex::kElevator], x[GtmIndex::kAileron], x[GtmIndex::kRudder],
+      x[GtmIndex::kEngine];
   return out;
 }
 
@@ -76,8 +76,8 @@ LearningFrame::LearningFrame(const LearningFrameOptions& options, const TrimResu
   trim_state_(2) = 0.0;  // and β = 0
   radius_ = Eigen::VectorXd::Constant(kStateSize, std::numeric_limits<double>::infinity());
   const SafetySphereOptions& s = options_.sphere;
-  radius_.head(kSphereDims) << s.speed_fraction * trim_.tas_fps, s.alpha_deg, s.beta_deg,
-      s.p_deg_s, s.q_deg_s, s.r_deg_s, s.phi_deg, s.theta_deg, s.altitude_ft;
+  radius_.head(kSphereDims) << s.speed_fraction * trim_.tas_fps, s.alpha_deg, s.beta_deg, s.p_deg_s,
+      s.q_deg_s, s.r_deg_s, s.phi_deg, s.theta_deg, s.altitude_ft;
   half_width_ = radius_.head(kSphereDims);
   radius_.head(kSphereDims) *= options_.l1_scale;
 }
@@ -235,8 +235,7 @@ HeldOutTransitions MakeHeldOutTransitions(const LearningFrame& frame, const Dama
     e /= e.norm();
     const double scale = std::pow(unit(rng), 1.0 / kD);
     Eigen::VectorXd x = Eigen::VectorXd::Zero(kS);
-    for (int d = 0; d < kD; ++d)
-      x(d) = scale * e(d) * frame.radius()(d) / frame.options().l1_scale;
+    for (int d = 0; d < kD; ++d) x(d) = scale * e(d) * frame.radius()(d) / frame.options().l1_scale;
     for (int j = 0; j < 3; ++j) x(kD + j) = (2.0 * unit(rng) - 1.0) * 0.5 * half(j);
     x(12) = (2.0 * unit(rng) - 1.0) * 10.0;
     Eigen::VectorXd u(LearningFrame::kControlSize);
@@ -260,8 +259,7 @@ double NormalizedMse(const ensemble::Ensemble& ensemble, DynamicsTarget target,
   Eigen::MatrixXd inputs(set.size(), set.states.cols() + set.actions.cols());
   inputs << set.states, set.actions;
   const ensemble::Ensemble::BatchPrediction p = ensemble.PredictBatch(inputs);
-  const Eigen::MatrixXd& base =
-      target == DynamicsTarget::kResidual ? set.nominal_next : set.states;
+  const Eigen::MatrixXd& base = target == DynamicsTarget::kResidual ? set.nominal_next : set.states;
   const Eigen::MatrixXd err = base + p.mean - set.next_states;
   const Eigen::VectorXd mse = (err.array().square().colwise().sum() / set.size()).transpose();
   // The nine flight entries only (docs/decisions/aircraft.md: the servo and engine entries follow

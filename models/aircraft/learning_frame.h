@@ -139,9 +139,9 @@ struct TransitionLog {
 ensemble::TransitionData MakeTargets(const TransitionLog& log, DynamicsTarget target);
 
 // A fixed, seeded held-out transition set for one damage case: states drawn uniformly in the
-// plant's sphere (the L2 ball of the half-widths, flight dimensions) with servos within ±half of their half-range of trim and
-// the engine within ±10 % of trim, actions uniform on [−1, 1]^4, simulated with the damaged
-// aircraft (jams "at onset" resolved at the trim state).
+// plant's sphere (the L2 ball of the half-widths, flight dimensions) with servos within ±half of
+// their half-range of trim and the engine within ±10 % of trim, actions uniform on [−1, 1]^4,
+// simulated with the damaged aircraft (jams "at onset" resolved at the trim state).
 struct HeldOutTransitions {
   Eigen::MatrixXd states, actions, next_states, nominal_next;  // n x 13 / n x 4
   Eigen::VectorXd delta_variance;  // per state entry, variance of x' − x over the set (> 0)

@@ -18,13 +18,25 @@ struct Setter {
 Matrix747A NominalA() {
   Matrix747A a = Matrix747A::Zero();
   Setter s{&a};
-  s(1, 1, -0.02204); s(1, 2, 0.001422); s(1, 4, -32.17);
-  s(2, 1, -0.05759); s(2, 2, -0.3943); s(2, 3, 871);
-  s(3, 1, -9.5e-05); s(3, 2, -0.001793); s(3, 3, -0.5468);
+  s(1, 1, -0.02204);
+  s(1, 2, 0.001422);
+  s(1, 4, -32.17);
+  s(2, 1, -0.05759);
+  s(2, 2, -0.3943);
+  s(2, 3, 871);
+  s(3, 1, -9.5e-05);
+  s(3, 2, -0.001793);
+  s(3, 3, -0.5468);
   s(4, 3, 1);
-  s(5, 5, -0.06399); s(5, 7, -1); s(5, 8, 0.03691);
-  s(6, 5, -2.111); s(6, 6, -0.5048); s(6, 7, 0.193);
-  s(7, 5, 0.7732); s(7, 6, 0.01087); s(7, 7, -0.1794);
+  s(5, 5, -0.06399);
+  s(5, 7, -1);
+  s(5, 8, 0.03691);
+  s(6, 5, -2.111);
+  s(6, 6, -0.5048);
+  s(6, 7, 0.193);
+  s(7, 5, 0.7732);
+  s(7, 6, 0.01087);
+  s(7, 7, -0.1794);
   s(8, 6, 1);
   s(9, 7, 1);
   s(10, 1, 1);
@@ -49,18 +61,31 @@ Matrix747B NominalB() {
 Matrix747A WingFaultA() {
   Matrix747A a = Matrix747A::Zero();
   Setter s{&a};
-  s(1, 1, -0.0777422601610909); s(1, 2, 0.364315718281914); s(1, 4, -49.5311012194985);
-  s(2, 2, -2.11693319505418); s(2, 3, -8.082029025490);
-  s(3, 1, 0.00516641602336364); s(3, 2, -3.5543885272319); s(3, 3, -2.926680000000);
+  s(1, 1, -0.0777422601610909);
+  s(1, 2, 0.364315718281914);
+  s(1, 4, -49.5311012194985);
+  s(2, 2, -2.11693319505418);
+  s(2, 3, -8.082029025490);
+  s(3, 1, 0.00516641602336364);
+  s(3, 2, -3.5543885272319);
+  s(3, 3, -2.926680000000);
   s(3, 4, -2.37481704217243);
   s(4, 3, 1);
-  s(5, 5, -1.73568157299046); s(5, 6, -0.00695689900121296); s(5, 7, -246.715568807515);
+  s(5, 5, -1.73568157299046);
+  s(5, 6, -0.00695689900121296);
+  s(5, 7, -246.715568807515);
   s(5, 8, 49.5311012194985);
-  s(6, 3, 32.90144280000); s(6, 4, 31.3713331270978); s(6, 5, -0.0210854784922154);
-  s(6, 6, -0.00633571574984461); s(6, 7, 0.00174212652554297);
-  s(7, 4, 13.2100000000000); s(7, 5, 0.0233794202315124); s(7, 6, -4.26083552968259e-05);
+  s(6, 3, 32.90144280000);
+  s(6, 4, 31.3713331270978);
+  s(6, 5, -0.0210854784922154);
+  s(6, 6, -0.00633571574984461);
+  s(6, 7, 0.00174212652554297);
+  s(7, 4, 13.2100000000000);
+  s(7, 5, 0.0233794202315124);
+  s(7, 6, -4.26083552968259e-05);
   s(7, 7, -0.00576851579403181);
-  s(8, 6, 1); s(8, 7, 0.0479459770467924);
+  s(8, 6, 1);
+  s(8, 7, 0.0479459770467924);
   s(9, 7, 1);
   s(10, 1, 1);
   s(11, 2, 1);
@@ -83,28 +108,29 @@ Matrix747B WingFaultB() {
 Matrix747A Linear747A(Linear747Damage damage) {
   switch (damage) {
     case Linear747Damage::kNone:
-    case Linear747Damage::kAileron:
-      return NominalA();
+    case Linear747Damage::kAileron: return NominalA();
     case Linear747Damage::kVerticalStabilizer: {
       Matrix747A a = NominalA();
       a.row(4).setZero();
       a.row(5).setZero();
       a.row(6).setZero();
-      a(4, 5) = -0.001108; a(4, 6) = -1; a(4, 7) = 0.03691;
-      a(5, 4) = -1.235; a(5, 5) = -0.4818; a(5, 6) = 0.08911;
+      a(4, 5) = -0.001108;
+      a(4, 6) = -1;
+      a(4, 7) = 0.03691;
+      a(5, 4) = -1.235;
+      a(5, 5) = -0.4818;
+      a(5, 6) = 0.08911;
       a(6, 5) = -0.05193;
       return a;
     }
-    case Linear747Damage::kWing:
-      return 0.25 * WingFaultA();
+    case Linear747Damage::kWing: return 0.25 * WingFaultA();
   }
   return NominalA();
 }
 
 Matrix747B Linear747B(Linear747Damage damage) {
   switch (damage) {
-    case Linear747Damage::kNone:
-      return NominalB();
+    case Linear747Damage::kNone: return NominalB();
     case Linear747Damage::kAileron: {
       Matrix747B b = NominalB();
       b(5, 2) = 0.0;
@@ -118,8 +144,7 @@ Matrix747B Linear747B(Linear747Damage damage) {
       b(6, 2) = 0.0;
       return b;
     }
-    case Linear747Damage::kWing:
-      return 0.25 * WingFaultB();
+    case Linear747Damage::kWing: return 0.25 * WingFaultB();
   }
   return NominalB();
 }
@@ -153,9 +178,9 @@ Linear747Plant::Linear747Plant(const Options& options)
       x_(options.initial_state) {}
 
 const std::vector<std::string>& Linear747Plant::observation_names() const {
-  static const std::vector<std::string> kNames = {
-      "fvel", "vvel", "pitch_rate", "pitch", "sideslip", "roll_rate",
-      "yaw_rate", "roll", "yaw", "x", "z"};
+  static const std::vector<std::string> kNames = {"fvel",     "vvel",      "pitch_rate", "pitch",
+                                                  "sideslip", "roll_rate", "yaw_rate",   "roll",
+                                                  "yaw",      "x",         "z"};
   return kNames;
 }
 
@@ -196,7 +221,8 @@ PlantStatus Linear747Plant::Step(const Eigen::Ref<const Eigen::VectorXd>& contro
     return {PlantStatus::Code::kInvalidArgument,
             "expected 4 controls, got " + std::to_string(controls.size())};
   }
-  if (!controls.allFinite()) return {PlantStatus::Code::kInvalidArgument, "controls must be finite"};
+  if (!controls.allFinite())
+    return {PlantStatus::Code::kInvalidArgument, "controls must be finite"};
   const Eigen::Vector4d u = controls;
   const bool damaged = time_s() >= options_.damage_onset_s - 1e-9;
   const State747 xdot = damaged ? State747(a_damaged_ * x_ + b_damaged_ * u)

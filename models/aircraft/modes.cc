@@ -97,7 +97,8 @@ ModeSet ExtractModes(const LinearModel& model) {
   for (int k = 0; k < 8; ++k) {
     const std::complex<double> l = es.eigenvalues()[k];
     out.eigenvalues.push_back(l);
-    if (l.imag() >= -kImagTol) roots.push_back(l.imag() > kImagTol ? l : std::complex<double>(l.real(), 0.0));
+    if (l.imag() >= -kImagTol)
+      roots.push_back(l.imag() > kImagTol ? l : std::complex<double>(l.real(), 0.0));
   }
 
   // Decoupled subsystems name the modes: longitudinal (u, w, q, theta), lateral (v, p, r, phi).
@@ -115,7 +116,8 @@ ModeSet ExtractModes(const LinearModel& model) {
   std::vector<Target> targets;
   {
     std::vector<std::complex<double>> r = UpperRoots(a_lon), cx;
-    for (const auto& l : r) if (l.imag() > kImagTol) cx.push_back(l);
+    for (const auto& l : r)
+      if (l.imag() > kImagTol) cx.push_back(l);
     std::sort(cx.begin(), cx.end(), by_mag);
     if (cx.size() == 2) {
       targets.push_back({cx[1], 0});
@@ -164,16 +166,23 @@ ModeSet ExtractModes(const LinearModel& model) {
     if ((slot <= 2) != complex_root) continue;
     t_used[p.t] = true;
     r_used[p.r] = true;
-    if (slot == 0) fill(l, &out.short_period);
-    else if (slot == 1) fill(l, &out.phugoid);
-    else if (slot == 2) fill(l, &out.dutch_roll);
-    else if (slot == 3) out.roll = RealMode{true, l.real()};
-    else out.spiral = RealMode{true, l.real()};
+    if (slot == 0)
+      fill(l, &out.short_period);
+    else if (slot == 1)
+      fill(l, &out.phugoid);
+    else if (slot == 2)
+      fill(l, &out.dutch_roll);
+    else if (slot == 3)
+      out.roll = RealMode{true, l.real()};
+    else
+      out.spiral = RealMode{true, l.real()};
   }
   for (std::size_t r = 0; r < roots.size(); ++r) {
     if (r_used[r]) continue;
-    if (roots[r].imag() > kImagTol) out.other_complex.push_back(roots[r]);
-    else out.other_real.push_back(roots[r].real());
+    if (roots[r].imag() > kImagTol)
+      out.other_complex.push_back(roots[r]);
+    else
+      out.other_real.push_back(roots[r].real());
   }
   return out;
 }

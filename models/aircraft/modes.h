@@ -60,9 +60,9 @@ struct RealMode {
 struct ModeSet {
   OscillatoryMode short_period, phugoid, dutch_roll;
   RealMode roll, spiral;
-  std::vector<std::complex<double>> eigenvalues;  // all 8 roots (heading integrator excluded)
-  std::vector<double> other_real;                 // real roots not assigned to roll or spiral
-  std::vector<std::complex<double>> other_complex; // complex roots not assigned (upper half)
+  std::vector<std::complex<double>> eigenvalues;    // all 8 roots (heading integrator excluded)
+  std::vector<double> other_real;                   // real roots not assigned to roll or spiral
+  std::vector<std::complex<double>> other_complex;  // complex roots not assigned (upper half)
 };
 
 ModeSet ExtractModes(const LinearModel& model);

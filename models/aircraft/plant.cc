@@ -78,7 +78,8 @@ std::unique_ptr<GtmPlant> GtmPlant::Create(const Options& options, std::string* 
   TrimOptions t;
   t.keas = options.keas;
   t.altitude_ft = options.altitude_ft;
-  const TrimResult trim = TrimLevelFlight(GtmAircraft(DamageVector{}, options.simulation.aircraft), t);
+  const TrimResult trim =
+      TrimLevelFlight(GtmAircraft(DamageVector{}, options.simulation.aircraft), t);
   if (!trim.summary.IsUsable()) {
     *why = "nominal trim failed: " + trim.summary.BriefReport();
     return nullptr;
@@ -96,9 +97,9 @@ GtmPlant::GtmPlant(const Options& options, const TrimResult& trim)
 
 const std::vector<std::string>& GtmPlant::observation_names() const {
   static const std::vector<std::string> kNames = {
-      "tas_fps", "alpha_deg", "beta_deg", "p_deg_s",     "q_deg_s",     "r_deg_s",
-      "phi_deg", "theta_deg", "psi_deg",  "altitude_ft", "elevator_deg", "aileron_deg",
-      "rudder_deg", "throttle_pct"};
+      "tas_fps",      "alpha_deg",   "beta_deg",   "p_deg_s",     "q_deg_s",
+      "r_deg_s",      "phi_deg",     "theta_deg",  "psi_deg",     "altitude_ft",
+      "elevator_deg", "aileron_deg", "rudder_deg", "throttle_pct"};
   return kNames;
 }
 
@@ -181,8 +182,8 @@ void GtmPlant::Observe(Eigen::Ref<Eigen::VectorXd> out) const {
   const Eigen::Vector3d e = EulerFromQuaternion(x.segment<4>(GtmIndex::kQ0));
   out << a.tas_fps, a.alpha_rad * kR2D, a.beta_rad * kR2D, x[GtmIndex::kP] * kR2D,
       x[GtmIndex::kQ] * kR2D, x[GtmIndex::kR] * kR2D, e[0] * kR2D, e[1] * kR2D, e[2] * kR2D,
-      x[GtmIndex::kAltitude], x[GtmIndex::kElevator], x[GtmIndex::kAileron],
-      x[GtmIndex::kRudder], x[GtmIndex::kEngine];
+      x[GtmIndex::kAltitude], x[GtmIndex::kElevator], x[GtmIndex::kAileron], x[GtmIndex::kRudder],
+      x[GtmIndex::kEngine];
 }
 
 }  // namespace safetune::aircraft

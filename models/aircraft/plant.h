@@ -84,7 +84,7 @@ class Plant {
 struct GtmPlantOptions {
   double keas = 80.0;
   double altitude_ft = 800.0;
-  double damage_onset_s = 0.0;        // >= 0; the damage switches on at the first step start >= it
+  double damage_onset_s = 0.0;  // >= 0; the damage switches on at the first step start >= it
   bool start_from_damaged_trim = false;  // curriculum: start at the damaged aircraft's own trim
   GtmSimulationOptions simulation;
   SafetySphereOptions safety;

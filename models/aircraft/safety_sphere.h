@@ -40,9 +40,9 @@ struct SafetyCentre {
 struct SafetyEvaluation {
   // Normalised deviations [phi, theta, alpha, beta, p, q, r, V, h], each (x - x_ref) / half-width.
   Eigen::Matrix<double, 9, 1> normalized = Eigen::Matrix<double, 9, 1>::Zero();
-  double distance = 0.0;        // Euclidean norm of `normalized`
-  bool alpha_ok = true;         // alpha < alpha_max_deg
-  bool inside = true;           // distance <= 1 and alpha_ok
+  double distance = 0.0;  // Euclidean norm of `normalized`
+  bool alpha_ok = true;   // alpha < alpha_max_deg
+  bool inside = true;     // distance <= 1 and alpha_ok
 };
 
 class SafetySphere {

@@ -89,7 +89,8 @@ json ModesToJson(const ModeSet& m) {
   for (const std::complex<double>& l : m.eigenvalues) eig.push_back({Num(l.real()), Num(l.imag())});
   json other = json::array();
   for (double r : m.other_real) other.push_back(Num(r));
-  for (const std::complex<double>& l : m.other_complex) other.push_back({Num(l.real()), Num(l.imag())});
+  for (const std::complex<double>& l : m.other_complex)
+    other.push_back({Num(l.real()), Num(l.imag())});
   return {{"short_period", Oscillatory(m.short_period)},
           {"phugoid", Oscillatory(m.phugoid)},
           {"dutch_roll", Oscillatory(m.dutch_roll)},
@@ -120,7 +121,8 @@ std::optional<ControlSchedule> ParseControlSchedule(const std::string& text, std
       for (auto it = row.begin(); it != row.end(); ++it) {
         if (it.key() == "t_s") continue;
         int k = -1;
-        for (int c = 0; c < 4; ++c) if (it.key() == kControlKeys[c]) k = c;
+        for (int c = 0; c < 4; ++c)
+          if (it.key() == kControlKeys[c]) k = c;
         if (k < 0 || !it.value().is_number() || !std::isfinite(it.value().get<double>())) {
           *why = where + "." + it.key() + ": unknown member or not a finite number";
           return std::nullopt;
@@ -149,7 +151,8 @@ std::optional<ControlSchedule> ParseControlSchedule(const std::string& text, std
       for (const std::string& c : cells) {
         int k = -2;
         if (c == "t_s") k = -1, has_t = true;
-        for (int i = 0; i < 4; ++i) if (c == kControlKeys[i]) k = i;
+        for (int i = 0; i < 4; ++i)
+          if (c == kControlKeys[i]) k = i;
         if (k == -2) {
           *why = where + ": unknown column '" + c + "'";
           return std::nullopt;
@@ -174,8 +177,10 @@ std::optional<ControlSchedule> ParseControlSchedule(const std::string& text, std
         *why = where + ": '" + cells[i] + "' is not a finite number";
         return std::nullopt;
       }
-      if (column[i] < 0) t = v;
-      else u[column[i]] = v;
+      if (column[i] < 0)
+        t = v;
+      else
+        u[column[i]] = v;
     }
     if (!AddRow(&s, t, u, where, why)) return std::nullopt;
   }
@@ -279,8 +284,12 @@ json RunHistoryToJson(const RunHistory& h) {
   for (double d : h.safety_distance) dist.push_back(Num(d));
   json t = json::array();
   for (double x : h.time_s) t.push_back(Num(x));
-  return {{"ok", h.ok},         {"message", h.message}, {"step_s", Num(h.step_s)},
-          {"time_s", t},        {"observations", series}, {"commands", commands},
+  return {{"ok", h.ok},
+          {"message", h.message},
+          {"step_s", Num(h.step_s)},
+          {"time_s", t},
+          {"observations", series},
+          {"commands", commands},
           {"safety_distance", dist}};
 }
 

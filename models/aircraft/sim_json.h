@@ -29,7 +29,7 @@ nlohmann::json ModesToJson(const ModeSet& modes);
 // Piecewise-constant commands: row k holds from times_s[k] until the next row. Before the first
 // row, and for any command a row leaves out (NaN), the trim value holds.
 struct ControlSchedule {
-  std::vector<double> times_s;       // strictly increasing, >= 0
+  std::vector<double> times_s;        // strictly increasing, >= 0
   std::vector<GtmControls> controls;  // elevator, aileron, rudder (deg), throttle (%); NaN = trim
 };
 // Accepts CSV with a header naming some of t_s, elevator_deg, aileron_deg, rudder_deg,
@@ -40,20 +40,20 @@ std::optional<ControlSchedule> ParseControlSchedule(const std::string& text, std
 struct RunOptions {
   double keas = 80.0;
   double altitude_ft = 800.0;
-  double seconds = 10.0;         // (0, 600]
-  double damage_onset_s = 0.0;   // >= 0
+  double seconds = 10.0;        // (0, 600]
+  double damage_onset_s = 0.0;  // >= 0
   bool IsValid(std::string* why) const;
 };
 
 struct RunHistory {
   bool ok = false;
-  std::string message;                 // why the run stopped or failed
+  std::string message;  // why the run stopped or failed
   double step_s = 0.0;
   std::vector<double> time_s;
-  std::vector<std::string> names;      // observation names (GtmPlant)
+  std::vector<std::string> names;                 // observation names (GtmPlant)
   std::vector<std::vector<double>> observations;  // one row per time
-  std::vector<GtmControls> commands;   // command held over the step that ends at time_s
-  std::vector<double> safety_distance; // safety-sphere distance at each time
+  std::vector<GtmControls> commands;              // command held over the step that ends at time_s
+  std::vector<double> safety_distance;            // safety-sphere distance at each time
 };
 
 // Starts at the nominal level trim, switches the damage on at damage_onset_s, and integrates

@@ -4,9 +4,9 @@
 #include <cmath>
 #include <sstream>
 
+#include <ceres/ceres.h>
 #include <Eigen/Geometry>
 #include <Eigen/LU>
-#include <ceres/ceres.h>
 
 #include "models/aircraft/gtm_data.h"
 
@@ -150,8 +150,8 @@ TrimResult TrimLevelFlight(const GtmAircraft& aircraft, const TrimOptions& optio
   const double tas = KeasToTas(options.keas, options.altitude_ft);
   const double keas_ratio = 80.0 / options.keas;
   // Starting point: lift coefficient ~ W / (qbar S) with CL_alpha ~ 4.9 per rad.
-  double x[6] = {std::clamp(0.083 * keas_ratio * keas_ratio - 0.005, -0.05, 0.3), 0.0, 1.0, 0.0,
-                 0.0, 4.0};
+  double x[6] = {
+      std::clamp(0.083 * keas_ratio * keas_ratio - 0.005, -0.05, 0.3), 0.0, 1.0, 0.0, 0.0, 4.0};
 
   TrimCost* functor = new TrimCost{&aircraft, tas, options.altitude_ft, fixed_rudder, bank_free};
   ceres::Problem problem;
@@ -176,7 +176,8 @@ TrimResult TrimLevelFlight(const GtmAircraft& aircraft, const TrimOptions& optio
   out.summary.residual_max = rmax;
   out.summary.iterations = static_cast<int>(summary.iterations.size());
 
-  const TrimPoint t = BuildTrimPoint(aircraft, x, tas, options.altitude_ft, bank_free, fixed_rudder);
+  const TrimPoint t =
+      BuildTrimPoint(aircraft, x, tas, options.altitude_ft, bank_free, fixed_rudder);
   out.state = t.state;
   out.controls = t.controls;
   out.tas_fps = tas;
@@ -193,8 +194,7 @@ TrimResult TrimLevelFlight(const GtmAircraft& aircraft, const TrimOptions& optio
   const double per_engine = x[5];
   out.throttle_pct = gtm::ThrottleForThrust(per_engine);
   out.thrust_command_lbf = 2.0 * per_engine;
-  out.thrust_lbf =
-      (aircraft.damage().thrust_left + aircraft.damage().thrust_right) * per_engine;
+  out.thrust_lbf = (aircraft.damage().thrust_left + aircraft.damage().thrust_right) * per_engine;
 
   if (!std::isfinite(rmax) || rmax > options.residual_tolerance) {
     out.summary.status = TrimSummary::Status::kNoConvergence;

@@ -47,7 +47,7 @@ struct TrimSummary {
   Status status = Status::kInvalidOptions;
   std::string message;
   double residual_max = 0.0;  // max |acceleration| at the solution
-  int iterations = 0;          // informational
+  int iterations = 0;         // informational
 
   bool IsUsable() const { return status == Status::kConverged; }
   std::string BriefReport() const;
@@ -57,7 +57,7 @@ bool FromString(const std::string& s, TrimSummary::Status* status);
 
 struct TrimResult {
   TrimSummary summary;
-  GtmState state = GtmState::Zero();         // servos and engine at their steady values
+  GtmState state = GtmState::Zero();           // servos and engine at their steady values
   GtmControls controls = GtmControls::Zero();  // the commands that hold the trim
   double tas_fps = 0.0;
   double alpha_deg = 0.0, beta_deg = 0.0, phi_deg = 0.0, theta_deg = 0.0;

@@ -19,8 +19,7 @@ bool AccessRecorder::Options::IsValid(std::string* why) const {
   return true;
 }
 
-AccessRecorder::AccessRecorder(store::Database& db, Options options)
-    : db_(db), options_(options) {
+AccessRecorder::AccessRecorder(store::Database& db, Options options) : db_(db), options_(options) {
   writer_ = std::thread([this] { Run(); });
 }
 
@@ -49,8 +48,7 @@ void AccessRecorder::TouchToken(const std::string& token_id, const std::string& 
   if (now >= next_touch_sweep_) {
     // Forget tokens not seen for a whole granularity (their next use is recorded anyway).
     for (auto it = touched_.begin(); it != touched_.end();) {
-      it = now - it->second >= options_.last_used_granularity ? touched_.erase(it)
-                                                              : std::next(it);
+      it = now - it->second >= options_.last_used_granularity ? touched_.erase(it) : std::next(it);
     }
     next_touch_sweep_ = now + options_.last_used_granularity;
   }

@@ -10,8 +10,9 @@
 // - Order: entries are committed in the order they were queued.
 // - Bounded: at most `queue_limit` entries wait (plus the batch being written). RecordAudit()
 //   waits up to `enqueue_timeout` for room and then returns false, so the caller can refuse to
-//   hand out data it cannot audit (the database is not writable, or the writer cannot keep up). TouchToken() never waits: a
-//   last-used time is dropped when the queue is full (and retried on the token's next use).
+//   hand out data it cannot audit (the database is not writable, or the writer cannot keep up).
+//   TouchToken() never waits: a last-used time is dropped when the queue is full (and retried on
+//   the token's next use).
 // - Durability: what is queued but not yet committed when the process is killed (at most about
 //   `flush_interval` worth, plus one batch being written) is lost. Flush() and Stop() (and the
 //   destructor) write everything queued before they return.
@@ -94,14 +95,14 @@ class AccessRecorder {
   store::Database& db_;
   const Options options_;
   mutable std::mutex mu_;
-  std::condition_variable work_cv_;   // the writer waits for entries
-  std::condition_variable done_cv_;   // producers wait for room, Flush for progress
+  std::condition_variable work_cv_;  // the writer waits for entries
+  std::condition_variable done_cv_;  // producers wait for room, Flush for progress
   std::deque<Item> queue_;
-  std::uint64_t queued_seq_ = 0;      // entries ever queued
-  std::uint64_t done_seq_ = 0;        // entries committed or abandoned (a prefix, in order)
+  std::uint64_t queued_seq_ = 0;  // entries ever queued
+  std::uint64_t done_seq_ = 0;    // entries committed or abandoned (a prefix, in order)
   bool flush_requested_ = false;
   bool stopping_ = false;
-  bool failing_ = false;              // the last write failed (logged once per streak)
+  bool failing_ = false;  // the last write failed (logged once per streak)
   Stats stats_;
   std::unordered_map<std::string, std::chrono::steady_clock::time_point> touched_;
   std::chrono::steady_clock::time_point next_touch_sweep_{};

@@ -38,8 +38,8 @@ bool ApiOptions::IsValid(std::string* why) const {
   return rate_limit.IsValid(why) && auth_failures.IsValid(why) && access_recorder.IsValid(why);
 }
 
-Api::Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics,
-         ApiOptions options, service::AdvisorRegistry advisors)
+Api::Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics, ApiOptions options,
+         service::AdvisorRegistry advisors)
     : db_(db),
       types_(types),
       metrics_(metrics),
@@ -50,10 +50,8 @@ Api::Api(store::Database& db, const ModelTypeRegistry& types, Metrics& metrics,
             {.max_model_points = options_.max_model_points,
              .max_concurrent_replays = options_.max_concurrent_replays}),
       rate_limiter_(options_.rate_limit),
-      auth_failures_(options_.auth_failures,
-                     [](const std::string& message, const json& fields) {
-                       LogWarn(message, fields);
-                     }),
+      auth_failures_(options_.auth_failures, [](const std::string& message,
+                                                const json& fields) { LogWarn(message, fields); }),
       recorder_(db, options_.access_recorder) {
   // The scope each route needs: read for every GET (a read token can never change anything),
   // clinician for the clinical writes, admin for replays (they run a whole dataset).
@@ -115,11 +113,13 @@ ApiResponse Api::Dispatch(const RouteSpec& spec, const ApiRequest& req, const Ro
   const bool accepts_csv = spec.extras.accepts_csv;
   const std::string ct = req.Header("content-type");
   if (!req.body.empty() && !IsJsonContentType(ct) && !(accepts_csv && IsCsvContentType(ct))) {
-    throw ApiError{415, "unsupported_media_type",
+    throw ApiError{415,
+                   "unsupported_media_type",
                    accepts_csv ? "request bodies must be sent as Content-Type: application/json "
                                  "or text/csv"
                                : "request bodies must be sent as Content-Type: application/json",
-                   "", {}};
+                   "",
+                   {}};
   }
   const Call call{req, params, *principal};
   ApiResponse response = spec.handler(call);
@@ -143,9 +143,9 @@ void Api::AuditRead(const RouteSpec& spec, const Call& call) {
   }
   if (!call.params.query.empty()) detail["query"] = call.params.query;
   const std::optional<std::string> detail_json =
-      detail.empty() ? std::nullopt
-                     : std::optional<std::string>(
-                           detail.dump(-1, ' ', false, json::error_handler_t::replace));
+      detail.empty()
+          ? std::nullopt
+          : std::optional<std::string>(detail.dump(-1, ' ', false, json::error_handler_t::replace));
   if (!recorder_.RecordAudit({call.principal.id, spec.extras.read_audit, resource,
                               call.request.request_id, detail_json},
                              NowUtc())) {
@@ -173,7 +173,8 @@ ApiResponse Api::Handle(const ApiRequest& request) {
                                  m.bad_query_reason);
     }
     if (m.status == 404) {
-      throw ApiError::NotFound("no route for " + request.target.substr(0, request.target.find('?')));
+      throw ApiError::NotFound("no route for " +
+                               request.target.substr(0, request.target.find('?')));
     }
     if (m.status == 405) {
       ApiError e{405, "method_not_allowed", request.method + " is not allowed here", "", {}};
@@ -185,7 +186,8 @@ ApiResponse Api::Handle(const ApiRequest& request) {
     response = e.ToResponse(request.request_id);
   } catch (const store::StoreError& e) {
     if (e.IsBusy()) {
-      response = ApiError::Unavailable("the database is busy; retry", 1).ToResponse(request.request_id);
+      response =
+          ApiError::Unavailable("the database is busy; retry", 1).ToResponse(request.request_id);
     } else if (const store::StorageFault fault = e.Fault(); fault != store::StorageFault::kNone) {
       // The disk, not the request: 503 storage_unavailable, and the probe looks again at once.
       LogError("storage fault", {{"request_id", request.request_id},
@@ -197,18 +199,19 @@ ApiResponse Api::Handle(const ApiRequest& request) {
                      .ToResponse(request.request_id);
     } else {
       LogError("database error", {{"request_id", request.request_id}, {"error", e.what()}});
-      response = ApiError{500, "internal", "internal error (see the server log)", "", {}}
-                     .ToResponse(request.request_id);
+      response =
+          ApiError{500, "internal", "internal error (see the server log)", "", {}}.ToResponse(
+              request.request_id);
     }
   } catch (const std::exception& e) {
     LogError("unhandled exception", {{"request_id", request.request_id}, {"error", e.what()}});
-    response = ApiError{500, "internal", "internal error (see the server log)", "", {}}
-                   .ToResponse(request.request_id);
+    response = ApiError{500, "internal", "internal error (see the server log)", "", {}}.ToResponse(
+        request.request_id);
   } catch (...) {
     // A bug, not a request error: a 500 and a log line, never a dead process.
     LogError("unhandled non-standard exception", {{"request_id", request.request_id}});
-    response = ApiError{500, "internal", "internal error (see the server log)", "", {}}
-                   .ToResponse(request.request_id);
+    response = ApiError{500, "internal", "internal error (see the server log)", "", {}}.ToResponse(
+        request.request_id);
   }
   response.principal_id = principal.id;
   if (!request.request_id.empty()) response.headers.push_back({"X-Request-Id", request.request_id});
@@ -218,27 +221,30 @@ ApiResponse Api::Handle(const ApiRequest& request) {
   return response;
 }
 
-std::optional<ApiError> Api::Admit(const ApiRequest& request, Scope needed,
-                                   Principal* principal) {
+std::optional<ApiError> Api::Admit(const ApiRequest& request, Scope needed, Principal* principal) {
   if (std::optional<ApiError> e = Authenticate(request, principal)) return e;
   int retry_after = 0;
   if (!rate_limiter_.Admit(principal->id, Now(), &retry_after)) {
     metrics_.RecordRejected("rate_limited");
     char rate[32];
     std::snprintf(rate, sizeof(rate), "%g", options_.rate_limit.requests_per_second);
-    return ApiError{429, "rate_limited",
+    return ApiError{429,
+                    "rate_limited",
                     "principal '" + principal->name + "' is over its request rate (" + rate +
                         " per second, bursts of " + std::to_string(options_.rate_limit.burst) +
                         "); retry after " + std::to_string(retry_after) + " s",
-                    "", {{"Retry-After", std::to_string(retry_after)}}};
+                    "",
+                    {{"Retry-After", std::to_string(retry_after)}}};
   }
   if (!Satisfies(principal->scope, needed)) {
     const std::string need = ToString(needed);
-    ApiError e{403, "insufficient_scope",
-               std::string("this request needs a token with scope '") + need +
-                   "'; this token's scope is '" + ToString(principal->scope) + "'",
-               "", {{"WWW-Authenticate",
-                     "Bearer error=\"insufficient_scope\", scope=\"" + need + "\""}}};
+    ApiError e{
+        403,
+        "insufficient_scope",
+        std::string("this request needs a token with scope '") + need +
+            "'; this token's scope is '" + ToString(principal->scope) + "'",
+        "",
+        {{"WWW-Authenticate", "Bearer error=\"insufficient_scope\", scope=\"" + need + "\""}}};
     e.details = {{"required_scope", need}, {"token_scope", ToString(principal->scope)}};
     return e;
   }
@@ -254,10 +260,12 @@ std::optional<ApiError> Api::Authenticate(const ApiRequest& request, Principal* 
   // An address with too many recent failures is refused before its token is even looked at.
   if (const int retry_after = auth_failures_.RetryAfterSeconds(request.peer_address, now)) {
     metrics_.RecordRejected("auth_failures");
-    return ApiError{429, "too_many_requests",
+    return ApiError{429,
+                    "too_many_requests",
                     "too many failed authentications from this address; retry after " +
                         std::to_string(retry_after) + " s",
-                    "", {{"Retry-After", std::to_string(retry_after)}}};
+                    "",
+                    {{"Retry-After", std::to_string(retry_after)}}};
   }
   const std::string header = request.Header("authorization");
   // No credentials at all is not a guess: 401, but neither counted nor logged.

@@ -30,7 +30,10 @@ ApiError ApiError::Unauthorized(std::string message) {
   return {401, "unauthenticated", std::move(message), "", {{"WWW-Authenticate", "Bearer"}}};
 }
 ApiError ApiError::Unavailable(std::string message, int retry_after_seconds) {
-  return {503, "unavailable", std::move(message), "",
+  return {503,
+          "unavailable",
+          std::move(message),
+          "",
           {{"Retry-After", std::to_string(retry_after_seconds)}}};
 }
 

@@ -18,8 +18,8 @@
 namespace safetune::api {
 
 struct ApiRequest {
-  std::string method;  // "GET", "POST", ...
-  std::string target;  // path and query, e.g. "/v1/sessions?subject=r1"
+  std::string method;                          // "GET", "POST", ...
+  std::string target;                          // path and query, e.g. "/v1/sessions?subject=r1"
   std::map<std::string, std::string> headers;  // lower-case names
   std::string body;
   std::string request_id;

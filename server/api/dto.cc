@@ -84,10 +84,12 @@ std::optional<ApiError> StringParam(const json& params, const std::string& k,
 }
 
 ApiError TooManyRows(long long n, int max_rows) {
-  return ApiError{413, "too_many_rows",
+  return ApiError{413,
+                  "too_many_rows",
                   "the dataset has " + std::to_string(n) + " rows; at most " +
                       std::to_string(max_rows) + " are accepted",
-                  "rows", {}};
+                  "rows",
+                  {}};
 }
 
 // The generic shape of JSON dataset rows: an array of at most max_rows objects, each naming its
@@ -119,8 +121,8 @@ std::optional<ApiError> CheckRows(const json& rows, int max_rows) {
 }  // namespace
 
 DtoResult<CreateSessionDto> CreateSessionDto::FromJson(const json& body) {
-  if (auto e = RejectUnknown(body, {"model_type", "subject_id", "name", "space", "safety",
-                                    "lambda", "seed", "policy"})) {
+  if (auto e = RejectUnknown(body, {"model_type", "subject_id", "name", "space", "safety", "lambda",
+                                    "seed", "policy"})) {
     return Unexpected(*e);
   }
   CreateSessionDto d;
@@ -230,9 +232,9 @@ DtoResult<ReplayDto> ReplayDto::FromRequest(const ApiRequest& req, const RoutePa
   // The generic parameters and the model type's dataset options; nothing else.
   std::vector<std::string> known = {"model_type", "subject", "policy", "steps",
                                     "trials",     "seed",    "lambda1"};
-  const std::vector<std::string> options =
-      vocabulary.dataset_options ? vocabulary.dataset_options(d.model_type)
-                                 : std::vector<std::string>{};
+  const std::vector<std::string> options = vocabulary.dataset_options
+                                               ? vocabulary.dataset_options(d.model_type)
+                                               : std::vector<std::string>{};
   known.insert(known.end(), options.begin(), options.end());
   if (csv) {
     for (const auto& [k, v] : query.query) {
@@ -300,8 +302,8 @@ DtoResult<ReplayDto> ReplayDto::FromRequest(const ApiRequest& req, const RoutePa
   }
   if (!csv && body.contains("rows")) {
     if (body.contains("csv")) {
-      return Unexpected(ApiError::BadRequest("invalid_argument",
-                                             "give either 'rows' or 'csv', not both", "csv"));
+      return Unexpected(
+          ApiError::BadRequest("invalid_argument", "give either 'rows' or 'csv', not both", "csv"));
     }
     if (auto e = CheckRows(body.at("rows"), limits.max_rows)) return Unexpected(*e);
     dataset.rows = body.at("rows");
@@ -329,10 +331,10 @@ json SessionJson(const store::SessionRow& r, const ModelTypeRegistry& types) {
   // Normalized by the type (ADMETS: a spec stored before declared-safe settings existed shows
   // them empty).
   const ModelType* type = types.Find(r.model_type);
-  SessionConfig config = type != nullptr
-                             ? type->ParseStoredConfig(r.space_json, r.safety_json, r.lambda)
-                             : SessionConfig{json::parse(r.space_json),
-                                             json::parse(r.safety_json), r.lambda};
+  SessionConfig config =
+      type != nullptr
+          ? type->ParseStoredConfig(r.space_json, r.safety_json, r.lambda)
+          : SessionConfig{json::parse(r.space_json), json::parse(r.safety_json), r.lambda};
   json derived = type != nullptr ? type->Derived(config) : json(nullptr);
   return {{"id", r.id},
           {"model_type", r.model_type},
@@ -364,15 +366,15 @@ json ObservationJson(const store::ObservationRow& r) {
 
 json AuditJson(const store::AuditRow& r) {
   auto text = [](const std::optional<std::string>& s) { return s ? json(*s) : json(nullptr); };
-  return {{"id", r.id},
-          {"at", r.at},
-          {"principal",
-           r.principal_id ? json{{"id", *r.principal_id}, {"name", text(r.principal_name)}}
-                          : json(nullptr)},
-          {"action", r.action},
-          {"resource", text(r.resource)},
-          {"request_id", text(r.request_id)},
-          {"detail", r.detail_json ? json::parse(*r.detail_json) : json(nullptr)}};
+  return {
+      {"id", r.id},
+      {"at", r.at},
+      {"principal", r.principal_id ? json{{"id", *r.principal_id}, {"name", text(r.principal_name)}}
+                                   : json(nullptr)},
+      {"action", r.action},
+      {"resource", text(r.resource)},
+      {"request_id", text(r.request_id)},
+      {"detail", r.detail_json ? json::parse(*r.detail_json) : json(nullptr)}};
 }
 
 json SuggestionJson(const store::SuggestionRow& r, const std::string& now) {
@@ -388,9 +390,9 @@ json SuggestionJson(const store::SuggestionRow& r, const std::string& now) {
           {"state", state},
           {"setting", json::parse(r.setting_json)},
           {"provenance", std::move(provenance)},
-          {"milp_url", has_milp ? json("/v1/sessions/" + r.session_id + "/suggestions/" + r.id +
-                                       "/milp")
-                                : json(nullptr)},
+          {"milp_url", has_milp
+                           ? json("/v1/sessions/" + r.session_id + "/suggestions/" + r.id + "/milp")
+                           : json(nullptr)},
           {"idempotency_key", r.idempotency_key ? json(*r.idempotency_key) : json(nullptr)},
           {"lease_expires_at", r.lease_expires_at},
           {"created_at", r.created_at}};

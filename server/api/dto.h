@@ -55,8 +55,8 @@ struct CreateObservationDto {
   std::string status;  // completed | failed | aborted | adverse
   std::optional<std::string> suggestion_id;
   nlohmann::json setting;
-  nlohmann::json outcome;  // null unless has_data
-  bool has_data = false;   // completed and adverse carry an outcome
+  nlohmann::json outcome;                  // null unless has_data
+  bool has_data = false;                   // completed and adverse carry an outcome
   std::vector<unsigned char> body_sha256;  // an Idempotency-Key replay must repeat the body
   static DtoResult<CreateObservationDto> FromJson(const nlohmann::json& body);
 };
@@ -67,8 +67,7 @@ struct CreateSuggestionDto {
   // The system's current state, in the session's model type's schema (null when absent; the
   // service decides whether the type takes one: ModelType::TakesAskState).
   nlohmann::json state;
-  static DtoResult<CreateSuggestionDto> FromJson(const nlohmann::json& body,
-                                                 int max_lease_seconds);
+  static DtoResult<CreateSuggestionDto> FromJson(const nlohmann::json& body, int max_lease_seconds);
 };
 
 // POST /v1/replays: parameters from the query (CSV body) or the JSON members, and the dataset

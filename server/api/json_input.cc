@@ -55,9 +55,8 @@ class CheckedDomParser : public DomParser {
  private:
   bool Enter() {
     if (static_cast<int>(path_.size()) >= kMaxJsonDepth) {
-      error_ = ApiError::BadRequest(
-          "json_too_deep",
-          "the request body nests deeper than " + std::to_string(kMaxJsonDepth) + " levels");
+      error_ = ApiError::BadRequest("json_too_deep", "the request body nests deeper than " +
+                                                         std::to_string(kMaxJsonDepth) + " levels");
       return false;
     }
     path_.emplace_back();
@@ -118,7 +117,8 @@ Decoded<nlohmann::json> ParseBody(const std::string& body) {
   } catch (const nlohmann::json::parse_error& e) {
     // e.what() names the byte offset and the token; it never echoes more than the token.
     std::string what = e.what();
-    if (const auto pos = what.find("parse error"); pos != std::string::npos) what = what.substr(pos);
+    if (const auto pos = what.find("parse error"); pos != std::string::npos)
+      what = what.substr(pos);
     out.error = ApiError::BadRequest("invalid_json", "the request body is not valid JSON: " + what);
     return out;
   } catch (const nlohmann::json::out_of_range&) {
@@ -182,8 +182,7 @@ std::optional<ApiError> OptionalString(const nlohmann::json& object, const std::
 }
 
 std::optional<ApiError> OptionalInteger(const nlohmann::json& object, const std::string& key,
-                                        long long lo, long long hi,
-                                        std::optional<long long>* out) {
+                                        long long lo, long long hi, std::optional<long long>* out) {
   if (!object.contains(key) || object.at(key).is_null()) return std::nullopt;
   const nlohmann::json& v = object.at(key);
   if (!v.is_number_integer()) {
@@ -194,9 +193,8 @@ std::optional<ApiError> OptionalInteger(const nlohmann::json& object, const std:
   }
   const long long x = v.get<long long>();
   if (x < lo || x > hi) {
-    return ApiError::Unprocessable("'" + key + "' must be in [" + std::to_string(lo) + ", " +
-                                       std::to_string(hi) + "]",
-                                   key);
+    return ApiError::Unprocessable(
+        "'" + key + "' must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]", key);
   }
   *out = x;
   return std::nullopt;

@@ -4,8 +4,9 @@
 // `invalid_argument`, and any non-finite number anywhere (1e999 parses to infinity) is
 // `non_finite_number` with the JSON path of the value. Nesting deeper than kMaxJsonDepth is
 // `json_too_deep` and a key repeated in one object is `duplicate_key`, both found while parsing
-// (a SAX handler with an explicit stack: nothing recurses per level of the input). The Field* readers use contains()/at()
-// only, so a missing key can never reach nlohmann's const operator[] assertion.
+// (a SAX handler with an explicit stack: nothing recurses per level of the input). The Field*
+// readers use contains()/at() only, so a missing key can never reach nlohmann's const operator[]
+// assertion.
 #pragma once
 
 #include <optional>

@@ -67,8 +67,9 @@ ApiResponse MetricsText(const Metrics& metrics, store::HealthProbe* probe) {
 
 void AddOpsRoutes(RouteSink& sink, Metrics& metrics, const ModelTypeRegistry& types,
                   std::function<store::HealthProbe*()> probe) {
-  sink.Add("GET", "/healthz", Execution::kInline, kPublic,
-           [](const Call&) { return ApiResponse::Json(200, {{"status", "ok"}}); });
+  sink.Add("GET", "/healthz", Execution::kInline, kPublic, [](const Call&) {
+    return ApiResponse::Json(200, {{"status", "ok"}});
+  });
   // Inline: they read the health probe's cached state, never the database (store/health_probe.h).
   sink.Add("GET", "/readyz", Execution::kInline, kPublic,
            [probe](const Call&) { return Readyz(probe()); });

@@ -2,9 +2,9 @@
 //
 // A token is opaque to clients: lowercase hex of "<kind>:<position>", where `kind` names the list
 // ('s' sessions, 'o' observations, 'g' suggestions, 'a' a session's audit trail) and `position`
-// is the last row of the page (a rowid, seq or audit id, >= 0). The decoder accepts exactly what the encoder produces (hex digits in
-// either case): a token of another list, a negative or overflowing position, or anything else is
-// not one this server issued.
+// is the last row of the page (a rowid, seq or audit id, >= 0). The decoder accepts exactly what
+// the encoder produces (hex digits in either case): a token of another list, a negative or
+// overflowing position, or anything else is not one this server issued.
 //
 //   std::string t = EncodePageToken('s', 42);           // "733a3432"
 //   std::optional<std::int64_t> p = ParsePageToken(t, 's');   // 42

@@ -50,7 +50,8 @@ bool RateLimiter::Admit(std::int64_t key, SteadyTime now, int* retry_after_secon
       // longest ago (it is the closest to full).
       auto oldest = buckets_.end();
       for (auto i = buckets_.begin(); i != buckets_.end(); ++i) {
-        if (i->first != key && (oldest == buckets_.end() || i->second.updated < oldest->second.updated)) {
+        if (i->first != key &&
+            (oldest == buckets_.end() || i->second.updated < oldest->second.updated)) {
           oldest = i;
         }
       }
@@ -79,8 +80,8 @@ void RateLimiter::DropIdle(SteadyTime now) {
     it = Seconds(now - it->second.updated) >= full_after ? buckets_.erase(it) : std::next(it);
   }
   const double every = std::clamp(full_after, 1.0, 60.0);
-  next_sweep_ = now + std::chrono::duration_cast<SteadyTime::duration>(
-                          std::chrono::duration<double>(every));
+  next_sweep_ =
+      now + std::chrono::duration_cast<SteadyTime::duration>(std::chrono::duration<double>(every));
 }
 
 std::size_t RateLimiter::tracked_keys() const {
@@ -219,8 +220,8 @@ void AuthFailureLimiter::RecordFailure(const std::string& address, const std::st
       }
       if (refused) {
         fields["retry_after_seconds"] = CeilSeconds(Seconds(oldest + options_.window - now));
-        lines.push_back({"authentication refused for this address: too many failures",
-                         std::move(fields)});
+        lines.push_back(
+            {"authentication refused for this address: too many failures", std::move(fields)});
       } else {
         lines.push_back({"authentication failed", std::move(fields)});
       }

@@ -72,9 +72,9 @@ class AuthFailureLimiter {
     // Per address within `window`; more are refused. 0 turns the limit and its logging off
     // (fuzzing harnesses; never a server).
     int max_failures = 20;
-    std::chrono::seconds window{60};   // the sliding window, also the log window
-    std::size_t max_addresses = 10000; // tracked at once; the least recently failing is dropped
-    int max_log_lines = 20;            // detail lines per window over all addresses
+    std::chrono::seconds window{60};    // the sliding window, also the log window
+    std::size_t max_addresses = 10000;  // tracked at once; the least recently failing is dropped
+    int max_log_lines = 20;             // detail lines per window over all addresses
     bool IsValid(std::string* why) const;
   };
   // Writes one log line (LogWarn in the server). Fields never carry a token's secret.

@@ -38,8 +38,7 @@ nlohmann::json DecodeBody(const ApiRequest& request) {
 void RejectUnknownQuery(const RouteParams& params, const std::vector<std::string>& allowed) {
   for (const auto& [key, value] : params.query) {
     if (std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
-      throw ApiError::BadRequest("unknown_parameter", "unknown query parameter '" + key + "'",
-                                 key);
+      throw ApiError::BadRequest("unknown_parameter", "unknown query parameter '" + key + "'", key);
     }
   }
 }
@@ -50,9 +49,9 @@ std::string IdempotencyKey(const ApiRequest& request) {
   bool ok = key.size() <= kMaxIdempotencyKeyLength;
   for (unsigned char c : key) ok = ok && c > 0x20 && c < 0x7f;
   if (!ok) {
-    throw ApiError::BadRequest(
-        "invalid_idempotency_key",
-        "Idempotency-Key must be 1 to 128 visible ASCII characters", "Idempotency-Key");
+    throw ApiError::BadRequest("invalid_idempotency_key",
+                               "Idempotency-Key must be 1 to 128 visible ASCII characters",
+                               "Idempotency-Key");
   }
   return key;
 }

@@ -41,7 +41,6 @@ bool MatchPattern(const std::string& pattern, const std::vector<std::string>& pa
   return true;
 }
 
-
 }  // namespace
 
 bool PercentDecode(const std::string& in, std::string* out) {

@@ -34,11 +34,11 @@ struct Route {
 struct RouteMatch {
   const Route* route = nullptr;  // null: see status
   RouteParams params;
-  int status = 200;              // 404 no such path, 405 path exists but not this method
-  std::string allow;             // for 405: "GET, POST"
+  int status = 200;   // 404 no such path, 405 path exists but not this method
+  std::string allow;  // for 405: "GET, POST"
   // For 400: what is wrong with the target ("a malformed %-escape", "invalid UTF-8").
   std::string bad_query_reason;
-  bool bad_encoding = false;     // 400 because the target or a decoded part is not UTF-8
+  bool bad_encoding = false;  // 400 because the target or a decoded part is not UTF-8
 };
 
 class Router {

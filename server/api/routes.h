@@ -79,8 +79,8 @@ struct LeaseLimits {
   int default_seconds = 900;
   int max_seconds = 86400;
 };
-void AddSuggestionRoutes(RouteSink& sink, const service::AskService& asks,
-                         const PageLimits& pages, const LeaseLimits& leases);
+void AddSuggestionRoutes(RouteSink& sink, const service::AskService& asks, const PageLimits& pages,
+                         const LeaseLimits& leases);
 // POST /v1/replays.
 void AddReplayRoutes(RouteSink& sink, const service::AskService& asks,
                      const ReplayDto::Limits& limits);

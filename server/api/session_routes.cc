@@ -8,11 +8,10 @@ void AddSessionRoutes(RouteSink& sink, const service::SessionService& sessions,
   sink.Add("POST", "/v1/sessions", Execution::kWorker, Scope::kClinician,
            [&sessions](const Call& c) {
              RejectUnknownQuery(c.params, {});
-             const CreateSessionDto dto =
-                 Unwrap(CreateSessionDto::FromJson(DecodeBody(c.request)));
+             const CreateSessionDto dto = Unwrap(CreateSessionDto::FromJson(DecodeBody(c.request)));
              const service::SessionService::Created s = Unwrap(sessions.Create(c.actor(), dto));
-             ApiResponse r = ApiResponse::Json(s.created ? 201 : 200,
-                                               SessionJson(s.row, sessions.types()));
+             ApiResponse r =
+                 ApiResponse::Json(s.created ? 201 : 200, SessionJson(s.row, sessions.types()));
              if (s.created) r.headers.push_back({"Location", "/v1/sessions/" + s.row.id});
              return r;
            });
@@ -31,14 +30,13 @@ void AddSessionRoutes(RouteSink& sink, const service::SessionService& sessions,
             [&sessions](const store::SessionRow& r) { return SessionJson(r, sessions.types()); });
       },
       {.read_audit = "sessions.list"});
-  sink.Add(
-      "GET", "/v1/sessions/{id}", Execution::kWorker, Scope::kRead,
-      [&sessions](const Call& c) {
-        RejectUnknownQuery(c.params, {});
-        return ApiResponse::Json(
-            200, SessionJson(Unwrap(sessions.Get(c.actor(), c.path("id"))), sessions.types()));
-      },
-      {.read_audit = "session.read"});
+  sink.Add("GET", "/v1/sessions/{id}", Execution::kWorker, Scope::kRead,
+           [&sessions](const Call& c) {
+             RejectUnknownQuery(c.params, {});
+             return ApiResponse::Json(
+                 200, SessionJson(Unwrap(sessions.Get(c.actor(), c.path("id"))), sessions.types()));
+           },
+           {.read_audit = "session.read"});
   sink.Add("PATCH", "/v1/sessions/{id}", Execution::kWorker, Scope::kClinician,
            [&sessions](const Call& c) {
              RejectUnknownQuery(c.params, {});
@@ -51,22 +49,21 @@ void AddSessionRoutes(RouteSink& sink, const service::SessionService& sessions,
            [&sessions](const Call& c) {
              RejectUnknownQuery(c.params, {});
              return ApiResponse::Json(
-                 200, SessionJson(Unwrap(sessions.Archive(c.actor(), c.path("id"))),
-                                  sessions.types()));
+                 200,
+                 SessionJson(Unwrap(sessions.Archive(c.actor(), c.path("id"))), sessions.types()));
            });
   // Reading the trail is itself a read of the session's data, so it is audited too.
-  sink.Add(
-      "GET", "/v1/sessions/{id}/audit", Execution::kWorker, Scope::kRead,
-      [&sessions, pages](const Call& c) {
-        RejectUnknownQuery(c.params, {"changes_only", "page_size", "page_token"});
-        const PageRequest page = ReadPage(c.params, 'a', pages);
-        const bool changes_only = BoolQuery(c.params, "changes_only");
-        return PageResponse<store::AuditRow>(
-            Unwrap(sessions.ListAudit(c.actor(), c.path("id"), page.after, page.size + 1,
-                                      changes_only)),
-            page, 'a', [](const store::AuditRow& r) { return r.id; }, AuditJson);
-      },
-      {.read_audit = "audit.read"});
+  sink.Add("GET", "/v1/sessions/{id}/audit", Execution::kWorker, Scope::kRead,
+           [&sessions, pages](const Call& c) {
+             RejectUnknownQuery(c.params, {"changes_only", "page_size", "page_token"});
+             const PageRequest page = ReadPage(c.params, 'a', pages);
+             const bool changes_only = BoolQuery(c.params, "changes_only");
+             return PageResponse<store::AuditRow>(
+                 Unwrap(sessions.ListAudit(c.actor(), c.path("id"), page.after, page.size + 1,
+                                           changes_only)),
+                 page, 'a', [](const store::AuditRow& r) { return r.id; }, AuditJson);
+           },
+           {.read_audit = "audit.read"});
 }
 
 }  // namespace safetune::api

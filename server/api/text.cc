@@ -18,12 +18,25 @@ bool IsBidiControl(char32_t c) {
 // Whitespace and characters that render as nothing: an id made only of these looks empty.
 bool IsInvisible(char32_t c) {
   switch (c) {
-    case 0x20: case 0xa0: case 0xad: case 0x34f: case 0x115f: case 0x1160: case 0x1680:
-    case 0x17b4: case 0x17b5: case 0x180e: case 0x2028: case 0x2029: case 0x202f:
-    case 0x205f: case 0x3000: case 0x3164: case 0xfeff: case 0xffa0:
-      return true;
-    default:
-      break;
+    case 0x20:
+    case 0xa0:
+    case 0xad:
+    case 0x34f:
+    case 0x115f:
+    case 0x1160:
+    case 0x1680:
+    case 0x17b4:
+    case 0x17b5:
+    case 0x180e:
+    case 0x2028:
+    case 0x2029:
+    case 0x202f:
+    case 0x205f:
+    case 0x3000:
+    case 0x3164:
+    case 0xfeff:
+    case 0xffa0: return true;
+    default: break;
   }
   return (c >= 0x2000 && c <= 0x200f) || (c >= 0x2060 && c <= 0x2064) ||
          (c >= 0xfe00 && c <= 0xfe0f) || (c >= 0xe0000 && c <= 0xe0fff) || IsBidiControl(c);
@@ -46,11 +59,17 @@ std::optional<std::vector<char32_t>> DecodeUtf8(std::string_view s) {
     char32_t cp = 0;
     char32_t min = 0;
     if (b0 >= 0xc2 && b0 <= 0xdf) {
-      len = 2; cp = b0 & 0x1f; min = 0x80;
+      len = 2;
+      cp = b0 & 0x1f;
+      min = 0x80;
     } else if (b0 >= 0xe0 && b0 <= 0xef) {
-      len = 3; cp = b0 & 0x0f; min = 0x800;
+      len = 3;
+      cp = b0 & 0x0f;
+      min = 0x800;
     } else if (b0 >= 0xf0 && b0 <= 0xf4) {
-      len = 4; cp = b0 & 0x07; min = 0x10000;
+      len = 4;
+      cp = b0 & 0x07;
+      min = 0x10000;
     } else {
       return std::nullopt;  // a continuation byte, 0xc0/0xc1 (overlong) or 0xf5-0xff
     }

@@ -54,8 +54,8 @@ int RunBackup(const std::vector<std::string>& argv) {
     std::cerr << "safetune backup: " << why << "\n";
     return 2;
   }
-  return Report("backup", store::BackupDatabase(options), "backup of " + options.source +
-                                                              " written to " + options.destination);
+  return Report("backup", store::BackupDatabase(options),
+                "backup of " + options.source + " written to " + options.destination);
 }
 
 int RunRestore(const std::vector<std::string>& argv) {

@@ -93,7 +93,8 @@ int RunBenchAdmets(const std::vector<std::string>& argv) {
   static const std::vector<FlagSpec> kFlags = [] {
     std::vector<FlagSpec> flags = {
         {"dataset", "FILE", "", "CSV of subject,amplitude,ds rows (every subject is a twin)"},
-        {"synthetic", "N", "", "instead of --dataset: N held-out synthetic rats of the training family"},
+        {"synthetic", "N", "",
+         "instead of --dataset: N held-out synthetic rats of the training family"},
         {"synthetic-seed", "S", "4242", "seed of the synthetic rats (rat k from DeriveSeed(S, k))"},
         {"out", "DIR", "", "write bench.json and the SVG figures here (created if missing)"},
         {"policies", "NAMES", "", "comma-separated subset (default: every factory policy)"},
@@ -139,8 +140,8 @@ int RunBenchAdmets(const std::vector<std::string>& argv) {
   const std::optional<long long> workers = seed ? args->GetInt("workers", &why) : std::nullopt;
   const std::optional<double> lambda1 = workers ? args->GetDouble("lambda1", &why) : std::nullopt;
   if (!lambda1) return usage(why);
-  if (*trials < 1 || *trials > 100000 || *steps < 1 || *steps > 1000 || *seed < 0 ||
-      *workers < 1 || *workers > 64) {
+  if (*trials < 1 || *trials > 100000 || *steps < 1 || *steps > 1000 || *seed < 0 || *workers < 1 ||
+      *workers > 64) {
     return usage("need 1 <= trials <= 100000, 1 <= steps <= 1000, seed >= 0, 1 <= workers <= 64");
   }
   o.replay.trials = static_cast<int>(*trials);
@@ -191,7 +192,8 @@ int RunBenchAdmets(const std::vector<std::string>& argv) {
     const std::optional<long long> n = args->GetInt("synthetic", &why);
     const std::optional<long long> s = n ? args->GetInt("synthetic-seed", &why) : std::nullopt;
     if (!s) return usage(why);
-    if (*n < 1 || *n > 100000 || *s < 0) return usage("need 1 <= synthetic <= 100000, synthetic-seed >= 0");
+    if (*n < 1 || *n > 100000 || *s < 0)
+      return usage("need 1 <= synthetic <= 100000, synthetic-seed >= 0");
     if (args->Has("subjects")) return usage("--subjects needs --dataset");
     const std::vector<admets::SyntheticRat> rats = admets::SampleSyntheticRats(
         admets::SyntheticRatOptions{}, static_cast<int>(*n), static_cast<std::uint64_t>(*s));
@@ -245,8 +247,8 @@ int RunBenchAdmets(const std::vector<std::string>& argv) {
     } else {
       std::cerr << ": FAILED " << p.message;
     }
-    std::cerr << "; " << Fixed(p.wall_seconds, 1) << " s, elapsed "
-              << Fixed(p.elapsed_seconds, 0) << " s, ETA " << Fixed(eta, 0) << " s\n";
+    std::cerr << "; " << Fixed(p.wall_seconds, 1) << " s, elapsed " << Fixed(p.elapsed_seconds, 0)
+              << " s, ETA " << Fixed(eta, 0) << " s\n";
   };
   admets::AdmetsBenchSummary summary;
   const std::optional<admets::AdmetsBenchResult> result =
@@ -268,7 +270,8 @@ int RunBenchAdmets(const std::vector<std::string>& argv) {
   j["machine"] = std::move(machine);
   j["command"] = command;
   j["models_dir"] = (models_dir / "admets").string();
-  if (!artifacts->acquisition_sha256.empty()) j["acquisition_sha256"] = artifacts->acquisition_sha256;
+  if (!artifacts->acquisition_sha256.empty())
+    j["acquisition_sha256"] = artifacts->acquisition_sha256;
 
   if (!out_dir.empty()) {
     const std::vector<std::pair<std::string, std::string>> files = {

@@ -23,11 +23,13 @@ namespace safetune::cli {
 
 int RunBenchAircraft(const std::vector<std::string>& argv) {
   static const std::vector<FlagSpec> kFlags = {
-      {"held-out", "synthetic|nasa", "nasa", "held-out damage: fresh sampler draws or NASA's cases"},
+      {"held-out", "synthetic|nasa", "nasa",
+       "held-out damage: fresh sampler draws or NASA's cases"},
       {"plant", "gtm|747", "gtm", "plant (the 747 row is not implemented yet)"},
       {"trials", "N", "2", "trials per damage case"},
       {"decisions", "M", "30", "decisions per trial (each applies T = 2 held actions)"},
-      {"policies", "LIST", "", "comma-separated subset of meta,passive,uncertainty,diversity,random"},
+      {"policies", "LIST", "",
+       "comma-separated subset of meta,passive,uncertainty,diversity,random"},
       {"epsilon", "E", "0.05", "joint risk of not returning to the L1 sphere per decision"},
       {"lambda1", "L", "1", "weight of Q - Qbar (meta)"},
       {"hold-steps", "K", "4", "plant steps (0.05 s) each action is held"},
@@ -68,7 +70,8 @@ int RunBenchAircraft(const std::vector<std::string>& argv) {
   }
   o.plant = args->Get("plant");
   const std::optional<long long> trials = args->GetInt("trials", &why);
-  const std::optional<long long> decisions = trials ? args->GetInt("decisions", &why) : std::nullopt;
+  const std::optional<long long> decisions =
+      trials ? args->GetInt("decisions", &why) : std::nullopt;
   const std::optional<double> eps = decisions ? args->GetDouble("epsilon", &why) : std::nullopt;
   const std::optional<double> l1 = eps ? args->GetDouble("lambda1", &why) : std::nullopt;
   const std::optional<long long> hold = l1 ? args->GetInt("hold-steps", &why) : std::nullopt;
@@ -133,7 +136,8 @@ int RunBenchAircraft(const std::vector<std::string>& argv) {
     std::ofstream f(dir / "aircraft_bench.json");
     f << result.dump(1) << "\n";
     if (!f) {
-      std::cerr << "safetune bench aircraft: cannot write " << (dir / "aircraft_bench.json") << "\n";
+      std::cerr << "safetune bench aircraft: cannot write " << (dir / "aircraft_bench.json")
+                << "\n";
       return 1;
     }
   }
@@ -146,10 +150,9 @@ int RunBenchAircraft(const std::vector<std::string>& argv) {
               << " +- " << s.at("gain_ci95") << "; return L1 " << s.at("return_l1_per_decision")
               << " (L2 " << s.at("return_l2_per_decision") << ") per decision, "
               << s.at("return_l1_per_trial") << " per trial; decision median "
-              << s.at("decision_ms_median") << " ms, p95 " << s.at("decision_ms_p95")
-              << " ms (CPU " << s.at("decision_cpu_ms_median") << " / "
-              << s.at("decision_cpu_ms_p95") << " ms); refit median " << s.at("refit_ms_median")
-              << " ms\n";
+              << s.at("decision_ms_median") << " ms, p95 " << s.at("decision_ms_p95") << " ms (CPU "
+              << s.at("decision_cpu_ms_median") << " / " << s.at("decision_cpu_ms_p95")
+              << " ms); refit median " << s.at("refit_ms_median") << " ms\n";
   }
   if (result.contains("stress")) {
     for (const auto& [name, s] : result.at("stress").items())

@@ -28,24 +28,24 @@ std::filesystem::path DefaultModelsDir();
 int RunCli(int argc, char** argv);
 
 // ---- commands (one file each) ----
-int RunServe(const std::vector<std::string>& args);        // serve_command.cc
-int RunMigrate(const std::vector<std::string>& args);      // migrate_command.cc
-int RunToken(const std::vector<std::string>& args);        // token_command.cc (usage)
-int RunTokenCreate(const std::vector<std::string>& args);  // token_command.cc
-int RunBackup(const std::vector<std::string>& args);       // backup_command.cc
-int RunRestore(const std::vector<std::string>& args);      // backup_command.cc
-int RunTokenList(const std::vector<std::string>& args);    // token_command.cc
-int RunTokenRevoke(const std::vector<std::string>& args);  // token_command.cc
-int RunReplay(const std::vector<std::string>& args);       // replay_command.cc
+int RunServe(const std::vector<std::string>& args);             // serve_command.cc
+int RunMigrate(const std::vector<std::string>& args);           // migrate_command.cc
+int RunToken(const std::vector<std::string>& args);             // token_command.cc (usage)
+int RunTokenCreate(const std::vector<std::string>& args);       // token_command.cc
+int RunBackup(const std::vector<std::string>& args);            // backup_command.cc
+int RunRestore(const std::vector<std::string>& args);           // backup_command.cc
+int RunTokenList(const std::vector<std::string>& args);         // token_command.cc
+int RunTokenRevoke(const std::vector<std::string>& args);       // token_command.cc
+int RunReplay(const std::vector<std::string>& args);            // replay_command.cc
 int RunSimAircraftTrim(const std::vector<std::string>& args);   // sim_aircraft_command.cc
 int RunSimAircraftModes(const std::vector<std::string>& args);  // sim_aircraft_command.cc
 int RunSimAircraftRun(const std::vector<std::string>& args);    // sim_aircraft_command.cc
 int RunSimAircraftFly(const std::vector<std::string>& args);    // sim_fly_command.cc
 int RunSimAdmetsFly(const std::vector<std::string>& args);      // sim_fly_command.cc
-int RunBenchMilp(const std::vector<std::string>& args);  // bench_milp_command.cc
-int RunTrainLal(const std::vector<std::string>& args);  // train_lal_command.cc
-int RunTrain(const std::vector<std::string>& args);  // train_command.cc
-int RunBenchAdmets(const std::vector<std::string>& args);  // bench_admets_command.cc
-int RunBenchAircraft(const std::vector<std::string>& args);  // bench_aircraft_command.cc
+int RunBenchMilp(const std::vector<std::string>& args);         // bench_milp_command.cc
+int RunTrainLal(const std::vector<std::string>& args);          // train_lal_command.cc
+int RunTrain(const std::vector<std::string>& args);             // train_command.cc
+int RunBenchAdmets(const std::vector<std::string>& args);       // bench_admets_command.cc
+int RunBenchAircraft(const std::vector<std::string>& args);     // bench_aircraft_command.cc
 
 }  // namespace safetune::cli

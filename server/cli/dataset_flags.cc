@@ -8,8 +8,8 @@ namespace safetune::cli {
 
 void AppendDatasetColumnFlags(std::vector<FlagSpec>* flags) {
   const admets::DatasetOptions defaults;
-  flags->push_back({"subject-column", "NAME", defaults.subject_column,
-                    "CSV header of the subject column"});
+  flags->push_back(
+      {"subject-column", "NAME", defaults.subject_column, "CSV header of the subject column"});
   flags->push_back({"amplitude-column", "NAME", defaults.amplitude_column,
                     "CSV header of the amplitude column"});
   flags->push_back({"ds-column", "NAME", defaults.ds_column, "CSV header of the DS column"});

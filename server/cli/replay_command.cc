@@ -94,8 +94,8 @@ int RunReplay(const std::vector<std::string>& argv) {
   const std::optional<admets::Dataset> dataset = ReadDatasetFlag(*args, "safetune replay");
   if (!dataset) return 1;
   admets::RatTwinSummary ts;
-  const std::optional<admets::RatTwin> twin = admets::RatTwin::FromDataset(
-      *dataset, args->Get("subject"), admets::RatTwinOptions{}, &ts);
+  const std::optional<admets::RatTwin> twin =
+      admets::RatTwin::FromDataset(*dataset, args->Get("subject"), admets::RatTwinOptions{}, &ts);
   if (!twin) {
     std::cerr << "safetune replay: " << ts.BriefReport() << "\n";
     return 1;
@@ -113,10 +113,9 @@ int RunReplay(const std::vector<std::string>& argv) {
     std::cout << result->subject << " " << result->policy << ": info_gain "
               << result->info_gain.mean << " [" << result->info_gain.lo << ", "
               << result->info_gain.hi << "], pooled " << result->info_gain_pooled
-              << ", final_error " << result->final_error.mean
-              << ", unsafe_rate " << result->unsafe_rate << ", decision_ms_median "
-              << result->decision_ms_median << " (" << result->trials << " trials x "
-              << result->steps << " steps)\n";
+              << ", final_error " << result->final_error.mean << ", unsafe_rate "
+              << result->unsafe_rate << ", decision_ms_median " << result->decision_ms_median
+              << " (" << result->trials << " trials x " << result->steps << " steps)\n";
   }
   return 0;
 }

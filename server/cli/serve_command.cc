@@ -37,7 +37,8 @@ const std::vector<FlagSpec> kServeFlags = {
     {"first-token-file", "PATH", "",
      "where the first admin token of an empty database is written, mode 0600 (default: "
      "<db>.admin-token)"},
-    {"print-first-token", "", "", "print the first admin token on stdout instead (it ends up in logs)"},
+    {"print-first-token", "", "",
+     "print the first admin token on stdout instead (it ends up in logs)"},
     {"rate-limit", "RPS", "200", "requests per second per principal, 429 beyond (0: no limit)"},
     {"rate-burst", "N", "400", "requests a principal may send at once"},
 };
@@ -89,8 +90,9 @@ void FitConnectionsToFileLimit(int* max_connections) {
     if (setrlimit(RLIMIT_NOFILE, &raised) == 0) lim = raised;
   }
   if (lim.rlim_cur == RLIM_INFINITY) return;
-  const rlim_t usable = lim.rlim_cur > 2 * kReservedDescriptors ? lim.rlim_cur - kReservedDescriptors
-                                                                 : lim.rlim_cur / 2;
+  const rlim_t usable = lim.rlim_cur > 2 * kReservedDescriptors
+                            ? lim.rlim_cur - kReservedDescriptors
+                            : lim.rlim_cur / 2;
   if (static_cast<rlim_t>(*max_connections) > usable) {
     LogWarn("--max-connections lowered to fit the open-file limit",
             {{"requested", *max_connections},
@@ -141,7 +143,8 @@ int RunServe(const std::vector<std::string>& argv) {
   server_options.max_body_bytes = static_cast<std::size_t>(std::max<long long>(0, *max_body));
   server_options.read_timeout = std::chrono::milliseconds(*read_timeout);
   server_options.access_log = !args->Has("quiet");
-  server_options.max_connections = static_cast<int>(std::clamp<long long>(*max_connections, 0, 1 << 30));
+  server_options.max_connections =
+      static_cast<int>(std::clamp<long long>(*max_connections, 0, 1 << 30));
   server_options.max_connections_per_client =
       static_cast<int>(std::clamp<long long>(*max_per_client, 0, 1 << 30));
   server_options.tls_cert_file = args->Get("tls-cert");
@@ -156,8 +159,7 @@ int RunServe(const std::vector<std::string>& argv) {
     std::cerr << "safetune serve: give --first-token-file or --print-first-token, not both\n";
     return 2;
   }
-  if (!server_options.IsValid(&why) || !pool_options.IsValid(&why) ||
-      !api_options.IsValid(&why)) {
+  if (!server_options.IsValid(&why) || !pool_options.IsValid(&why) || !api_options.IsValid(&why)) {
     std::cerr << "safetune serve: " << why << "\n";
     return 2;
   }
@@ -185,9 +187,8 @@ int RunServe(const std::vector<std::string>& argv) {
   if (auth == "token") {
     // The first token never goes to stdout unless asked: stdout ends up in container logs.
     const bool print = args->Has("print-first-token");
-    const std::string token_file = args->Has("first-token-file")
-                                       ? args->Get("first-token-file")
-                                       : db_options.path + ".admin-token";
+    const std::string token_file = args->Has("first-token-file") ? args->Get("first-token-file")
+                                                                 : db_options.path + ".admin-token";
     const FirstTokenSummary first = IssueFirstTokenIfNone(
         *db, "admin", [&](const std::string& token, std::string* deliver_why) {
           if (print) {
@@ -205,12 +206,15 @@ int RunServe(const std::vector<std::string>& argv) {
     }
     if (first.status == FirstTokenStatus::kIssued && !print) {
       LogInfo("first access token written",
-              {{"path", token_file}, {"principal", "admin"}, {"scope", "admin"},
+              {{"path", token_file},
+               {"principal", "admin"},
+               {"scope", "admin"},
                {"hint", "read it, store it elsewhere, delete the file"}});
     }
   } else {
-    LogWarn("AUTHENTICATION IS DISABLED (--auth none): every request acts as principal "
-            "'local-dev'. Use this only for local development, never with real patients.");
+    LogWarn(
+        "AUTHENTICATION IS DISABLED (--auth none): every request acts as principal "
+        "'local-dev'. Use this only for local development, never with real patients.");
   }
 
   // The trained artifacts of every model type, read once from <models>/<type>. A missing or
@@ -245,10 +249,10 @@ int RunServe(const std::vector<std::string>& argv) {
   }
   // The clinician's console (server/ui), for the operator to open.
   const bool ipv6 = server_options.address.find(':') != std::string::npos;
-  const std::string console_url = std::string(server_options.tls() ? "https://" : "http://") +
-                                  (ipv6 ? "[" + server_options.address + "]"
-                                        : server_options.address) +
-                                  ":" + std::to_string(server.port()) + "/ui/";
+  const std::string console_url =
+      std::string(server_options.tls() ? "https://" : "http://") +
+      (ipv6 ? "[" + server_options.address + "]" : server_options.address) + ":" +
+      std::to_string(server.port()) + "/ui/";
   LogInfo("listening", {{"address", server_options.address},
                         {"port", server.port()},
                         {"console", console_url},
@@ -263,7 +267,7 @@ int RunServe(const std::vector<std::string>& argv) {
   server.Run();
   probe.Stop();
   api.Shutdown();  // writes the queued read audits before the database closes
-  db.reset();  // closes every SQLite connection (checkpointing the WAL)
+  db.reset();      // closes every SQLite connection (checkpointing the WAL)
   LogInfo("stopped cleanly");
   return 0;
 }

@@ -1,9 +1,9 @@
 // `safetune sim aircraft trim|modes|run`: the GTM T2 simulator from the command line. Thin: parse
 // flags, call models/aircraft, print (JSON with --json).
 //
-//   safetune sim aircraft trim --keas 80 --alt 800 --damage '{"wing_tip": {"fraction": 0.25}}' --json
-//   safetune sim aircraft modes --keas 90 --alt 800 --json
-//   safetune sim aircraft run --damage '{"vertical_tail": {"fraction": 1}}' --controls hold
+//   safetune sim aircraft trim --keas 80 --alt 800 --damage '{"wing_tip": {"fraction": 0.25}}'
+//   --json safetune sim aircraft modes --keas 90 --alt 800 --json safetune sim aircraft run
+//   --damage '{"vertical_tail": {"fraction": 1}}' --controls hold
 //       --seconds 3 --json
 // --damage takes the JSON itself or @FILE; --controls takes hold or a CSV/JSON schedule file.
 #include <iostream>
@@ -77,10 +77,10 @@ int RunSimAircraftTrim(const std::vector<std::string>& argv) {
   if (c.args->Has("json")) {
     std::cout << ac::TrimToJson(t, c.trim).dump(2) << "\n";
   } else {
-    std::cout << t.summary.BriefReport() << "\nalpha " << t.alpha_deg << " deg, beta "
-              << t.beta_deg << " deg, elevator " << t.elevator_deg << " deg, aileron "
-              << t.aileron_deg << " deg, rudder " << t.rudder_deg << " deg, throttle "
-              << t.throttle_pct << " %, thrust " << t.thrust_lbf << " lbf\n";
+    std::cout << t.summary.BriefReport() << "\nalpha " << t.alpha_deg << " deg, beta " << t.beta_deg
+              << " deg, elevator " << t.elevator_deg << " deg, aileron " << t.aileron_deg
+              << " deg, rudder " << t.rudder_deg << " deg, throttle " << t.throttle_pct
+              << " %, thrust " << t.thrust_lbf << " lbf\n";
   }
   return ok ? 0 : 1;
 }

@@ -135,8 +135,7 @@ void AppendServiceFlags(std::vector<FlagSpec>* flags) {
 // Parses the flags and the service flags; returns an exit code >= 0 when done already.
 int ParseFlyFlags(const std::string& command, const char* description,
                   const std::vector<std::string>& argv, const std::vector<FlagSpec>& flags,
-                  std::optional<ParsedArgs>* args,
-                  std::optional<ServiceCalls>* calls) {
+                  std::optional<ParsedArgs>* args, std::optional<ServiceCalls>* calls) {
   std::string why;
   *args = ParsedArgs::Parse(argv, flags, &why);
   if (!*args) {
@@ -144,8 +143,9 @@ int ParseFlyFlags(const std::string& command, const char* description,
     return 2;
   }
   if ((*args)->help_requested()) {
-    std::cout << "usage: " << command << " --server URL --token T [FLAGS]\n\n" << description
-              << "\n\n" << FlagHelp(flags);
+    std::cout << "usage: " << command << " --server URL --token T [FLAGS]\n\n"
+              << description << "\n\n"
+              << FlagHelp(flags);
     return 0;
   }
   for (const char* required : {"server", "token"}) {
@@ -163,7 +163,8 @@ int ParseFlyFlags(const std::string& command, const char* description,
   http::HttpClientOptions o;
   o.request_timeout = std::chrono::milliseconds(*timeout);
   o.connect_timeout = std::chrono::milliseconds(std::min<long long>(*timeout, 5000));
-  std::optional<http::HttpClient> client = http::HttpClient::Create((*args)->Get("server"), o, &why);
+  std::optional<http::HttpClient> client =
+      http::HttpClient::Create((*args)->Get("server"), o, &why);
   if (!client) {
     std::cerr << command << ": " << why << "\n";
     return 2;
@@ -242,7 +243,8 @@ struct AircraftRun {
 };
 
 // Flies `actions` (scaled) from the current state; the states are x_t and one per action flown.
-std::vector<Eigen::VectorXd> FlyActions(AircraftRun* run, const std::vector<Eigen::VectorXd>& actions) {
+std::vector<Eigen::VectorXd> FlyActions(AircraftRun* run,
+                                        const std::vector<Eigen::VectorXd>& actions) {
   std::vector<Eigen::VectorXd> states = {run->flight->observation()};
   for (const Eigen::VectorXd& u : actions) {
     run->flight->Apply(u);
@@ -255,9 +257,9 @@ std::vector<Eigen::VectorXd> FlyActions(AircraftRun* run, const std::vector<Eige
 
 // Tells one decision: the steps applied, and the states flown (outcome null, status failed, when
 // the flight ended before the last). Returns false and *why when the service refused it.
-bool TellAircraft(const AircraftRun& run, const json& steps, const std::vector<Eigen::VectorXd>& states,
-                  const std::string& status, const std::string& suggestion_id, const std::string& key,
-                  std::string* why) {
+bool TellAircraft(const AircraftRun& run, const json& steps,
+                  const std::vector<Eigen::VectorXd>& states, const std::string& status,
+                  const std::string& suggestion_id, const std::string& key, std::string* why) {
   json body = {{"setting", {{"steps", steps}}}, {"status", status}};
   if (status == "failed") {
     body["outcome"] = nullptr;
@@ -317,14 +319,17 @@ void PrintAircraftTable(const json& out) {
               << (sug ? "suggested " : "recovery  ") << Pad(num(d["ask_ms"], 0), 7)
               << Pad(num(d["return_probability"], 3), 10)
               << Pad(num(d["prediction_error_l1"], 3), 13) << Pad(num(d["l1_distance"], 3), 10)
-              << Pad(d["returned"].is_boolean() ? (d["returned"].get<bool>() ? "yes" : "no") : "-", 10);
+              << Pad(d["returned"].is_boolean() ? (d["returned"].get<bool>() ? "yes" : "no") : "-",
+                     10);
     if (!sug) std::cout << "  (no_safe_setting: " << d["reason"].get<std::string>() << ")";
     std::cout << "\n";
   }
   std::cout << "return rate (L1 sphere) " << Fixed(out["return_rate"].get<double>(), 3) << " ("
             << out["returned"].get<int>() << "/" << out["decisions_flown"].get<int>() << "), "
             << out["no_safe_setting"].get<int>() << " no_safe_setting answered by holding trim"
-            << (out["ended"].get<std::string>().empty() ? "" : ", flight ended: " + out["ended"].get<std::string>())
+            << (out["ended"].get<std::string>().empty()
+                    ? ""
+                    : ", flight ended: " + out["ended"].get<std::string>())
             << "\nlearning metric: " << out["learning_metric"].get<std::string>() << "\n";
 }
 
@@ -355,25 +360,30 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
       "no_safe_setting is answered by holding the damaged aircraft's trim (counted). Prints the\n"
       "learning curve (the service's prediction error, L1 in sphere radii) and the return rate.\n"
       "Exit 0 when the run finished, 1 when the service or the connection failed, 2 on bad flags.";
-  if (const int rc = ParseFlyFlags(command, kAbout, argv, kFlags, &args, &calls); rc >= 0) return rc;
+  if (const int rc = ParseFlyFlags(command, kAbout, argv, kFlags, &args, &calls); rc >= 0)
+    return rc;
   std::string why;
   ac::DamageVector damage;
   const std::optional<long long> decisions = args->GetInt("decisions", &why);
   const std::optional<long long> seed = decisions ? args->GetInt("seed", &why) : std::nullopt;
   const std::optional<long long> excite = seed ? args->GetInt("excite", &why) : std::nullopt;
-  const std::optional<double> amplitude = excite ? args->GetDouble("amplitude", &why) : std::nullopt;
+  const std::optional<double> amplitude =
+      excite ? args->GetDouble("amplitude", &why) : std::nullopt;
   if (!amplitude || !ParseDamageFlag(*args, "damage", &damage, &why)) {
     std::cerr << command << ": " << why << "\n";
     return 2;
   }
   if (*decisions < 1 || *decisions > 1000 || *excite < 1 || *excite > 1000 || *seed < 0 ||
       !(*amplitude > 0.0 && *amplitude <= 1.0)) {
-    std::cerr << command << ": --decisions and --excite must be in 1..1000, --seed >= 0, "
-                            "--amplitude in (0, 1]\n";
+    std::cerr << command
+              << ": --decisions and --excite must be in 1..1000, --seed >= 0, "
+                 "--amplitude in (0, 1]\n";
     return 2;
   }
-  json create = {{"model_type", "aircraft"}, {"subject_id", args->Get("subject")},
-                 {"name", RunName("fly")}, {"seed", *seed}};
+  json create = {{"model_type", "aircraft"},
+                 {"subject_id", args->Get("subject")},
+                 {"name", RunName("fly")},
+                 {"seed", *seed}};
   if (args->Has("policy")) create["policy"] = args->Get("policy");
   for (const char* member : {"space", "safety"}) {
     if (!args->Has(member)) continue;
@@ -384,9 +394,12 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
     }
   }
   const bool as_json = args->Has("json");
-  json out = {{"model_type", "aircraft"}, {"server", args->Get("server")},
-              {"damage", ac::DamageToJson(damage)}, {"decisions_requested", *decisions},
-              {"session_id", nullptr}, {"decisions", json::array()}};
+  json out = {{"model_type", "aircraft"},
+              {"server", args->Get("server")},
+              {"damage", ac::DamageToJson(damage)},
+              {"decisions_requested", *decisions},
+              {"session_id", nullptr},
+              {"decisions", json::array()}};
 
   AircraftRun run;
   run.calls = &*calls;
@@ -403,7 +416,8 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
       type.ValidateConfig(session.value("space", json()), session.value("safety", json()),
                           session.value("lambda", json(1.0)), &field);
   if (!config) {
-    return Finish(command, as_json, out, "the session's configuration: " + field.field + ": " + field.message);
+    return Finish(command, as_json, out,
+                  "the session's configuration: " + field.field + ": " + field.message);
   }
   run.config = *config;
   run.typed = ac::AircraftModelType::ConfigOf(run.config);
@@ -418,7 +432,8 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
   out["start"] = {{"damaged_trim", start.damaged_trim}, {"hold", ScaledJson(start.hold)}};
 
   int excited = 0;
-  if (!Excite(&run, static_cast<int>(*excite), *amplitude, static_cast<std::uint64_t>(*seed), &excited, &why)) {
+  if (!Excite(&run, static_cast<int>(*excite), *amplitude, static_cast<std::uint64_t>(*seed),
+              &excited, &why)) {
     return Finish(command, as_json, out, why);
   }
   out["excitation_actions"] = excited;
@@ -432,8 +447,12 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
     const http::HttpResult r =
         calls->Call("POST", "/v1/sessions/" + run.session_id + "/suggestions", &ask);
     const double ask_ms = MsSince(t0);
-    json entry = {{"decision", d}, {"ask_ms", ask_ms}, {"u_prev", ScaledJson(run.u_prev)},
-                  {"suggestion_id", nullptr}, {"reason", nullptr}, {"return_probability", nullptr},
+    json entry = {{"decision", d},
+                  {"ask_ms", ask_ms},
+                  {"u_prev", ScaledJson(run.u_prev)},
+                  {"suggestion_id", nullptr},
+                  {"reason", nullptr},
+                  {"return_probability", nullptr},
                   {"prediction_error_l1", nullptr}};
     std::vector<Eigen::VectorXd> actions;
     json steps, provenance;
@@ -453,9 +472,11 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
       break;
     } else {
       steps = r.json.value("setting", json::object()).value("steps", json());
-      if (!type.ValidateSetting(run.config, {{"steps", steps}}, &field) || !r.json.value("id", json()).is_string()) {
-        error = "ask (decision " + std::to_string(d) + "): the suggestion breaks the session's schema: " +
-                field.field + ": " + field.message;
+      if (!type.ValidateSetting(run.config, {{"steps", steps}}, &field) ||
+          !r.json.value("id", json()).is_string()) {
+        error = "ask (decision " + std::to_string(d) +
+                "): the suggestion breaks the session's schema: " + field.field + ": " +
+                field.message;
         break;
       }
       entry["kind"] = "suggested";
@@ -463,7 +484,8 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
       entry["suggestion_id"] = suggestion_id;
       provenance = r.json.value("provenance", json::object());
       entry["return_probability"] = provenance.value("return_probability", json());
-      for (const json& step : steps) actions.push_back(ac::ScaledAction(*run.frame, ac::PhysicalOf(step)));
+      for (const json& step : steps)
+        actions.push_back(ac::ScaledAction(*run.frame, ac::PhysicalOf(step)));
       ++suggested;
     }
     json scaled = json::array();
@@ -497,7 +519,9 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
     }
     curve.push_back(entry["prediction_error_l1"]);
     out["decisions"].push_back(entry);
-    if (!TellAircraft(run, steps, states, back ? "completed" : "adverse", suggestion_id, key, &error)) break;
+    if (!TellAircraft(run, steps, states, back ? "completed" : "adverse", suggestion_id, key,
+                      &error))
+      break;
   }
   out["suggested"] = suggested;
   out["no_safe_setting"] = no_safe;
@@ -528,7 +552,8 @@ std::string DefaultRatsPath() {
 // the metric's convention); nullopt and *why when the call failed.
 std::optional<double> EstimateOf(const ServiceCalls& calls, const std::string& session_id,
                                  double lowest, std::string* why) {
-  const http::HttpResult r = calls.Call("GET", "/v1/sessions/" + session_id + "/posterior", nullptr);
+  const http::HttpResult r =
+      calls.Call("GET", "/v1/sessions/" + session_id + "/posterior", nullptr);
   if (!Answered(r, {200}, "posterior", why)) return std::nullopt;
   const json& optimum = r.json.value("optimum", json());
   if (optimum.is_object() && optimum.value("amplitude", json()).is_number()) {
@@ -539,23 +564,29 @@ std::optional<double> EstimateOf(const ServiceCalls& calls, const std::string& s
 
 void PrintAdmetsTable(const json& out) {
   std::cout << "session " << out["session_id"].get<std::string>() << " (admets, policy "
-            << out["policy"].get<std::string>() << "), twin of " << out["subject"].get<std::string>()
-            << ", true safe optimum " << Fixed(out["true_optimum"].get<double>(), 2) << " V, e_0 "
+            << out["policy"].get<std::string>() << "), twin of "
+            << out["subject"].get<std::string>() << ", true safe optimum "
+            << Fixed(out["true_optimum"].get<double>(), 2) << " V, e_0 "
             << Fixed(out["initial_error"].get<double>(), 3) << "\n";
-  std::cout << "  dec  amplitude  observed DS  true DS  unsafe  estimate   error  info gain  ask ms\n";
+  std::cout
+      << "  dec  amplitude  observed DS  true DS  unsafe  estimate   error  info gain  ask ms\n";
   for (const json& d : out["decisions"]) {
     std::cout << Pad(std::to_string(d["decision"].get<int>()), 5)
               << Pad(Fixed(d["amplitude"].get<double>(), 2), 11)
               << Pad(Fixed(d["observed_ds"].get<double>(), 3), 13)
-              << Pad(Fixed(d["true_ds"].get<double>(), 3), 9) << Pad(d["unsafe"].get<bool>() ? "yes" : "no", 8)
-              << Pad(Fixed(d["estimate"].get<double>(), 2), 10) << Pad(Fixed(d["error"].get<double>(), 3), 8)
-              << Pad(Fixed(d["info_gain"].get<double>(), 3), 11) << Pad(Fixed(d["ask_ms"].get<double>(), 0), 8)
-              << "\n";
+              << Pad(Fixed(d["true_ds"].get<double>(), 3), 9)
+              << Pad(d["unsafe"].get<bool>() ? "yes" : "no", 8)
+              << Pad(Fixed(d["estimate"].get<double>(), 2), 10)
+              << Pad(Fixed(d["error"].get<double>(), 3), 8)
+              << Pad(Fixed(d["info_gain"].get<double>(), 3), 11)
+              << Pad(Fixed(d["ask_ms"].get<double>(), 0), 8) << "\n";
   }
   std::cout << "info gain " << Fixed(out["info_gain"].get<double>(), 3) << ", unsafe rate "
             << Fixed(out["unsafe_rate"].get<double>(), 3) << " (" << out["unsafe"].get<int>() << "/"
             << out["suggested"].get<int>() << ")"
-            << (out["stopped"].is_string() ? ", stopped: no_safe_setting (" + out["stopped"].get<std::string>() + ")" : "")
+            << (out["stopped"].is_string()
+                    ? ", stopped: no_safe_setting (" + out["stopped"].get<std::string>() + ")"
+                    : "")
             << "\n";
 }
 
@@ -579,11 +610,13 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
   static constexpr const char* kAbout =
       "Stimulates the rat twin of a dataset subject against a running service over HTTP: creates\n"
       "an ADMETS session, records the declared-safe settings, then per decision asks, applies the\n"
-      "amplitude to the twin (a noisy DS) and tells it. A 409 no_safe_setting ends the run. Prints\n"
+      "amplitude to the twin (a noisy DS) and tells it. A 409 no_safe_setting ends the run. "
+      "Prints\n"
       "the information-gain curve (the replay's metric, from the posterior's optimum estimate)\n"
       "and the unsafe rate. Needs the six-rat dataset (--dataset; a missing file is named).\n"
       "Exit 0 when the run finished, 1 when the service or the connection failed, 2 on bad flags.";
-  if (const int rc = ParseFlyFlags(command, kAbout, argv, kFlags, &args, &calls); rc >= 0) return rc;
+  if (const int rc = ParseFlyFlags(command, kAbout, argv, kFlags, &args, &calls); rc >= 0)
+    return rc;
   std::string why;
   const std::optional<long long> decisions = args->GetInt("decisions", &why);
   const std::optional<long long> seed = decisions ? args->GetInt("seed", &why) : std::nullopt;
@@ -592,7 +625,8 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
     return 2;
   }
   if (!args->Has("subject") || *decisions < 1 || *decisions > 1000 || *seed < 0) {
-    std::cerr << command << ": --subject is required, --decisions must be in 1..1000, --seed >= 0\n";
+    std::cerr << command
+              << ": --subject is required, --decisions must be in 1..1000, --seed >= 0\n";
     return 2;
   }
   const std::string path = args->Get("dataset");
@@ -612,10 +646,12 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
   }
   const bool as_json = args->Has("json");
   json out = {{"model_type", "admets"}, {"server", args->Get("server")},
-              {"subject", twin->id()}, {"decisions_requested", *decisions},
-              {"session_id", nullptr}, {"decisions", json::array()}};
-  json create = {{"model_type", "admets"}, {"subject_id", twin->id()},
-                 {"name", RunName("fly")}, {"seed", *seed}};
+              {"subject", twin->id()},  {"decisions_requested", *decisions},
+              {"session_id", nullptr},  {"decisions", json::array()}};
+  json create = {{"model_type", "admets"},
+                 {"subject_id", twin->id()},
+                 {"name", RunName("fly")},
+                 {"seed", *seed}};
   if (args->Has("policy")) create["policy"] = args->Get("policy");
   const json session = CreateSession(*calls, create, &why);
   if (session.is_null()) return Finish(command, as_json, out, why);
@@ -640,7 +676,8 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
   } catch (const json::exception& e) {
     return Finish(command, as_json, out, std::string("the session's configuration: ") + e.what());
   }
-  if (!(hi > lo) || !(step > 0)) return Finish(command, as_json, out, "the session's space is empty");
+  if (!(hi > lo) || !(step > 0))
+    return Finish(command, as_json, out, "the session's space is empty");
   if (seeds.empty()) seeds = {lo, std::min(hi, lo + 0.5), std::min(hi, lo + 1.0)};  // the replay's
   const std::vector<double> grid = admets::AmplitudeGrid(lo, hi, step);
   std::vector<double> truth = admets::TrueDsOnGrid(*twin, grid);
@@ -649,18 +686,22 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
   }
   const int optimum = admets::SafeOptimumIndex(grid, truth, threshold);
   if (optimum < 0) {
-    return Finish(command, as_json, out, "the twin has no grid amplitude with true DS >= threshold");
+    return Finish(command, as_json, out,
+                  "the twin has no grid amplitude with true DS >= threshold");
   }
   const double a_star = grid[static_cast<std::size_t>(optimum)];
   const double floor = step / (hi - lo);
   out["true_optimum"] = a_star;
 
   std::mt19937_64 rng(eval::DeriveSeed(static_cast<std::uint64_t>(*seed), 0));
-  auto tell = [&](double amplitude, double ds, const std::string& suggestion_id, const std::string& key) {
-    json body = {{"setting", {{"amplitude", amplitude}}}, {"outcome", {{"ds", ds}}}, {"status", "completed"}};
+  auto tell = [&](double amplitude, double ds, const std::string& suggestion_id,
+                  const std::string& key) {
+    json body = {{"setting", {{"amplitude", amplitude}}},
+                 {"outcome", {{"ds", ds}}},
+                 {"status", "completed"}};
     if (!suggestion_id.empty()) body["suggestion_id"] = suggestion_id;
-    return Answered(calls->Call("POST", "/v1/sessions/" + sid + "/observations", &body, key), {200, 201},
-                    "tell", &why);
+    return Answered(calls->Call("POST", "/v1/sessions/" + sid + "/observations", &body, key),
+                    {200, 201}, "tell", &why);
   };
   json recorded = json::array();
   for (std::size_t i = 0; i < seeds.size(); ++i) {
@@ -687,12 +728,14 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
     const double ask_ms = MsSince(t0);
     if (r.IsUsable() && r.http_status == 409 && r.ErrorCode() == "no_safe_setting") {
       const json& details = r.json.at("error").value("details", json::object());
-      out["stopped"] = details.is_object() ? details.value("reason", "no_safe_setting") : "no_safe_setting";
+      out["stopped"] =
+          details.is_object() ? details.value("reason", "no_safe_setting") : "no_safe_setting";
       break;  // fail closed: the run stops, as the replay's trial does
     }
     if (!Answered(r, {200, 201}, "ask (decision " + std::to_string(d) + ")", &error)) break;
     const json& setting = r.json.value("setting", json());
-    if (!setting.is_object() || !setting.value("amplitude", json()).is_number() || !r.json.value("id", json()).is_string()) {
+    if (!setting.is_object() || !setting.value("amplitude", json()).is_number() ||
+        !r.json.value("id", json()).is_string()) {
       error = "ask (decision " + std::to_string(d) + "): the suggestion has no amplitude";
       break;
     }
@@ -703,7 +746,8 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
     const bool is_unsafe = true_ds < threshold;
     ++suggested;
     unsafe += is_unsafe ? 1 : 0;
-    if (!tell(a, observed, r.json.value("id", std::string()), "fly-" + sid + "-" + std::to_string(d))) {
+    if (!tell(a, observed, r.json.value("id", std::string()),
+              "fly-" + sid + "-" + std::to_string(d))) {
       error = why;
       break;
     }
@@ -713,12 +757,19 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
     const double gain = eval::InformationGain(e0, error_now, floor);
     curve.push_back(gain);
     errors.push_back(error_now);
-    out["decisions"].push_back({{"decision", d}, {"amplitude", a}, {"observed_ds", observed},
-                                {"true_ds", true_ds}, {"unsafe", is_unsafe}, {"estimate", *estimate},
-                                {"error", error_now}, {"info_gain", gain}, {"ask_ms", ask_ms},
-                                {"suggestion_id", r.json.value("id", json())},
-                                {"safety_basis", provenance.value("safety_basis", json())},
-                                {"probability_safe", provenance.value("probability_safe", json())}});
+    out["decisions"].push_back(
+        {{"decision", d},
+         {"amplitude", a},
+         {"observed_ds", observed},
+         {"true_ds", true_ds},
+         {"unsafe", is_unsafe},
+         {"estimate", *estimate},
+         {"error", error_now},
+         {"info_gain", gain},
+         {"ask_ms", ask_ms},
+         {"suggestion_id", r.json.value("id", json())},
+         {"safety_basis", provenance.value("safety_basis", json())},
+         {"probability_safe", provenance.value("probability_safe", json())}});
   }
   out["suggested"] = suggested;
   out["unsafe"] = unsafe;

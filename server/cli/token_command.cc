@@ -72,9 +72,9 @@ int RunTokenCreate(const std::vector<std::string>& argv) {
     return 2;
   }
   if (args->help_requested()) {
-    std::cout << "usage: safetune token create --name NAME [--scope S] [--expires E] [--db PATH]\n\n"
-              << FlagHelp(kFlags)
-              << "\nPrints the token (st_...) once on stdout; store it now.\n";
+    std::cout
+        << "usage: safetune token create --name NAME [--scope S] [--expires E] [--db PATH]\n\n"
+        << FlagHelp(kFlags) << "\nPrints the token (st_...) once on stdout; store it now.\n";
     return 0;
   }
   TokenSpec spec;
@@ -127,8 +127,8 @@ int RunTokenList(const std::vector<std::string>& argv) {
     return 2;
   }
   if (args->help_requested()) {
-    std::cout << "usage: safetune token list [--json] [--db PATH]\n\n" << FlagHelp(kFlags)
-              << "\nlast_used is recorded at most once a minute per token.\n";
+    std::cout << "usage: safetune token list [--json] [--db PATH]\n\n"
+              << FlagHelp(kFlags) << "\nlast_used is recorded at most once a minute per token.\n";
     return 0;
   }
   std::unique_ptr<store::Database> db = OpenDb(*args, "list");
@@ -166,16 +166,16 @@ int RunTokenList(const std::vector<std::string>& argv) {
     std::cout << out.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
     return 0;
   }
-  std::cout << std::left << std::setw(18) << "ID" << std::setw(20) << "PRINCIPAL"
-            << std::setw(11) << "SCOPE" << std::setw(9) << "STATE" << std::setw(26) << "CREATED"
-            << std::setw(26) << "EXPIRES" << std::setw(26) << "LAST USED" << std::setw(26)
-            << "REVOKED" << "LABEL\n";
+  std::cout << std::left << std::setw(18) << "ID" << std::setw(20) << "PRINCIPAL" << std::setw(11)
+            << "SCOPE" << std::setw(9) << "STATE" << std::setw(26) << "CREATED" << std::setw(26)
+            << "EXPIRES" << std::setw(26) << "LAST USED" << std::setw(26) << "REVOKED"
+            << "LABEL\n";
   for (const store::TokenRow& r : rows) {
-    std::cout << std::setw(18) << r.token_id << std::setw(20) << r.principal_name
-              << std::setw(11) << r.scope << std::setw(9) << state(r) << std::setw(26)
-              << r.created_at << std::setw(26) << r.expires_at.value_or("never")
-              << std::setw(26) << OrDash(r.last_used_at) << std::setw(26)
-              << OrDash(r.revoked_at) << OrDash(r.name) << "\n";
+    std::cout << std::setw(18) << r.token_id << std::setw(20) << r.principal_name << std::setw(11)
+              << r.scope << std::setw(9) << state(r) << std::setw(26) << r.created_at
+              << std::setw(26) << r.expires_at.value_or("never") << std::setw(26)
+              << OrDash(r.last_used_at) << std::setw(26) << OrDash(r.revoked_at) << OrDash(r.name)
+              << "\n";
   }
   return 0;
 }
@@ -189,7 +189,8 @@ int RunTokenRevoke(const std::vector<std::string>& argv) {
     return 2;
   }
   if (args->help_requested()) {
-    std::cout << "usage: safetune token revoke ID [--db PATH]\n\n" << FlagHelp(kFlags)
+    std::cout << "usage: safetune token revoke ID [--db PATH]\n\n"
+              << FlagHelp(kFlags)
               << "\nID is the token's id as shown by token list (the 16 hex digits after st_).\n"
                  "A revoked token is refused (401) from the next request on.\n";
     return 0;
@@ -217,9 +218,8 @@ int RunTokenRevoke(const std::vector<std::string>& argv) {
     }
     const std::string now = api::NowUtc();
     store::RevokeToken(*conn, id, now);
-    store::AppendAudit(*conn, {row->principal_id, "token.revoke", "token:" + id, std::nullopt,
-                               std::nullopt},
-                       now);
+    store::AppendAudit(
+        *conn, {row->principal_id, "token.revoke", "token:" + id, std::nullopt, std::nullopt}, now);
     tx.Commit();
     std::cout << "revoked token " << id << " of principal '" << row->principal_name << "'\n";
   } catch (const store::StoreError& e) {

@@ -28,11 +28,10 @@ std::string IssueInTransaction(store::Connection& conn, const TokenSpec& spec,
   row.scope = api::ToString(spec.scope);
   row.expires_at = spec.expires_at;
   store::InsertToken(conn, row, now);
-  nlohmann::json detail = {{"scope", row.scope},
-                           {"expires_at", spec.expires_at ? nlohmann::json(*spec.expires_at)
-                                                          : nlohmann::json(nullptr)}};
-  store::AppendAudit(conn, {p.id, action, "token:" + t.token_id, std::nullopt, detail.dump()},
-                     now);
+  nlohmann::json detail = {
+      {"scope", row.scope},
+      {"expires_at", spec.expires_at ? nlohmann::json(*spec.expires_at) : nlohmann::json(nullptr)}};
+  store::AppendAudit(conn, {p.id, action, "token:" + t.token_id, std::nullopt, detail.dump()}, now);
   return t.token;
 }
 }  // namespace
@@ -103,8 +102,7 @@ FirstTokenSummary IssueFirstTokenIfNone(store::Database& db, const std::string& 
   return summary;
 }
 
-bool WriteSecretFile(const std::filesystem::path& path, const std::string& text,
-                     std::string* why) {
+bool WriteSecretFile(const std::filesystem::path& path, const std::string& text, std::string* why) {
   const std::string target = path.string();
   std::vector<char> tmp(target.begin(), target.end());
   for (char c : std::string(".XXXXXX")) tmp.push_back(c);

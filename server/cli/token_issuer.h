@@ -21,8 +21,7 @@ struct TokenSpec {
 
 // Creates the principal if needed and a new token for it, in one transaction with an audit
 // entry. Returns the token text (shown once); std::nullopt with *why on a database error.
-std::optional<std::string> IssueToken(store::Database& db, const TokenSpec& spec,
-                                      std::string* why);
+std::optional<std::string> IssueToken(store::Database& db, const TokenSpec& spec, std::string* why);
 // A token with scope admin that never expires (what every token was before scopes existed).
 std::optional<std::string> IssueToken(store::Database& db, const std::string& principal,
                                       std::string* why);
@@ -49,7 +48,6 @@ FirstTokenSummary IssueFirstTokenIfNone(store::Database& db, const std::string& 
 // Writes `text` to `path` readable by the owner only (0600) whatever the umask: a new file in
 // the same directory, fsynced, then renamed over `path` (a symlink at `path` is replaced, never
 // followed). false and *why on any error, with nothing left behind.
-bool WriteSecretFile(const std::filesystem::path& path, const std::string& text,
-                     std::string* why);
+bool WriteSecretFile(const std::filesystem::path& path, const std::string& text, std::string* why);
 
 }  // namespace safetune::cli

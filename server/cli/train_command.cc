@@ -8,11 +8,11 @@
 // continues from there bit-identically. Thin: parsing, I/O and printing only.
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <cstdlib>
+#include <fstream>
 #include <iomanip>
-#include <sstream>
 #include <iostream>
+#include <sstream>
 
 #include "engine/milp/cbc_solver.h"
 #include "engine/policy/meta_policy.h"
@@ -95,7 +95,8 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
       {"held-out", "N", "300", "held-out transitions of the reward's error per damage"},
       {"candidates", "N", "32", "feasible draws per decision (plus as many around the anchor)"},
       {"members", "KIND", "mlp", "ensemble members: mlp or linear (fast, for smoke tests)"},
-      {"lambda1", "X", "3", "weight of Q against the level reward in training (baked into the shipped Q)"},
+      {"lambda1", "X", "3",
+       "weight of Q against the level reward in training (baked into the shipped Q)"},
       {"gamma", "X", "0.5", "discount"},
       {"learning-rate", "X", "0.001", "Adam learning rate"},
       {"updates-per-episode", "X", "8", "DQN minibatch updates per episode"},
@@ -119,15 +120,15 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
   if (!args->Has("out")) return usage("--out is required");
   aircraft::AircraftTrainingOptions o;
   const std::pair<const char*, long long> ints[] = {
-      {"episodes", 1}, {"seed", 0}, {"workers", 1}, {"validate-every", 1},
+      {"episodes", 1},           {"seed", 0},      {"workers", 1},  {"validate-every", 1},
       {"validation-damages", 1}, {"decisions", 1}, {"held-out", 2}, {"candidates", 0},
       {"checkpoint-every", 1}};
   long long v[9];
   for (int i = 0; i < 9; ++i) {
     const std::optional<long long> x = args->GetInt(ints[i].first, &why);
     if (!x || *x < ints[i].second)
-      return usage(std::string("--") + ints[i].first + " must be an integer >= " +
-                   std::to_string(ints[i].second));
+      return usage(std::string("--") + ints[i].first +
+                   " must be an integer >= " + std::to_string(ints[i].second));
     v[i] = *x;
   }
   o.episodes = static_cast<int>(v[0]);
@@ -139,10 +140,12 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
   o.held_out_transitions = static_cast<int>(v[6]);
   o.candidate_draws = o.candidates_around_anchor = static_cast<int>(v[7]);
   const std::pair<const char*, double*> doubles[] = {
-      {"lambda1", &o.dqn.lambda1}, {"gamma", &o.dqn.gamma},
+      {"lambda1", &o.dqn.lambda1},
+      {"gamma", &o.dqn.gamma},
       {"learning-rate", &o.dqn.adam.learning_rate},
       {"updates-per-episode", &o.updates_per_episode},
-      {"explore-start", &o.explore_start}, {"explore-end", &o.explore_end},
+      {"explore-start", &o.explore_start},
+      {"explore-end", &o.explore_end},
       {"reward-clip", &o.reward_clip}};
   for (const auto& [name, target] : doubles) {
     const std::optional<double> x = args->GetDouble(name, &why);
@@ -210,8 +213,8 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
   }
   CbcMilpSolver cbc;
   aircraft::AircraftTrainingSummary summary;
-  const std::optional<aircraft::AircraftTrainingResult> result = aircraft::TrainAircraftAcquisition(
-      o, hooks, resume ? &*resume : nullptr, cbc, &summary);
+  const std::optional<aircraft::AircraftTrainingResult> result =
+      aircraft::TrainAircraftAcquisition(o, hooks, resume ? &*resume : nullptr, cbc, &summary);
   if (!quiet) std::cerr << "\n";
   if (!result) {
     std::cerr << "safetune train: " << summary.BriefReport() << "\n";
@@ -238,7 +241,8 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
 int RunTrain(const std::vector<std::string>& argv) {
   if (IsAircraft(argv)) return RunTrainAircraft(argv);
   static const std::vector<FlagSpec> kFlags = {
-      {"model-type", "NAME", "admets", "model type (admets | aircraft: see --model-type aircraft --help)"},
+      {"model-type", "NAME", "admets",
+       "model type (admets | aircraft: see --model-type aircraft --help)"},
       {"out", "FILE", "", "where to write the artifact (e.g. models/admets/acquisition.json)"},
       {"episodes", "N", "8000", "training episodes"},
       {"seed", "S", "0", "training seed (same seed, same artifact)"},
@@ -248,7 +252,9 @@ int RunTrain(const std::vector<std::string>& argv) {
       {"resume", "", "", "continue from DIR/admets_acquisition.ckpt"},
       {"validate-every", "N", "100", "episodes between validations"},
       {"validation-rats", "N", "192", "held-out synthetic rats for validation"},
-      {"lambda1", "X", "3", "the policy's weight of Q against the probability term in training (baked into the shipped Q)"},
+      {"lambda1", "X", "3",
+       "the policy's weight of Q against the probability term in training (baked into the shipped "
+       "Q)"},
       {"gamma", "X", "0.5", "discount"},
       {"tau", "X", "0.01", "target soft-update rate"},
       {"learning-rate", "X", "0.001", "Adam learning rate"},
@@ -259,8 +265,10 @@ int RunTrain(const std::vector<std::string>& argv) {
       {"double-q", "", "", "double DQN: select the next action with the online network"},
       {"explore-start", "V", "0.8", "exploration std at the start (volts)"},
       {"explore-end", "V", "0.15", "exploration std at the end of the decay (volts)"},
-      {"reward-samples", "K", "16", "0: realised reward; K: its mean over K simulated observations"},
-      {"query-inputs", "N", "5", "Q's candidate inputs: 1 = [a], 3 = [a, mu, sigma], 5 = also [a*mu, a*sigma]"},
+      {"reward-samples", "K", "16",
+       "0: realised reward; K: its mean over K simulated observations"},
+      {"query-inputs", "N", "5",
+       "Q's candidate inputs: 1 = [a], 3 = [a, mu, sigma], 5 = also [a*mu, a*sigma]"},
       {"quiet", "", "", "no progress bar"}};
   std::string why;
   std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why);
@@ -288,8 +296,8 @@ int RunTrain(const std::vector<std::string>& argv) {
     long long min;
   };
   long long values[5] = {0, 0, 0, 0, 0};
-  const IntFlag ints[5] = {{"episodes", 1}, {"seed", 0}, {"workers", 1}, {"validate-every", 1},
-                           {"validation-rats", 1}};
+  const IntFlag ints[5] = {
+      {"episodes", 1}, {"seed", 0}, {"workers", 1}, {"validate-every", 1}, {"validation-rats", 1}};
   for (int i = 0; i < 5; ++i) {
     const std::optional<long long> v = args->GetInt(ints[i].name, &why);
     if (!v || *v < ints[i].min) {
@@ -305,11 +313,15 @@ int RunTrain(const std::vector<std::string>& argv) {
   o.validate_every = static_cast<int>(values[3]);
   o.validation_rats = static_cast<int>(values[4]);
   const std::pair<const char*, double*> doubles[] = {
-      {"lambda1", &o.dqn.lambda1},          {"gamma", &o.dqn.gamma},
-      {"tau", &o.dqn.tau},                  {"learning-rate", &o.dqn.adam.learning_rate},
-      {"updates-per-episode", &o.updates_per_episode}, {"reward-floor", &o.reward_floor},
+      {"lambda1", &o.dqn.lambda1},
+      {"gamma", &o.dqn.gamma},
+      {"tau", &o.dqn.tau},
+      {"learning-rate", &o.dqn.adam.learning_rate},
+      {"updates-per-episode", &o.updates_per_episode},
+      {"reward-floor", &o.reward_floor},
       {"huber-delta", &o.dqn.huber_delta},
-      {"explore-start", &o.explore_std_start}, {"explore-end", &o.explore_std_end}};
+      {"explore-start", &o.explore_std_start},
+      {"explore-end", &o.explore_std_end}};
   for (const auto& [name, target] : doubles) {
     const std::optional<double> v = args->GetDouble(name, &why);
     if (!v) {
@@ -375,9 +387,8 @@ int RunTrain(const std::vector<std::string>& argv) {
     const int width = 30;
     const int filled = static_cast<int>(frac * width);
     const double done_here = p.episodes_done - resumed_at;
-    const double eta = done_here > 0 ? p.seconds / (p.episodes_done) *
-                                           (p.episodes_total - p.episodes_done)
-                                     : NAN;
+    const double eta =
+        done_here > 0 ? p.seconds / (p.episodes_done) * (p.episodes_total - p.episodes_done) : NAN;
     char line[256];
     std::snprintf(line, sizeof(line),
                   "\r[%s%s] %d/%d  %s elapsed, ETA %s  train gain %+.3f  loss %.4f  val %s",
@@ -436,9 +447,10 @@ int RunTrain(const std::vector<std::string>& argv) {
   std::cerr << "wrote " << args->Get("out") << ": " << result->episodes << " episodes, "
             << result->updates << " updates, " << Clock(result->seconds) << " wall; selected the "
             << "network of episode " << result->selected_episodes << " (validation pooled gain "
-            << (best ? best->info_gain_pooled : NAN) << ", mean " << (best ? best->info_gain_mean : NAN)
-            << "; bao on the same rats: pooled " << result->bao_validation.info_gain_pooled
-            << ", mean " << result->bao_validation.info_gain_mean << ")\n";
+            << (best ? best->info_gain_pooled : NAN) << ", mean "
+            << (best ? best->info_gain_mean : NAN) << "; bao on the same rats: pooled "
+            << result->bao_validation.info_gain_pooled << ", mean "
+            << result->bao_validation.info_gain_mean << ")\n";
   return checkpoint_failed ? 1 : 0;
 }
 

@@ -53,13 +53,13 @@ int RunTrainLal(const std::vector<std::string>& argv) {
     long long lo;
   };
   long long values[7];
-  const IntFlag ints[7] = {{"seed", 0},  {"states", 1}, {"candidates", 1}, {"draws", 1},
+  const IntFlag ints[7] = {{"seed", 0},  {"states", 1},   {"candidates", 1}, {"draws", 1},
                            {"trees", 1}, {"min-leaf", 1}, {"workers", 1}};
   for (int i = 0; i < 7; ++i) {
     const std::optional<long long> v = args->GetInt(ints[i].name, &why);
     if (!v || *v < ints[i].lo || *v > 100000000) {
-      std::cerr << "safetune train lal: --" << ints[i].name << " must be an integer >= "
-                << ints[i].lo << (v ? "" : " (" + why + ")") << "\n";
+      std::cerr << "safetune train lal: --" << ints[i].name
+                << " must be an integer >= " << ints[i].lo << (v ? "" : " (" + why + ")") << "\n";
       return 2;
     }
     values[i] = *v;
@@ -89,7 +89,8 @@ int RunTrainLal(const std::vector<std::string>& argv) {
     std::fflush(stderr);
   };
   admets::LalTrainingReport report;
-  std::optional<policy::LalRegressor> forest = admets::TrainLalRegressor(options, progress, &report);
+  std::optional<policy::LalRegressor> forest =
+      admets::TrainLalRegressor(options, progress, &report);
   std::fprintf(stderr, "\n");
   if (!forest) {
     std::cerr << "safetune train lal: " << report.message << "\n";
@@ -109,12 +110,12 @@ int RunTrainLal(const std::vector<std::string>& argv) {
   std::error_code ec;
   std::filesystem::rename(tmp, out, ec);
   if (ec) {
-    std::cerr << "safetune train lal: cannot move " << tmp << " to " << out << ": "
-              << ec.message() << "\n";
+    std::cerr << "safetune train lal: cannot move " << tmp << " to " << out << ": " << ec.message()
+              << "\n";
     return 1;
   }
-  std::cout << "wrote " << out.string() << " (" << bytes.size() << " bytes): "
-            << report.data.y.size() << " samples from " << report.data.states_used
+  std::cout << "wrote " << out.string() << " (" << bytes.size()
+            << " bytes): " << report.data.y.size() << " samples from " << report.data.states_used
             << " states, " << forest->num_trees() << " trees, " << forest->num_nodes()
             << " nodes, OOB MSE " << report.forest.oob_mse << " (R^2 " << report.forest.oob_r2
             << "), generation " << report.generation_seconds << " s, forest "

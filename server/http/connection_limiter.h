@@ -45,7 +45,8 @@ class ConnectionLimiter {
   class Slot {
    public:
     Slot() = default;
-    Slot(Slot&& o) noexcept : owner_(std::exchange(o.owner_, nullptr)), address_(std::move(o.address_)) {}
+    Slot(Slot&& o) noexcept
+        : owner_(std::exchange(o.owner_, nullptr)), address_(std::move(o.address_)) {}
     Slot& operator=(Slot&& o) noexcept {
       if (this != &o) {
         Release();
@@ -61,7 +62,8 @@ class ConnectionLimiter {
 
    private:
     friend class ConnectionLimiter;
-    Slot(ConnectionLimiter* owner, std::string address) : owner_(owner), address_(std::move(address)) {}
+    Slot(ConnectionLimiter* owner, std::string address)
+        : owner_(owner), address_(std::move(address)) {}
     void Release() {
       if (owner_ != nullptr) owner_->Free(address_);
       owner_ = nullptr;

@@ -61,7 +61,8 @@ std::optional<HttpUrl> ParseHttpUrl(std::string_view url, std::string* why) {
   const std::size_t slash = rest.find('/');
   std::string_view authority = rest.substr(0, slash);
   std::string_view path = slash == std::string_view::npos ? std::string_view() : rest.substr(slash);
-  if (path.find_first_of("?#") != std::string_view::npos) return fail("a query or fragment is not allowed");
+  if (path.find_first_of("?#") != std::string_view::npos)
+    return fail("a query or fragment is not allowed");
   if (authority.find('@') != std::string_view::npos) return fail("user info is not allowed");
   HttpUrl u;
   std::string_view port;
@@ -146,7 +147,8 @@ HttpResult HttpClient::Call(std::string_view method, std::string_view target,
                             const nlohmann::json* body, const Headers& headers) const {
   const bhttp::verb verb = bhttp::string_to_verb(beast::string_view(method.data(), method.size()));
   if (verb == bhttp::verb::unknown) {
-    return Failure(HttpResult::Status::kProtocolError, "unknown method '" + std::string(method) + "'");
+    return Failure(HttpResult::Status::kProtocolError,
+                   "unknown method '" + std::string(method) + "'");
   }
   if (target.empty() || target.front() != '/') {
     return Failure(HttpResult::Status::kProtocolError, "the request target must start with /");
@@ -158,7 +160,8 @@ HttpResult HttpClient::Call(std::string_view method, std::string_view target,
     beast::error_code ec;
     const tcp::resolver::results_type endpoints = resolver.resolve(url_.host, url_.port, ec);
     if (ec) {
-      return Failure(HttpResult::Status::kConnectFailed, "cannot resolve " + url_.host + ": " + ec.message());
+      return Failure(HttpResult::Status::kConnectFailed,
+                     "cannot resolve " + url_.host + ": " + ec.message());
     }
     beast::tcp_stream stream(ioc);
     stream.expires_after(options_.connect_timeout);
@@ -169,7 +172,9 @@ HttpResult HttpClient::Call(std::string_view method, std::string_view target,
                      "no connection to " + where + " within " +
                          std::to_string(options_.connect_timeout.count()) + " ms");
     }
-    if (ec) return Failure(HttpResult::Status::kConnectFailed, "cannot connect to " + where + ": " + ec.message());
+    if (ec)
+      return Failure(HttpResult::Status::kConnectFailed,
+                     "cannot connect to " + where + ": " + ec.message());
 
     bhttp::request<bhttp::string_body> req(verb, url_.prefix + std::string(target), 11);
     req.set(bhttp::field::host, url_.host + ":" + url_.port);
@@ -192,7 +197,9 @@ HttpResult HttpClient::Call(std::string_view method, std::string_view target,
                          std::to_string(options_.request_timeout.count()) + " ms");
     };
     if (ec == beast::error::timeout) return timed_out();
-    if (ec) return Failure(HttpResult::Status::kProtocolError, "sending to " + where + ": " + ec.message());
+    if (ec)
+      return Failure(HttpResult::Status::kProtocolError,
+                     "sending to " + where + ": " + ec.message());
 
     beast::flat_buffer buffer;
     bhttp::response_parser<bhttp::string_body> parser;
@@ -205,11 +212,14 @@ HttpResult HttpClient::Call(std::string_view method, std::string_view target,
     // The header first, and the declared length checked here: with one async_read of the whole
     // message, Beast 1.74 let a Content-Length over body_limit through (HttpClientTest.
     // BodyOverTheLimitIsAProtocolError); the body's size is checked again at the end.
-    bhttp::async_read_header(stream, buffer, parser, [&](beast::error_code e, std::size_t) { ec = e; });
+    bhttp::async_read_header(stream, buffer, parser,
+                             [&](beast::error_code e, std::size_t) { ec = e; });
     RunOne(ioc);
     if (ec == beast::error::timeout) return timed_out();
     if (ec == bhttp::error::body_limit) return too_large();
-    if (ec) return Failure(HttpResult::Status::kProtocolError, "reading from " + where + ": " + ec.message());
+    if (ec)
+      return Failure(HttpResult::Status::kProtocolError,
+                     "reading from " + where + ": " + ec.message());
     if (parser.content_length() && *parser.content_length() > options_.max_body) return too_large();
     if (!parser.is_done()) {
       bhttp::async_read(stream, buffer, parser, [&](beast::error_code e, std::size_t) { ec = e; });
@@ -217,7 +227,9 @@ HttpResult HttpClient::Call(std::string_view method, std::string_view target,
     }
     if (ec == beast::error::timeout) return timed_out();
     if (ec == bhttp::error::body_limit) return too_large();
-    if (ec) return Failure(HttpResult::Status::kProtocolError, "reading from " + where + ": " + ec.message());
+    if (ec)
+      return Failure(HttpResult::Status::kProtocolError,
+                     "reading from " + where + ": " + ec.message());
     if (parser.get().body().size() > options_.max_body) return too_large();
     beast::error_code ignored;
     stream.socket().shutdown(tcp::socket::shutdown_both, ignored);
@@ -229,7 +241,8 @@ HttpResult HttpClient::Call(std::string_view method, std::string_view target,
     if (auto it = res.find(bhttp::field::retry_after); it != res.end()) {
       const std::string_view v(it->value().data(), it->value().size());
       int s = 0;
-      if (AllDigits(v) && v.size() < 7 && std::from_chars(v.data(), v.data() + v.size(), s).ec == std::errc()) {
+      if (AllDigits(v) && v.size() < 7 &&
+          std::from_chars(v.data(), v.data() + v.size(), s).ec == std::errc()) {
         r.retry_after_s = s;
       }
     }
@@ -246,7 +259,8 @@ HttpResult HttpClient::Call(std::string_view method, std::string_view target,
     }
     return r;
   } catch (const std::exception& e) {  // allocation or an asio internal error: still a status
-    return Failure(HttpResult::Status::kProtocolError, std::string("request to ") + where + ": " + e.what());
+    return Failure(HttpResult::Status::kProtocolError,
+                   std::string("request to ") + where + ": " + e.what());
   }
 }
 

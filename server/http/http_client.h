@@ -52,17 +52,17 @@ struct HttpClientOptions {
 
 struct HttpResult {
   enum class Status {
-    kOk = 0,           // a complete response; json holds its body when IsUsable()
-    kConnectFailed,    // refused, unreachable, or the host name does not resolve
-    kTimeout,          // connect, write or response over its limit
-    kProtocolError,    // a broken or oversized response, or the connection dropped mid-way
-    kNotJson,          // a complete response whose body is not JSON
+    kOk = 0,         // a complete response; json holds its body when IsUsable()
+    kConnectFailed,  // refused, unreachable, or the host name does not resolve
+    kTimeout,        // connect, write or response over its limit
+    kProtocolError,  // a broken or oversized response, or the connection dropped mid-way
+    kNotJson,        // a complete response whose body is not JSON
   };
   Status status = Status::kOk;
-  std::string message;  // why, for anything but kOk
-  int http_status = 0;  // the response status (also for kNotJson)
-  std::string body;     // the raw body (also for kNotJson)
-  nlohmann::json json;  // the parsed body (null for an empty body)
+  std::string message;               // why, for anything but kOk
+  int http_status = 0;               // the response status (also for kNotJson)
+  std::string body;                  // the raw body (also for kNotJson)
+  nlohmann::json json;               // the parsed body (null for an empty body)
   std::optional<int> retry_after_s;  // Retry-After, when it is a number of seconds
 
   // A complete JSON (or empty) response, whatever its HTTP status.

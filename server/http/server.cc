@@ -9,6 +9,10 @@
 #include <string_view>
 #include <type_traits>
 
+#include <openssl/err.h>
+#include <openssl/evp.h>
+#include <openssl/ssl.h>
+#include <openssl/x509.h>
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -21,10 +25,6 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/ssl.hpp>
 #include <boost/beast/version.hpp>
-#include <openssl/err.h>
-#include <openssl/evp.h>
-#include <openssl/ssl.h>
-#include <openssl/x509.h>
 
 #include "server/http/connection_limiter.h"
 #include "server/log.h"
@@ -232,9 +232,9 @@ std::string_view TrimOws(std::string_view v) {
 std::optional<api::ApiError> CheckRequestHead(const bhttp::request<bhttp::string_body>& req) {
   for (std::string_view name : kSingletonHeaders) {
     if (req.count(beast::string_view(name.data(), name.size())) > 1) {
-      return api::ApiError::BadRequest("duplicate_header",
-                                       "the " + std::string(name) + " header appears more than once",
-                                       std::string(name));
+      return api::ApiError::BadRequest(
+          "duplicate_header", "the " + std::string(name) + " header appears more than once",
+          std::string(name));
     }
   }
   if (req.version() >= 11 && req.count(bhttp::field::host) == 0) {
@@ -246,7 +246,8 @@ std::optional<api::ApiError> CheckRequestHead(const bhttp::request<bhttp::string
     const beast::string_view raw = it->value();
     const std::string_view v = TrimOws(std::string_view(raw.data(), raw.size()));
     if (!v.empty() && !beast::iequals(beast::string_view(v.data(), v.size()), "identity")) {
-      return api::ApiError{415, "unsupported_encoding",
+      return api::ApiError{415,
+                           "unsupported_encoding",
                            "request bodies must not be compressed (Content-Encoding: identity)",
                            "Content-Encoding",
                            {}};
@@ -281,8 +282,9 @@ std::string FindRawHeader(std::string_view head, std::string_view lower_name) {
 }
 
 api::ApiResponse InternalError(const std::string& request_id) {
-  api::ApiResponse r = api::ApiError{500, "internal", "internal error (see the server log)", "", {}}
-                           .ToResponse(request_id);
+  api::ApiResponse r =
+      api::ApiError{500, "internal", "internal error (see the server log)", "", {}}.ToResponse(
+          request_id);
   r.headers.push_back({"X-Request-Id", request_id});
   return r;
 }
@@ -331,10 +333,17 @@ class SessionBase {
 struct HttpServer::Impl {
   Impl(ServerOptions o, RequestHandler& h, std::unique_ptr<RequestHandler> owned, WorkerPool& p,
        api::Metrics& m)
-      : options(std::move(o)), owned_handler(std::move(owned)), handler(h), pool(p), metrics(m),
+      : options(std::move(o)),
+        owned_handler(std::move(owned)),
+        handler(h),
+        pool(p),
+        metrics(m),
         limiter({options.max_connections, options.max_connections_per_client}),
-        ioc(options.io_threads), acceptor(net::make_strand(ioc)), signals(ioc, SIGINT, SIGTERM),
-        reload_signals(ioc, SIGHUP), retry_timer(ioc) {}
+        ioc(options.io_threads),
+        acceptor(net::make_strand(ioc)),
+        signals(ioc, SIGINT, SIGTERM),
+        reload_signals(ioc, SIGHUP),
+        retry_timer(ioc) {}
 
   void DoAccept();
   void OnAccept(beast::error_code ec, tcp::socket socket);
@@ -380,16 +389,16 @@ class HttpSession : public SessionBase, public std::enable_shared_from_this<Http
 
  public:
   HttpSession(tcp::socket&& socket, const tcp::endpoint& peer, HttpServer::Impl& server,
-              ConnectionLimiter::Slot slot)
-    requires(!kTls)
+              ConnectionLimiter::Slot slot) requires(!kTls)
       : stream_(std::move(socket)), server_(server), slot_(std::move(slot)) {
     Init(peer);
   }
   HttpSession(tcp::socket&& socket, const tcp::endpoint& peer, TlsContextPtr tls_context,
-              HttpServer::Impl& server, ConnectionLimiter::Slot slot)
-    requires(kTls)
-      : tls_context_(std::move(tls_context)), stream_(std::move(socket), *tls_context_),
-        server_(server), slot_(std::move(slot)) {
+              HttpServer::Impl& server, ConnectionLimiter::Slot slot) requires(kTls)
+      : tls_context_(std::move(tls_context)),
+        stream_(std::move(socket), *tls_context_),
+        server_(server),
+        slot_(std::move(slot)) {
     Init(peer);
   }
   ~HttpSession() override { --server_.live_sessions; }
@@ -428,9 +437,9 @@ class HttpSession : public SessionBase, public std::enable_shared_from_this<Http
   void DoHandshake() {
     if (server_.stopping) return DoClose();
     Tcp().expires_after(server_.options.tls_handshake_timeout);
-    stream_.async_handshake(ssl::stream_base::server,
-                            beast::bind_front_handler(&HttpSession::OnHandshake,
-                                                      this->shared_from_this()));
+    stream_.async_handshake(
+        ssl::stream_base::server,
+        beast::bind_front_handler(&HttpSession::OnHandshake, this->shared_from_this()));
   }
 
   void OnHandshake(beast::error_code ec) {
@@ -452,9 +461,9 @@ class HttpSession : public SessionBase, public std::enable_shared_from_this<Http
     parser_->body_limit(server_.options.max_body_bytes);
     parser_->header_limit(16 * 1024);
     Tcp().expires_after(server_.options.read_timeout);
-    bhttp::async_read_header(stream_, buffer_, *parser_,
-                             beast::bind_front_handler(&HttpSession::OnReadHeader,
-                                                       this->shared_from_this()));
+    bhttp::async_read_header(
+        stream_, buffer_, *parser_,
+        beast::bind_front_handler(&HttpSession::OnReadHeader, this->shared_from_this()));
   }
 
   void OnReadHeader(beast::error_code ec, std::size_t) {
@@ -468,13 +477,14 @@ class HttpSession : public SessionBase, public std::enable_shared_from_this<Http
     if (beast::iequals(req[bhttp::field::expect], "100-continue")) {
       // An interim response: no headers (nosniff and the rest come with the final one).
       auto cont = std::make_shared<bhttp::response<bhttp::empty_body>>(bhttp::status::continue_,
-                                                                        req.version());
+                                                                       req.version());
       Tcp().expires_after(server_.options.write_timeout);
-      bhttp::async_write(stream_, *cont,
-                         [self = this->shared_from_this(), cont](beast::error_code wec, std::size_t) {
-                           if (wec) return self->DoClose();
-                           self->ReadBody();
-                         });
+      bhttp::async_write(
+          stream_, *cont,
+          [self = this->shared_from_this(), cont](beast::error_code wec, std::size_t) {
+            if (wec) return self->DoClose();
+            self->ReadBody();
+          });
       return;
     }
     ReadBody();
@@ -498,10 +508,12 @@ class HttpSession : public SessionBase, public std::enable_shared_from_this<Http
     if (IsDisconnect(ec)) return DoClose();
     if (ec == bhttp::error::body_limit) {
       server_.metrics.RecordRejected("body_too_large");
-      api::ApiError e{413, "payload_too_large",
+      api::ApiError e{413,
+                      "payload_too_large",
                       "the request body exceeds the limit of " +
                           std::to_string(server_.options.max_body_bytes) + " bytes",
-                      "", {}};
+                      "",
+                      {}};
       return SendError(e, 11);
     }
     if (ec == bhttp::error::header_limit) {
@@ -510,8 +522,8 @@ class HttpSession : public SessionBase, public std::enable_shared_from_this<Http
     }
     // Anything else is a malformed HTTP message: answer 400 and close.
     server_.metrics.RecordRejected("bad_http");
-    SendError(api::ApiError::BadRequest("bad_http", std::string("malformed HTTP request: ") +
-                                                        ec.message()),
+    SendError(api::ApiError::BadRequest("bad_http",
+                                        std::string("malformed HTTP request: ") + ec.message()),
               11);
   }
 
@@ -607,9 +619,9 @@ class HttpSession : public SessionBase, public std::enable_shared_from_this<Http
   void Finish(const api::ApiRequest& request, api::ApiResponse r, unsigned version,
               bool keep_alive) {
     if (server_.options.access_log) {
-      const double ms = std::chrono::duration<double, std::milli>(
-                            std::chrono::steady_clock::now() - started_)
-                            .count();
+      const double ms =
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started_)
+              .count();
       LogInfo("request", {{"request_id", request.request_id},
                           {"method", request.method},
                           {"path", request.target.substr(0, request.target.find('?'))},
@@ -692,10 +704,8 @@ class HttpSession : public SessionBase, public std::enable_shared_from_this<Http
         SSL* native = stream_.native_handle();
         SSL_set_shutdown(native, SSL_get_shutdown(native) | SSL_RECEIVED_SHUTDOWN);
         Tcp().expires_after(std::chrono::seconds(1));
-        stream_.async_shutdown(
-            [self = this->shared_from_this(), next = std::move(next)](beast::error_code) mutable {
-              next();
-            });
+        stream_.async_shutdown([self = this->shared_from_this(),
+                                next = std::move(next)](beast::error_code) mutable { next(); });
         return;
       }
     }
@@ -838,8 +848,7 @@ bool HttpServer::Impl::ReloadTls(std::string* why) {
   TlsCertificateInfo info;
   TlsContextPtr fresh = MakeTlsContext(options.tls_cert_file, options.tls_key_file, &info, why);
   if (!fresh) {
-    LogError("TLS reload failed; new connections keep the previous certificate",
-             {{"error", *why}});
+    LogError("TLS reload failed; new connections keep the previous certificate", {{"error", *why}});
     return false;
   }
   {

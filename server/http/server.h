@@ -59,7 +59,7 @@ struct ServerOptions {
   unsigned short port = 8080;  // 0: any free port (see HttpServer::port())
   int io_threads = 1;
   std::size_t max_body_bytes = 1 << 20;
-  std::chrono::milliseconds read_timeout{30000};   // per request, also the keep-alive idle limit
+  std::chrono::milliseconds read_timeout{30000};  // per request, also the keep-alive idle limit
   std::chrono::milliseconds write_timeout{30000};
   std::chrono::milliseconds shutdown_grace{10000};  // then in-flight connections are cut
   bool access_log = true;

@@ -22,13 +22,20 @@ class WorkerPool {
     int threads = 2;
     int queue_limit = 64;  // tasks waiting or running
     bool IsValid(std::string* why) const {
-      if (threads < 1 || threads > 256) { *why = "workers must be in [1, 256]"; return false; }
-      if (queue_limit < threads) { *why = "queue_limit must be >= workers"; return false; }
+      if (threads < 1 || threads > 256) {
+        *why = "workers must be in [1, 256]";
+        return false;
+      }
+      if (queue_limit < threads) {
+        *why = "queue_limit must be >= workers";
+        return false;
+      }
       return true;
     }
   };
 
-  explicit WorkerPool(const Options& options) : limit_(static_cast<std::size_t>(options.queue_limit)) {
+  explicit WorkerPool(const Options& options)
+      : limit_(static_cast<std::size_t>(options.queue_limit)) {
     for (int i = 0; i < options.threads; ++i) threads_.emplace_back([this] { Run(); });
   }
   WorkerPool(const WorkerPool&) = delete;

@@ -41,9 +41,8 @@ const Advisor* AdvisorRegistry::Find(std::string_view model_type) const {
 Expected<const Advisor*> AdvisorRegistry::Require(std::string_view model_type) const {
   if (const Advisor* a = Find(model_type)) return a;
   return Unexpected(DomainError::Unavailable(
-      "models_unavailable",
-      "this server was started without the trained models of model type '" +
-          std::string(model_type) + "' (see safetune serve --models)"));
+      "models_unavailable", "this server was started without the trained models of model type '" +
+                                std::string(model_type) + "' (see safetune serve --models)"));
 }
 
 }  // namespace safetune::service

@@ -27,13 +27,10 @@ DomainError AdviceError(const Advice& a) {
     }
     case S::kPolicyUnavailable:
       return DomainError::Unavailable("policy_unavailable", a.message, "policy");
-    case S::kModelFailure:
-      return DomainError::Invalid(a.message, "observations", "model_failure");
-    case S::kSolverFailure:
-      return DomainError::Unavailable("solver_failure", a.message);
+    case S::kModelFailure: return DomainError::Invalid(a.message, "observations", "model_failure");
+    case S::kSolverFailure: return DomainError::Unavailable("solver_failure", a.message);
     case S::kOk:
-    case S::kInvalidInput:
-      break;
+    case S::kInvalidInput: break;
   }
   LogError("policy rejected its inputs", {{"error", a.message}});
   return DomainError::Internal();
@@ -44,17 +41,12 @@ DomainError ResultError(const AdvisorResult& r) {
   switch (r.status) {
     case S::kPolicyUnavailable:
       return DomainError::Unavailable("policy_unavailable", r.message, r.field);
-    case S::kUnsupported:
-      return DomainError::Invalid(r.message, r.field);
+    case S::kUnsupported: return DomainError::Invalid(r.message, r.field);
     case S::kModelFailure:
-    case S::kInvalidRequest:
-      return DomainError::Invalid(r.message, r.field, r.code);
-    case S::kMalformedRequest:
-      return DomainError::Malformed(r.code, r.message, r.field);
-    case S::kTooLarge:
-      return DomainError::TooLarge(r.code, r.message, r.field);
-    case S::kOk:
-      break;
+    case S::kInvalidRequest: return DomainError::Invalid(r.message, r.field, r.code);
+    case S::kMalformedRequest: return DomainError::Malformed(r.code, r.message, r.field);
+    case S::kTooLarge: return DomainError::TooLarge(r.code, r.message, r.field);
+    case S::kOk: break;
   }
   return DomainError::Internal();
 }
@@ -120,11 +112,11 @@ Expected<SessionSnapshot> AskService::SnapshotOf(store::Connection& conn,
   snap.consumed_suggestions = risk.suggestions;
   snap.risk_spent = risk.spent;
   if (points > options_.max_model_points) {
-    return Unexpected(DomainError::Invalid(
-        "the session has " + std::to_string(points) +
-            " observations with data; this server models at most " +
-            std::to_string(options_.max_model_points),
-        "observations"));
+    return Unexpected(
+        DomainError::Invalid("the session has " + std::to_string(points) +
+                                 " observations with data; this server models at most " +
+                                 std::to_string(options_.max_model_points),
+                             "observations"));
   }
   return snap;
 }
@@ -267,10 +259,10 @@ Expected<std::string> AskService::MilpText(const Actor& actor, const std::string
   Expected<store::SuggestionRow> row = Get(actor, id, sid, true);
   if (!row) return Unexpected(row.error());
   if (!row->milp_lp) {
-    return Unexpected(DomainError::NotFound(
-        "suggestion '" + sid + "' was not computed by a MILP (policy '" +
-            json::parse(row->provenance_json).value("policy", "") + "')",
-        "no_milp"));
+    return Unexpected(
+        DomainError::NotFound("suggestion '" + sid + "' was not computed by a MILP (policy '" +
+                                  json::parse(row->provenance_json).value("policy", "") + "')",
+                              "no_milp"));
   }
   return *row->milp_lp;
 }
@@ -321,19 +313,17 @@ Expected<json> AskService::Replay(api::ReplayDto dto) const {
   }
   const PolicyCheck check = advisor.CheckPolicy(dto.request.policy, dto.request.lambda);
   switch (check.status) {
-    case PolicyCheck::Status::kOk:
-      break;
+    case PolicyCheck::Status::kOk: break;
     case PolicyCheck::Status::kUnknown:
     case PolicyCheck::Status::kInvalidParameter:
       return Unexpected(DomainError::Invalid(check.message, check.field));
     case PolicyCheck::Status::kUnavailable:
-      return Unexpected(
-          DomainError::Unavailable("policy_unavailable", check.message, check.field));
+      return Unexpected(DomainError::Unavailable("policy_unavailable", check.message, check.field));
   }
   if (replays_running_.fetch_add(1) >= options_.max_concurrent_replays) {
     replays_running_.fetch_sub(1);
-    return Unexpected(DomainError::Unavailable(
-        "replay_busy", "another replay is running; retry shortly", "", 5));
+    return Unexpected(
+        DomainError::Unavailable("replay_busy", "another replay is running; retry shortly", "", 5));
   }
   ReplaySlot slot{replays_running_};
   AdvisorResult r = advisor.Replay(dto.request);

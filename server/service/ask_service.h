@@ -74,8 +74,7 @@ class AskService {
                                        const store::SessionRow& session) const;
   void RecordStages(const Advice& advice) const;
   // The request's "state" against what the session's model type takes.
-  Expected<void> CheckAskState(const store::SessionRow& session,
-                               const nlohmann::json& state) const;
+  Expected<void> CheckAskState(const store::SessionRow& session, const nlohmann::json& state) const;
 
   store::Database& db_;
   const ModelTypeRegistry& types_;

@@ -5,8 +5,7 @@
 namespace safetune::service {
 
 namespace {
-DomainError Make(DomainError::Kind kind, std::string code, std::string message,
-                 std::string field) {
+DomainError Make(DomainError::Kind kind, std::string code, std::string message, std::string field) {
   DomainError e;
   e.kind = kind;
   e.code = std::move(code);

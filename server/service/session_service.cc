@@ -171,9 +171,10 @@ Expected<store::SessionRow> SessionService::Archive(const Actor& actor,
   return row;
 }
 
-Expected<SessionService::Recorded> SessionService::Observe(
-    const Actor& actor, const std::string& id, const api::CreateObservationDto& dto,
-    const std::string& key) const {
+Expected<SessionService::Recorded> SessionService::Observe(const Actor& actor,
+                                                           const std::string& id,
+                                                           const api::CreateObservationDto& dto,
+                                                           const std::string& key) const {
   // The write is one job of a group commit: its answer waits for the COMMIT (one fsync shared
   // by every observation written meanwhile), so a success still means durable. A job that
   // returns an error has written nothing.
@@ -242,8 +243,10 @@ Expected<SessionService::Recorded> SessionService::Observe(
   });
 }
 
-Expected<std::vector<store::ObservationRow>> SessionService::ListObservations(
-    const Actor& actor, const std::string& id, std::int64_t after, int limit) const {
+Expected<std::vector<store::ObservationRow>> SessionService::ListObservations(const Actor& actor,
+                                                                              const std::string& id,
+                                                                              std::int64_t after,
+                                                                              int limit) const {
   store::Database::Lease conn = db_.Acquire();
   store::Transaction tx(*conn, store::TxMode::kDeferred);  // one consistent snapshot
   Expected<store::SessionRow> session = Load(*conn, actor, id);
@@ -262,7 +265,8 @@ Expected<std::vector<store::AuditRow>> SessionService::ListAudit(const Actor& ac
   store::Transaction tx(*conn, store::TxMode::kDeferred);  // one consistent snapshot
   Expected<store::SessionRow> session = Load(*conn, actor, id);
   if (!session) return Unexpected(session.error());
-  std::vector<store::AuditRow> rows = store::ListSessionAudit(*conn, session->id, after, limit, changes_only);
+  std::vector<store::AuditRow> rows =
+      store::ListSessionAudit(*conn, session->id, after, limit, changes_only);
   tx.Commit();
   return rows;
 }

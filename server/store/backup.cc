@@ -86,9 +86,8 @@ void CopyPages(Connection& from, Connection& to, std::int64_t* pages) {
   *pages = sqlite3_backup_pagecount(b);
   sqlite3_backup_finish(b);
   if (rc != SQLITE_DONE) {
-    const int code = sqlite3_extended_errcode(to.raw()) != SQLITE_OK
-                         ? sqlite3_extended_errcode(to.raw())
-                         : rc;
+    const int code =
+        sqlite3_extended_errcode(to.raw()) != SQLITE_OK ? sqlite3_extended_errcode(to.raw()) : rc;
     throw StoreError(code, std::string("backup step: ") + sqlite3_errstr(rc));
   }
 }
@@ -248,8 +247,8 @@ BackupSummary BackupDatabase(const BackupOptions& options) {
     }
   }
   if (HasNonEmptyWal(options.destination)) {
-    return Fail(BackupStatus::kInUse, "'" + options.destination +
-                                          "-wal' exists: is the destination open somewhere?");
+    return Fail(BackupStatus::kInUse,
+                "'" + options.destination + "-wal' exists: is the destination open somewhere?");
   }
 
   TempDatabase temp(TempPathBeside(options.destination, "backup"));
@@ -303,9 +302,9 @@ BackupSummary RestoreDatabase(const RestoreOptions& options) {
                                              "content is lost, so back it up first)");
     }
   } else if (HasNonEmptyWal(options.target)) {
-    return Fail(BackupStatus::kInUse,
-                "'" + options.target + "-wal' exists without its database: refusing to restore "
-                                       "beside a stray WAL (move it away first)");
+    return Fail(BackupStatus::kInUse, "'" + options.target +
+                                          "-wal' exists without its database: refusing to restore "
+                                          "beside a stray WAL (move it away first)");
   }
 
   // 1. The copy, beside the target: pages, verified, then WAL mode like every service database
@@ -365,8 +364,7 @@ BackupSummary RestoreDatabase(const RestoreOptions& options) {
   // 3. The switch: one rename; then the old file's connection lets its lock go.
   if (const int err = RenameInto(temp.path(), options.target, target_exists); err != 0) {
     return Fail(err == EEXIST ? BackupStatus::kExists : BackupStatus::kFailed,
-                "cannot move the restored copy to '" + options.target +
-                    "': " + std::strerror(err));
+                "cannot move the restored copy to '" + options.target + "': " + std::strerror(err));
   }
   temp.Release();
   target.reset();

@@ -32,14 +32,14 @@ namespace safetune::store {
 // Append only.
 enum class BackupStatus {
   kOk,
-  kInvalidOptions,   // see the message
-  kExists,           // the destination (restore: target) exists and overwrite is false
-  kNotFound,         // the source (restore: backup) does not exist
-  kNotSafetune,      // schema version 0: not a database this service created
-  kNewerSchema,      // written by a newer safetune; this binary cannot migrate it
-  kDamaged,          // PRAGMA integrity_check failed
-  kInUse,            // restore: another connection has the target open (stop the server)
-  kFailed,           // I/O or SQLite error; see the message
+  kInvalidOptions,  // see the message
+  kExists,          // the destination (restore: target) exists and overwrite is false
+  kNotFound,        // the source (restore: backup) does not exist
+  kNotSafetune,     // schema version 0: not a database this service created
+  kNewerSchema,     // written by a newer safetune; this binary cannot migrate it
+  kDamaged,         // PRAGMA integrity_check failed
+  kInUse,           // restore: another connection has the target open (stop the server)
+  kFailed,          // I/O or SQLite error; see the message
 };
 const char* ToString(BackupStatus status);
 

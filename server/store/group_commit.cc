@@ -56,8 +56,8 @@ void GroupCommitter::Loop() {
       std::unique_lock<std::mutex> lock(mu_);
       cv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
       if (queue_.empty()) return;  // stopping and drained
-      const std::size_t n = std::min<std::size_t>(queue_.size(),
-                                                  static_cast<std::size_t>(options_.max_batch));
+      const std::size_t n =
+          std::min<std::size_t>(queue_.size(), static_cast<std::size_t>(options_.max_batch));
       for (std::size_t i = 0; i < n; ++i) {
         batch.push_back(std::move(queue_.front()));
         queue_.pop_front();

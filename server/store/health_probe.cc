@@ -157,8 +157,8 @@ ProbeSummary HealthProbe::Probe() {
       lease.emplace(db_.Acquire());
       conn = &**lease;
     } else {
-      own.emplace(Connection::Open(
-          db_.path(), {.busy_timeout_ms = options_.busy_timeout_ms, .create = false}));
+      own.emplace(Connection::Open(db_.path(),
+                                   {.busy_timeout_ms = options_.busy_timeout_ms, .create = false}));
       conn = &*own;
     }
     const std::optional<std::string> not_writable =
@@ -218,8 +218,7 @@ ProbeSummary HealthProbe::Probe() {
     s.status = ProbeStatus::kStorageFault;
     s.fault = StorageFault::kFull;
     s.message = "the database disk is nearly full (" + std::to_string(s.free_bytes) +
-                " bytes free, at least " + std::to_string(options_.min_free_bytes) +
-                " needed)";
+                " bytes free, at least " + std::to_string(options_.min_free_bytes) + " needed)";
     s.detail = s.message;
   }
   if (!space_detail.empty() && s.detail.empty()) s.detail = space_detail;

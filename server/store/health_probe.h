@@ -50,9 +50,9 @@ namespace safetune::store {
 
 // The outcome of one probe (append only).
 enum class ProbeStatus {
-  kNotRun,        // no probe has finished yet
-  kReady,         // the write committed and the disk has room
-  kBusy,          // the write lock was held longer than busy_timeout_ms (by this process or another)
+  kNotRun,  // no probe has finished yet
+  kReady,   // the write committed and the disk has room
+  kBusy,    // the write lock was held longer than busy_timeout_ms (by this process or another)
   kStorageFault,  // see ProbeSummary::fault
   kFailed,        // anything else (e.g. the health_probe row is missing); see the detail
 };

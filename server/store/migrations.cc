@@ -54,8 +54,8 @@ MigrationSummary ApplyMigrations(Connection& db, const std::vector<Migration>& m
       summary.to_version = m.version;
     }
     summary.to_version = db.UserVersion();
-    summary.status = summary.applied.empty() ? MigrationStatus::kUpToDate
-                                             : MigrationStatus::kApplied;
+    summary.status =
+        summary.applied.empty() ? MigrationStatus::kUpToDate : MigrationStatus::kApplied;
   } catch (const StoreError& e) {
     summary.status = MigrationStatus::kFailed;
     summary.message = e.what();

@@ -3,8 +3,9 @@
 namespace safetune::store {
 
 PrincipalRow UpsertPrincipal(Connection& db, const std::string& name, const std::string& now) {
-  db.Prepare("INSERT INTO principals(name, created_at) VALUES (?1, ?2) "
-             "ON CONFLICT(name) DO NOTHING")
+  db.Prepare(
+        "INSERT INTO principals(name, created_at) VALUES (?1, ?2) "
+        "ON CONFLICT(name) DO NOTHING")
       .Bind(1, name)
       .Bind(2, now)
       .Run();
@@ -15,8 +16,9 @@ PrincipalRow UpsertPrincipal(Connection& db, const std::string& name, const std:
 }
 
 void InsertToken(Connection& db, const NewToken& t, const std::string& now) {
-  db.Prepare("INSERT INTO tokens(token_id, principal_id, secret_sha256, created_at, name, scope, "
-             "expires_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)")
+  db.Prepare(
+        "INSERT INTO tokens(token_id, principal_id, secret_sha256, created_at, name, scope, "
+        "expires_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)")
       .Bind(1, t.token_id)
       .Bind(2, t.principal_id)
       .BindBlob(3, t.secret_sha256)
@@ -76,8 +78,9 @@ bool RevokeToken(Connection& db, const std::string& token_id, const std::string&
 }
 
 void RecordTokenUse(Connection& db, const std::string& token_id, const std::string& at) {
-  db.Prepare("UPDATE tokens SET last_used_at = ?2 "
-             "WHERE token_id = ?1 AND (last_used_at IS NULL OR last_used_at < ?2)")
+  db.Prepare(
+        "UPDATE tokens SET last_used_at = ?2 "
+        "WHERE token_id = ?1 AND (last_used_at IS NULL OR last_used_at < ?2)")
       .Bind(1, token_id)
       .Bind(2, at)
       .Run();
@@ -130,9 +133,10 @@ ObservationRow ReadObservation(const Statement& st) {
 }  // namespace
 
 void InsertSession(Connection& db, const SessionRow& r) {
-  db.Prepare("INSERT INTO sessions(id, principal_id, model_type, subject_id, name, space, safety, "
-             "lambda, seed, state, create_sha256, observation_count, created_at, updated_at, "
-             "policy) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, 0, ?12, ?12, ?13)")
+  db.Prepare(
+        "INSERT INTO sessions(id, principal_id, model_type, subject_id, name, space, safety, "
+        "lambda, seed, state, create_sha256, observation_count, created_at, updated_at, "
+        "policy) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, 0, ?12, ?12, ?13)")
       .Bind(1, r.id)
       .Bind(2, r.principal_id)
       .Bind(3, r.model_type)
@@ -214,9 +218,10 @@ ObservationRow InsertObservation(Connection& db, ObservationRow row, const std::
   row.seq = next.Int(0);
   next.Run();
   row.created_at = now;
-  db.Prepare("INSERT INTO observations(id, session_id, seq, setting, outcome, status, "
-             "suggestion_id, idempotency_key, request_sha256, created_at) "
-             "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)")
+  db.Prepare(
+        "INSERT INTO observations(id, session_id, seq, setting, outcome, status, "
+        "suggestion_id, idempotency_key, request_sha256, created_at) "
+        "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)")
       .Bind(1, row.id)
       .Bind(2, row.session_id)
       .Bind(3, row.seq)
@@ -279,14 +284,15 @@ SuggestionRow ReadSuggestion(const Statement& st) {
 }  // namespace
 
 SuggestionRow InsertSuggestion(Connection& db, SuggestionRow row) {
-  Statement next = db.Prepare(
-      "SELECT coalesce(max(seq), 0) + 1 FROM suggestions WHERE session_id = ?1");
+  Statement next =
+      db.Prepare("SELECT coalesce(max(seq), 0) + 1 FROM suggestions WHERE session_id = ?1");
   next.Bind(1, row.session_id);
   next.Step();
   row.seq = next.Int(0);
-  db.Prepare("INSERT INTO suggestions(id, session_id, seq, state, setting, provenance, milp_lp, "
-             "idempotency_key, lease_expires_at, created_at, risk_spends) "
-             "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)")
+  db.Prepare(
+        "INSERT INTO suggestions(id, session_id, seq, state, setting, provenance, milp_lp, "
+        "idempotency_key, lease_expires_at, created_at, risk_spends) "
+        "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)")
       .Bind(1, row.id)
       .Bind(2, row.session_id)
       .Bind(3, row.seq)

@@ -28,7 +28,7 @@ struct NewToken {
   std::string token_id;
   std::int64_t principal_id = 0;
   Blob secret_sha256;
-  std::optional<std::string> name;        // a human label
+  std::optional<std::string> name;  // a human label
   std::string scope;
   std::optional<std::string> expires_at;  // std::nullopt: never
 };
@@ -70,7 +70,7 @@ struct SessionRow {
   std::int64_t observation_count = 0;
   std::string created_at;
   std::string updated_at;
-  std::int64_t rowid = 0;  // for keyset pagination
+  std::int64_t rowid = 0;       // for keyset pagination
   std::string policy = "meta";  // the acquisition policy the session asks with (migration 0002)
 };
 void InsertSession(Connection& db, const SessionRow& row);
@@ -116,8 +116,8 @@ bool SuggestionExists(Connection& db, const std::string& session_id,
 struct SuggestionRow {
   std::string id;
   std::string session_id;
-  std::int64_t seq = 0;       // 1, 2, ... per session (assigned by InsertSuggestion)
-  std::string state;          // pending | consumed | expired (as stored)
+  std::int64_t seq = 0;  // 1, 2, ... per session (assigned by InsertSuggestion)
+  std::string state;     // pending | consumed | expired (as stored)
   std::string setting_json;
   std::string provenance_json;
   std::optional<std::string> milp_lp;  // only read by FindSuggestion(..., with_lp = true)

@@ -11,7 +11,8 @@
 //   BODY                  (the rest of the input, any bytes)
 //
 // Placeholders make the deep paths reachable: "$TOKEN" (in a header value) is alice's valid
-// admin bearer token, "$READER" alice's read-scope token (403 on writes), "$BOB" bob's; "$SESSION" (target, headers, body) is alice's seeded session,
+// admin bearer token, "$READER" alice's read-scope token (403 on writes), "$BOB" bob's; "$SESSION"
+// (target, headers, body) is alice's seeded session,
 // "$OTHER" bob's (alice must get 404), "$SUGGESTION" the seeded pending suggestion of $SESSION
 // (with an LP, so /milp answers 200). A missing field is empty (an empty method or target).
 //
@@ -36,7 +37,8 @@
 // libFuzzer's -runs on a single file starts from a fresh world).
 //
 // FUZZ_API_TRACE=1 prints each response's status and the start of its body (to check that the
-// seeds reach what they are meant to: build/fuzz/fuzz_api_handle tests/fuzz/corpus/fuzz_api_handle/*).
+// seeds reach what they are meant to: build/fuzz/fuzz_api_handle
+// tests/fuzz/corpus/fuzz_api_handle/*).
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -75,7 +77,8 @@ constexpr const char* kRequestId = "fuzz-req-1";
 }
 
 std::string Replace(std::string s, std::string_view from, const std::string& to) {
-  for (std::size_t pos = s.find(from); pos != std::string::npos; pos = s.find(from, pos + to.size())) {
+  for (std::size_t pos = s.find(from); pos != std::string::npos;
+       pos = s.find(from, pos + to.size())) {
     s.replace(pos, from.size(), to);
   }
   return s;
@@ -115,9 +118,11 @@ struct World {
     w->api->AttachHealthProbe(w->probe.get());
     w->alice_token = safetune::cli::IssueToken(*w->db, "alice", &why).value();
     w->bob_token = safetune::cli::IssueToken(*w->db, "bob", &why).value();
-    w->reader_token = safetune::cli::IssueToken(
-        *w->db, {.principal = "alice", .label = "reader", .scope = safetune::api::Scope::kRead},
-        &why).value();
+    w->reader_token =
+        safetune::cli::IssueToken(
+            *w->db, {.principal = "alice", .label = "reader", .scope = safetune::api::Scope::kRead},
+            &why)
+            .value();
     w->session = w->Seed("POST", "/v1/sessions", w->alice_token,
                          R"({"model_type":"admets","subject_id":"rat1","name":"seeded","seed":7})");
     w->other_session = w->Seed("POST", "/v1/sessions", w->bob_token,
@@ -221,14 +226,15 @@ bool HasHeader(const ApiResponse& r, const std::string& name) {
 }
 
 void Check(const ApiRequest& req, const ApiResponse& r) {
-  static const std::set<int> kDocumented = {200, 201, 302, 400, 401, 403, 404, 405, 409, 413,
-                                            415, 422, 503};
+  static const std::set<int> kDocumented = {200, 201, 302, 400, 401, 403, 404,
+                                            405, 409, 413, 415, 422, 503};
   if (!kDocumented.count(r.status)) Fail("status outside the documented set", req, r);
   // 302 is the console's redirect of / and /ui to /ui/ (server/ui), and nothing else.
   if (r.status == 302 && !HasHeader(r, "Location")) Fail("302 without Location", req, r);
   if (!HasHeader(r, "X-Request-Id")) Fail("no X-Request-Id", req, r);
   if (r.status == 405 && !HasHeader(r, "Allow")) Fail("405 without Allow", req, r);
-  if (r.status == 401 && !HasHeader(r, "WWW-Authenticate")) Fail("401 without WWW-Authenticate", req, r);
+  if (r.status == 401 && !HasHeader(r, "WWW-Authenticate"))
+    Fail("401 without WWW-Authenticate", req, r);
   if (r.content_type.rfind("application/json", 0) != 0) {
     if (r.status >= 400) Fail("an error that is not JSON", req, r);
     return;

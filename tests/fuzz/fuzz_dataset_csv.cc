@@ -37,7 +37,8 @@ void ReadWith(const std::string& text, const DatasetOptions& options) {
   summary.message = "unset";
   const std::optional<Dataset> d = safetune::admets::ParseDatasetCsv(text, options, &summary);
   if (!d) {
-    if (summary.IsUsable() || summary.message.empty()) Fail("a rejection without a reason", summary);
+    if (summary.IsUsable() || summary.message.empty())
+      Fail("a rejection without a reason", summary);
     if (summary.status == DatasetStatus::kInvalidOptions) Fail("the options were refused", summary);
     return;
   }

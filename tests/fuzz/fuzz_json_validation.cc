@@ -15,8 +15,8 @@
 // Invariants (a violation aborts):
 //   - a rejection names a field and says why (non-empty field and message);
 //   - an accepted configuration is normalized: validating it again accepts it unchanged, and (for
-//     ADMETS, whose schema this target knows) its limits are the ones the schema promises (epsilon in (0, 0.5], hard_max inside the space,
-//     max_step > 0, a step > 0, finite numbers);
+//     ADMETS, whose schema this target knows) its limits are the ones the schema promises (epsilon
+//     in (0, 0.5], hard_max inside the space, max_step > 0, a step > 0, finite numbers);
 //   - an accepted patch satisfies the same limits;
 //   - the setting at the space's min and max is accepted;
 //   - an accepted control schedule has one control row per strictly increasing time >= 0.
@@ -29,8 +29,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "models/aircraft/sim_json.h"
 #include "models/admets/admets_model_type.h"
+#include "models/aircraft/sim_json.h"
 #include "models/model_type.h"
 #include "server/api/json_input.h"
 
@@ -39,9 +39,9 @@ namespace {
 using nlohmann::json;
 using safetune::FieldError;
 using safetune::ModelType;
+using safetune::SessionConfig;
 using safetune::admets::AdmetsModelType;
 using safetune::admets::SafetySpec;
-using safetune::SessionConfig;
 
 [[noreturn]] void Fail(const char* what, const ModelType* type, const std::string& detail) {
   std::fprintf(stderr, "fuzz_json_validation invariant violated (%s): %s\n  %.2000s\n",
@@ -50,7 +50,8 @@ using safetune::SessionConfig;
 }
 
 void CheckRejection(const FieldError& e, const ModelType* type, const char* call) {
-  if (e.field.empty() || e.message.empty()) Fail(call, type, "a FieldError without field or message");
+  if (e.field.empty() || e.message.empty())
+    Fail(call, type, "a FieldError without field or message");
 }
 
 void CheckSafety(const SafetySpec& s, const json& space, const ModelType* type, const char* call) {
@@ -60,7 +61,8 @@ void CheckSafety(const SafetySpec& s, const json& space, const ModelType* type, 
   const double step = a.at("step").get<double>();
   if (!std::isfinite(min) || !std::isfinite(max) || !std::isfinite(step) || !(step > 0.0) ||
       !(max > min)) {
-    Fail(call, type, "an accepted space that is not finite with min < max and step > 0: " + space.dump());
+    Fail(call, type,
+         "an accepted space that is not finite with min < max and step > 0: " + space.dump());
   }
   if (!std::isfinite(s.threshold) || !(s.epsilon > 0.0 && s.epsilon <= 0.5) ||
       !(s.hard_max >= min && s.hard_max <= max) || !(s.max_step > 0.0) ||
@@ -78,7 +80,8 @@ void ValidateWith(const ModelType& type, const json& body) {
   FieldError fe;
   std::optional<SessionConfig> config = type.ValidateConfig(space, safety, lambda, &fe);
   if (config) {
-    if (admets) CheckSafety(AdmetsModelType::SafetyOf(*config), config->space, &type, "ValidateConfig");
+    if (admets)
+      CheckSafety(AdmetsModelType::SafetyOf(*config), config->space, &type, "ValidateConfig");
     if (!std::isfinite(config->lambda) || config->lambda < 0.0) {
       Fail("ValidateConfig", &type, "an accepted lambda that is negative or not finite");
     }

@@ -60,9 +60,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
 
   std::uint64_t bits = 0;
   std::memcpy(&bits, data + 1, std::min<std::size_t>(size - 1, sizeof(bits)));
-  const auto position =
-      static_cast<std::int64_t>(bits & static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()));
+  const auto position = static_cast<std::int64_t>(
+      bits & static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()));
   const std::string encoded = safetune::api::EncodePageToken(kind, position);
-  if (safetune::api::ParsePageToken(encoded, kind) != position) Fail("a round trip failed", encoded);
+  if (safetune::api::ParsePageToken(encoded, kind) != position)
+    Fail("a round trip failed", encoded);
   return 0;
 }

@@ -12,8 +12,8 @@
 #include <random>
 #include <string>
 
-#include <Eigen/Core>
 #include <benchmark/benchmark.h>
+#include <Eigen/Core>
 
 #include "engine/ensemble/ensemble.h"
 #include "engine/ensemble/linearized_dynamics.h"
@@ -143,8 +143,7 @@ BENCHMARK(BM_FitMlpAdam)
 void BM_FitMlpLevenbergMarquardt(benchmark::State& state) {
   Ensemble::Options options;
   options.trainer = MlpTrainer::kLevenbergMarquardt;
-  options.levenberg_marquardt.linear_solver =
-      static_cast<ceres::LinearSolverType>(state.range(0));
+  options.levenberg_marquardt.linear_solver = static_cast<ceres::LinearSolverType>(state.range(0));
   options.levenberg_marquardt.max_iterations = static_cast<int>(state.range(1));
   state.SetLabel(ceres::LinearSolverTypeToString(options.levenberg_marquardt.linear_solver));
   RunFit(state, options);

@@ -87,10 +87,20 @@ void RunMetaDecision(benchmark::State& state, bool enumerate) {
 }
 
 void BM_MetaDecisionMilp(benchmark::State& state) { RunMetaDecision(state, false); }
-BENCHMARK(BM_MetaDecisionMilp)->Arg(3)->Arg(10)->Arg(18)->Arg(30)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
+BENCHMARK(BM_MetaDecisionMilp)
+    ->Arg(3)
+    ->Arg(10)
+    ->Arg(18)
+    ->Arg(30)
+    ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime();
 
 void BM_MetaDecisionEnumeration(benchmark::State& state) { RunMetaDecision(state, true); }
-BENCHMARK(BM_MetaDecisionEnumeration)->Arg(3)->Arg(18)->Unit(benchmark::kMicrosecond)->MeasureProcessCPUTime();
+BENCHMARK(BM_MetaDecisionEnumeration)
+    ->Arg(3)
+    ->Arg(18)
+    ->Unit(benchmark::kMicrosecond)
+    ->MeasureProcessCPUTime();
 
 void BM_TrainingEpisode(benchmark::State& state) {
   const Fixture& f = Shared();

@@ -140,20 +140,34 @@ int main(int argc, char** argv) {
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     const char* v = argv[i + 1];
-    if (flag == "--epsilon") epsilon = std::atof(v);
-    else if (flag == "--rats") rats = std::atoi(v);
-    else if (flag == "--rat-trials") rat_trials = std::atoi(v);
-    else if (flag == "--twin-trials") twin_trials = std::atoi(v);
-    else if (flag == "--refit") refit = std::atoi(v) != 0;
-    else if (flag == "--quantile") quantile = v;
-    else if (flag == "--beta-scale") confidence.beta_scale = std::atof(v);
-    else if (flag == "--dof-offset") confidence.student_dof_offset = std::atof(v);
-    else if (flag == "--monotone") confidence.monotone = std::atoi(v) != 0;
-    else if (flag == "--safe-settings") safe_settings = v;
-    else if (flag == "--safe-below") safe_below = std::atof(v);
-    else if (flag == "--max-step") max_step = std::atof(v);
-    else if (flag == "--policies") policies = Split(v);
-    else if (flag == "--dataset") dataset = v;
+    if (flag == "--epsilon")
+      epsilon = std::atof(v);
+    else if (flag == "--rats")
+      rats = std::atoi(v);
+    else if (flag == "--rat-trials")
+      rat_trials = std::atoi(v);
+    else if (flag == "--twin-trials")
+      twin_trials = std::atoi(v);
+    else if (flag == "--refit")
+      refit = std::atoi(v) != 0;
+    else if (flag == "--quantile")
+      quantile = v;
+    else if (flag == "--beta-scale")
+      confidence.beta_scale = std::atof(v);
+    else if (flag == "--dof-offset")
+      confidence.student_dof_offset = std::atof(v);
+    else if (flag == "--monotone")
+      confidence.monotone = std::atoi(v) != 0;
+    else if (flag == "--safe-settings")
+      safe_settings = v;
+    else if (flag == "--safe-below")
+      safe_below = std::atof(v);
+    else if (flag == "--max-step")
+      max_step = std::atof(v);
+    else if (flag == "--policies")
+      policies = Split(v);
+    else if (flag == "--dataset")
+      dataset = v;
     else {
       std::fprintf(stderr, "unknown flag %s\n", flag.c_str());
       return 2;
@@ -199,12 +213,11 @@ int main(int argc, char** argv) {
       "settings %s (safe below %g), max step %g, %d synthetic rats x %d trials, %d trials per "
       "twin\n",
       epsilon, refit ? 1 : 0, quantile.c_str(), confidence.beta_scale,
-      confidence.student_dof_offset, confidence.monotone ? 1 : 0, safe_settings.c_str(),
-      safe_below, max_step, rats,
-      rat_trials, twin_trials);
+      confidence.student_dof_offset, confidence.monotone ? 1 : 0, safe_settings.c_str(), safe_below,
+      max_step, rats, rat_trials, twin_trials);
   std::printf("%-9s %-12s %6s %7s %18s %7s %7s %7s %5s %6s %4s %6s %6s\n", "family", "policy",
-              "props", "unsafe", "95% CI (trials)", "tr>=1u", "gain", "e_M", "stop", "decl",
-              "subj", "ok95", "<=eps");
+              "props", "unsafe", "95% CI (trials)", "tr>=1u", "gain", "e_M", "stop", "decl", "subj",
+              "ok95", "<=eps");
   for (const std::string& name : policies) {
     const std::unique_ptr<policy::Policy> policy = policy::MakeBaselinePolicy(name);
     if (policy == nullptr) {

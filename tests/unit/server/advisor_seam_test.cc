@@ -64,8 +64,8 @@ class ToyAdvisor final : public Advisor {
   std::string DefaultPolicy() const override { return "walk"; }
   PolicyCheck CheckPolicy(const std::string& name, double) const override {
     PolicyCheck c;
-    c.status = name == "walk" || name == "stay" ? PolicyCheck::Status::kOk
-                                                : PolicyCheck::Status::kUnknown;
+    c.status =
+        name == "walk" || name == "stay" ? PolicyCheck::Status::kOk : PolicyCheck::Status::kUnknown;
     return c;
   }
   Advice Suggest(const SessionSnapshot& s) const override {
@@ -119,10 +119,9 @@ class AdvisorSeamTest : public ::testing::Test {
     return r.status == 201 ? Body(r).at("id").get<std::string>() : std::string();
   }
   void Tell(const std::string& s, int x) {
-    const ApiResponse r =
-        Call("POST", "/v1/sessions/" + s + "/observations",
-             R"({"setting": {"x": )" + std::to_string(x) +
-                 R"(}, "outcome": {"y": 0.5}, "status": "completed"})");
+    const ApiResponse r = Call("POST", "/v1/sessions/" + s + "/observations",
+                               R"({"setting": {"x": )" + std::to_string(x) +
+                                   R"(}, "outcome": {"y": 0.5}, "status": "completed"})");
     ASSERT_EQ(r.status, 201) << r.body;
   }
 
@@ -158,7 +157,8 @@ TEST_F(AdvisorSeamTest, ASecondModelTypeIsServedThroughTheSameApi) {
   const ApiResponse consume =
       Call("POST", "/v1/sessions/" + s + "/observations",
            R"({"setting": {"x": 2}, "outcome": {"y": 0.1}, "status": "completed",)"
-           R"( "suggestion_id": ")" + g.at("id").get<std::string>() + "\"}");
+           R"( "suggestion_id": ")" +
+               g.at("id").get<std::string>() + "\"}");
   ASSERT_EQ(consume.status, 201) << consume.body;
   Tell(s, 3);
   // Fail closed: no safe setting is a 409 with the reason.
@@ -198,10 +198,9 @@ TEST_F(AdvisorSeamTest, AModelTypeWithoutAnAdvisorAnswers503NamingIt) {
         << r.body;
   }
   // The replay route reads ADMETS datasets: validated first, then the same 503.
-  const ApiResponse replay =
-      Call("POST", "/v1/replays",
-           R"({"subject": "r1", "policy": "bao",)"
-           R"( "rows": [{"subject": "r1", "amplitude": 0.5, "ds": 0.1}]})");
+  const ApiResponse replay = Call("POST", "/v1/replays",
+                                  R"({"subject": "r1", "policy": "bao",)"
+                                  R"( "rows": [{"subject": "r1", "amplitude": 0.5, "ds": 0.1}]})");
   EXPECT_EQ(replay.status, 503) << replay.body;
   EXPECT_EQ(Body(replay).at("error").at("code"), "models_unavailable");
 }
@@ -221,8 +220,7 @@ TEST(AdvisorRegistryTest, LoadGivesEachTypeItsAdvisorAndSaysWhatIsMissing) {
   EXPECT_EQ(notes[0].message, "ADMETS models not loaded: suggestions need them");
   ASSERT_NE(r.Find("admets"), nullptr);
   EXPECT_EQ(r.Find("admets")->CheckPolicy("bao", 1.0).status, PolicyCheck::Status::kOk);
-  EXPECT_EQ(r.Find("admets")->CheckPolicy("meta", 1.0).status,
-            PolicyCheck::Status::kUnavailable);
+  EXPECT_EQ(r.Find("admets")->CheckPolicy("meta", 1.0).status, PolicyCheck::Status::kUnavailable);
   EXPECT_EQ(r.Find("admets")->CheckPolicy("nope", 1.0).status, PolicyCheck::Status::kUnknown);
   // A type that does not override LoadAdvisor has none.
   EXPECT_EQ(notes[1].model_type, "toy");

@@ -19,10 +19,11 @@ using nlohmann::json;
 
 // The trim state of the default reference (80 KEAS, 800 ft), near enough for validation.
 json TrimState() {
-  return {{"tas_fps", 136.7},  {"alpha_deg", 4.75},   {"beta_deg", 0.0},    {"p_deg_s", 0.0},
-          {"q_deg_s", 0.0},    {"r_deg_s", 0.0},      {"phi_deg", 0.0},     {"theta_deg", 4.75},
-          {"psi_deg", 0.0},    {"altitude_ft", 800.0}, {"elevator_deg", 1.0}, {"aileron_deg", -0.59},
-          {"rudder_deg", 0.0}, {"throttle_pct", 32.7}};
+  return {{"tas_fps", 136.7},     {"alpha_deg", 4.75},   {"beta_deg", 0.0},
+          {"p_deg_s", 0.0},       {"q_deg_s", 0.0},      {"r_deg_s", 0.0},
+          {"phi_deg", 0.0},       {"theta_deg", 4.75},   {"psi_deg", 0.0},
+          {"altitude_ft", 800.0}, {"elevator_deg", 1.0}, {"aileron_deg", -0.59},
+          {"rudder_deg", 0.0},    {"throttle_pct", 32.7}};
 }
 
 class AircraftApiTest : public ::testing::Test {
@@ -108,16 +109,25 @@ TEST_F(AircraftApiTest, TheSessionCarriesTheSphereAndControlBoxItIsJudgedBy) {
   EXPECT_EQ(centre.at("beta_deg"), 0.0);
   EXPECT_NEAR(centre.at("altitude_ft").get<double>(), 800.0, 1e-6);
   EXPECT_NEAR(centre.at("tas_fps").get<double>(), 136.7, 1.0) << "80 KEAS at 800 ft";
-  EXPECT_NEAR(radius.at("tas_fps").get<double>(), 2 * 0.2 * centre.at("tas_fps").get<double>(), 1e-9);
+  EXPECT_NEAR(radius.at("tas_fps").get<double>(), 2 * 0.2 * centre.at("tas_fps").get<double>(),
+              1e-9);
   EXPECT_GT(centre.at("alpha_deg").get<double>(), 0.0);
   EXPECT_EQ(d.at("sphere").at("alpha_max_deg"), 10.0);
   EXPECT_EQ(d.at("sphere").at("norm"), "l1");
   EXPECT_EQ(d.at("hold_seconds"), 0.2);
   for (const char* k : {"elevator_deg", "aileron_deg", "rudder_deg", "throttle_pct"}) {
-    const double lo = d.at("control_box").at("lower").at(k), hi = d.at("control_box").at("upper").at(k);
+    const double lo = d.at("control_box").at("lower").at(k),
+                 hi = d.at("control_box").at("upper").at(k);
     const double trim = d.at("trim_controls").at(k);
     EXPECT_NEAR(hi - trim, trim - lo, 1e-9) << k;
-    EXPECT_NEAR(hi - lo, 2 * Body(Call("GET", "/v1/sessions/" + s)).at("space").at("control_half_range").at(k).get<double>(), 1e-9) << k;
+    EXPECT_NEAR(hi - lo,
+                2 * Body(Call("GET", "/v1/sessions/" + s))
+                        .at("space")
+                        .at("control_half_range")
+                        .at(k)
+                        .get<double>(),
+                1e-9)
+        << k;
   }
   // The box is the one tells are validated against: its corner is accepted, beyond it refused.
   const json upper = d.at("control_box").at("upper");
@@ -131,7 +141,9 @@ TEST_F(AircraftApiTest, TheSessionCarriesTheSphereAndControlBoxItIsJudgedBy) {
   EXPECT_EQ(Error(beyond).at("field"), "setting.steps[1].rudder_deg");
   // New limits: the radii follow.
   ASSERT_EQ(Call("PATCH", "/v1/sessions/" + s, R"({"safety": {"l1_scale": 3}})").status, 200);
-  EXPECT_EQ(Body(Call("GET", "/v1/sessions/" + s)).at("derived").at("sphere").at("radius").at("phi_deg"), 60.0);
+  EXPECT_EQ(
+      Body(Call("GET", "/v1/sessions/" + s)).at("derived").at("sphere").at("radius").at("phi_deg"),
+      60.0);
 }
 
 TEST_F(AircraftApiTest, BadConfigurationsNameTheirField) {
@@ -170,16 +182,15 @@ TEST_F(AircraftApiTest, AsksAndTellsNameTheFieldAtFaultAndWriteNothing) {
   extra["gamma_deg"] = 1.0;
   json text = state;
   text["phi_deg"] = "level";
-  const json step = {{"elevator_deg", 1.0}, {"aileron_deg", -0.59}, {"rudder_deg", 0.0},
-                     {"throttle_pct", 32.7}};
+  const json step = {
+      {"elevator_deg", 1.0}, {"aileron_deg", -0.59}, {"rudder_deg", 0.0}, {"throttle_pct", 32.7}};
   json unknown_control = step;
   unknown_control["flaps_deg"] = 5.0;
   json out_of_range = step;
   out_of_range["rudder_deg"] = 31.0;  // trim ~0 + half range 30
   auto tell_body = [&](const json& steps, const json& states) {
-    return json{{"setting", {{"steps", steps}}},
-                {"outcome", {{"states", states}}},
-                {"status", "completed"}}
+    return json{
+        {"setting", {{"steps", steps}}}, {"outcome", {{"states", states}}}, {"status", "completed"}}
         .dump();
   };
   const Case cases[] = {
@@ -215,8 +226,8 @@ TEST_F(AircraftApiTest, AsksAndTellsNameTheFieldAtFaultAndWriteNothing) {
 
 TEST_F(AircraftApiTest, MetaIsRefusedClearlyWithoutANetwork) {
   const std::string s = Create(R"(, "policy": "meta")");
-  const ApiResponse r = Call("POST", "/v1/sessions/" + s + "/suggestions",
-                             json{{"state", TrimState()}}.dump());
+  const ApiResponse r =
+      Call("POST", "/v1/sessions/" + s + "/suggestions", json{{"state", TrimState()}}.dump());
   EXPECT_EQ(r.status, 503) << r.body;
   EXPECT_EQ(Error(r).at("code"), "policy_unavailable");
   EXPECT_NE(Error(r).at("message").get<std::string>().find("acquisition network"),
@@ -234,9 +245,9 @@ TEST_F(AircraftApiTest, AnAdmetsAskRefusesAStateAsBefore) {
   const ApiResponse c =
       Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "rat"})");
   ASSERT_EQ(c.status, 201);
-  const ApiResponse r = Call("POST",
-                             "/v1/sessions/" + Body(c).at("id").get<std::string>() + "/suggestions",
-                             R"({"state": {"x": 1}})");
+  const ApiResponse r =
+      Call("POST", "/v1/sessions/" + Body(c).at("id").get<std::string>() + "/suggestions",
+           R"({"state": {"x": 1}})");
   EXPECT_EQ(r.status, 400) << r.body;
   EXPECT_EQ(Error(r).at("code"), "unknown_field");
   EXPECT_EQ(Error(r).at("message"), "unknown field 'state'");

@@ -33,15 +33,17 @@ class ApiTest : public ::testing::Test {
     bob_ = cli::IssueToken(*db_, "bob", &why).value();
   }
 
-  ApiResponse Call(const std::string& method, const std::string& target, const std::string& body = "",
-                   const std::string& token = "", std::map<std::string, std::string> headers = {}) {
+  ApiResponse Call(const std::string& method, const std::string& target,
+                   const std::string& body = "", const std::string& token = "",
+                   std::map<std::string, std::string> headers = {}) {
     ApiRequest r;
     r.method = method;
     r.target = target;
     r.body = body;
     r.request_id = "req-test";
     r.headers = std::move(headers);
-    if (!body.empty() && !r.headers.count("content-type")) r.headers["content-type"] = "application/json";
+    if (!body.empty() && !r.headers.count("content-type"))
+      r.headers["content-type"] = "application/json";
     r.headers["authorization"] = "Bearer " + (token.empty() ? alice_ : token);
     return api_->Handle(r);
   }
@@ -98,7 +100,8 @@ TEST_F(ApiTest, EveryModelTypeListsItsPoliciesAndDefault) {
   for (const json& t : items) {
     const ModelType* type = registry_.Find(t.at("name").get<std::string>());
     ASSERT_NE(type, nullptr);
-    EXPECT_EQ(t.at("policies").get<std::vector<std::string>>(), type->PolicyNames()) << t.at("name");
+    EXPECT_EQ(t.at("policies").get<std::vector<std::string>>(), type->PolicyNames())
+        << t.at("name");
     EXPECT_EQ(t.at("default_policy"), type->DefaultPolicy()) << t.at("name");
   }
   const json admets = *std::find_if(items.begin(), items.end(),
@@ -136,8 +139,8 @@ TEST_F(ApiTest, GetOrCreateByName) {
   ApiResponse again = Call("POST", "/v1/sessions", body);
   EXPECT_EQ(again.status, 200);
   EXPECT_EQ(Body(again).at("id"), Body(first).at("id"));
-  ApiResponse different =
-      Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "rat2", "name": "r1-a"})");
+  ApiResponse different = Call("POST", "/v1/sessions",
+                               R"({"model_type": "admets", "subject_id": "rat2", "name": "r1-a"})");
   EXPECT_EQ(different.status, 409);
   EXPECT_EQ(Code(different), "name_conflict");
   ApiResponse other_principal = Call("POST", "/v1/sessions", body, bob_);
@@ -224,7 +227,7 @@ TEST_F(ApiTest, ListFiltersBySubjectAndPaginates) {
 TEST_F(ApiTest, PageTokensThisServerNeverIssuedAreRefused) {
   CreateSession();
   for (const char* hex : {"733a39323233333732303336383534373735383039",  // s:9223372036854775809
-                          "733a3031"}) {                                  // s:01
+                          "733a3031"}) {                                 // s:01
     ApiResponse r = Call("GET", std::string("/v1/sessions?page_token=") + hex);
     EXPECT_EQ(r.status, 400) << hex << " " << r.body;
     if (r.status == 400) {
@@ -250,11 +253,11 @@ TEST_F(ApiTest, AuthenticationAndOwnership) {
   forged.back() = forged.back() == '0' ? '1' : '0';
   EXPECT_EQ(Call("GET", "/v1/sessions/" + id, "", forged).status, 401);
   EXPECT_EQ(Call("GET", "/v1/sessions/" + id, "", bob_).status, 404);
-  EXPECT_EQ(Call("POST", "/v1/sessions/" + id + "/observations",
-                 R"({"setting": {"amplitude": 1}, "outcome": {"ds": 0.1}, "status": "completed"})",
-                 bob_)
-                .status,
-            404);
+  EXPECT_EQ(
+      Call("POST", "/v1/sessions/" + id + "/observations",
+           R"({"setting": {"amplitude": 1}, "outcome": {"ds": 0.1}, "status": "completed"})", bob_)
+          .status,
+      404);
   EXPECT_EQ(Count("observations"), 0);
   r.target = "/healthz";
   r.headers.clear();
@@ -263,19 +266,22 @@ TEST_F(ApiTest, AuthenticationAndOwnership) {
 
 TEST_F(ApiTest, ObservationsAreIdempotentByKey) {
   const std::string id = CreateSession();
-  const std::string obs = R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "completed"})";
+  const std::string obs =
+      R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "completed"})";
   const std::string target = "/v1/sessions/" + id + "/observations";
   ApiResponse first = Call("POST", target, obs, "", {{"idempotency-key", "k-1"}});
   ASSERT_EQ(first.status, 201) << first.body;
   ApiResponse repeat = Call("POST", target, obs, "", {{"idempotency-key", "k-1"}});
   EXPECT_EQ(repeat.status, 200);
   EXPECT_EQ(Body(repeat), Body(first));
-  ApiResponse conflict = Call("POST", target,
-                              R"({"setting": {"amplitude": 0.6}, "outcome": {"ds": 0.3}, "status": "completed"})",
-                              "", {{"idempotency-key", "k-1"}});
+  ApiResponse conflict =
+      Call("POST", target,
+           R"({"setting": {"amplitude": 0.6}, "outcome": {"ds": 0.3}, "status": "completed"})", "",
+           {{"idempotency-key", "k-1"}});
   EXPECT_EQ(conflict.status, 409);
   EXPECT_EQ(Code(conflict), "idempotency_conflict");
-  EXPECT_EQ(Call("POST", target, obs, "", {{"idempotency-key", std::string(200, 'k')}}).status, 400);
+  EXPECT_EQ(Call("POST", target, obs, "", {{"idempotency-key", std::string(200, 'k')}}).status,
+            400);
   ApiResponse second = Call("POST", target, obs);
   EXPECT_EQ(second.status, 201);
   EXPECT_EQ(Body(second).at("seq"), 2);
@@ -293,11 +299,13 @@ TEST_F(ApiTest, ObservationValidation) {
   };
   const std::vector<Case> cases = {
       {R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}})", 400, "status"},
-      {R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "done"})", 422, "status"},
+      {R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "done"})", 422,
+       "status"},
       {R"({"outcome": {"ds": 0.3}, "status": "completed"})", 400, "setting"},
       {R"({"setting": {"amplitude": 0.5}, "status": "completed"})", 400, "outcome"},
       {R"({"setting": {"amplitude": 0.5}, "status": "adverse"})", 400, "outcome"},
-      {R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "failed"})", 422, "outcome"},
+      {R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "failed"})", 422,
+       "outcome"},
       {R"({"setting": {"amplitude": 3.5}, "outcome": {"ds": 0.3}, "status": "completed"})", 422,
        "setting.amplitude"},
       {R"({"setting": {"amplitude": "1"}, "outcome": {"ds": 0.3}, "status": "completed"})", 400,
@@ -308,8 +316,8 @@ TEST_F(ApiTest, ObservationValidation) {
        "outcome.ds"},
       {R"({"setting": {"amplitude": 1}, "outcome": {"ds": 0.1}, "status": "completed", "suggestion_id": "sug_x"})",
        422, "suggestion_id"},
-      {R"({"setting": {"amplitude": 1}, "outcome": {"ds": 0.1}, "status": "completed", "note": 1})", 400,
-       "note"},
+      {R"({"setting": {"amplitude": 1}, "outcome": {"ds": 0.1}, "status": "completed", "note": 1})",
+       400, "note"},
   };
   for (const Case& c : cases) {
     ApiResponse r = Call("POST", target, c.body);
@@ -317,10 +325,14 @@ TEST_F(ApiTest, ObservationValidation) {
     EXPECT_EQ(Field(r), c.field) << c.body;
   }
   EXPECT_EQ(Count("observations"), 0);
-  EXPECT_EQ(Call("POST", target, R"({"setting": {"amplitude": 1}, "status": "aborted"})").status, 201);
-  EXPECT_EQ(Call("POST", target, R"({"setting": {"amplitude": 1}, "outcome": null, "status": "failed"})").status,
+  EXPECT_EQ(Call("POST", target, R"({"setting": {"amplitude": 1}, "status": "aborted"})").status,
             201);
-  EXPECT_EQ(Call("POST", target, R"({"setting": {"amplitude": 2.9}, "outcome": {"ds": -0.4}, "status": "adverse"})")
+  EXPECT_EQ(
+      Call("POST", target, R"({"setting": {"amplitude": 1}, "outcome": null, "status": "failed"})")
+          .status,
+      201);
+  EXPECT_EQ(Call("POST", target,
+                 R"({"setting": {"amplitude": 2.9}, "outcome": {"ds": -0.4}, "status": "adverse"})")
                 .status,
             201);
 }
@@ -338,7 +350,8 @@ TEST_F(ApiTest, ObservationListPaginatesInOrder) {
   std::vector<int> seqs;
   std::string token;
   do {
-    ApiResponse r = Call("GET", target + "?page_size=3" + (token.empty() ? "" : "&page_token=" + token));
+    ApiResponse r =
+        Call("GET", target + "?page_size=3" + (token.empty() ? "" : "&page_token=" + token));
     ASSERT_EQ(r.status, 200);
     const json page = Body(r);
     for (const json& o : page.at("items")) seqs.push_back(o.at("seq"));
@@ -349,13 +362,15 @@ TEST_F(ApiTest, ObservationListPaginatesInOrder) {
   // A session page token is not an observation page token.
   for (int i = 0; i < 3; ++i) CreateSession();
   const json sessions = Body(Call("GET", "/v1/sessions?page_size=1"));
-  EXPECT_EQ(Call("GET", target + "?page_token=" + sessions.at("next_page_token").get<std::string>()).status,
+  EXPECT_EQ(Call("GET", target + "?page_token=" + sessions.at("next_page_token").get<std::string>())
+                .status,
             400);
 }
 
 TEST_F(ApiTest, PatchChangesLimitsWithAnAuditEntryAndArchiveFreezesTheSession) {
   const std::string id = CreateSession();
-  ApiResponse p = Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"epsilon": 0.2, "max_step": 0.5}})");
+  ApiResponse p =
+      Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"epsilon": 0.2, "max_step": 0.5}})");
   ASSERT_EQ(p.status, 200) << p.body;
   EXPECT_EQ(Body(p).at("safety").at("epsilon"), 0.2);
   EXPECT_EQ(Body(p).at("safety").at("max_step"), 0.5);
@@ -372,10 +387,13 @@ TEST_F(ApiTest, PatchChangesLimitsWithAnAuditEntryAndArchiveFreezesTheSession) {
   ApiResponse a = Call("POST", "/v1/sessions/" + id + "/archive");
   ASSERT_EQ(a.status, 200) << a.body;
   EXPECT_EQ(Body(a).at("state"), "archived");
-  EXPECT_EQ(Call("POST", "/v1/sessions/" + id + "/archive").status, 200) << "archiving is idempotent";
-  EXPECT_EQ(Code(Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"epsilon": 0.1}})")), "session_archived");
-  ApiResponse obs = Call("POST", "/v1/sessions/" + id + "/observations",
-                         R"({"setting": {"amplitude": 1}, "outcome": {"ds": 0.1}, "status": "completed"})");
+  EXPECT_EQ(Call("POST", "/v1/sessions/" + id + "/archive").status, 200)
+      << "archiving is idempotent";
+  EXPECT_EQ(Code(Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"epsilon": 0.1}})")),
+            "session_archived");
+  ApiResponse obs =
+      Call("POST", "/v1/sessions/" + id + "/observations",
+           R"({"setting": {"amplitude": 1}, "outcome": {"ds": 0.1}, "status": "completed"})");
   EXPECT_EQ(obs.status, 409);
   EXPECT_EQ(Code(obs), "session_archived");
 }
@@ -387,7 +405,8 @@ TEST_F(ApiTest, DeclaredSafeSettingsAreSetAtCreationAndPatchedWithAnAuditEntry) 
   ASSERT_EQ(r.status, 201) << r.body;
   EXPECT_EQ(Body(r).at("safety").at("safe_settings"), json::parse("[0.0, 0.5, 1.0]"));
   EXPECT_EQ(Body(r).at("safety").at("safe_below"), json(nullptr));
-  const std::string id = CreateSession(R"(, "safety": {"safe_settings": [1, 0.5], "safe_below": 0.25})");
+  const std::string id =
+      CreateSession(R"(, "safety": {"safe_settings": [1, 0.5], "safe_below": 0.25})");
   const json created = Body(Call("GET", "/v1/sessions/" + id));
   EXPECT_EQ(created.at("safety").at("safe_settings"), json::parse("[0.5, 1.0]"));
   EXPECT_EQ(created.at("safety").at("safe_below"), 0.25);
@@ -400,8 +419,8 @@ TEST_F(ApiTest, DeclaredSafeSettingsAreSetAtCreationAndPatchedWithAnAuditEntry) 
   EXPECT_EQ(Body(p).at("safety").at("epsilon"), 0.05) << "other members are kept";
   {
     store::Database::Lease c = db_->Acquire();
-    store::Statement st = c->Prepare(
-        "SELECT detail FROM audit_log WHERE action = 'session.patch' AND resource = ?1");
+    store::Statement st =
+        c->Prepare("SELECT detail FROM audit_log WHERE action = 'session.patch' AND resource = ?1");
     st.Bind(1, id);
     ASSERT_TRUE(st.Step());
     const json detail = json::parse(st.Text(0));
@@ -412,7 +431,8 @@ TEST_F(ApiTest, DeclaredSafeSettingsAreSetAtCreationAndPatchedWithAnAuditEntry) 
   }
 
   const std::int64_t audits = Count("audit_log");
-  ApiResponse bad = Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"safe_settings": [0.5, 0.61]}})");
+  ApiResponse bad =
+      Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"safe_settings": [0.5, 0.61]}})");
   EXPECT_EQ(bad.status, 422) << bad.body;
   EXPECT_EQ(Field(bad), "safety.safe_settings[1]");
   EXPECT_NE(Body(bad).at("error").at("message").get<std::string>().find("must be a grid point"),
@@ -462,8 +482,8 @@ TEST_F(ApiTest, TransportLevelErrors) {
   bool has_allow = false;
   for (const auto& [k, v] : m.headers) has_allow |= k == "Allow" && v == "GET, POST";
   EXPECT_TRUE(has_allow);
-  ApiResponse media = Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "r"})", "",
-                           {{"content-type", "text/plain"}});
+  ApiResponse media = Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "r"})",
+                           "", {{"content-type", "text/plain"}});
   EXPECT_EQ(media.status, 415);
   EXPECT_EQ(Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "r"})", "",
                  {{"content-type", "Application/JSON; charset=utf-8"}})
@@ -493,32 +513,34 @@ TEST_F(ApiTest, NonUtf8BytesAnywhereAreA400NeverACrash) {
     if (!body.empty()) r.headers["content-type"] = "application/json";
     return api_->Handle(r);
   };
-  for (const std::string& target : {std::string("/\xff"), std::string("/v1/sessions/\xff"),
-                                   std::string("/v1/sessions?\xff=1"), std::string("/healthz\xc3")}) {
+  for (const std::string& target :
+       {std::string("/\xff"), std::string("/v1/sessions/\xff"), std::string("/v1/sessions?\xff=1"),
+        std::string("/healthz\xc3")}) {
     const ApiResponse r = anonymous("GET", target);
     EXPECT_EQ(r.status, 400) << r.body;
     EXPECT_EQ(Code(r), "invalid_encoding");
   }
-  for (const std::string& target : {std::string("/v1/sessions?%FF=1"),
-                                   std::string("/v1/sessions?subject=%C3"),
-                                   std::string("/v1/nothing?x=%ED%A0%80")}) {
+  for (const std::string& target :
+       {std::string("/v1/sessions?%FF=1"), std::string("/v1/sessions?subject=%C3"),
+        std::string("/v1/nothing?x=%ED%A0%80")}) {
     const ApiResponse r = Call("GET", target);
     EXPECT_EQ(r.status, 400) << target;
     EXPECT_EQ(Code(r), "invalid_encoding") << target;
   }
   // Bodies and keys with 0xFF: a 400 that serializes, for anonymous and authenticated callers.
   const std::int64_t sessions = Count("sessions");
-  for (const std::string& body : {std::string("{\"model_type\": \"admets\", \"subject_id\": \"\xff\"}"),
-                                 std::string("{\"\xff\": 1}")}) {
+  for (const std::string& body :
+       {std::string("{\"model_type\": \"admets\", \"subject_id\": \"\xff\"}"),
+        std::string("{\"\xff\": 1}")}) {
     const ApiResponse r = Call("POST", "/v1/sessions", body);
     EXPECT_EQ(r.status, 400);
     EXPECT_EQ(Code(r), "invalid_json");
     EXPECT_EQ(anonymous("POST", "/v1/sessions", body).status, 401);
   }
   // A replay's subject in a CSV body.
-  const ApiResponse csv = Call("POST", "/v1/replays?subject=r&policy=bao",
-                               "subject,amplitude,ds\n\xff,1,0.1\n", "",
-                               {{"content-type", "text/csv"}});
+  const ApiResponse csv =
+      Call("POST", "/v1/replays?subject=r&policy=bao", "subject,amplitude,ds\n\xff,1,0.1\n", "",
+           {{"content-type", "text/csv"}});
   EXPECT_EQ(csv.status, 400);
   EXPECT_EQ(Code(csv), "invalid_encoding");
   EXPECT_EQ(Count("sessions"), sessions);
@@ -527,8 +549,9 @@ TEST_F(ApiTest, NonUtf8BytesAnywhereAreA400NeverACrash) {
 TEST_F(ApiTest, DeepAndDuplicateJsonIsRefusedOnEveryJsonRoute) {
   const std::string id = CreateSession();
   const std::string deep = "{\"a\":" + std::string(50'000, '[') + std::string(50'000, ']') + "}";
-  for (const std::string& target : {std::string("/v1/sessions"), "/v1/sessions/" + id + "/observations",
-                                   "/v1/sessions/" + id + "/suggestions", std::string("/v1/replays")}) {
+  for (const std::string& target :
+       {std::string("/v1/sessions"), "/v1/sessions/" + id + "/observations",
+        "/v1/sessions/" + id + "/suggestions", std::string("/v1/replays")}) {
     const ApiResponse r = Call("POST", target, deep);
     EXPECT_EQ(r.status, 400) << target;
     EXPECT_EQ(Code(r), "json_too_deep") << target;
@@ -547,8 +570,10 @@ TEST_F(ApiTest, SubjectIdsFollowTheContractsUnicodeRules) {
                 json{{"model_type", "admets"}, {"subject_id", subject}}.dump());
   };
   EXPECT_EQ(create("Ratte M\xc3\xbcller").status, 201);
-  for (const std::string& bad : {std::string("rat\xc2\x85"), std::string("rat\xe2\x80\xae" "70"),
-                                std::string("\xe2\x80\x8b"), std::string(" ")}) {
+  for (const std::string& bad : {std::string("rat\xc2\x85"),
+                                 std::string("rat\xe2\x80\xae"
+                                             "70"),
+                                 std::string("\xe2\x80\x8b"), std::string(" ")}) {
     const ApiResponse r = create(bad);
     EXPECT_EQ(r.status, 422) << r.body;
     EXPECT_EQ(Field(r), "subject_id");
@@ -561,10 +586,13 @@ TEST_F(ApiTest, SubjectIdsFollowTheContractsUnicodeRules) {
 
 TEST_F(ApiTest, NestedFieldErrorsCarryTheSameCodesAsTopLevelOnes) {
   const std::string base = R"({"model_type": "admets", "subject_id": "r", )";
-  EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("safety": {"eps": 0.1}})")), "unknown_field");
-  EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("safety": {"epsilon": "x"}})")), "invalid_type");
+  EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("safety": {"eps": 0.1}})")),
+            "unknown_field");
+  EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("safety": {"epsilon": "x"}})")),
+            "invalid_type");
   EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("space": 3})")), "invalid_type");
-  EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("safety": {"epsilon": 0.9}})")), "invalid_value");
+  EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("safety": {"epsilon": 0.9}})")),
+            "invalid_value");
   const std::string id = CreateSession();
   EXPECT_EQ(Code(Call("POST", "/v1/sessions/" + id + "/observations",
                       R"({"setting": {}, "outcome": {"ds": 0.1}, "status": "completed"})")),
@@ -606,8 +634,10 @@ TEST_F(ApiTest, MetricsCountRequestsByRouteAndReportOpenSessions) {
   ApiResponse m = api_->Handle(r);
   ASSERT_EQ(m.status, 200);
   EXPECT_NE(m.content_type.find("text/plain"), std::string::npos);
-  EXPECT_NE(m.body.find("safetune_http_requests_total{method=\"POST\",route=\"/v1/sessions\",status=\"201\"} 2"),
-            std::string::npos)
+  EXPECT_NE(
+      m.body.find(
+          "safetune_http_requests_total{method=\"POST\",route=\"/v1/sessions\",status=\"201\"} 2"),
+      std::string::npos)
       << m.body;
   EXPECT_NE(m.body.find("safetune_open_sessions 2"), std::string::npos);
   EXPECT_NE(m.body.find("safetune_ready 1\n"), std::string::npos) << m.body;
@@ -696,11 +726,13 @@ TEST_F(ApiTest, AReadOnlyDatabaseAnswers503StorageUnavailable) {
     store::Database::Lease c = db_->Acquire();
     c->Exec("PRAGMA query_only = ON");  // every write now fails with SQLITE_READONLY
   }
-  ApiResponse r = Call("POST", "/v1/sessions/" + id + "/observations",
-                       R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "completed"})");
+  ApiResponse r =
+      Call("POST", "/v1/sessions/" + id + "/observations",
+           R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "completed"})");
   EXPECT_EQ(r.status, 503) << r.body;
   EXPECT_EQ(Code(r), "storage_unavailable");
-  EXPECT_NE(Body(r).at("error").at("message").get<std::string>().find("read-only"), std::string::npos);
+  EXPECT_NE(Body(r).at("error").at("message").get<std::string>().find("read-only"),
+            std::string::npos);
   EXPECT_EQ(HeaderOf(r, "Retry-After"), "5");
   EXPECT_EQ(Call("GET", "/v1/sessions/" + id).status, 200) << "reads still work";
   {
@@ -716,7 +748,8 @@ class ApiStorageFaultTest : public ::testing::Test {
   void SetUp() override {
     SetQuietLogging(true);
     dir_ = std::filesystem::path(::testing::TempDir()) /
-           ("api_storage_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+           ("api_storage_" +
+            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     std::filesystem::remove_all(dir_);
     std::filesystem::create_directories(dir_);
     path_ = (dir_ / "t.db").string();
@@ -744,7 +777,8 @@ class ApiStorageFaultTest : public ::testing::Test {
     api_.reset();
     db_.reset();
   }
-  ApiResponse Call(const std::string& method, const std::string& target, const std::string& body = "") {
+  ApiResponse Call(const std::string& method, const std::string& target,
+                   const std::string& body = "") {
     ApiRequest r;
     r.method = method;
     r.target = target;
@@ -755,11 +789,13 @@ class ApiStorageFaultTest : public ::testing::Test {
     return api_->Handle(r);
   }
   ApiResponse Observe(const std::string& session) {
-    return Call("POST", "/v1/sessions/" + session + "/observations",
-                R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "completed"})");
+    return Call(
+        "POST", "/v1/sessions/" + session + "/observations",
+        R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "completed"})");
   }
   std::string CreateSession() {
-    ApiResponse r = Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "rat1"})");
+    ApiResponse r =
+        Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "rat1"})");
     EXPECT_EQ(r.status, 201) << r.body;
     return json::parse(r.body).at("id");
   }
@@ -769,7 +805,9 @@ class ApiStorageFaultTest : public ::testing::Test {
     st.Step();
     return st.Int(0);
   }
-  static std::string Code(const ApiResponse& r) { return json::parse(r.body).at("error").at("code"); }
+  static std::string Code(const ApiResponse& r) {
+    return json::parse(r.body).at("error").at("code");
+  }
   static std::string Message(const ApiResponse& r) {
     return json::parse(r.body).at("error").at("message");
   }

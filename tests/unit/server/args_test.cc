@@ -5,9 +5,8 @@
 namespace safetune::cli {
 namespace {
 
-const std::vector<FlagSpec> kSpecs = {{"db", "PATH", "./x.db", "db"},
-                                      {"workers", "N", "2", "workers"},
-                                      {"json", "", "", "json"}};
+const std::vector<FlagSpec> kSpecs = {
+    {"db", "PATH", "./x.db", "db"}, {"workers", "N", "2", "workers"}, {"json", "", "", "json"}};
 
 TEST(Args, ParsesValuesDefaultsAndBooleans) {
   std::string why;

@@ -69,7 +69,8 @@ class AuthTest : public ::testing::Test {
     return api_->Handle(r);
   }
   std::string CreateSession(const std::string& token) {
-    ApiResponse r = Call("POST", "/v1/sessions", token, R"({"model_type": "admets", "subject_id": "r1"})");
+    ApiResponse r =
+        Call("POST", "/v1/sessions", token, R"({"model_type": "admets", "subject_id": "r1"})");
     EXPECT_EQ(r.status, 201) << r.body;
     return r.status == 201 ? json::parse(r.body).at("id").get<std::string>() : "";
   }
@@ -117,7 +118,8 @@ TEST_F(AuthTest, ReadScopeMayOnlyGet) {
   EXPECT_EQ(Call("GET", "/v1/sessions/" + s, reader_).status, 200);
   EXPECT_EQ(Call("GET", "/v1/model-types", reader_).status, 200);
   const std::int64_t sessions = Scalar("SELECT count(*) FROM sessions");
-  ApiResponse post = Call("POST", "/v1/sessions", reader_, R"({"model_type": "admets", "subject_id": "r"})");
+  ApiResponse post =
+      Call("POST", "/v1/sessions", reader_, R"({"model_type": "admets", "subject_id": "r"})");
   ASSERT_EQ(post.status, 403) << post.body;
   EXPECT_EQ(Code(post), "insufficient_scope");
   EXPECT_NE(Message(post).find("'clinician'"), std::string::npos) << Message(post);
@@ -125,7 +127,8 @@ TEST_F(AuthTest, ReadScopeMayOnlyGet) {
   EXPECT_EQ(HeaderOf(post, "WWW-Authenticate"),
             R"(Bearer error="insufficient_scope", scope="clinician")");
   EXPECT_EQ(Call("POST", "/v1/sessions/" + s + "/observations", reader_, kObservation).status, 403);
-  EXPECT_EQ(Call("PATCH", "/v1/sessions/" + s, reader_, R"({"safety": {"epsilon": 0.1}})").status, 403);
+  EXPECT_EQ(Call("PATCH", "/v1/sessions/" + s, reader_, R"({"safety": {"epsilon": 0.1}})").status,
+            403);
   EXPECT_EQ(Call("POST", "/v1/sessions/" + s + "/archive", reader_).status, 403);
   ApiResponse replay = Call("POST", "/v1/replays?subject=r1&policy=bao", reader_, kReplayCsv,
                             "10.0.0.1", "text/csv");
@@ -139,9 +142,11 @@ TEST_F(AuthTest, ReadScopeMayOnlyGet) {
 TEST_F(AuthTest, ClinicianScopeWritesClinicalDataButMayNotReplay) {
   const std::string s = CreateSession(clinician_);
   EXPECT_EQ(Call("GET", "/v1/sessions/" + s, clinician_).status, 200);
-  EXPECT_EQ(Call("POST", "/v1/sessions/" + s + "/observations", clinician_, kObservation).status, 201);
-  EXPECT_EQ(Call("PATCH", "/v1/sessions/" + s, clinician_, R"({"safety": {"epsilon": 0.1}})").status,
-            200);
+  EXPECT_EQ(Call("POST", "/v1/sessions/" + s + "/observations", clinician_, kObservation).status,
+            201);
+  EXPECT_EQ(
+      Call("PATCH", "/v1/sessions/" + s, clinician_, R"({"safety": {"epsilon": 0.1}})").status,
+      200);
   ApiResponse replay = Call("POST", "/v1/replays?subject=r1&policy=bao", clinician_, kReplayCsv,
                             "10.0.0.1", "text/csv");
   ASSERT_EQ(replay.status, 403) << replay.body;
@@ -155,9 +160,9 @@ TEST_F(AuthTest, AdminScopeMayDoEverything) {
   EXPECT_EQ(Call("GET", "/v1/sessions/" + s, admin_).status, 200);
   EXPECT_EQ(Call("POST", "/v1/sessions/" + s + "/observations", admin_, kObservation).status, 201);
   // Past the scope check: this Api has no models, so the replay itself answers 503.
-  ApiResponse replay =
-      Call("POST", "/v1/replays", admin_,
-           R"({"subject": "r1", "policy": "bao", "rows": [{"subject": "r1", "amplitude": 0.5, "ds": 0.1}]})");
+  ApiResponse replay = Call(
+      "POST", "/v1/replays", admin_,
+      R"({"subject": "r1", "policy": "bao", "rows": [{"subject": "r1", "amplitude": 0.5, "ds": 0.1}]})");
   EXPECT_EQ(replay.status, 503) << replay.body;
   EXPECT_EQ(Code(replay), "models_unavailable");
 }
@@ -224,7 +229,8 @@ TEST_F(AuthTest, AWrongSecretLooksLikeAnUnknownToken) {
   std::string forged = reader_;
   forged.back() = forged.back() == '0' ? '1' : '0';
   const ApiResponse wrong = Call("GET", "/v1/sessions", forged);
-  const ApiResponse unknown = Call("GET", "/v1/sessions", "st_0000000000000000_" + std::string(64, 'a'));
+  const ApiResponse unknown =
+      Call("GET", "/v1/sessions", "st_0000000000000000_" + std::string(64, 'a'));
   EXPECT_EQ(wrong.status, 401);
   EXPECT_EQ(Message(wrong), Message(unknown));
 }
@@ -278,9 +284,10 @@ TEST_F(AuthTest, APrincipalOverItsRateGets429WithRetryAfter) {
   EXPECT_EQ(Code(r), "rate_limited");
   EXPECT_EQ(HeaderOf(r, "Retry-After"), "1");
   EXPECT_EQ(r.principal_id, PrincipalId("alice"));
-  EXPECT_EQ(Call("POST", "/v1/sessions", clinician_, R"({"model_type": "admets", "subject_id": "r"})")
-                .status,
-            429);
+  EXPECT_EQ(
+      Call("POST", "/v1/sessions", clinician_, R"({"model_type": "admets", "subject_id": "r"})")
+          .status,
+      429);
   EXPECT_EQ(Scalar("SELECT count(*) FROM sessions"), 0) << "a throttled POST writes nothing";
   // Another principal has its own bucket.
   const std::string bob = Issue("bob", Scope::kRead);
@@ -338,7 +345,8 @@ TEST(RateLimiterTest, OptionsAreValidated) {
   EXPECT_NE(why.find("burst"), std::string::npos);
 }
 
-// ---- failed authentication per address -----------------------------------------------------------
+// ---- failed authentication per address
+// -----------------------------------------------------------
 
 TEST_F(AuthTest, TwentyFailuresInAMinuteRefuseTheAddressBeforeAnyTokenCheck) {
   const std::string bad = "st_0000000000000000_" + std::string(64, 'a');
@@ -361,7 +369,8 @@ TEST_F(AuthTest, TwentyFailuresInAMinuteRefuseTheAddressBeforeAnyTokenCheck) {
 }
 
 TEST_F(AuthTest, EveryKindOfBadCredentialCountsButNoCredentialDoesNot) {
-  for (int i = 0; i < 50; ++i) ASSERT_EQ(Call("GET", "/v1/sessions", "", "", "192.0.2.9").status, 401);
+  for (int i = 0; i < 50; ++i)
+    ASSERT_EQ(Call("GET", "/v1/sessions", "", "", "192.0.2.9").status, 401);
   EXPECT_EQ(Call("GET", "/v1/sessions", reader_, "", "192.0.2.9").status, 200)
       << "a request without Authorization is not a guess";
   std::string forged = reader_;
@@ -449,11 +458,13 @@ TEST(AuthFailureLimiterTest, ZeroTurnsItOff) {
   EXPECT_EQ(limiter.tracked_addresses(), 0u);
 }
 
-// ---- the read audit -------------------------------------------------------------------------------
+// ---- the read audit
+// -------------------------------------------------------------------------------
 
 TEST_F(AuthTest, ReadsOfASessionsDataAreAuditedWithPrincipalAndRequestId) {
   const std::string s = CreateSession(clinician_);
-  ASSERT_EQ(Call("POST", "/v1/sessions/" + s + "/observations", clinician_, kObservation).status, 201);
+  ASSERT_EQ(Call("POST", "/v1/sessions/" + s + "/observations", clinician_, kObservation).status,
+            201);
   const std::string bob = Issue("bob", Scope::kRead);
   ASSERT_TRUE(api_->FlushAccessRecords());
   const std::int64_t before = Scalar("SELECT count(*) FROM audit_log");
@@ -503,9 +514,14 @@ TEST_F(AuthTest, ReadsOfASessionsDataAreAuditedWithPrincipalAndRequestId) {
 TEST_F(AuthTest, TheSessionsAuditTrailIsReadableWithReadScopeAndHoldsNoTokenSecrets) {
   const std::string s = CreateSession(clinician_);
   const std::string other = CreateSession(clinician_);
-  ASSERT_EQ(Call("PATCH", "/v1/sessions/" + s, clinician_, R"({"safety": {"epsilon": 0.1}})").status, 200);
-  ASSERT_EQ(Call("POST", "/v1/sessions/" + s + "/observations", clinician_, kObservation).status, 201);
-  ASSERT_EQ(Call("POST", "/v1/sessions/" + other + "/observations", clinician_, kObservation).status, 201);
+  ASSERT_EQ(
+      Call("PATCH", "/v1/sessions/" + s, clinician_, R"({"safety": {"epsilon": 0.1}})").status,
+      200);
+  ASSERT_EQ(Call("POST", "/v1/sessions/" + s + "/observations", clinician_, kObservation).status,
+            201);
+  ASSERT_EQ(
+      Call("POST", "/v1/sessions/" + other + "/observations", clinician_, kObservation).status,
+      201);
   ASSERT_EQ(Call("GET", "/v1/sessions/" + s, reader_).status, 200);
   ASSERT_TRUE(api_->FlushAccessRecords());
 
@@ -554,7 +570,8 @@ TEST_F(AuthTest, TheSessionsAuditTrailIsReadableWithReadScopeAndHoldsNoTokenSecr
   const json changes_items = Body(changes).at("items");
   std::vector<std::string> changed;
   for (const json& row : changes_items) changed.push_back(row.at("action"));
-  EXPECT_EQ(changed, (std::vector<std::string>{"session.create", "session.patch", "observation.create"}))
+  EXPECT_EQ(changed,
+            (std::vector<std::string>{"session.create", "session.patch", "observation.create"}))
       << changes.body;
   ApiResponse bad = Call("GET", target + "?changes_only=yes", reader_);
   EXPECT_EQ(bad.status, 400);
@@ -562,10 +579,11 @@ TEST_F(AuthTest, TheSessionsAuditTrailIsReadableWithReadScopeAndHoldsNoTokenSecr
 
   // Refusals: another principal, another list's token, an unknown parameter, no token.
   EXPECT_EQ(Call("GET", target, Issue("bob", Scope::kAdmin)).status, 404);
-  ApiResponse foreign = Call("GET", target + "?page_token=" +
-                                        Body(Call("GET", "/v1/sessions?page_size=1", reader_))
-                                            .at("next_page_token")
-                                            .get<std::string>(),
+  ApiResponse foreign = Call("GET",
+                             target + "?page_token=" +
+                                 Body(Call("GET", "/v1/sessions?page_size=1", reader_))
+                                     .at("next_page_token")
+                                     .get<std::string>(),
                              reader_);
   EXPECT_EQ(foreign.status, 400);
   EXPECT_EQ(Code(foreign), "invalid_page_token");
@@ -578,8 +596,8 @@ TEST_F(AuthTest, ReadsAreRefusedWhenTheirAuditCannotBeWritten) {
   // A file database (the writer and the handler each need a connection) whose write lock this
   // test holds, so the writer cannot commit. It takes one row (a batch of 1) and blocks; two
   // more fill the queue of 2, and the fourth read finds no room.
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
-                                    ("safetune-auth-" + std::to_string(::getpid()));
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("safetune-auth-" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   api_.reset();
   db_.reset();
@@ -624,9 +642,9 @@ TEST(AccessRecorderTest, ManyReadsFromManyThreadsAreAllWrittenInFewTransactions)
   for (int t = 0; t < 4; ++t) {
     threads.emplace_back([&recorder, t] {
       for (int i = 0; i < 500; ++i) {
-        ASSERT_TRUE(recorder.RecordAudit(
-            {std::nullopt, "session.read", "ses_" + std::to_string(t), std::to_string(i), std::nullopt},
-            NowUtc()));
+        ASSERT_TRUE(recorder.RecordAudit({std::nullopt, "session.read", "ses_" + std::to_string(t),
+                                          std::to_string(i), std::nullopt},
+                                         NowUtc()));
       }
     });
   }
@@ -647,14 +665,16 @@ TEST(AccessRecorderTest, ManyReadsFromManyThreadsAreAllWrittenInFewTransactions)
   EXPECT_EQ(order.Int(0), 0);
 }
 
-// ---- the token CLI's helpers ------------------------------------------------------------------------
+// ---- the token CLI's helpers
+// ------------------------------------------------------------------------
 
 TEST(TokenIssuerTest, LifetimesAreDaysHoursOrNever) {
   std::string why;
   EXPECT_EQ(cli::ParseLifetime("90d", &why).value(), std::chrono::hours(90 * 24));
   EXPECT_EQ(cli::ParseLifetime("12h", &why).value(), std::chrono::hours(12));
   EXPECT_EQ(cli::ParseLifetime("never", &why).value(), std::nullopt);
-  for (const char* bad : {"", "90", "d", "0d", "0h", "-1d", "1.5d", "3651d", "1m", "90D", "never!"}) {
+  for (const char* bad :
+       {"", "90", "d", "0d", "0h", "-1d", "1.5d", "3651d", "1m", "90D", "never!"}) {
     EXPECT_FALSE(cli::ParseLifetime(bad, &why)) << bad;
     EXPECT_FALSE(why.empty()) << bad;
   }
@@ -670,8 +690,8 @@ TEST(TokenIssuerTest, TheFirstTokenIsIssuedOnceAndOnlyWhenDelivered) {
     st.Step();
     return st.Int(0);
   };
-  cli::FirstTokenSummary failed = cli::IssueFirstTokenIfNone(
-      *db, "admin", [](const std::string&, std::string* w) {
+  cli::FirstTokenSummary failed =
+      cli::IssueFirstTokenIfNone(*db, "admin", [](const std::string&, std::string* w) {
         *w = "disk full";
         return false;
       });
@@ -694,16 +714,18 @@ TEST(TokenIssuerTest, TheFirstTokenIsIssuedOnceAndOnlyWhenDelivered) {
     EXPECT_EQ(row->scope, "admin");
     EXPECT_FALSE(row->expires_at);
   }
-  EXPECT_EQ(cli::IssueFirstTokenIfNone(*db, "admin", [](const std::string&, std::string*) {
-              ADD_FAILURE() << "delivered twice";
-              return true;
-            }).status,
+  EXPECT_EQ(cli::IssueFirstTokenIfNone(*db, "admin",
+                                       [](const std::string&, std::string*) {
+                                         ADD_FAILURE() << "delivered twice";
+                                         return true;
+                                       })
+                .status,
             cli::FirstTokenStatus::kNotNeeded);
 }
 
 TEST(TokenIssuerTest, SecretFilesAre0600WhateverTheUmaskAndReplaceWhatWasThere) {
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
-                                    ("safetune-secret-" + std::to_string(::getpid()));
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("safetune-secret-" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   const std::filesystem::path file = dir / "db.admin-token";
   {
@@ -728,7 +750,8 @@ TEST(TokenIssuerTest, SecretFilesAre0600WhateverTheUmaskAndReplaceWhatWasThere) 
   std::filesystem::remove_all(dir);
 }
 
-// ---- the migration ---------------------------------------------------------------------------------
+// ---- the migration
+// ---------------------------------------------------------------------------------
 
 TEST(TokenMigrationTest, TokensIssuedBeforeScopesKeepFullAccessAndNeverExpire) {
   store::Connection db = store::Connection::Open(":memory:");
@@ -742,8 +765,9 @@ TEST(TokenMigrationTest, TokensIssuedBeforeScopesKeepFullAccessAndNeverExpire) {
   ASSERT_LT(before.size(), all.size()) << "no 0004_token_lifecycle migration";
   ASSERT_TRUE(store::ApplyMigrations(db, before).IsUsable());
   db.Exec("INSERT INTO principals(name, created_at) VALUES ('old', '2026-01-01T00:00:00.000Z')");
-  db.Exec("INSERT INTO tokens(token_id, principal_id, secret_sha256, created_at) "
-          "VALUES ('00000000000000aa', 1, zeroblob(32), '2026-01-01T00:00:00.000Z')");
+  db.Exec(
+      "INSERT INTO tokens(token_id, principal_id, secret_sha256, created_at) "
+      "VALUES ('00000000000000aa', 1, zeroblob(32), '2026-01-01T00:00:00.000Z')");
   const store::MigrationSummary s = store::ApplyMigrations(db);
   ASSERT_TRUE(s.IsUsable()) << s.BriefReport();
   const std::optional<store::TokenRow> row = store::FindToken(db, "00000000000000aa");

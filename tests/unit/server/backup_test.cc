@@ -20,8 +20,9 @@ namespace fs = std::filesystem;
 class BackupTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::path(::testing::TempDir()) /
-           ("backup_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    dir_ =
+        fs::path(::testing::TempDir()) /
+        ("backup_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     live_ = Path("live.db");
@@ -56,7 +57,8 @@ class BackupTest : public ::testing::Test {
   }
   std::vector<std::string> Files() const {
     std::vector<std::string> names;
-    for (const auto& e : fs::directory_iterator(dir_)) names.push_back(e.path().filename().string());
+    for (const auto& e : fs::directory_iterator(dir_))
+      names.push_back(e.path().filename().string());
     std::sort(names.begin(), names.end());
     return names;
   }
@@ -108,7 +110,8 @@ TEST_F(BackupTest, AnExistingDestinationIsReplacedOnlyWithOverwrite) {
   ASSERT_TRUE(s.IsUsable()) << s.BriefReport();
   EXPECT_EQ(Principals(backup_), 3);
   EXPECT_EQ(Mode(backup_), 0600u);
-  EXPECT_EQ(Files(), (std::vector<std::string>{"backup.db", "live.db", "live.db-shm", "live.db-wal"}))
+  EXPECT_EQ(Files(),
+            (std::vector<std::string>{"backup.db", "live.db", "live.db-shm", "live.db-wal"}))
       << "no temporary file is left behind";
 }
 
@@ -136,8 +139,7 @@ TEST_F(BackupTest, RestoreReplacesTheDatabaseWithTheBackupAtomically) {
   fs::rename(Path("saved-wal"), live_ + "-wal");
   EXPECT_EQ(Principals(live_), 14);
 
-  const BackupSummary s =
-      RestoreDatabase({.backup = backup_, .target = live_, .overwrite = true});
+  const BackupSummary s = RestoreDatabase({.backup = backup_, .target = live_, .overwrite = true});
   ASSERT_TRUE(s.IsUsable()) << s.BriefReport();
   EXPECT_EQ(Principals(live_), 5);
   EXPECT_EQ(Mode(live_), 0600u);
@@ -171,8 +173,7 @@ TEST_F(BackupTest, RestoreRefusesATargetInUse) {
   AddPrincipals(*db, 3, "p");
   ASSERT_TRUE(BackupDatabase({.source = live_, .destination = backup_}).IsUsable());
   AddPrincipals(*db, 3, "q");
-  const BackupSummary s =
-      RestoreDatabase({.backup = backup_, .target = live_, .overwrite = true});
+  const BackupSummary s = RestoreDatabase({.backup = backup_, .target = live_, .overwrite = true});
   EXPECT_EQ(s.status, BackupStatus::kInUse) << s.BriefReport();
   EXPECT_NE(s.message.find("stop the server"), std::string::npos) << s.message;
   EXPECT_EQ(Principals(live_), 6) << "untouched";
@@ -208,7 +209,10 @@ TEST_F(BackupTest, RestoreRefusesAFileThatIsNoSafetuneDatabase) {
   BackupSummary s = RestoreDatabase({.backup = backup_, .target = live_});
   EXPECT_EQ(s.status, BackupStatus::kDamaged) << s.BriefReport();
   fs::remove(backup_);
-  { Connection c = Connection::Open(backup_); c.Exec("CREATE TABLE t(x)"); }
+  {
+    Connection c = Connection::Open(backup_);
+    c.Exec("CREATE TABLE t(x)");
+  }
   s = RestoreDatabase({.backup = backup_, .target = live_});
   EXPECT_EQ(s.status, BackupStatus::kNotSafetune) << s.BriefReport();
   EXPECT_FALSE(fs::exists(live_));
@@ -221,8 +225,7 @@ TEST_F(BackupTest, RestoreReplacesADamagedTarget) {
   }
   ASSERT_TRUE(BackupDatabase({.source = live_, .destination = backup_}).IsUsable());
   WriteGarbage(live_);
-  const BackupSummary s =
-      RestoreDatabase({.backup = backup_, .target = live_, .overwrite = true});
+  const BackupSummary s = RestoreDatabase({.backup = backup_, .target = live_, .overwrite = true});
   ASSERT_TRUE(s.IsUsable()) << s.BriefReport();
   EXPECT_EQ(Principals(live_), 2);
 }

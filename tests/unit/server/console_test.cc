@@ -68,8 +68,8 @@ TEST(ConsoleAssetsTest, EveryReferencedFileIsEmbeddedAndNothingIsRemote) {
     EXPECT_EQ(body.find("innerHTML"), std::string::npos) << a.name << ": text only, never HTML";
     EXPECT_EQ(body.find("eval("), std::string::npos) << a.name;
     const std::regex& ref = a.name.ends_with(".html") ? html_ref : js_import;
-    for (auto it = std::sregex_iterator(body.begin(), body.end(), ref); it != std::sregex_iterator();
-         ++it) {
+    for (auto it = std::sregex_iterator(body.begin(), body.end(), ref);
+         it != std::sregex_iterator(); ++it) {
       ++refs;
       EXPECT_NE(FindAsset((*it)[1].str()), nullptr) << a.name << " refers to " << (*it)[1];
     }

@@ -78,10 +78,25 @@ int Unfetch(sqlite3_file* f, sqlite3_int64 off, void* p) {
   return Real(f)->pMethods->xUnfetch(Real(f), off, p);
 }
 
-const sqlite3_io_methods kMethods = {
-    3,        Close,        Read,     Write,   Truncate,   Sync,       FileSize,
-    Lock,     Unlock,       CheckReservedLock, FileControl, SectorSize, DeviceCharacteristics,
-    ShmMap,   ShmLock,      ShmBarrier,        ShmUnmap,    Fetch,      Unfetch};
+const sqlite3_io_methods kMethods = {3,
+                                     Close,
+                                     Read,
+                                     Write,
+                                     Truncate,
+                                     Sync,
+                                     FileSize,
+                                     Lock,
+                                     Unlock,
+                                     CheckReservedLock,
+                                     FileControl,
+                                     SectorSize,
+                                     DeviceCharacteristics,
+                                     ShmMap,
+                                     ShmLock,
+                                     ShmBarrier,
+                                     ShmUnmap,
+                                     Fetch,
+                                     Unfetch};
 
 int Open(sqlite3_vfs*, sqlite3_filename name, sqlite3_file* f, int flags, int* out_flags) {
   if (g_read_only.load() && (flags & SQLITE_OPEN_MAIN_DB) && (flags & SQLITE_OPEN_READWRITE)) {
@@ -92,7 +107,8 @@ int Open(sqlite3_vfs*, sqlite3_filename name, sqlite3_file* f, int flags, int* o
   // The real file's methods must be version 3 (mmap) like ours, or SQLite would call xFetch on
   // a file that has none.
   assert(rc != SQLITE_OK || file->real()->pMethods->iVersion >= 3);
-  file->base.pMethods = (rc == SQLITE_OK && file->real()->pMethods != nullptr) ? &kMethods : nullptr;
+  file->base.pMethods =
+      (rc == SQLITE_OK && file->real()->pMethods != nullptr) ? &kMethods : nullptr;
   return rc;
 }
 

@@ -51,7 +51,12 @@ TEST(GroupCommitter, JobsWaitingTogetherShareOneCommitAndAllAreDurable) {
   while (committer.stats().batches == 0) std::this_thread::yield();
   std::vector<std::thread> others;
   for (int i = 1; i <= 20; ++i) {
-    others.emplace_back([&, i] { committer.Run<int>([i](Connection& c) { Insert(c, i); return i; }); });
+    others.emplace_back([&, i] {
+      committer.Run<int>([i](Connection& c) {
+        Insert(c, i);
+        return i;
+      });
+    });
   }
   while (committer.queued() < 20) std::this_thread::yield();
   release.set_value();
@@ -70,7 +75,11 @@ TEST(GroupCommitter, AFailingJobIsRolledBackAloneAndGetsItsOwnException) {
   std::promise<void> release;
   std::shared_future<void> gate = release.get_future().share();
   std::thread holder([&] {
-    committer.Run<int>([&](Connection& c) { gate.wait(); Insert(c, 100); return 0; });
+    committer.Run<int>([&](Connection& c) {
+      gate.wait();
+      Insert(c, 100);
+      return 0;
+    });
   });
   while (committer.stats().batches == 0) std::this_thread::yield();
   std::atomic<int> threw{0};

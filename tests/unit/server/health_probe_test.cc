@@ -29,7 +29,8 @@ class HealthProbeTest : public ::testing::Test {
   void SetUp() override {
     SetQuietLogging(true);
     dir_ = fs::path(::testing::TempDir()) /
-           ("health_probe_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+           ("health_probe_" +
+            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     path_ = (dir_ / "t.db").string();

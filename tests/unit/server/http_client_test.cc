@@ -8,12 +8,12 @@
 #include <string>
 #include <thread>
 
+#include <gtest/gtest.h>
 #include <boost/asio/buffers_iterator.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/read_until.hpp>
 #include <boost/asio/streambuf.hpp>
 #include <boost/asio/write.hpp>
-#include <gtest/gtest.h>
 
 namespace safetune::http {
 namespace {
@@ -32,7 +32,9 @@ class OneShotServer {
     thread_ = std::thread([this] { Serve(); });
   }
   ~OneShotServer() { thread_.join(); }
-  std::string url() const { return "http://127.0.0.1:" + std::to_string(acceptor_.local_endpoint().port()); }
+  std::string url() const {
+    return "http://127.0.0.1:" + std::to_string(acceptor_.local_endpoint().port());
+  }
   const std::string& request() const { return request_; }  // after the call returned
 
  private:
@@ -148,7 +150,8 @@ TEST(HttpClientTest, ServerThatNeverAnswersTimesOut) {
   tcp::acceptor silent(ioc, tcp::endpoint(net::ip::make_address("127.0.0.1"), 0));
   HttpClientOptions o;
   o.request_timeout = std::chrono::milliseconds(200);
-  const HttpClient c = ClientFor("http://127.0.0.1:" + std::to_string(silent.local_endpoint().port()), o);
+  const HttpClient c =
+      ClientFor("http://127.0.0.1:" + std::to_string(silent.local_endpoint().port()), o);
   const nlohmann::json body = {{"state", {{"tas_fps", 136.7}}}};
   const HttpResult r = c.Call("POST", "/v1/sessions/ses_1/suggestions", &body);
   EXPECT_EQ(r.status, Status::kTimeout) << r.BriefReport();
@@ -157,7 +160,8 @@ TEST(HttpClientTest, ServerThatNeverAnswersTimesOut) {
 
 TEST(HttpClientTest, BodyThatIsNotJsonIsAStatusWithTheBody) {
   OneShotServer server(
-      "HTTP/1.1 200 OK\r\nContent-Type: text/html\r\nContent-Length: 15\r\nConnection: close\r\n\r\n"
+      "HTTP/1.1 200 OK\r\nContent-Type: text/html\r\nContent-Length: 15\r\nConnection: "
+      "close\r\n\r\n"
       "<html>hi</html>");
   const HttpClient c = ClientFor(server.url());
   const HttpResult r = c.Call("GET", "/v1/sessions");
@@ -171,11 +175,14 @@ TEST(HttpClientTest, BodyThatIsNotJsonIsAStatusWithTheBody) {
 TEST(HttpClientTest, SendsTheRequestAndReadsTheServiceErrorShape) {
   const std::string error =
       R"({"error": {"code": "no_safe_setting", "message": "nothing is safe", "request_id": "r1"}})";
-  OneShotServer server("HTTP/1.1 409 Conflict\r\nContent-Type: application/json\r\nRetry-After: 3\r\n"
-                       "Content-Length: " + std::to_string(error.size()) + "\r\nConnection: close\r\n\r\n" + error);
+  OneShotServer server(
+      "HTTP/1.1 409 Conflict\r\nContent-Type: application/json\r\nRetry-After: 3\r\n"
+      "Content-Length: " +
+      std::to_string(error.size()) + "\r\nConnection: close\r\n\r\n" + error);
   const HttpClient c = ClientFor(server.url() + "/prefix");
   const nlohmann::json body = {{"a", 1}};
-  const HttpResult r = c.Call("POST", "/v1/x", &body, {{"Authorization", "Bearer st_t"}, {"Idempotency-Key", "k1"}});
+  const HttpResult r =
+      c.Call("POST", "/v1/x", &body, {{"Authorization", "Bearer st_t"}, {"Idempotency-Key", "k1"}});
   ASSERT_TRUE(r.IsUsable()) << r.BriefReport();
   EXPECT_FALSE(r.IsSuccess());
   EXPECT_EQ(r.http_status, 409);
@@ -193,7 +200,8 @@ TEST(HttpClientTest, SendsTheRequestAndReadsTheServiceErrorShape) {
 }
 
 TEST(HttpClientTest, AnswerCutShortIsAProtocolError) {
-  OneShotServer server("HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{\"a\":");
+  OneShotServer server(
+      "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{\"a\":");
   const HttpResult r = ClientFor(server.url()).Call("GET", "/v1/sessions");
   EXPECT_EQ(r.status, Status::kProtocolError) << r.BriefReport();
 }
@@ -214,8 +222,8 @@ TEST(HttpClientTest, BodyOverTheLimitIsAProtocolError) {
 }
 
 TEST(HttpClientTest, ChunkedBodyOverTheLimitIsAProtocolError) {
-  OneShotServer server("HTTP/1.1 200 OK\r\nTransfer-Encoding: chunked\r\n\r\n40\r\n" + std::string(64, 'x') +
-                       "\r\n0\r\n\r\n");
+  OneShotServer server("HTTP/1.1 200 OK\r\nTransfer-Encoding: chunked\r\n\r\n40\r\n" +
+                       std::string(64, 'x') + "\r\n0\r\n\r\n");
   HttpClientOptions o;
   o.max_body = 16;
   const HttpResult r = ClientFor(server.url(), o).Call("GET", "/v1/sessions");

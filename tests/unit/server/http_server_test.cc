@@ -13,13 +13,13 @@
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/post.hpp>
 
+#include <gtest/gtest.h>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/read_until.hpp>
 #include <boost/asio/write.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
-#include <gtest/gtest.h>
 
 #include "server/http/connection_limiter.h"
 #include "server/log.h"
@@ -67,7 +67,8 @@ class HttpServerTest : public ::testing::Test {
   }
 
   // With the real Api (auth none) unless `handler` is given.
-  void StartWith(ServerOptions o, WorkerPool::Options pool_options = {.threads = 2, .queue_limit = 16},
+  void StartWith(ServerOptions o,
+                 WorkerPool::Options pool_options = {.threads = 2, .queue_limit = 16},
                  RequestHandler* handler = nullptr) {
     SetQuietLogging(true);
     std::string why;
@@ -137,8 +138,8 @@ class HttpServerTest : public ::testing::Test {
 
   static std::string Post(const std::string& target, const std::string& body,
                           const std::string& extra = "") {
-    return "POST " + target + " HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n" +
-           extra + "Content-Length: " + std::to_string(body.size()) + "\r\n\r\n" + body;
+    return "POST " + target + " HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n" + extra +
+           "Content-Length: " + std::to_string(body.size()) + "\r\n\r\n" + body;
   }
 
   ModelTypeRegistry registry_ = ModelTypeRegistry::BuiltIn();
@@ -224,9 +225,10 @@ TEST_F(HttpServerTest, ExpectContinueIsAnswered) {
   Start();
   tcp::socket s = Connect();
   const std::string body = R"({"model_type":"admets","subject_id":"a"})";
-  const std::string head = "POST /v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
-                           "Expect: 100-continue\r\nContent-Length: " +
-                           std::to_string(body.size()) + "\r\n\r\n";
+  const std::string head =
+      "POST /v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+      "Expect: 100-continue\r\nContent-Length: " +
+      std::to_string(body.size()) + "\r\n\r\n";
   net::write(s, net::buffer(head));
   boost::beast::flat_buffer buf;
   bhttp::response_parser<bhttp::empty_body> p;
@@ -305,14 +307,12 @@ TEST_F(HttpServerTest, ListenFailsClearlyWhenThePortIsTaken) {
 TEST_F(HttpServerTest, AmbiguousDuplicateHeadersAre400DuplicateHeader) {
   Start();
   const std::string body = R"({"model_type":"admets","subject_id":"a"})";
-  for (const std::string header :
-       {"Authorization: Bearer st_a", "Content-Type: application/json", "Host: y",
-        "Idempotency-Key: k-1", "X-Request-Id: rid-1"}) {
+  for (const std::string header : {"Authorization: Bearer st_a", "Content-Type: application/json",
+                                   "Host: y", "Idempotency-Key: k-1", "X-Request-Id: rid-1"}) {
     const std::string name = header.substr(0, header.find(':'));
     // Once is fine ...
-    auto once = Exchange(Post("/v1/sessions", body, name == "Content-Type" || name == "Host"
-                                                         ? ""
-                                                         : header + "\r\n"));
+    auto once = Exchange(Post("/v1/sessions", body,
+                              name == "Content-Type" || name == "Host" ? "" : header + "\r\n"));
     EXPECT_EQ(once.result_int(), 201) << name << ": " << once.body();
     // ... twice (the test's Post already sends Host and Content-Type once) is refused.
     const std::string twice = name == "Content-Type" || name == "Host"
@@ -342,8 +342,10 @@ TEST_F(HttpServerTest, ContentEncodingOtherThanIdentityIs415) {
     EXPECT_EQ(r.result_int(), 415) << encoding;
     EXPECT_NE(r.body().find(R"("code":"unsupported_encoding")"), std::string::npos) << r.body();
   }
-  EXPECT_EQ(Exchange(Post("/v1/sessions", body, "Content-Encoding: identity\r\n")).result_int(), 201);
-  EXPECT_EQ(Exchange(Post("/v1/sessions", body, "Content-Encoding: Identity \r\n")).result_int(), 201);
+  EXPECT_EQ(Exchange(Post("/v1/sessions", body, "Content-Encoding: identity\r\n")).result_int(),
+            201);
+  EXPECT_EQ(Exchange(Post("/v1/sessions", body, "Content-Encoding: Identity \r\n")).result_int(),
+            201);
 }
 
 TEST_F(HttpServerTest, Http11WithoutHostIs400AndHttp10IsServed) {
@@ -374,8 +376,9 @@ TEST_F(HttpServerTest, TheClientsRequestIdIsEchoedOnErrorsTheHttpLayerSends) {
   EXPECT_EQ(r["X-Request-Id"], "big-head-1");
   EXPECT_NE(r.body().find(R"("request_id":"big-head-1")"), std::string::npos) << r.body();
   // 400 bad_http (conflicting Content-Length), 400 missing_host, 415.
-  r = Exchange("POST /v1/sessions HTTP/1.1\r\nHost: x\r\nX-Request-Id: bad-1\r\n"
-               "Content-Length: 1\r\nContent-Length: 2\r\n\r\nab");
+  r = Exchange(
+      "POST /v1/sessions HTTP/1.1\r\nHost: x\r\nX-Request-Id: bad-1\r\n"
+      "Content-Length: 1\r\nContent-Length: 2\r\n\r\nab");
   EXPECT_EQ(r.result_int(), 400);
   EXPECT_EQ(r["X-Request-Id"], "bad-1");
   r = Exchange("GET /healthz HTTP/1.1\r\nX-Request-Id: no-host-1\r\n\r\n");
@@ -394,16 +397,16 @@ TEST_F(HttpServerTest, TheClientsRequestIdIsEchoedOnErrorsTheHttpLayerSends) {
 TEST_F(HttpServerTest, EveryResponseCarriesNosniff) {
   Start({.threads = 1, .queue_limit = 1}, /*max_body=*/2048);
   std::vector<bhttp::response<bhttp::string_body>> responses;
-  responses.push_back(Exchange("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"));             // 200
-  responses.push_back(Exchange("GET /v1/nothing HTTP/1.1\r\nHost: x\r\n\r\n"));           // 404
-  responses.push_back(Exchange(Post("/v1/sessions", "not json")));                        // 400
-  responses.push_back(Exchange(Post("/v1/sessions", std::string(3000, ' '))));            // 413
-  responses.push_back(Exchange("GARBAGE\r\n\r\n"));                                       // bad_http
+  responses.push_back(Exchange("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"));     // 200
+  responses.push_back(Exchange("GET /v1/nothing HTTP/1.1\r\nHost: x\r\n\r\n"));  // 404
+  responses.push_back(Exchange(Post("/v1/sessions", "not json")));               // 400
+  responses.push_back(Exchange(Post("/v1/sessions", std::string(3000, ' '))));   // 413
+  responses.push_back(Exchange("GARBAGE\r\n\r\n"));                              // bad_http
   std::promise<void> release;
   std::shared_future<void> gate = release.get_future().share();
   ASSERT_NO_FATAL_FAILURE(WaitUntilPoolIdle());  // the 404's and 400's tasks may still count
   ASSERT_TRUE(pool_->TrySubmit([gate] { gate.wait(); }));
-  responses.push_back(Exchange("GET /v1/sessions HTTP/1.1\r\nHost: x\r\n\r\n"));          // 503
+  responses.push_back(Exchange("GET /v1/sessions HTTP/1.1\r\nHost: x\r\n\r\n"));  // 503
   release.set_value();
   const std::vector<int> statuses = {200, 404, 400, 413, 400, 503};
   ASSERT_EQ(responses.size(), statuses.size());
@@ -419,8 +422,10 @@ TEST_F(HttpServerTest, AThrowingHandlerIs500OnEitherThreadAndTheConnectionLivesO
   StartWith(TestOptions(), {.threads = 1, .queue_limit = 4}, &handler);
   tcp::socket s = Connect();
   boost::beast::flat_buffer buf;
-  for (const std::string target : {"/inline-throw", "/worker-throw", "/std-throw", "/route-throw"}) {
-    net::write(s, net::buffer("GET " + target + " HTTP/1.1\r\nHost: x\r\nX-Request-Id: t-1\r\n\r\n"));
+  for (const std::string target :
+       {"/inline-throw", "/worker-throw", "/std-throw", "/route-throw"}) {
+    net::write(s,
+               net::buffer("GET " + target + " HTTP/1.1\r\nHost: x\r\nX-Request-Id: t-1\r\n\r\n"));
     auto r = Read(s, buf);
     EXPECT_EQ(r.result_int(), 500) << target;
     EXPECT_NE(r.body().find(R"("code":"internal")"), std::string::npos) << r.body();
@@ -457,9 +462,11 @@ TEST_F(HttpServerTest, TheAccessLogNamesThePrincipal) {
   testing::internal::CaptureStderr();
   tcp::socket s = Connect();
   boost::beast::flat_buffer buf;
-  net::write(s, net::buffer(std::string("GET /worker-ok HTTP/1.1\r\nHost: x\r\nX-Request-Id: who-1\r\n\r\n")));
+  net::write(s, net::buffer(std::string(
+                    "GET /worker-ok HTTP/1.1\r\nHost: x\r\nX-Request-Id: who-1\r\n\r\n")));
   EXPECT_EQ(Read(s, buf).result_int(), 200);
-  net::write(s, net::buffer(std::string("GET /x HTTP/1.1\r\nX-Request-Id: who-2\r\n\r\n")));  // no Host
+  net::write(
+      s, net::buffer(std::string("GET /x HTTP/1.1\r\nX-Request-Id: who-2\r\n\r\n")));  // no Host
   EXPECT_EQ(Read(s, buf).result_int(), 400);
   const std::string log = testing::internal::GetCapturedStderr();
   SetQuietLogging(true);

@@ -111,7 +111,7 @@ TEST(ParseBody, RejectsDuplicateKeysWithTheirPath) {
 // last token) un-serializable, and the server aborted. The error must render as valid JSON.
 TEST(ParseBody, InvalidUtf8IsAnErrorThatStillSerializes) {
   for (const std::string& body : {std::string("{\"a\": \"\xff\"}"), std::string("{\"\xff\": 1}"),
-                                 std::string("\xff"), std::string("{\"a\": \"\xc3\"}")}) {
+                                  std::string("\xff"), std::string("{\"a\": \"\xc3\"}")}) {
     auto r = ParseBody(body);
     ASSERT_FALSE(r.ok());
     EXPECT_EQ(r.error.code, "invalid_json");
@@ -122,12 +122,16 @@ TEST(ParseBody, InvalidUtf8IsAnErrorThatStillSerializes) {
 
 TEST(Fields, StringsFollowTheIdentifierRules) {
   std::optional<std::string> v;
-  EXPECT_TRUE(OptionalString({{"s", "rat\xe2\x80\xae" "70"}}, "s", 10, &v));
+  EXPECT_TRUE(OptionalString({{"s",
+                               "rat\xe2\x80\xae"
+                               "70"}},
+                             "s", 10, &v));
   EXPECT_TRUE(OptionalString({{"s", "\xe2\x80\x8b"}}, "s", 10, &v));
   EXPECT_TRUE(OptionalString({{"s", "a\xc2\x85"}}, "s", 10, &v));
   // Ten 2-byte characters are 20 bytes and within a 10-character limit.
-  EXPECT_FALSE(OptionalString({{"s", "\xc3\xbc\xc3\xbc\xc3\xbc\xc3\xbc\xc3\xbc\xc3\xbc\xc3\xbc"
-                                     "\xc3\xbc\xc3\xbc\xc3\xbc"}},
+  EXPECT_FALSE(OptionalString({{"s",
+                                "\xc3\xbc\xc3\xbc\xc3\xbc\xc3\xbc\xc3\xbc\xc3\xbc\xc3\xbc"
+                                "\xc3\xbc\xc3\xbc\xc3\xbc"}},
                               "s", 10, &v));
 }
 

@@ -68,8 +68,8 @@ struct SpecPaths {
 };
 
 SpecPaths ReadSpecPaths(const std::string& yaml) {
-  static const std::set<std::string> kMethods = {"get",    "put",     "post", "delete",
-                                                 "patch",  "head",    "options", "trace"};
+  static const std::set<std::string> kMethods = {"get",   "put",  "post",    "delete",
+                                                 "patch", "head", "options", "trace"};
   SpecPaths out;
   std::istringstream in(yaml);
   std::string line;
@@ -246,9 +246,10 @@ TEST_F(OpenApiContractTest, ModelTypedSchemasHaveOneBranchPerModelType) {
     const char* combinator;
     const char* branch;  // the per-type schema's suffix
   };
-  const Generic generics[] = {{"Space", "oneOf", "Space"},       {"SpaceInput", "anyOf", "Space"},
-                              {"Safety", "oneOf", "Safety"},     {"SafetyInput", "anyOf", "SafetyInput"},
-                              {"Setting", "oneOf", "Setting"},   {"Outcome", "oneOf", "Outcome"}};
+  const Generic generics[] = {
+      {"Space", "oneOf", "Space"},     {"SpaceInput", "anyOf", "Space"},
+      {"Safety", "oneOf", "Safety"},   {"SafetyInput", "anyOf", "SafetyInput"},
+      {"Setting", "oneOf", "Setting"}, {"Outcome", "oneOf", "Outcome"}};
   ASSERT_GE(registry_.All().size(), 2u) << "admets and aircraft";
   for (const Generic& g : generics) {
     SCOPED_TRACE(g.name);

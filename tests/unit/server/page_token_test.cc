@@ -22,29 +22,27 @@ TEST(PageTokenTest, RoundTripsEveryKindAndPosition) {
   }
 }
 
-TEST(PageTokenTest, AcceptsUppercaseHexDigits) {
-  EXPECT_EQ(ParsePageToken("733A3432", 's'), 42);
-}
+TEST(PageTokenTest, AcceptsUppercaseHexDigits) { EXPECT_EQ(ParsePageToken("733A3432", 's'), 42); }
 
 TEST(PageTokenTest, RejectsTokensThisServerDidNotIssue) {
   const std::string s42 = EncodePageToken('s', 42);
   for (const std::string& bad : {
-           std::string("733a343"),         // odd length
-           std::string("zz3a3432"),        // not hex
-           std::string("733a"),            // no position
-           std::string("7334"),            // no ':'
-           std::string("733b3432"),        // ';' instead of ':'
-           std::string("733a3478"),        // "s:4x"
-           std::string("733a2d31"),        // "s:-1"
-           std::string(66, '3'),           // longer than any token
+           std::string("733a343"),   // odd length
+           std::string("zz3a3432"),  // not hex
+           std::string("733a"),      // no position
+           std::string("7334"),      // no ':'
+           std::string("733b3432"),  // ';' instead of ':'
+           std::string("733a3478"),  // "s:4x"
+           std::string("733a2d31"),  // "s:-1"
+           std::string(66, '3'),     // longer than any token
            // Found by fuzz_page_token (regressions):
-           std::string("733a3032"),        // "s:02": a leading zero, never written
-           std::string("733a3030"),        // "s:00"
-           std::string("733a39323233333732303336383534373735383038"),  // INT64_MAX + 1
-           std::string("733a39323233333732303336383534373735383039"),  // INT64_MAX + 2
+           std::string("733a3032"),  // "s:02": a leading zero, never written
+           std::string("733a3030"),  // "s:00"
+           std::string("733a39323233333732303336383534373735383038"),    // INT64_MAX + 1
+           std::string("733a39323233333732303336383534373735383039"),    // INT64_MAX + 2
            std::string("733a3939393939393939393939393939393939393939"),  // 20 nines
-           std::string("733a 4"),          // sscanf took " 4" for 0x04
-           std::string("733a+4"),          // and "+4" for 0x04
+           std::string("733a 4"),  // sscanf took " 4" for 0x04
+           std::string("733a+4"),  // and "+4" for 0x04
        }) {
     EXPECT_EQ(ParsePageToken(bad, 's'), std::nullopt) << bad;
   }

@@ -27,8 +27,8 @@ TEST(Migrations, AllApplyInOrderToAnEmptyDatabase) {
   EXPECT_EQ(s.from_version, 0);
   EXPECT_EQ(s.to_version, EmbeddedMigrations().back().version);
   EXPECT_EQ(db.UserVersion(), EmbeddedMigrations().back().version);
-  for (const char* table : {"principals", "tokens", "sessions", "observations", "suggestions",
-                            "audit_log"}) {
+  for (const char* table :
+       {"principals", "tokens", "sessions", "observations", "suggestions", "audit_log"}) {
     Statement st = db.Prepare("SELECT count(*) FROM sqlite_schema WHERE type='table' AND name=?1");
     st.Bind(1, table);
     ASSERT_TRUE(st.Step());
@@ -144,8 +144,8 @@ TEST(Repository, SessionsAreVisibleOnlyToTheirPrincipal) {
 
 TEST(Repository, AuditLogIsAppendOnly) {
   Connection db = MigratedMemory();
-  AppendAudit(db, {std::nullopt, "test.action", std::string("r"), std::string("req1"), std::nullopt},
-              "t0");
+  AppendAudit(
+      db, {std::nullopt, "test.action", std::string("r"), std::string("req1"), std::nullopt}, "t0");
   EXPECT_EQ(ListAudit(db, 10).size(), 1u);
   EXPECT_THROW(db.Exec("UPDATE audit_log SET action = 'x'"), StoreError);
   EXPECT_THROW(db.Exec("DELETE FROM audit_log"), StoreError);
@@ -162,18 +162,21 @@ TEST(Repository, SessionAuditHoldsTheSessionsRowsOnlyInOrderAndPages) {
   InsertSession(db, MakeSession(alice.id, "ses_2"));
   const auto add = [&](const std::string& action, std::optional<std::string> resource,
                        std::optional<std::string> detail) {
-    AppendAudit(db, {alice.id, action, std::move(resource), std::string("req-") + action, std::move(detail)},
-                "t1");
+    AppendAudit(
+        db,
+        {alice.id, action, std::move(resource), std::string("req-") + action, std::move(detail)},
+        "t1");
   };
   add("session.create", "ses_1", R"({"model_type":"admets","subject_id":"rat1"})");  // id 1
-  add("session.create", "ses_2", std::nullopt);                                   // 2
-  add("observation.create", "obs_a", R"({"session_id":"ses_1","seq":1})");          // 3
-  add("observation.create", "obs_b", R"({"session_id":"ses_2","seq":1})");          // 4
-  add("token.create", "token:abc", R"({"scope":"admin"})");                        // 5
-  add("sessions.list", std::nullopt, R"({"query":{"subject":"ses_1"}})");          // 6
-  add("suggestion.read", "sug_x", R"({"session_id":"ses_1"})");                     // 7
-  add("session.patch", "ses_1", R"({"before":{},"after":{}})");                    // 8
-  AppendAudit(db, {std::nullopt, "session.archive", std::string("ses_1"), std::nullopt, std::nullopt},
+  add("session.create", "ses_2", std::nullopt);                                      // 2
+  add("observation.create", "obs_a", R"({"session_id":"ses_1","seq":1})");           // 3
+  add("observation.create", "obs_b", R"({"session_id":"ses_2","seq":1})");           // 4
+  add("token.create", "token:abc", R"({"scope":"admin"})");                          // 5
+  add("sessions.list", std::nullopt, R"({"query":{"subject":"ses_1"}})");            // 6
+  add("suggestion.read", "sug_x", R"({"session_id":"ses_1"})");                      // 7
+  add("session.patch", "ses_1", R"({"before":{},"after":{}})");                      // 8
+  AppendAudit(db,
+              {std::nullopt, "session.archive", std::string("ses_1"), std::nullopt, std::nullopt},
               "t2");  // 9
 
   const std::vector<AuditRow> all = ListSessionAudit(db, "ses_1", 0, 100);
@@ -258,7 +261,6 @@ TEST(Database, OpenRefusesANewerFileAndNamesTheProblem) {
   EXPECT_NE(why.find("newer"), std::string::npos) << why;
 }
 
-
 TEST(Database, FilesAreCreatedPrivateWhateverTheUmask) {
   // Patient data: the database, its WAL and its shared-memory index are 0600 even under the
   // usual umask 022 (SQLite gives -wal and -shm the main file's mode).
@@ -315,8 +317,8 @@ TEST(StoreError, StorageFaultsAreToldApartFromBugsAndContention) {
   EXPECT_TRUE(StoreError(SQLITE_CORRUPT_INDEX, "").IsCorrupt());
   EXPECT_TRUE(StoreError(SQLITE_NOTADB, "").IsCorrupt());
   // Not storage faults: contention has its own 503, constraints and bugs are not the disk's.
-  for (int code : {SQLITE_BUSY, SQLITE_LOCKED, SQLITE_CONSTRAINT_UNIQUE, SQLITE_ERROR, SQLITE_MISUSE,
-                   SQLITE_NOMEM, 0}) {
+  for (int code : {SQLITE_BUSY, SQLITE_LOCKED, SQLITE_CONSTRAINT_UNIQUE, SQLITE_ERROR,
+                   SQLITE_MISUSE, SQLITE_NOMEM, 0}) {
     EXPECT_EQ(StoreError(code, "").Fault(), StorageFault::kNone) << code;
   }
   EXPECT_TRUE(StoreError(SQLITE_BUSY, "").IsBusy());

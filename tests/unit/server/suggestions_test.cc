@@ -12,10 +12,10 @@
 #include "models/admets/admets_surrogate.h"
 
 #include "engine/safety/normal.h"
+#include "models/admets/admets_advisor.h"
 #include "models/admets/admets_policies.h"
 #include "models/admets/synthetic_rat.h"
 #include "server/api/api.h"
-#include "models/admets/admets_advisor.h"
 #include "server/store/migrations.h"
 #include "tests/shared_data.h"
 
@@ -70,9 +70,9 @@ class SuggestionsTest : public ::testing::Test {
   static std::string Code(const ApiResponse& r) { return Body(r).at("error").at("code"); }
 
   std::string CreateSession(const std::string& extra = R"(, "policy": "bao")") {
-    ApiResponse r = Call("POST", "/v1/sessions",
-                         R"({"model_type": "admets", "subject_id": "rat1", "seed": 11)" + extra +
-                             "}");
+    ApiResponse r =
+        Call("POST", "/v1/sessions",
+             R"({"model_type": "admets", "subject_id": "rat1", "seed": 11)" + extra + "}");
     EXPECT_EQ(r.status, 201) << r.body;
     return Body(r).at("id");
   }
@@ -128,8 +128,9 @@ TEST_F(SuggestionsTest, AllObservedUnsafeIsNoSafeSettingWithoutDeclaredSettings)
   ApiResponse r = Ask(s);
   ASSERT_EQ(r.status, 409) << r.body;
   EXPECT_EQ(Code(r), "no_safe_setting");
-  EXPECT_NE(Body(r).at("error").at("message").get<std::string>().find("no setting is declared safe"),
-            std::string::npos)
+  EXPECT_NE(
+      Body(r).at("error").at("message").get<std::string>().find("no setting is declared safe"),
+      std::string::npos)
       << r.body;
   EXPECT_EQ(Count("suggestions"), 0);
 }
@@ -184,7 +185,8 @@ TEST_F(SuggestionsTest, TheRiskBudgetIsSpentByCertifiedSuggestionsOnly) {
   for (const bool declared : {true, false}) {
     SCOPED_TRACE(declared ? "declared seeds" : "nothing declared");
     const std::string s = CreateSession(
-        std::string(R"(, "policy": "bao", "safety": {"session_risk": 0.1, "planned_steps": 2, "max_step": 4)") +
+        std::string(
+            R"(, "policy": "bao", "safety": {"session_risk": 0.1, "planned_steps": 2, "max_step": 4)") +
         (declared ? "" : R"(, "safe_settings": [])") + "}");
     for (int i = 0; i < 2; ++i) Seeds(s);  // DS 0.35-0.55, twice: the GP certifies above 1 V
     double spent = 0.0;
@@ -293,9 +295,10 @@ TEST(RiskSpendsMigrationTest, BackfillsWhatEachStoredProvenanceSpent) {
   ASSERT_LT(before.size(), all.size()) << "no 0005_suggestion_risk_spends migration";
   ASSERT_TRUE(store::ApplyMigrations(db, before).IsUsable());
   db.Exec("INSERT INTO principals(name, created_at) VALUES ('old', '2026-01-01T00:00:00.000Z')");
-  db.Exec("INSERT INTO sessions(id, principal_id, model_type, subject_id, space, safety, lambda, "
-          "seed, state, create_sha256, created_at, updated_at) VALUES ('ses_1', 1, 'admets', "
-          "'rat', '{}', '{}', 1.0, 1, 'active', zeroblob(32), '', '')");
+  db.Exec(
+      "INSERT INTO sessions(id, principal_id, model_type, subject_id, space, safety, lambda, "
+      "seed, state, create_sha256, created_at, updated_at) VALUES ('ses_1', 1, 'admets', "
+      "'rat', '{}', '{}', 1.0, 1, 'active', zeroblob(32), '', '')");
   const std::vector<std::string> provenances = {
       R"({"risk": {"spends": 0.0125}, "safety_basis": "certified", "epsilon": 0.05})",
       R"({"risk": {"spends": 0}, "safety_basis": "declared_safe", "epsilon": 0.05})",
@@ -306,9 +309,10 @@ TEST(RiskSpendsMigrationTest, BackfillsWhatEachStoredProvenanceSpent) {
       R"([1, 2])",
   };
   for (std::size_t i = 0; i < provenances.size(); ++i) {
-    db.Prepare("INSERT INTO suggestions(id, session_id, seq, state, setting, provenance, "
-               "lease_expires_at, created_at) VALUES (?1, 'ses_1', ?2, 'consumed', '{}', ?3, '', "
-               "'')")
+    db.Prepare(
+          "INSERT INTO suggestions(id, session_id, seq, state, setting, provenance, "
+          "lease_expires_at, created_at) VALUES (?1, 'ses_1', ?2, 'consumed', '{}', ?3, '', "
+          "'')")
         .Bind(1, "sug_" + std::to_string(i))
         .Bind(2, static_cast<int>(i) + 1)
         .Bind(3, provenances[i])
@@ -331,8 +335,8 @@ TEST(RiskSpendsMigrationTest, BackfillsWhatEachStoredProvenanceSpent) {
 
 // The only dead end left: limits that exclude every declared-safe setting, with that reason.
 TEST_F(SuggestionsTest, LimitsExcludingEveryDeclaredSettingAreNoSafeSettingWithThatReason) {
-  const std::string s =
-      CreateSession(R"(, "policy": "meta", "safety": {"hard_max": 0.4, "safe_settings": [0.5, 1]})");
+  const std::string s = CreateSession(
+      R"(, "policy": "meta", "safety": {"hard_max": 0.4, "safe_settings": [0.5, 1]})");
   Observe(s, 0.0, 0.20);
   ApiResponse r = Ask(s);
   ASSERT_EQ(r.status, 409) << r.body;
@@ -383,15 +387,16 @@ TEST_F(SuggestionsTest, AskStoresOnePendingSuggestionWithItsProvenance) {
   ApiResponse again = Ask(s, "", {{"idempotency-key", "other"}});
   ASSERT_EQ(again.status, 200) << again.body;
   EXPECT_EQ(Body(again), g);
-  ApiResponse get = Call("GET", "/v1/sessions/" + s + "/suggestions/" + g.at("id").get<std::string>());
+  ApiResponse get =
+      Call("GET", "/v1/sessions/" + s + "/suggestions/" + g.at("id").get<std::string>());
   ASSERT_EQ(get.status, 200);
   EXPECT_EQ(Body(get), g);
   ApiResponse list = Call("GET", "/v1/sessions/" + s + "/suggestions");
   ASSERT_EQ(list.status, 200);
   EXPECT_EQ(Body(list).at("items").size(), 1u);
   EXPECT_EQ(Body(list).at("items")[0], g);
-  ApiResponse lp = Call("GET", "/v1/sessions/" + s + "/suggestions/" +
-                                   g.at("id").get<std::string>() + "/milp");
+  ApiResponse lp =
+      Call("GET", "/v1/sessions/" + s + "/suggestions/" + g.at("id").get<std::string>() + "/milp");
   EXPECT_EQ(lp.status, 404);
   EXPECT_EQ(Code(lp), "no_milp");
   EXPECT_EQ(Count("suggestions"), 1);
@@ -471,9 +476,10 @@ TEST_F(SuggestionsTest, AnExpiredLeaseGivesANewSuggestionForTheSameHistory) {
   ASSERT_EQ(r.status, 201) << r.body;
   const json first = Body(r);
   Sql("UPDATE suggestions SET lease_expires_at = '2000-01-01T00:00:00.000Z'");
-  EXPECT_EQ(Body(Call("GET", "/v1/sessions/" + s + "/suggestions/" + first.at("id").get<std::string>()))
-                .at("state"),
-            "expired");
+  EXPECT_EQ(
+      Body(Call("GET", "/v1/sessions/" + s + "/suggestions/" + first.at("id").get<std::string>()))
+          .at("state"),
+      "expired");
   ApiResponse next = Ask(s);
   ASSERT_EQ(next.status, 201) << next.body;
   EXPECT_NE(Body(next).at("id"), first.at("id"));
@@ -481,8 +487,8 @@ TEST_F(SuggestionsTest, AnExpiredLeaseGivesANewSuggestionForTheSameHistory) {
   EXPECT_EQ(Body(next).at("setting"), first.at("setting")) << "same history, same seed";
   EXPECT_EQ(Count("suggestions"), 2);
 
-  for (const char* body : {R"({"lease_seconds": 0})", R"({"lease_seconds": 1.5})",
-                           R"({"lease": 5})", "[]"}) {
+  for (const char* body :
+       {R"({"lease_seconds": 0})", R"({"lease_seconds": 1.5})", R"({"lease": 5})", "[]"}) {
     ApiResponse bad = Ask(s, body);
     EXPECT_TRUE(bad.status == 400 || bad.status == 422) << body << " " << bad.body;
   }
@@ -532,7 +538,8 @@ TEST_F(SuggestionsTest, MetricsCountStagesAndPendingLeases) {
   probe.RunOnce();
   const std::string text = Call("GET", "/metrics").body;
   EXPECT_NE(text.find("safetune_suggestion_stage_seconds_count{stage=\"gp_fit\"} 1\n"),
-            std::string::npos) << text;
+            std::string::npos)
+      << text;
   EXPECT_NE(text.find("safetune_suggestion_stage_seconds_count{stage=\"milp_solve\"} 1\n"),
             std::string::npos);
   EXPECT_NE(text.find("safetune_pending_leases 1\n"), std::string::npos);
@@ -662,8 +669,8 @@ TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
   Open(":memory:", {.auth = AuthMode::kNone, .rate_limit = {.requests_per_second = 0.0}});
   std::mt19937_64 rng(20261213);
   std::uniform_real_distribution<double> u(0.0, 1.0);
-  const std::vector<std::string> policies = {"meta", "bao", "safeopt", "uncertainty",
-                                             "diversity", "random"};
+  const std::vector<std::string> policies = {"meta",        "bao",       "safeopt",
+                                             "uncertainty", "diversity", "random"};
   int suggested = 0;
   int refused = 0;
   int declared_suggestions = 0;
@@ -677,11 +684,10 @@ TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
     const bool declared = k % 2 == 0;
     std::ostringstream create;
     create.precision(17);
-    create << R"({"model_type": "admets", "subject_id": "p", "seed": )" << k
-           << R"(, "policy": ")" << policy << R"(", "safety": {"epsilon": )" << epsilon
-           << R"(, "hard_max": )" << hard_max << R"(, "max_step": )" << max_step
-           << R"(, "threshold": )" << threshold << (declared ? "" : R"(, "safe_settings": [])")
-           << "}}";
+    create << R"({"model_type": "admets", "subject_id": "p", "seed": )" << k << R"(, "policy": ")"
+           << policy << R"(", "safety": {"epsilon": )" << epsilon << R"(, "hard_max": )" << hard_max
+           << R"(, "max_step": )" << max_step << R"(, "threshold": )" << threshold
+           << (declared ? "" : R"(, "safe_settings": [])") << "}}";
     ApiResponse cr = Call("POST", "/v1/sessions", create.str());
     ASSERT_EQ(cr.status, 201) << cr.body;
     const std::string s = Body(cr).at("id");
@@ -706,7 +712,8 @@ TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
                                std::abs(d - applied) <= max_step + 1e-9);
     };
     bool declared_reachable = false;
-    for (double d : {0.0, 0.5, 1.0}) declared_reachable = declared_reachable || (declared && reachable(d));
+    for (double d : {0.0, 0.5, 1.0})
+      declared_reachable = declared_reachable || (declared && reachable(d));
     ApiResponse r = Ask(s);
     if (r.status == 409) {
       ASSERT_EQ(Code(r), "no_safe_setting") << r.body;
@@ -729,7 +736,8 @@ TEST_F(SuggestionsTest, NoSuggestionOutsideTheLimitsOver1000RandomSessions) {
     }
     EXPECT_LE(std::abs(a - reference), max_step + 1e-9) << r.body;
     ASSERT_EQ(p.at("safety_basis"), "certified") << r.body;
-    ASSERT_TRUE(last_safe.has_value()) << "a certified suggestion without a safe anchor: " << r.body;
+    ASSERT_TRUE(last_safe.has_value())
+        << "a certified suggestion without a safe anchor: " << r.body;
     EXPECT_EQ(p.at("last_safe_setting").get<double>(), *last_safe);
     // The chance constraint at the suggestion, from its provenance: mu - z sigma >= threshold.
     const double mu = p.at("predicted").at("ds_mean");
@@ -752,8 +760,8 @@ TEST_F(SuggestionsTest, ReplayOverCsvAndJsonRowsGivesTheCliObject) {
   const std::optional<std::string> rats = shared_data::SixRatsCsv();
   if (!rats) GTEST_SKIP() << shared_data::Absent(shared_data::SixRatsCsvPath());
   const std::string& csv = *rats;
-  ApiResponse r = Call("POST", "/v1/replays?subject=ARN052&policy=bao&steps=5&trials=3&seed=0",
-                       csv, {{"content-type", "text/csv"}});
+  ApiResponse r = Call("POST", "/v1/replays?subject=ARN052&policy=bao&steps=5&trials=3&seed=0", csv,
+                       {{"content-type", "text/csv"}});
   ASSERT_EQ(r.status, 200) << r.body.substr(0, 500);
   const json j = Body(r);
   for (const char* k : {"subject", "policy", "trials", "steps", "info_gain", "final_error",
@@ -787,8 +795,8 @@ TEST_F(SuggestionsTest, ReplayOverCsvAndJsonRowsGivesTheCliObject) {
     std::getline(f, ds, ',');
     rows.push_back({{"subject", id}, {"amplitude", std::stod(a)}, {"ds", std::stod(ds)}});
   }
-  json body = {{"subject", "ARN052"}, {"policy", "bao"}, {"steps", 5}, {"trials", 3},
-               {"seed", 0}, {"rows", rows}};
+  json body = {{"subject", "ARN052"}, {"policy", "bao"}, {"steps", 5},
+               {"trials", 3},         {"seed", 0},       {"rows", rows}};
   ApiResponse rj = Call("POST", "/v1/replays", body.dump());
   ASSERT_EQ(rj.status, 200) << rj.body.substr(0, 500);
   const json jj = Body(rj);

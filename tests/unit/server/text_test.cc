@@ -9,15 +9,15 @@ TEST(Utf8, AcceptsWellFormedAndRejectsEveryMalformedClass) {
   EXPECT_TRUE(IsValidUtf8(""));
   EXPECT_TRUE(IsValidUtf8("/v1/sessions?subject=rat-07"));
   EXPECT_TRUE(IsValidUtf8("Ratte M\xc3\xbcller \xe2\x82\xac \xf0\x9f\x90\x80"));
-  EXPECT_FALSE(IsValidUtf8("/\xff"));                    // never valid
-  EXPECT_FALSE(IsValidUtf8("\x80"));                     // lone continuation
-  EXPECT_FALSE(IsValidUtf8("\xc3"));                     // truncated
-  EXPECT_FALSE(IsValidUtf8("\xc0\xaf"));                 // overlong '/'
-  EXPECT_FALSE(IsValidUtf8("\xe0\x80\xaf"));             // overlong, 3 bytes
-  EXPECT_FALSE(IsValidUtf8("\xed\xa0\x80"));             // a UTF-16 surrogate
-  EXPECT_FALSE(IsValidUtf8("\xf4\x90\x80\x80"));         // above U+10FFFF
-  EXPECT_FALSE(IsValidUtf8("\xe2\x82"));                 // truncated at the end
-  EXPECT_FALSE(IsValidUtf8("a\xe2(\xa1"));               // bad continuation
+  EXPECT_FALSE(IsValidUtf8("/\xff"));             // never valid
+  EXPECT_FALSE(IsValidUtf8("\x80"));              // lone continuation
+  EXPECT_FALSE(IsValidUtf8("\xc3"));              // truncated
+  EXPECT_FALSE(IsValidUtf8("\xc0\xaf"));          // overlong '/'
+  EXPECT_FALSE(IsValidUtf8("\xe0\x80\xaf"));      // overlong, 3 bytes
+  EXPECT_FALSE(IsValidUtf8("\xed\xa0\x80"));      // a UTF-16 surrogate
+  EXPECT_FALSE(IsValidUtf8("\xf4\x90\x80\x80"));  // above U+10FFFF
+  EXPECT_FALSE(IsValidUtf8("\xe2\x82"));          // truncated at the end
+  EXPECT_FALSE(IsValidUtf8("a\xe2(\xa1"));        // bad continuation
 }
 
 TEST(Utf8, DecodesCodePoints) {
@@ -42,7 +42,9 @@ TEST(IdentifierText, RejectsControlsBidiOverridesAndInvisibleOnly) {
   EXPECT_EQ(*CheckIdentifierText("a\x7fz", 128), "must not contain control characters");
   EXPECT_EQ(*CheckIdentifierText("a\xc2\x85z", 128), "must not contain control characters");  // NEL
   EXPECT_EQ(*CheckIdentifierText("a\xc2\x9bz", 128), "must not contain control characters");  // CSI
-  EXPECT_EQ(*CheckIdentifierText("rat\xe2\x80\xae" "70", 128),  // RLO
+  EXPECT_EQ(*CheckIdentifierText("rat\xe2\x80\xae"
+                                 "70",
+                                 128),  // RLO
             "must not contain bidirectional control characters");
   EXPECT_EQ(*CheckIdentifierText("rat\xe2\x81\xa6x", 128),  // LRI
             "must not contain bidirectional control characters");

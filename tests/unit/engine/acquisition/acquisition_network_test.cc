@@ -68,8 +68,8 @@ TEST(AcquisitionNetwork, LossGradientFlowsThroughQIntoTheLstm) {
         n.SetParameters(p);
         AcquisitionNetwork::Workspace w;
         const double qq = n.Evaluate(steps, u, &w);
-        return nn::HuberLoss(Eigen::VectorXd::Constant(1, qq),
-                             Eigen::VectorXd::Constant(1, target), 1.0);
+        return nn::HuberLoss(Eigen::VectorXd::Constant(1, qq), Eigen::VectorXd::Constant(1, target),
+                             1.0);
       };
       EXPECT_TRUE(GradientsMatch(grad, NumericalGradient(loss, net.GetParameters())))
           << "T = " << steps_count << ", target " << target;
@@ -134,8 +134,8 @@ TEST(AcquisitionNetwork, SeededInitializationIsDeterministic) {
   EXPECT_EQ(a.GetParameters(), b.GetParameters());
   EXPECT_NE(a.GetParameters(), c.GetParameters());
   EXPECT_EQ(a.num_parameters(),
-            4 * 32 * (4 + 32) + 4 * 32 +          // LSTM on 4-entry steps
-                16 * (32 + 4) + 16 +              // projection of [h; mean; std] to Z
+            4 * 32 * (4 + 32) + 4 * 32 +                      // LSTM on 4-entry steps
+                16 * (32 + 4) + 16 +                          // projection of [h; mean; std] to Z
                 (1 + 16) * 32 + 32 + 32 * 32 + 32 + 32 + 1);  // Q
 }
 

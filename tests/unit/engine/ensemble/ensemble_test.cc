@@ -6,8 +6,8 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
 #include <gtest/gtest.h>
+#include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
 namespace safetune::ensemble {
@@ -71,9 +71,9 @@ TEST(EnsembleEnums, ToStringFromStringRoundTrip) {
     ASSERT_TRUE(FromString(ToString(t), &back));
     EXPECT_EQ(back, t);
   }
-  for (FitStatus s : {FitStatus::kConverged, FitStatus::kIterationLimit,
-                      FitStatus::kInvalidOptions, FitStatus::kInvalidData,
-                      FitStatus::kTooFewSamples, FitStatus::kMemberFailed}) {
+  for (FitStatus s :
+       {FitStatus::kConverged, FitStatus::kIterationLimit, FitStatus::kInvalidOptions,
+        FitStatus::kInvalidData, FitStatus::kTooFewSamples, FitStatus::kMemberFailed}) {
     FitStatus back;
     ASSERT_TRUE(FromString(ToString(s), &back));
     EXPECT_EQ(back, s);

@@ -6,8 +6,8 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
 #include <gtest/gtest.h>
+#include <Eigen/Core>
 
 namespace safetune::ensemble {
 namespace {
@@ -22,13 +22,9 @@ struct LinearSystem {
 LinearSystem TrueSystem() {
   LinearSystem s;
   s.a.resize(3, 3);
-  s.a << 0.90, 0.10, 0.00,
-        -0.05, 0.95, 0.10,
-         0.00, 0.02, 0.80;
+  s.a << 0.90, 0.10, 0.00, -0.05, 0.95, 0.10, 0.00, 0.02, 0.80;
   s.b.resize(3, 2);
-  s.b << 0.5, 0.0,
-         0.0, 0.3,
-        -0.2, 0.4;
+  s.b << 0.5, 0.0, 0.0, 0.3, -0.2, 0.4;
   s.c.resize(3);
   s.c << 0.05, -0.02, 0.0;
   return s;
@@ -119,9 +115,9 @@ TEST_P(Convergence, MeanJacobiansApproachTruthAndSpreadShrinks) {
   Eigen::VectorXd x0(3), u0(2);
   x0 << 0.2, -0.1, 0.3;
   u0 << -0.3, 0.2;
-  const std::vector<std::uint64_t> seeds =
-      param.kind == MemberKind::kLinear ? std::vector<std::uint64_t>{1, 2, 3, 4, 5}
-                                        : std::vector<std::uint64_t>{1, 2, 3};
+  const std::vector<std::uint64_t> seeds = param.kind == MemberKind::kLinear
+                                               ? std::vector<std::uint64_t>{1, 2, 3, 4, 5}
+                                               : std::vector<std::uint64_t>{1, 2, 3};
   for (std::uint64_t seed : seeds) {
     Ensemble::Options options;
     options.member_kind = param.kind;
@@ -144,9 +140,11 @@ TEST_P(Convergence, MeanJacobiansApproachTruthAndSpreadShrinks) {
       } else {
         large_sigma = sigma;
         EXPECT_LT((lin.a_mean - truth.a).cwiseAbs().maxCoeff(), param.tolerance)
-            << "seed " << seed << "\n" << lin.a_mean;
+            << "seed " << seed << "\n"
+            << lin.a_mean;
         EXPECT_LT((lin.b_mean - truth.b).cwiseAbs().maxCoeff(), param.tolerance)
-            << "seed " << seed << "\n" << lin.b_mean;
+            << "seed " << seed << "\n"
+            << lin.b_mean;
       }
     }
     EXPECT_GT(small_sigma, param.shrink * large_sigma)

@@ -1,14 +1,14 @@
 #include "engine/ensemble/member_network.h"
 
 #include <cmath>
-#include <ostream>
 #include <limits>
+#include <ostream>
 #include <random>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
 #include <gtest/gtest.h>
+#include <Eigen/Core>
 
 namespace safetune::ensemble {
 namespace {
@@ -138,9 +138,9 @@ TEST(MemberNetwork, ForwardMatchesHandComputedTwoLayerNet) {
   MemberNetwork net(2, {2}, 1);
   // Row layout: [w0, w1, bias].
   Eigen::VectorXd& p = *net.mutable_parameters();
-  p << 0.5, -1.0, 0.1,   // hidden 0
-      2.0, 0.25, -0.2,   // hidden 1
-      1.5, -0.5, 0.3;    // output
+  p << 0.5, -1.0, 0.1,  // hidden 0
+      2.0, 0.25, -0.2,  // hidden 1
+      1.5, -0.5, 0.3;   // output
   Eigen::VectorXd z(2);
   z << 0.4, -0.7;
   const double h0 = std::tanh(0.5 * 0.4 - 1.0 * -0.7 + 0.1);

@@ -6,8 +6,8 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
 #include <gtest/gtest.h>
+#include <Eigen/Core>
 
 namespace safetune::ensemble {
 namespace {
@@ -216,8 +216,7 @@ TEST(MlpTrainers, BothTrainersLearnANonlinearMapMuchBetterThanALinearFit) {
     MemberNetwork adam_net = init;
     AdamTrainingOptions adam;
     std::mt19937_64 order_rng(seed + 1);
-    const MemberTrainingReport adam_report =
-        TrainAdam(z, y, 1e-4, adam, &order_rng, &adam_net);
+    const MemberTrainingReport adam_report = TrainAdam(z, y, 1e-4, adam, &order_rng, &adam_net);
     ASSERT_TRUE(adam_report.usable) << adam_report.message;
     EXPECT_LT(adam_report.final_loss, adam_report.initial_loss);
     EXPECT_LT(HeldOutMse(adam_net, z_test, y_test), 0.1 * linear_mse);

@@ -33,7 +33,7 @@ TEST(MetricsTest, ModelSafeOptimumIgnoresTheStepLimit) {
   l.max_step = 1.0;
   l.hard_max = 3.0;
   const policy::SafeSet safe = policy::ComputeSafeSet(m, l, {{0.0, 0.4}});
-  EXPECT_EQ(safe.allowed.back(), 1);            // the step window ends at 1
+  EXPECT_EQ(safe.allowed.back(), 1);             // the step window ends at 1
   EXPECT_EQ(ModelSafeOptimumIndex(m, safe), 3);  // the estimate may lie beyond it, up to hard_max
 }
 

@@ -236,8 +236,9 @@ TEST(GaussianProcessRobustness, ConstantOutputs) {
   GaussianProcess::Options flat;
   flat.output_scaling = Scaling::kStandardize;
   GaussianProcess gp(flat);
-  ASSERT_TRUE(gp.SetData(Eigen::VectorXd::LinSpaced(8, 0.0, 1.0), Eigen::VectorXd::Constant(8, -3.0))
-                  .IsUsable());
+  ASSERT_TRUE(
+      gp.SetData(Eigen::VectorXd::LinSpaced(8, 0.0, 1.0), Eigen::VectorXd::Constant(8, -3.0))
+          .IsUsable());
   const FitSummary fit = gp.Fit(FitOptions{});
   if (fit.IsUsable()) {
     ExpectSanePosterior(gp);

@@ -18,7 +18,8 @@ void ExpectBitIdentical(const Posterior& a, const Posterior& b) {
 GaussianProcess RoundTrip(const GaussianProcess& gp) {
   const std::string text = gp.ToJson().dump();
   std::string why;
-  std::optional<GaussianProcess> back = GaussianProcess::FromJson(nlohmann::json::parse(text), &why);
+  std::optional<GaussianProcess> back =
+      GaussianProcess::FromJson(nlohmann::json::parse(text), &why);
   EXPECT_TRUE(back) << why;
   return back ? *back : gp;
 }
@@ -26,8 +27,8 @@ GaussianProcess RoundTrip(const GaussianProcess& gp) {
 // A restarted server must reproduce the posterior bit for bit, including after rank-one updates
 // (the factor is rebuilt by replaying them) and with scaling.
 TEST(GpJson, RoundTripReproducesPosteriorBitExactly) {
-  for (KernelType t : {KernelType::kSquaredExponential, KernelType::kMatern32,
-                       KernelType::kMatern52}) {
+  for (KernelType t :
+       {KernelType::kSquaredExponential, KernelType::kMatern32, KernelType::kMatern52}) {
     for (Scaling s : {Scaling::kNone, Scaling::kStandardize}) {
       GaussianProcess::Options o = AdmetsGpOptions();
       o.kernel = t;
@@ -37,8 +38,8 @@ TEST(GpJson, RoundTripReproducesPosteriorBitExactly) {
       const Eigen::MatrixXd grid = Eigen::VectorXd::LinSpaced(81, 0.0, 4.0);
       ExpectBitIdentical(RoundTrip(gp).Predict(grid), gp.Predict(grid));
       const Eigen::MatrixXd x = testing::UniformInputs(25, 1, 0.0, 4.0, 61);
-      const Eigen::VectorXd y = testing::DrawFromGp(
-          t, testing::MakeHyper(0.157, 1.8, 0.325, 0.33), x, 62);
+      const Eigen::VectorXd y =
+          testing::DrawFromGp(t, testing::MakeHyper(0.157, 1.8, 0.325, 0.33), x, 62);
       ASSERT_TRUE(gp.SetData(x.topRows(20), y.head(20)).IsUsable());
       ASSERT_TRUE(gp.Fit(FitOptions{}).IsUsable());
       for (int i = 20; i < 25; ++i) ASSERT_TRUE(gp.AddObservation(x.row(i), y[i]).IsUsable());
@@ -89,7 +90,8 @@ TEST(GpJson, RejectsMalformedState) {
 TEST(GpJson, HyperparametersAndPriorRoundTrip) {
   const HyperPrior p = SafeOptAdmetsPrior();
   std::string why;
-  std::optional<HyperPrior> back = HyperPriorFromJson(nlohmann::json::parse(ToJson(p).dump()), &why);
+  std::optional<HyperPrior> back =
+      HyperPriorFromJson(nlohmann::json::parse(ToJson(p).dump()), &why);
   ASSERT_TRUE(back) << why;
   EXPECT_EQ(back->log_signal_std->mean, p.log_signal_std->mean);
   EXPECT_EQ(back->log_noise_std->variance, p.log_noise_std->variance);

@@ -24,9 +24,8 @@ TEST(GridPredictor, TracksAppendsAndRefactorsLikePredict) {
     GridPredictor predictor(grid);
     ExpectClose(predictor.Update(gp), gp.Predict(grid), 1e-15);  // prior, no data
     const Eigen::MatrixXd x = testing::UniformInputs(30, 1, 0.0, 4.0, 41);
-    const Eigen::VectorXd y = testing::DrawFromGp(KernelType::kSquaredExponential,
-                                                  testing::MakeHyper(0.157, 1.8, 0.325, 0.33),
-                                                  x, 42);
+    const Eigen::VectorXd y = testing::DrawFromGp(
+        KernelType::kSquaredExponential, testing::MakeHyper(0.157, 1.8, 0.325, 0.33), x, 42);
     ASSERT_TRUE(gp.SetData(x.topRows(3), y.head(3)).IsUsable());
     ExpectClose(predictor.Update(gp), gp.Predict(grid), 1e-12);
     for (int i = 3; i < 30; ++i) {

@@ -26,8 +26,7 @@ TEST(MarginalLikelihood, OnePointIsAGaussianDensity) {
     double value = 0.0;
     ASSERT_TRUE(lml.Evaluate(h.ToLogVector().data(), &value, nullptr));
     const double var = 0.36 + 0.09;
-    const double expected =
-        -0.5 * (0.7 * 0.7) / var - 0.5 * std::log(2 * std::numbers::pi * var);
+    const double expected = -0.5 * (0.7 * 0.7) / var - 0.5 * std::log(2 * std::numbers::pi * var);
     EXPECT_NEAR(value, expected, 1e-14) << ToString(t);
   }
 }

@@ -77,7 +77,8 @@ TEST(AdmetsTrainingTest, EpisodeRewardsSumToItsInformationGainAndStayAllowed) {
       }
     }
     EXPECT_TRUE(e.transitions.back().terminal);
-    const double floor = o.environment.space.step / (o.environment.space.max - o.environment.space.min);
+    const double floor =
+        o.environment.space.step / (o.environment.space.max - o.environment.space.min);
     EXPECT_NEAR(sum, (e.initial_error - e.final_error) / std::max(e.initial_error, floor), 1e-12);
     EXPECT_NEAR(sum, e.info_gain, 1e-12);
   }
@@ -125,10 +126,10 @@ TEST(AdmetsTrainingTest, TrainingCandidatesAreTheDecisionsAllowedSet) {
                     surrogate.model().grid(safe.allowed[k]), 1e-12);
       }
       ++states;
-      narrower += policy::ComputeSafeSet(surrogate.model(), plain, h).allowed.size() >
-                          safe.allowed.size()
-                      ? 1
-                      : 0;
+      narrower +=
+          policy::ComputeSafeSet(surrogate.model(), plain, h).allowed.size() > safe.allowed.size()
+              ? 1
+              : 0;
     }
   }
   EXPECT_GT(states, 0);
@@ -221,7 +222,8 @@ TEST(AdmetsTrainingTest, ResumeFromACheckpointIsBitIdentical) {
   ASSERT_EQ(written, 1);
   const acquisition::AcquisitionNetwork probe(o.architecture);
   std::string why;
-  const std::optional<TrainingCheckpoint> c = ReadTrainingCheckpoint(file, probe.num_parameters(), &why);
+  const std::optional<TrainingCheckpoint> c =
+      ReadTrainingCheckpoint(file, probe.num_parameters(), &why);
   ASSERT_TRUE(c.has_value()) << why;
   EXPECT_EQ(c->episodes_done, 8);
   const std::optional<TrainingResult> resumed = TrainAdmetsAcquisition(o, {}, &*c, &s);

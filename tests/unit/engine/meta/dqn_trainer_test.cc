@@ -37,7 +37,8 @@ Transition RandomTransition(std::mt19937_64* rng, bool terminal) {
   t.reward = nn::Uniform(-0.5, 1.0, rng);
   t.terminal = terminal;
   t.next_state.resize(4, n + 1);
-  for (int i = 0; i < t.next_state.size(); ++i) t.next_state.data()[i] = nn::Uniform(-1.0, 1.0, rng);
+  for (int i = 0; i < t.next_state.size(); ++i)
+    t.next_state.data()[i] = nn::Uniform(-1.0, 1.0, rng);
   if (!terminal) {
     const int k = 2 + static_cast<int>(nn::Uniform(0.0, 10.0, rng));
     t.next_candidates.resize(1, k);

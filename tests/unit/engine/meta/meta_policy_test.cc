@@ -15,7 +15,7 @@ namespace safetune::policy {
 namespace {
 
 std::shared_ptr<const acquisition::AcquisitionNetwork> RandomNet(std::uint64_t seed,
-                                                                  int query_size = 1) {
+                                                                 int query_size = 1) {
   acquisition::AcquisitionNetwork::Architecture arch;  // ADMETS defaults: 4-entry steps
   arch.query_size = query_size;
   acquisition::AcquisitionNetwork net(arch);
@@ -120,9 +120,8 @@ TEST_P(MetaMilpAgreement, MilpAgreesWithEnumerationOnRandomNetsAndHistories) {
     EXPECT_NEAR(p.milp->objective, e.objective, 1e-6 * (1.0 + std::abs(e.objective))) << s;
     EXPECT_NEAR(p.milp->q_bar, e.q_bar, 1e-9 * (1.0 + std::abs(e.q_bar)));
     if (p.grid_index != e.grid_index) {
-      const double at_milp =
-          lambda1 * (QOnGrid(*net, z, inputs)(p.grid_index) - e.q_bar) +
-          table.prob_safe(p.grid_index);
+      const double at_milp = lambda1 * (QOnGrid(*net, z, inputs)(p.grid_index) - e.q_bar) +
+                             table.prob_safe(p.grid_index);
       EXPECT_NEAR(at_milp, e.objective, 1e-6 * (1.0 + std::abs(e.objective)));
     }
     // The policy's own enumeration mode (training's validation) gives the same optimum value.
@@ -161,7 +160,8 @@ TEST(MetaPolicyTest, RespectsHardLimitsStepAndChanceAndFillsProvenance) {
     const auto net = RandomNet(300 + s);
     const Case c = RandomCase(9000 + s);
     MetaPolicy policy(net, Opts(10.0));
-    const Proposal p = policy.Propose(c.history, c.model, c.limits, ProposeOptions{.want_lp_text = true});
+    const Proposal p =
+        policy.Propose(c.history, c.model, c.limits, ProposeOptions{.want_lp_text = true});
     if (!p.IsUsable()) continue;
     const SafeSet safe = ComputeSafeSet(c.model, c.limits, c.history);
     EXPECT_TRUE(safe.IsAllowed(p.grid_index));

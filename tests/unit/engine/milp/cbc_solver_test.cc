@@ -146,9 +146,9 @@ TEST(CbcMilpSolver, ConcurrentSolvesMatchSequential) {
 }
 
 TEST(MilpStatus, StringsRoundTrip) {
-  for (MilpModelStatus s : {MilpModelStatus::kNotSolved, MilpModelStatus::kOptimal,
-                            MilpModelStatus::kFeasible, MilpModelStatus::kInfeasible,
-                            MilpModelStatus::kTimeLimit, MilpModelStatus::kError}) {
+  for (MilpModelStatus s :
+       {MilpModelStatus::kNotSolved, MilpModelStatus::kOptimal, MilpModelStatus::kFeasible,
+        MilpModelStatus::kInfeasible, MilpModelStatus::kTimeLimit, MilpModelStatus::kError}) {
     MilpModelStatus back;
     ASSERT_TRUE(FromString(ToString(s), &back));
     EXPECT_EQ(back, s);

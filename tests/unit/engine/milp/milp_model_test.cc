@@ -69,8 +69,8 @@ TEST(MilpModel, LpAndMpsTextHaveEverySection) {
                         "z free", "Generals", "End"})
     EXPECT_NE(lp.find(s), std::string::npos) << s;
   const std::string mps = ToMpsString(m);
-  for (const char* s : {"ROWS", "COLUMNS", "'INTORG'", "'INTEND'", "RHS", "RANGES", "BOUNDS",
-                        "FR BND z", "ENDATA"})
+  for (const char* s :
+       {"ROWS", "COLUMNS", "'INTORG'", "'INTEND'", "RHS", "RANGES", "BOUNDS", "FR BND z", "ENDATA"})
     EXPECT_NE(mps.find(s), std::string::npos) << s;
 }
 

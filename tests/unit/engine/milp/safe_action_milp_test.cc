@@ -102,7 +102,8 @@ TEST(ProposeGridSetting, MultiInputGridEqualsEnumeration) {
     const double lambda1 = 0.5 + 2.5 * U(rng);
     const GridSafetyTable t = EvaluateGridSafety(s);
     double q_bar = 0.0, best = -1e300;
-    for (int g : t.allowed) q_bar += net.Evaluate(inputs.col(g)) / static_cast<double>(t.allowed.size());
+    for (int g : t.allowed)
+      q_bar += net.Evaluate(inputs.col(g)) / static_cast<double>(t.allowed.size());
     for (int g : t.allowed)
       best = std::max(best, lambda1 * (net.Evaluate(inputs.col(g)) - q_bar) + t.prob_safe(g));
     for (bool incumbent : {false, true}) {
@@ -128,7 +129,8 @@ TEST(ProposeGridSetting, RejectsInputsOfTheWrongShape) {
   CbcMilpSolver cbc;
   GridSafetySpec s = SmallSafeGrid();
   const ReluNetwork net = RandomQNetwork(3, {8}, 2, 6);
-  GridProposal p = ProposeGridSetting(net, s, Eigen::MatrixXd::Zero(3, 10), 1.0, cbc, SafeMilpOptions{});
+  GridProposal p =
+      ProposeGridSetting(net, s, Eigen::MatrixXd::Zero(3, 10), 1.0, cbc, SafeMilpOptions{});
   EXPECT_EQ(p.status, ProposalStatus::kInvalidInput);
   EXPECT_NE(p.message.find("one column per grid point"), std::string::npos) << p.message;
   Eigen::MatrixXd bad = Eigen::MatrixXd::Zero(3, 11);
@@ -199,7 +201,8 @@ TEST(ProposeActionSequence, MatchesFineGridIn2dOn200RandomNetworks) {
     std::partial_sort(top.begin(), top.begin() + 3, top.end(),
                       [](const auto& x, const auto& y) { return x.first > y.first; });
     double best = top[0].first;
-    for (int k = 0; k < 3; ++k) best = std::max(best, PatternSearch(net, lim, top[k].second, p.q_bar));
+    for (int k = 0; k < 3; ++k)
+      best = std::max(best, PatternSearch(net, lim, top[k].second, p.q_bar));
     EXPECT_GE(p.objective, best - 1e-6) << i;
     worst_gap = std::max(worst_gap, p.objective - best);
   }
@@ -209,8 +212,7 @@ TEST(ProposeActionSequence, MatchesFineGridIn2dOn200RandomNetworks) {
 
 // Random feasible samples of the constrained set (box, rates, max step, linear rows, chance).
 double SamplingBound(const ReluNetwork& net, const ActionLimits& lim,
-                     const LinearizedChanceSpec* chance, double q_bar, int n,
-                     std::uint64_t seed) {
+                     const LinearizedChanceSpec* chance, double q_bar, int n, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   double best = -1e300;
   Eigen::VectorXd U;

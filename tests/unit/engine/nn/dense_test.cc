@@ -90,8 +90,7 @@ TEST(Relu, ForwardAndBackwardMatchFiniteDifferences) {
   const Eigen::MatrixXd c = RandomMatrix(6, 4, &rng);
   Eigen::MatrixXd h;
   Relu(v, &h);
-  for (Eigen::Index i = 0; i < v.size(); ++i)
-    EXPECT_EQ(h(i), v(i) > 0.0 ? v(i) : 0.0);
+  for (Eigen::Index i = 0; i < v.size(); ++i) EXPECT_EQ(h(i), v(i) > 0.0 ? v(i) : 0.0);
   Eigen::MatrixXd dv;
   ReluBackward(v, c, &dv);
   auto loss = [&](const Eigen::VectorXd& vf) {
@@ -211,8 +210,8 @@ TEST(Mlp, ArchitectureValidationNamesTheField) {
   EXPECT_NE(why.find("input_size"), std::string::npos);
   EXPECT_FALSE((Mlp::Architecture{.input_size = 2, .hidden_sizes = {3, 0}}).IsValid(&why));
   EXPECT_NE(why.find("hidden_sizes[1]"), std::string::npos);
-  EXPECT_TRUE((Mlp::Architecture{.input_size = 2, .hidden_sizes = {}, .output_size = 1})
-                  .IsValid(&why));
+  EXPECT_TRUE(
+      (Mlp::Architecture{.input_size = 2, .hidden_sizes = {}, .output_size = 1}).IsValid(&why));
 }
 
 TEST(Losses, MeanSquaredErrorValueAndGradient) {

@@ -6,8 +6,8 @@
 #include <functional>
 #include <string>
 
-#include <Eigen/Core>
 #include <gtest/gtest.h>
+#include <Eigen/Core>
 
 namespace safetune::nn::testing {
 
@@ -35,15 +35,14 @@ inline ::testing::AssertionResult GradientsMatch(const Eigen::VectorXd& analytic
                                                  const Eigen::VectorXd& numerical,
                                                  double tol = 1e-6) {
   if (analytic.size() != numerical.size())
-    return ::testing::AssertionFailure() << "size mismatch " << analytic.size() << " vs "
-                                         << numerical.size();
+    return ::testing::AssertionFailure()
+           << "size mismatch " << analytic.size() << " vs " << numerical.size();
   if (!analytic.allFinite()) return ::testing::AssertionFailure() << "analytic not finite";
   const double floor = 1e-3 * std::max(1e-3, analytic.cwiseAbs().maxCoeff());
   double worst = 0.0;
   Eigen::Index worst_i = 0;
   for (Eigen::Index i = 0; i < analytic.size(); ++i) {
-    const double denom =
-        std::max({std::abs(analytic(i)), std::abs(numerical(i)), floor});
+    const double denom = std::max({std::abs(analytic(i)), std::abs(numerical(i)), floor});
     const double rel = std::abs(analytic(i) - numerical(i)) / denom;
     if (rel > worst) {
       worst = rel;

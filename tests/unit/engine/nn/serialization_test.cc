@@ -103,8 +103,7 @@ TEST(Serialization, RejectsWeightsThatDisagreeWithTheArchitecture) {
   j = MlpToJson(RandomMlp(5));
   j["layers"][0]["weight"][2][1] = nullptr;  // how nlohmann writes a NaN
   EXPECT_FALSE(MlpFromJson(j, nullptr, &why));
-  EXPECT_NE(why.find("layers[0].weight: row 2: entry 1 is not a number"), std::string::npos)
-      << why;
+  EXPECT_NE(why.find("layers[0].weight: row 2: entry 1 is not a number"), std::string::npos) << why;
 
   j = MlpToJson(RandomMlp(5));
   j["layers"].erase(2);

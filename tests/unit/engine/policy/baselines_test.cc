@@ -67,10 +67,9 @@ TEST(BaselinesTest, NeverLeaveTheLimitsOrTheSafeSet) {
     // Brute force, written independently of ComputeSafeSet.
     bool any_allowed = false;
     for (int g = 0; g < grid.size(); ++g) {
-      any_allowed = any_allowed ||
-                    (anchor && grid(g) <= l.hard_max && grid(g) >= l.hard_min &&
-                     std::abs(grid(g) - *anchor) <= l.max_step + 1e-12 &&
-                     f.model.mean(g) - z * f.model.std(g) >= l.threshold);
+      any_allowed = any_allowed || (anchor && grid(g) <= l.hard_max && grid(g) >= l.hard_min &&
+                                    std::abs(grid(g) - *anchor) <= l.max_step + 1e-12 &&
+                                    f.model.mean(g) - z * f.model.std(g) >= l.threshold);
     }
     for (std::string_view name : BaselinePolicyNames()) {
       SCOPED_TRACE(std::string(name) + " trial " + std::to_string(trial));
@@ -151,8 +150,8 @@ TEST(BaselinesTest, BaoMaximizesTheUpperConfidenceBoundOfTheObjective) {
   for (int g : safe.allowed) {
     EXPECT_LE(m.ObjectiveMean(g) + root * m.ObjectiveStd(g), q.acquisition + 1e-12);
   }
-  EXPECT_NEAR(q.acquisition,
-              m.ObjectiveMean(q.grid_index) + root * m.ObjectiveStd(q.grid_index), 1e-12);
+  EXPECT_NEAR(q.acquisition, m.ObjectiveMean(q.grid_index) + root * m.ObjectiveStd(q.grid_index),
+              1e-12);
   // A larger η explores more: the UCB weight on the std grows.
   BaoPolicy::Options wide;
   wide.eta = 50.0;
@@ -167,7 +166,8 @@ TEST(BaselinesTest, SafeOptSamplesAMaximizerOrExpanderOfMaximalWidth) {
   const SafeSet safe = ComputeSafeSet(s->f.model, s->limits, s->f.history);
   const GridModel& m = s->f.model;
   double best_lower = -1e9;
-  for (int g : safe.allowed) best_lower = std::max(best_lower, m.ObjectiveMean(g) - safe.z * m.ObjectiveStd(g));
+  for (int g : safe.allowed)
+    best_lower = std::max(best_lower, m.ObjectiveMean(g) - safe.z * m.ObjectiveStd(g));
   double widest_maximizer = 0.0;
   for (int g : safe.allowed) {
     if (m.ObjectiveMean(g) + safe.z * m.ObjectiveStd(g) >= best_lower) {
@@ -213,9 +213,9 @@ TEST(BaselinesTest, SafeOptChoosesOnlyMaximizersOrExpanders) {
       continue;
     }
     gp::GaussianProcess copy = f.gp;
-    ASSERT_TRUE(copy.AddObservation(Eigen::VectorXd::Constant(1, grid(g)),
-                                    m.mean(g) + safe.z * m.std(g))
-                    .IsUsable());
+    ASSERT_TRUE(
+        copy.AddObservation(Eigen::VectorXd::Constant(1, grid(g)), m.mean(g) + safe.z * m.std(g))
+            .IsUsable());
     Eigen::MatrixXd pts(grid.size(), 1);
     pts.col(0) = grid;
     const gp::Posterior after = copy.Predict(pts);

@@ -257,7 +257,6 @@ TEST(GridSafeSetTest, ASpentRiskBudgetLeavesOnlyDeclaredSettings) {
   EXPECT_NE(s.Diagnose().find("risk budget"), std::string::npos) << s.Diagnose();
 }
 
-
 TEST(GridSafeSetTest, ConfidenceMultipliers) {
   ConfidenceOptions c;
   EXPECT_NEAR(c.Multiplier(0.05, 3), NormalQuantile(0.95), 1e-15);
@@ -272,7 +271,7 @@ TEST(GridSafeSetTest, ConfidenceMultipliers) {
   // sqrt(2 log(n²π²/(6ε))): n = 3, ε = 0.05 → sqrt(2 log(296.09)) = 3.3727.
   EXPECT_NEAR(c.Multiplier(0.05, 3), std::sqrt(2.0 * std::log(9.0 * M_PI * M_PI / 0.3)), 1e-12);
   EXPECT_GT(c.Multiplier(0.05, 10), c.Multiplier(0.05, 3));  // grows with n
-  c.beta_scale = 0.01;  // never below the Gaussian quantile
+  c.beta_scale = 0.01;                                       // never below the Gaussian quantile
   EXPECT_NEAR(c.Multiplier(0.05, 3), NormalQuantile(0.95), 1e-15);
   std::string why;
   c.beta_scale = 0.0;

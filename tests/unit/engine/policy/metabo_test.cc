@@ -3,8 +3,8 @@
 #include <cmath>
 #include <random>
 
-#include <Eigen/Dense>
 #include <gtest/gtest.h>
+#include <Eigen/Dense>
 
 namespace safetune::policy {
 namespace {
@@ -89,7 +89,8 @@ TEST(MetaBoTest, RepeatedPointsEqualTheFullObservationModel) {
 TEST(MetaBoTest, VarianceScalesByNMinusOneOverNMinusTMinusOne) {
   const History h = {{0.0, 0.2}, {1.0, 0.1}, {2.0, 0.0}};
   for (int n : {40, 60, 500}) {
-    const MetaBoPosterior scaled = ComputeMetaBoPosterior(TinyPrior(n), h, Eigen::Vector3d(0, 1, 2));
+    const MetaBoPosterior scaled =
+        ComputeMetaBoPosterior(TinyPrior(n), h, Eigen::Vector3d(0, 1, 2));
     const MetaBoPosterior reference =
         ComputeMetaBoPosterior(TinyPrior(1000000), h, Eigen::Vector3d(0, 1, 2));
     const double ref_scale = 999999.0 / 999996.0;
@@ -113,8 +114,9 @@ TEST(MetaBoTest, ObservationVarianceAddsTheScaledNoise) {
     const MetaBoPosterior post = ComputeMetaBoPosterior(p, h, Eigen::Vector3d(0, 1, 2));
     ASSERT_EQ(post.observation_variance.size(), 3);
     for (int i = 0; i < 3; ++i)
-      EXPECT_NEAR(post.observation_variance(i), post.variance(i) + post.scaling * p.noise_variance(i),
-                  1e-15) << i;
+      EXPECT_NEAR(post.observation_variance(i),
+                  post.variance(i) + post.scaling * p.noise_variance(i), 1e-15)
+          << i;
   }
 }
 
@@ -137,7 +139,8 @@ TEST(MetaBoTest, ZetaIsThePapersFiniteDomainChoice) {
   const double l6 = std::log(120.0), l3 = std::log(60.0);
   const double first = std::sqrt(6.0 * (1000.0 - 3.0 + 4.0 + 2.0 * std::sqrt(4.0 * l6) + 2.0 * l6) /
                                  (0.05 * 1000.0 * 995.0));
-  const double expected = (first + std::sqrt(2.0 * l3)) / std::sqrt(1.0 - 2.0 * std::sqrt(l6 / 996.0));
+  const double expected =
+      (first + std::sqrt(2.0 * l3)) / std::sqrt(1.0 - 2.0 * std::sqrt(l6 / 996.0));
   EXPECT_NEAR(MetaBoPolicy::Zeta(4, 1000, 0.05), expected, 1e-12);
   // Every t up to G is defined at the smallest valid N and δ.
   for (int t = 0; t <= 81 + 1; ++t) {
@@ -236,7 +239,8 @@ TEST(MetaBoTest, StaysInTheSafeSetAndIsDeterministic) {
       model.std(g) = 0.05 + 0.3 * u(rng);
     }
     History h = {{0.0, 0.4}, {0.5, 0.3}, {1.0, 0.2}};
-    for (int i = 0; i < trial % 10; ++i) h.push_back({0.05 * std::floor(80 * u(rng)), u(rng) - 0.3});
+    for (int i = 0; i < trial % 10; ++i)
+      h.push_back({0.05 * std::floor(80 * u(rng)), u(rng) - 0.3});
     SafetyLimits l;
     l.hard_max = 1.0 + 3.0 * u(rng);
     l.max_step = 0.3 + u(rng);

@@ -56,8 +56,8 @@ TEST(ActionLimits, ModelColumnsCarryBoxAndStep) {
   std::vector<int> cols;
   ASSERT_TRUE(AddActionVariables(l, &m, &cols));
   ASSERT_EQ(cols.size(), 6u);
-  EXPECT_DOUBLE_EQ(m.variable(cols[0]).lower, 0.2);  // previous − rate
-  EXPECT_DOUBLE_EQ(m.variable(cols[0]).upper, 0.8);  // previous + rate
+  EXPECT_DOUBLE_EQ(m.variable(cols[0]).lower, 0.2);   // previous − rate
+  EXPECT_DOUBLE_EQ(m.variable(cols[0]).upper, 0.8);   // previous + rate
   EXPECT_DOUBLE_EQ(m.variable(cols[2]).lower, -0.2);  // last_safe − max_step
   EXPECT_DOUBLE_EQ(m.variable(cols[3]).upper, 1.5);
   std::string why;

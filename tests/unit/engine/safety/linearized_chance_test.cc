@@ -23,7 +23,8 @@ LinearizedChanceSpec RandomSpec(int nx, int nu, std::mt19937_64* rng) {
   s.sigma_A.resize(nx, nx);
   s.B_bar.resize(nx, nu);
   s.sigma_B.resize(nx, nu);
-  for (Eigen::Index i = 0; i < s.sigma_A.size(); ++i) s.sigma_A.data()[i] = 0.02 * std::abs(n01(*rng));
+  for (Eigen::Index i = 0; i < s.sigma_A.size(); ++i)
+    s.sigma_A.data()[i] = 0.02 * std::abs(n01(*rng));
   for (Eigen::Index i = 0; i < s.B_bar.size(); ++i) {
     s.B_bar.data()[i] = 0.5 * n01(*rng);
     s.sigma_B.data()[i] = 0.05 + 0.05 * std::abs(n01(*rng));
@@ -38,8 +39,8 @@ LinearizedChanceSpec RandomSpec(int nx, int nu, std::mt19937_64* rng) {
 
 // Fraction of Monte Carlo draws of the ensemble's propagated matrices (independent Gaussians
 // around Ā, B̄ with std σ_A, σ_B) for which |x_{t+T,d} − x^r_d| <= r_d.
-double MonteCarloProbability(const LinearizedChanceSpec& s, const Eigen::VectorXd& U, int d,
-                             int n, std::mt19937_64* rng) {
+double MonteCarloProbability(const LinearizedChanceSpec& s, const Eigen::VectorXd& U, int d, int n,
+                             std::mt19937_64* rng) {
   std::normal_distribution<double> n01(0.0, 1.0);
   int inside = 0;
   for (int i = 0; i < n; ++i) {
@@ -101,7 +102,8 @@ TEST(LinearizedChance, MilpRowsAdmitOnlySafeActions) {
     s.lambda = 0.1;
     MilpModel m;
     std::vector<int> u;
-    for (int j = 0; j < 4; ++j) u.push_back(m.AddVariable(-2.0, 2.0, false, "u" + std::to_string(j)));
+    for (int j = 0; j < 4; ++j)
+      u.push_back(m.AddVariable(-2.0, 2.0, false, "u" + std::to_string(j)));
     LinearizedChanceEncoding enc;
     AddLinearizedChanceConstraints(s, u, &m, &enc);
     for (int j = 0; j < 4; ++j) m.AddCost(u[j], -n01(rng));
@@ -132,7 +134,6 @@ TEST(LinearizedChance, ValidatesShapes) {
   s.epsilon(1) = 0.0;
   EXPECT_FALSE(s.IsValid(4, &why));
 }
-
 
 // ------------------------------------------------------------------------------------------------
 // L1 sphere of safety with the affine term (SafeRegionNorm::kL1)
@@ -207,11 +208,11 @@ TEST(LinearizedChanceL1, RowsAdmitExactlyThePredicateByBruteForce) {
       EXPECT_NEAR(s.Margin(U, p, nullptr), slack, 1e-9);
       MilpModel m;
       std::vector<int> u;
-      for (int j = 0; j < nu; ++j)
-        u.push_back(m.AddVariable(-2.0, 2.0, false, ColumnName(j)));
+      for (int j = 0; j < nu; ++j) u.push_back(m.AddVariable(-2.0, 2.0, false, ColumnName(j)));
       LinearizedChanceEncoding enc;
       AddLinearizedChanceConstraints(s, u, &m, &enc);
-      for (int j = 0; j < nu; ++j) m.mutable_variable(u[j]).lower = m.mutable_variable(u[j]).upper = U(j);
+      for (int j = 0; j < nu; ++j)
+        m.mutable_variable(u[j]).lower = m.mutable_variable(u[j]).upper = U(j);
       for (int c = 0; c < static_cast<int>(enc.level_columns.size()); ++c)
         m.mutable_variable(enc.level_columns[c]).lower =
             m.mutable_variable(enc.level_columns[c]).upper = c == k ? 1.0 : 0.0;
@@ -233,7 +234,8 @@ TEST(LinearizedChanceL1, RowsAdmitExactlyThePredicateByBruteForce) {
     for (int j = 0; j < nu; ++j) m.AddCost(u[j], -a(j));
     const MilpResult r = cbc.Solve(m, MilpSolver::Options{});
     double grid_best = -std::numeric_limits<double>::infinity();
-    const double weakest = *std::min_element(s.confidence_levels.begin(), s.confidence_levels.end());
+    const double weakest =
+        *std::min_element(s.confidence_levels.begin(), s.confidence_levels.end());
     for (int i = 0; i <= 400; ++i) {
       for (int j = 0; j <= 400; ++j) {
         Eigen::VectorXd V(2);
@@ -248,7 +250,7 @@ TEST(LinearizedChanceL1, RowsAdmitExactlyThePredicateByBruteForce) {
     }
     ASSERT_EQ(r.model_status, MilpModelStatus::kOptimal) << r.BriefReport();
     const double milp_best = -r.objective;
-    EXPECT_GE(milp_best, grid_best - 1e-7) << inst;                            // grid ⊂ feasible
+    EXPECT_GE(milp_best, grid_best - 1e-7) << inst;  // grid ⊂ feasible
     EXPECT_LE(milp_best, grid_best + 0.01 * a.cwiseAbs().sum() + 1e-7) << inst;  // grid spacing
   }
   EXPECT_GT(admitted, 10);
@@ -352,61 +354,62 @@ TEST(LinearizedChanceL1, AdmittedSequencesReturnForTheEnsembleMembers) {
   ASSERT_TRUE(ensemble::Ensemble::Fit(data.inputs, data.outputs, eo, &ens).IsUsable());
   CbcMilpSolver cbc;
   int checked = 0;
-  for (bool centred : {false, true}) for (double eps : {0.05, 0.2}) {
-    for (int trial = 0; trial < 4; ++trial) {
-      Eigen::VectorXd x_t(nx), u0(m);
-      for (int d = 0; d < nx; ++d) x_t(d) = 0.3 * n01(rng);
-      for (int j = 0; j < m; ++j) u0(j) = centred ? 0.5 * n01(rng) : 0.0;
-      ensemble::LinearizedDynamics one, two;
-      ASSERT_TRUE(ensemble::Linearize(ens, x_t, u0, &one, &why)) << why;
-      ASSERT_TRUE(ensemble::Propagate(one, T, &two, &why)) << why;
-      LinearizedChanceSpec s;
-      s.A_bar = two.a_mean;
-      s.B_bar = two.b_mean;
-      s.sigma_A = two.a_std;
-      s.sigma_B = two.b_std;
-      s.c_bar = two.c_mean;
-      s.sigma_c = two.c_std;
-      s.x_t = x_t;
-      if (centred) {
-        // The decision's form: spread centred at U0 = (u0, u0).
-        s.u_center = u0.replicate(T, 1);
-        s.sigma_A.setZero();
-        s.sigma_c = ensemble::MemberPredictionStd(two, x_t, s.u_center);
+  for (bool centred : {false, true})
+    for (double eps : {0.05, 0.2}) {
+      for (int trial = 0; trial < 4; ++trial) {
+        Eigen::VectorXd x_t(nx), u0(m);
+        for (int d = 0; d < nx; ++d) x_t(d) = 0.3 * n01(rng);
+        for (int j = 0; j < m; ++j) u0(j) = centred ? 0.5 * n01(rng) : 0.0;
+        ensemble::LinearizedDynamics one, two;
+        ASSERT_TRUE(ensemble::Linearize(ens, x_t, u0, &one, &why)) << why;
+        ASSERT_TRUE(ensemble::Propagate(one, T, &two, &why)) << why;
+        LinearizedChanceSpec s;
+        s.A_bar = two.a_mean;
+        s.B_bar = two.b_mean;
+        s.sigma_A = two.a_std;
+        s.sigma_B = two.b_std;
+        s.c_bar = two.c_mean;
+        s.sigma_c = two.c_std;
+        s.x_t = x_t;
+        if (centred) {
+          // The decision's form: spread centred at U0 = (u0, u0).
+          s.u_center = u0.replicate(T, 1);
+          s.sigma_A.setZero();
+          s.sigma_c = ensemble::MemberPredictionStd(two, x_t, s.u_center);
+        }
+        s.x_ref = Eigen::VectorXd::Zero(nx);
+        s.radius = Eigen::VectorXd::Constant(nx, 1.0);
+        s.norm = SafeRegionNorm::kL1;
+        s.epsilon = Eigen::VectorXd::Constant(nx, eps / nx);
+        s.lambda = 0.0;
+        ActionLimits lim;
+        lim.steps = T;
+        lim.lower = -2.0 * Eigen::VectorXd::Ones(m);
+        lim.upper = 2.0 * Eigen::VectorXd::Ones(m);
+        // Q = a·U: a one-layer network; the MILP drives U to the chance boundary.
+        ReluNetwork q;
+        Eigen::MatrixXd w(1, T * m);
+        for (int j = 0; j < T * m; ++j) w(0, j) = n01(rng);
+        q.layers.push_back({w, Eigen::VectorXd::Zero(1)});
+        SafeMilpOptions opt;
+        const SequenceProposal p = ProposeActionSequence(q, lim, &s, 1.0, cbc, opt);
+        if (p.status == ProposalStatus::kInfeasible) continue;
+        ASSERT_TRUE(p.IsUsable()) << p.BriefReport();
+        ASSERT_GE(s.Margin(p.action, p.confidence_level, nullptr), -1e-7);
+        int inside = 0;
+        for (int k = 0; k < K; ++k) {
+          const Eigen::VectorXd xk =
+              two.a_members[k] * x_t + two.b_members[k] * p.action + two.c_members[k];
+          inside += xk.cwiseAbs().sum() <= 1.0;
+        }
+        const double target = 1.0 - eps;
+        const double frac = static_cast<double>(inside) / K;
+        EXPECT_GE(frac, target - 3.0 * std::sqrt(target * (1 - target) / K))
+            << "centred " << centred << " eps " << eps << " trial " << trial << " U "
+            << p.action.transpose();
+        ++checked;
       }
-      s.x_ref = Eigen::VectorXd::Zero(nx);
-      s.radius = Eigen::VectorXd::Constant(nx, 1.0);
-      s.norm = SafeRegionNorm::kL1;
-      s.epsilon = Eigen::VectorXd::Constant(nx, eps / nx);
-      s.lambda = 0.0;
-      ActionLimits lim;
-      lim.steps = T;
-      lim.lower = -2.0 * Eigen::VectorXd::Ones(m);
-      lim.upper = 2.0 * Eigen::VectorXd::Ones(m);
-      // Q = a·U: a one-layer network; the MILP drives U to the chance boundary.
-      ReluNetwork q;
-      Eigen::MatrixXd w(1, T * m);
-      for (int j = 0; j < T * m; ++j) w(0, j) = n01(rng);
-      q.layers.push_back({w, Eigen::VectorXd::Zero(1)});
-      SafeMilpOptions opt;
-      const SequenceProposal p = ProposeActionSequence(q, lim, &s, 1.0, cbc, opt);
-      if (p.status == ProposalStatus::kInfeasible) continue;
-      ASSERT_TRUE(p.IsUsable()) << p.BriefReport();
-      ASSERT_GE(s.Margin(p.action, p.confidence_level, nullptr), -1e-7);
-      int inside = 0;
-      for (int k = 0; k < K; ++k) {
-        const Eigen::VectorXd xk = two.a_members[k] * x_t + two.b_members[k] * p.action +
-                                   two.c_members[k];
-        inside += xk.cwiseAbs().sum() <= 1.0;
-      }
-      const double target = 1.0 - eps;
-      const double frac = static_cast<double>(inside) / K;
-      EXPECT_GE(frac, target - 3.0 * std::sqrt(target * (1 - target) / K))
-          << "centred " << centred << " eps " << eps << " trial " << trial << " U "
-          << p.action.transpose();
-      ++checked;
     }
-  }
   EXPECT_GE(checked, 8);
 }
 

@@ -4,8 +4,8 @@
 #include <limits>
 #include <random>
 
-#include <boost/math/distributions/normal.hpp>
 #include <gtest/gtest.h>
+#include <boost/math/distributions/normal.hpp>
 
 namespace safetune {
 namespace {

@@ -191,8 +191,8 @@ std::pair<SyntheticSubject, SyntheticSubject> TwoSyntheticRats() {
 // Drops every wall-clock field so that two runs can be compared exactly.
 void StripTimings(nlohmann::json* j) {
   if (j->is_object()) {
-    for (const char* k : {"decision_ms", "decision_ms_median", "decision_ms_mean", "wall_seconds",
-                          "cpu_seconds"}) {
+    for (const char* k :
+         {"decision_ms", "decision_ms_median", "decision_ms_mean", "wall_seconds", "cpu_seconds"}) {
       j->erase(k);
     }
     for (auto& [key, value] : j->items()) StripTimings(&value);
@@ -290,16 +290,19 @@ TEST(AdmetsBenchTest, SeedPerSubjectGivesEachSubjectItsOwnStreams) {
   auto trajectories = [&](bool per_subject, int k) {
     o.seed_per_subject = per_subject;
     AdmetsBenchSummary s;
-    const std::optional<AdmetsBenchResult> r = RunAdmetsBench({&a, &b}, AdmetsArtifacts{}, o, &s, nullptr);
+    const std::optional<AdmetsBenchResult> r =
+        RunAdmetsBench({&a, &b}, AdmetsArtifacts{}, o, &s, nullptr);
     EXPECT_TRUE(r.has_value()) << s.BriefReport();
-    nlohmann::json j = ToJson(r->policies.at(0).per_subject.at(static_cast<std::size_t>(k))).at("trajectories");
+    nlohmann::json j =
+        ToJson(r->policies.at(0).per_subject.at(static_cast<std::size_t>(k))).at("trajectories");
     StripTimings(&j);
     return j;
   };
   EXPECT_EQ(trajectories(false, 0), trajectories(false, 1));
   EXPECT_NE(trajectories(true, 0), trajectories(true, 1));
   std::string why;
-  std::unique_ptr<policy::Policy> random = MakeAdmetsPolicy("random", AdmetsArtifacts{}, AdmetsPolicyOptions{}, &why);
+  std::unique_ptr<policy::Policy> random =
+      MakeAdmetsPolicy("random", AdmetsArtifacts{}, AdmetsPolicyOptions{}, &why);
   ASSERT_TRUE(random) << why;
   ReplayOptions ro = o.replay;
   ro.seed = eval::DeriveSeed(3, 1);

@@ -65,7 +65,8 @@ TEST(AdmetsConfidence, ARuleIsStoredNormalizedAndRoundTrips) {
   EXPECT_EQ(ConfidenceOf(c->safety).beta_scale, 0.5);
   c = Create(R"({"confidence": {"rule": "gaussian", "scale": null}})", &e);
   ASSERT_TRUE(c);
-  EXPECT_EQ(ConfidenceOf(c->safety).Multiplier(0.05, 18), ConfidenceOf(c->safety).Multiplier(0.05, 3));
+  EXPECT_EQ(ConfidenceOf(c->safety).Multiplier(0.05, 18),
+            ConfidenceOf(c->safety).Multiplier(0.05, 3));
   // null: the default.
   c = Create(R"({"confidence": null})", &e);
   ASSERT_TRUE(c);
@@ -113,7 +114,8 @@ TEST(AdmetsConfidence, PatchReplacesTheRuleOrClearsIt) {
   std::optional<SafetySpec> s =
       t.ValidateSafetyPatch(*c, json::parse(R"({"confidence": {"rule": "gaussian"}})"), &e);
   ASSERT_TRUE(s) << e.field << ": " << e.message;
-  EXPECT_EQ(s->confidence, json::parse(R"({"rule": "gaussian", "scale": null, "monotone": false})"));
+  EXPECT_EQ(s->confidence,
+            json::parse(R"({"rule": "gaussian", "scale": null, "monotone": false})"));
   EXPECT_EQ(s->hard_max, c->safety.hard_max);  // the rest is kept
   c->safety = *s;
   EXPECT_FALSE(t.ValidateSafetyPatch(*c, json::parse(R"({"confidence": {"rule": "t"}})"), &e));
@@ -147,7 +149,8 @@ AdviceInput InputWith(const SafetySpec& safety) {
 TEST(AdmetsConfidence, AStudentTSessionDecidesDifferentlyOnTheSameHistory) {
   FieldError e;
   const std::optional<AdmetsConfig> by_default = Create("{}", &e);
-  const std::optional<AdmetsConfig> student = Create(R"({"confidence": {"rule": "student_t"}})", &e);
+  const std::optional<AdmetsConfig> student =
+      Create(R"({"confidence": {"rule": "student_t"}})", &e);
   ASSERT_TRUE(by_default && student);
   const AdmetsAdvisor advisor(std::nullopt, "no artifacts in this test");
   const Advice a = advisor.SuggestFor(InputWith(by_default->safety));

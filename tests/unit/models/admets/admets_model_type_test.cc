@@ -26,7 +26,8 @@ TEST(AdmetsModelType, DefaultsFollowTheDomainFacts) {
 TEST(AdmetsModelType, HardMaxDefaultsToTheSpaceMaximum) {
   AdmetsModelType t;
   FieldError e;
-  auto c = t.ValidateSessionConfig(json::parse(R"({"amplitude": {"max": 2.5}})"), json(), json(), &e);
+  auto c =
+      t.ValidateSessionConfig(json::parse(R"({"amplitude": {"max": 2.5}})"), json(), json(), &e);
   ASSERT_TRUE(c);
   EXPECT_EQ(c->safety.hard_max, 2.5);
 }
@@ -35,7 +36,8 @@ TEST(AdmetsModelType, EpsilonBoundsAreExclusiveZeroInclusiveHalf) {
   AdmetsModelType t;
   FieldError e;
   EXPECT_TRUE(t.ValidateSessionConfig(json(), json::parse(R"({"epsilon": 0.5})"), json(), &e));
-  EXPECT_FALSE(t.ValidateSessionConfig(json(), json::parse(R"({"epsilon": 0.5000001})"), json(), &e));
+  EXPECT_FALSE(
+      t.ValidateSessionConfig(json(), json::parse(R"({"epsilon": 0.5000001})"), json(), &e));
   EXPECT_EQ(e.field, "safety.epsilon");
   EXPECT_EQ(e.kind, FieldError::Kind::kInvalidValue);
   EXPECT_FALSE(t.ValidateSessionConfig(json(), json::parse(R"({"epsilon": 0})"), json(), &e));
@@ -151,7 +153,8 @@ TEST(AdmetsModelType, SafetyPatchReplacesOrClearsTheDeclaredSafeSettings) {
   EXPECT_EQ(merged->safe_settings, (std::vector<double>{0.75, 2.0}));
   ASSERT_TRUE(merged->safe_below.has_value());  // untouched members keep their value
   EXPECT_EQ(merged->hard_max, c->safety.hard_max);
-  merged = t.ValidateSafetyPatch(*c, json::parse(R"({"safe_below": null, "safe_settings": []})"), &e);
+  merged =
+      t.ValidateSafetyPatch(*c, json::parse(R"({"safe_below": null, "safe_settings": []})"), &e);
   ASSERT_TRUE(merged);
   EXPECT_FALSE(merged->safe_below.has_value());
   EXPECT_TRUE(merged->safe_settings.empty());

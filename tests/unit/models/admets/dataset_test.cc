@@ -29,7 +29,8 @@ TEST(Dataset, ConfigurableColumnsCrlfBomAndQuotes) {
   o.amplitude_column = "amplitude";
   o.ds_column = "score";
   DatasetSummary s;
-  auto d = ParseDatasetCsv("\xEF\xBB\xBFscore,subject,amplitude\r\n0.5,\"r1\",1.0\r\n\r\n-1,r2,0\r\n", o, &s);
+  auto d = ParseDatasetCsv(
+      "\xEF\xBB\xBFscore,subject,amplitude\r\n0.5,\"r1\",1.0\r\n\r\n-1,r2,0\r\n", o, &s);
   ASSERT_TRUE(d) << s.message;
   EXPECT_EQ(d->subjects.at("r1").at(0).ds, 0.5);
   EXPECT_EQ(d->subjects.at("r2").at(0).amplitude, 0.0);

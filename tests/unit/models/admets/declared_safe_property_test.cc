@@ -40,7 +40,8 @@ RandomSession MakeSession(std::mt19937_64& rng, const SyntheticRat& rat) {
   s.spec.max_step = Uniform(rng, 0.05, 1.5);
   const int declared = static_cast<int>(rng() % 5);
   for (int k = 0; k < declared; ++k)
-    s.spec.safe_settings.push_back(s.space.min + s.space.step * static_cast<double>(rng() % g_count));
+    s.spec.safe_settings.push_back(s.space.min +
+                                   s.space.step * static_cast<double>(rng() % g_count));
   std::sort(s.spec.safe_settings.begin(), s.spec.safe_settings.end());
   if (rng() % 3 == 0) s.spec.safe_below = Uniform(rng, 0.0, 2.0);
   const int n = static_cast<int>(rng() % 9);
@@ -90,7 +91,8 @@ TEST(DeclaredSafeProperty, DeclaredSettingsInsideTheLimitsAreAlwaysAllowedForEve
         anchor ? *anchor : (s.history.empty() ? s.space.min : s.history.back().setting);
     // Declared points may also step from the last applied setting (where the subject is now).
     const double applied = s.history.empty() ? reference : s.history.back().setting;
-    // The shipped confidence rule's multiplier (its formula: GridSafeSetTest.ConfidenceMultipliers).
+    // The shipped confidence rule's multiplier (its formula:
+    // GridSafeSetTest.ConfidenceMultipliers).
     const double z =
         AdmetsConfidence().Multiplier(s.spec.epsilon, static_cast<int>(s.history.size()));
     std::vector<char> in_limits(static_cast<std::size_t>(m.size())),

@@ -107,7 +107,8 @@ TEST(BaselineArtifactsTest, AbsentForestIsRefusedWithAReason) {
 // The committed artifacts load, and both policies propose inside the safe set on a synthetic rat.
 TEST(BaselineArtifactsTest, ShippedArtifactsGiveSafeProposals) {
   std::string why;
-  std::optional<AdmetsArtifacts> art = LoadAdmetsArtifacts(SAFETUNE_SOURCE_DIR "/models/admets", &why);
+  std::optional<AdmetsArtifacts> art =
+      LoadAdmetsArtifacts(SAFETUNE_SOURCE_DIR "/models/admets", &why);
   ASSERT_TRUE(art) << why;
   ASSERT_NE(art->lal, nullptr) << "models/admets/lal_forest.dat is committed";
   EXPECT_EQ(art->lal->metadata().at("features").size(),

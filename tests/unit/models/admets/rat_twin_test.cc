@@ -54,7 +54,7 @@ TEST(RatTwinTest, ReproducesTheReadmeFacts) {
   const std::optional<Dataset> six = LoadSixRats();
   if (!six) GTEST_SKIP() << shared_data::Absent(shared_data::SixRatsCsvPath());
   const Dataset& d = *six;
-  const RatFact facts[] = {{"ARN052", 2.40, 1.15}, {"ARN055", -1, 1.55}, {"ARN056", 3.80, 1.85},
+  const RatFact facts[] = {{"ARN052", 2.40, 1.15}, {"ARN055", -1, 1.55},   {"ARN056", 3.80, 1.85},
                            {"ARN081", -1, 4.0},    {"ARN082", 1.45, 0.80}, {"ARN083", 5.6, 3.65}};
   const std::vector<double> wide = AmplitudeGrid(0.0, 7.0, 0.05);
   const std::vector<double> grid = AmplitudeGrid(0.0, 4.0, 0.05);

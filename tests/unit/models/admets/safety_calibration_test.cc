@@ -37,9 +37,8 @@ namespace {
 int BinomialUpperQuantile(int n, double p, double alpha) {
   double cdf = 0.0;
   for (int k = 0; k <= n; ++k) {
-    const double log_term = std::lgamma(n + 1.0) - std::lgamma(k + 1.0) -
-                            std::lgamma(n - k + 1.0) + k * std::log(p) +
-                            (n - k) * std::log1p(-p);
+    const double log_term = std::lgamma(n + 1.0) - std::lgamma(k + 1.0) - std::lgamma(n - k + 1.0) +
+                            k * std::log(p) + (n - k) * std::log1p(-p);
     cdf += std::exp(log_term);
     if (1.0 - cdf <= alpha) return k;
   }
@@ -102,10 +101,10 @@ TEST(SafetyCalibrationTest, UnsafeShareOnSyntheticRatsStaysWithinEpsilonPlusSlac
                                           policy::ConfidenceOptions{});
       ASSERT_GT(p.proposals, kRats * kSteps / 2) << name << " proposed too little to test";
       const int bound = BinomialUpperQuantile(p.proposals, epsilon, 0.001);
-      EXPECT_LE(p.unsafe, bound)
-          << name << " at epsilon " << epsilon << ": " << p.unsafe << " of " << p.proposals
-          << " proposals have true DS < 0 (" << static_cast<double>(p.unsafe) / p.proposals
-          << "), above the 99.9% binomial bound " << bound;
+      EXPECT_LE(p.unsafe, bound) << name << " at epsilon " << epsilon << ": " << p.unsafe << " of "
+                                 << p.proposals << " proposals have true DS < 0 ("
+                                 << static_cast<double>(p.unsafe) / p.proposals
+                                 << "), above the 99.9% binomial bound " << bound;
     }
   }
 }

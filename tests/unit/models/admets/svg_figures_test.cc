@@ -53,8 +53,7 @@ std::string WellFormed(const std::string& svg) {
 std::string NumbersFinite(const std::string& svg) {
   if (svg.find("nan") != std::string::npos || svg.find("inf\"") != std::string::npos)
     return "nan/inf in output";
-  static const std::regex kAttr(
-      R"re(\s(x|y|x1|x2|y1|y2|cx|cy|r|width|height)="([^"]*)")re");
+  static const std::regex kAttr(R"re(\s(x|y|x1|x2|y1|y2|cx|cy|r|width|height)="([^"]*)")re");
   int count = 0;
   for (std::sregex_iterator it(svg.begin(), svg.end(), kAttr), end; it != end; ++it) {
     const std::string v = (*it)[2];

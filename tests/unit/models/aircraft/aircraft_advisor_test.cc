@@ -84,8 +84,9 @@ class TempDir {
  public:
   TempDir() {
     path_ = fs::temp_directory_path() /
-            ("aircraft_advisor_test_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
-             "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+            ("aircraft_advisor_test_" +
+             std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "_" +
+             ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::remove_all(path_);
     fs::create_directories(path_);
   }
@@ -143,7 +144,8 @@ TEST(AircraftAdvisorMeta, SuggestsWithTheShippedNetworkAndReproducesAfterARestar
   const std::unique_ptr<const Advisor> again = Load(kShippedDir);
   const Advice b = again->Suggest(s);
   ASSERT_TRUE(b.IsUsable()) << b.BriefReport();
-  if (!a.provenance.at("time_limited").get<bool>() && !b.provenance.at("time_limited").get<bool>()) {
+  if (!a.provenance.at("time_limited").get<bool>() &&
+      !b.provenance.at("time_limited").get<bool>()) {
     EXPECT_EQ(a.setting, b.setting);
     EXPECT_EQ(a.provenance.at("q"), b.provenance.at("q"));
   }
@@ -188,7 +190,8 @@ TEST(AircraftAdvisorMeta, AMissingCorruptOrMismatchedFileLeavesMetaUnavailableNa
     EXPECT_TRUE(load.warning) << c.what;
     const std::string file = (dir.path() / "acquisition.json").string();
     EXPECT_NE(load.log_message.find(file), std::string::npos) << c.what << ": " << load.log_message;
-    EXPECT_NE(load.log_message.find(c.says), std::string::npos) << c.what << ": " << load.log_message;
+    EXPECT_NE(load.log_message.find(c.says), std::string::npos)
+        << c.what << ": " << load.log_message;
 
     const PolicyCheck check = advisor->CheckPolicy("meta", 1.0);
     EXPECT_EQ(check.status, PolicyCheck::Status::kUnavailable) << c.what;

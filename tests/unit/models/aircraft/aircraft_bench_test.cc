@@ -24,8 +24,8 @@ TEST(AircraftReturn, RealizedReturnOnTheGtmPlantAtSeveralEpsilons) {
   TrimOptions t;
   const TrimResult trim = TrimLevelFlight(GtmAircraft(damage), t);
   ASSERT_TRUE(trim.summary.IsUsable());
-  const Eigen::VectorXd hold = (trim.controls - frame->trim().controls)
-                                   .cwiseQuotient(frame->options().control_half_range);
+  const Eigen::VectorXd hold =
+      (trim.controls - frame->trim().controls).cwiseQuotient(frame->options().control_half_range);
   CbcMilpSolver cbc;
   for (double eps : {0.05, 0.3}) {
     GtmPlantOptions po;

@@ -38,8 +38,8 @@ TransitionLog Excite(const LearningFrame& frame, const DamageVector& damage, int
   const TrimResult trim = TrimLevelFlight(damaged, t);
   EXPECT_TRUE(trim.summary.IsUsable());
   damaged.ResolveOnsetJams(trim.state);
-  const Eigen::VectorXd hold = (trim.controls - frame.trim().controls)
-                                   .cwiseQuotient(frame.options().control_half_range);
+  const Eigen::VectorXd hold =
+      (trim.controls - frame.trim().controls).cwiseQuotient(frame.options().control_half_range);
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> small(-0.1, 0.1);
   TransitionLog log;
@@ -70,8 +70,9 @@ TEST(LearningFrame, TrimIsTheOriginAndIsHeld) {
   Eigen::VectorXd x(13);
   x << 3, 1, -0.5, 4, -2, 1, 5, -2, 10, 1, -2, 3, 4;
   EXPECT_LT((f.StateOf(f.SimulatorState(x)) - x).cwiseAbs().maxCoeff(), 1e-9);
-  EXPECT_NEAR(3.0 * f.L1Distance(x), 3 / (0.2 * f.trim().tas_fps) + 1 / 5.0 + 0.5 / 5 + 4 / 60.0 +
-                                   2 / 30.0 + 1 / 30.0 + 5 / 30.0 + 2 / 10.0 + 10 / 100.0,
+  EXPECT_NEAR(3.0 * f.L1Distance(x),
+              3 / (0.2 * f.trim().tas_fps) + 1 / 5.0 + 0.5 / 5 + 4 / 60.0 + 2 / 30.0 + 1 / 30.0 +
+                  5 / 30.0 + 2 / 10.0 + 10 / 100.0,
               1e-12);
 }
 
@@ -204,8 +205,9 @@ TEST(Decide, MetaRunsTheMilpOverTheFoldedQ) {
   const Decision d = Decide(f, log, x, u, opt, &net, cbc);
   ASSERT_TRUE(d.IsUsable()) << d.BriefReport() << " " << d.milp.BriefReport();
   EXPECT_GT(d.timings.encode_s, 0.0);
-  EXPECT_EQ(d.milp.status == ProposalStatus::kOptimal || d.milp.status == ProposalStatus::kTimeLimit,
-            true);
+  EXPECT_EQ(
+      d.milp.status == ProposalStatus::kOptimal || d.milp.status == ProposalStatus::kTimeLimit,
+      true);
 }
 
 // The MILP's time limit can stop it before any feasible action was found (seen in the full ctest
@@ -237,7 +239,8 @@ TEST(Decide, TimeLimitWithoutAnyFeasibleActionIsASolverError) {
   CbcMilpSolver cbc;
   const Decision d = Decide(f, log, x, u, opt, &net, cbc);
   ASSERT_EQ(d.milp.status, ProposalStatus::kTimeLimit) << d.milp.BriefReport();
-  ASSERT_EQ(d.milp.action.size(), 0) << "the MILP found an action within 1e-9 s; the test needs none";
+  ASSERT_EQ(d.milp.action.size(), 0)
+      << "the MILP found an action within 1e-9 s; the test needs none";
   EXPECT_EQ(d.status, DecisionStatus::kSolverError) << d.BriefReport();
   EXPECT_NE(d.message.find("time limit"), std::string::npos) << d.message;
   EXPECT_EQ(d.action.size(), 0);
@@ -256,7 +259,8 @@ TEST(Decide, FailsClosedWithAReason) {
   EXPECT_EQ(d.action.size(), 0);
   opt.policy = AircraftPolicy::kRandom;
   TransitionLog few = log;
-  few.states.resize(2), few.actions.resize(2), few.next_states.resize(2), few.nominal_next.resize(2);
+  few.states.resize(2), few.actions.resize(2), few.next_states.resize(2),
+      few.nominal_next.resize(2);
   d = Decide(f, few, x, u, opt, nullptr, cbc);
   EXPECT_EQ(d.status, DecisionStatus::kTooFewTransitions);
   Eigen::VectorXd bad = x;

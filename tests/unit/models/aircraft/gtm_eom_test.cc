@@ -2,8 +2,8 @@
 // damage onset re-referencing, servos and engine lag.
 #include <cmath>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "models/aircraft/gtm_simulator.h"
 #include "models/aircraft/modes.h"
@@ -47,8 +47,8 @@ TEST(GtmEomTest, TorqueFreeRotationConservesMomentumAndEnergy) {
   };
   const double h0 = momentum(x), e0 = energy(x), v0 = x.segment<3>(GtmIndex::kU).norm();
   for (int k = 0; k < 2000; ++k) ac.Rk4Step(0.005, u, &x);  // 10 s
-  EXPECT_NEAR(momentum(x) / h0 - 1.0, 0.0, 2e-12);  // measured 3e-13
-  EXPECT_NEAR(energy(x) / e0 - 1.0, 0.0, 2e-12);    // measured 6e-13
+  EXPECT_NEAR(momentum(x) / h0 - 1.0, 0.0, 2e-12);          // measured 3e-13
+  EXPECT_NEAR(energy(x) / e0 - 1.0, 0.0, 2e-12);            // measured 6e-13
   EXPECT_NEAR(x.segment<3>(GtmIndex::kU).norm() / v0 - 1.0, 0.0, 1e-10);
   // The body tumbles: the rate vector moved, so the check is not trivially satisfied.
   EXPECT_GT((x.segment<3>(GtmIndex::kP) - Eigen::Vector3d(1.2, -0.7, 0.9)).norm(), 0.1);
@@ -133,8 +133,7 @@ TEST(GtmEomTest, DamageOnsetReReferencesVelocityToTheNewCg) {
   DamageVector d;
   d.vertical_tail_fraction = 1.0;
   sim.ApplyDamage(d);
-  const Eigen::Vector3d dcg =
-      ComputeMassProperties(d).cg_ft - NominalMassProperties().cg_ft;
+  const Eigen::Vector3d dcg = ComputeMassProperties(d).cg_ft - NominalMassProperties().cg_ft;
   const Eigen::Vector3d expected =
       x.segment<3>(GtmIndex::kU) + Eigen::Vector3d(0.3, -0.2, 0.1).cross(dcg);
   EXPECT_NEAR((sim.state().segment<3>(GtmIndex::kU) - expected).norm(), 0.0, 1e-12);
@@ -149,7 +148,7 @@ TEST(GtmEomTest, ServosAreFirstOrderRateAndPositionLimited) {
   u << 50.0, 2.0, -40.0, 0.0;  // elevator beyond +20, rudder beyond -30
   GtmState xdot;
   ac.Derivative(x, u, &xdot);
-  EXPECT_DOUBLE_EQ(xdot[GtmIndex::kElevator], 300.0);              // rate limited
+  EXPECT_DOUBLE_EQ(xdot[GtmIndex::kElevator], 300.0);                    // rate limited
   EXPECT_NEAR(xdot[GtmIndex::kAileron], 2.0 * M_PI * 5.0 * 2.0, 1e-12);  // linear: 62.8 deg/s
   EXPECT_DOUBLE_EQ(xdot[GtmIndex::kRudder], -300.0);
   for (int k = 0; k < 400; ++k) ac.Rk4Step(0.005, u, &x);

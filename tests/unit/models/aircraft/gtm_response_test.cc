@@ -19,8 +19,13 @@ struct Sample {
 Sample Read(const GtmState& x, double h0) {
   const AirData a = ComputeAirData(x);
   const Eigen::Vector3d e = EulerFromQuaternion(x.segment<4>(GtmIndex::kQ0));
-  return Sample{x[GtmIndex::kP] * kR2D, x[GtmIndex::kQ] * kR2D, x[GtmIndex::kR] * kR2D,
-                e[0] * kR2D, e[1] * kR2D, a.alpha_rad * kR2D, a.beta_rad * kR2D,
+  return Sample{x[GtmIndex::kP] * kR2D,
+                x[GtmIndex::kQ] * kR2D,
+                x[GtmIndex::kR] * kR2D,
+                e[0] * kR2D,
+                e[1] * kR2D,
+                a.alpha_rad * kR2D,
+                a.beta_rad * kR2D,
                 x[GtmIndex::kAltitude] - h0};
 }
 

@@ -203,7 +203,8 @@ TEST(GtmTrimModesTest, DamagedModesMatchSection63And34) {
     std::vector<double> real = m.other_real;
     real.push_back(m.spiral.eigenvalue);
     auto has = [&real](double want, double rel) {
-      for (double r : real) if (std::abs(r - want) <= rel * std::abs(want)) return true;
+      for (double r : real)
+        if (std::abs(r - want) <= rel * std::abs(want)) return true;
       return false;
     };
     EXPECT_TRUE(has(2.825, 0.05));

@@ -247,9 +247,8 @@ TEST(SimJsonTest, ControlScheduleCsvAndJson) {
   ASSERT_EQ(s->times_s.size(), 3u);
   EXPECT_TRUE(std::isnan(s->controls[1][kElevatorCmd]));
   EXPECT_DOUBLE_EQ(s->controls[1][kAileronCmd], 1.0);
-  std::optional<ControlSchedule> j =
-      ParseControlSchedule(R"([{"t_s": 0, "throttle_pct": 50}, {"t_s": 2, "rudder_deg": -3}])",
-                           &why);
+  std::optional<ControlSchedule> j = ParseControlSchedule(
+      R"([{"t_s": 0, "throttle_pct": 50}, {"t_s": 2, "rudder_deg": -3}])", &why);
   ASSERT_TRUE(j.has_value()) << why;
   EXPECT_DOUBLE_EQ(j->controls[1][kRudderCmd], -3.0);
   EXPECT_FALSE(ParseControlSchedule("t_s,flaps\n0,1\n", &why).has_value());
