@@ -13,6 +13,18 @@ void CheckpointWriter::Matrix(const Eigen::MatrixXd& m) {
   out_->write(reinterpret_cast<const char*>(m.data()), static_cast<std::streamsize>(m.size() * 8));
 }
 
+void CheckpointWriter::Bytes(const std::string& s) {
+  Pod<std::int64_t>(static_cast<std::int64_t>(s.size()));
+  out_->write(s.data(), static_cast<std::streamsize>(s.size()));
+}
+
+bool CheckpointReader::Bytes(std::string* s, std::int64_t max) {
+  std::int64_t n = 0;
+  if (!Pod(&n) || n < 0 || n > max) return false;
+  s->resize(static_cast<std::size_t>(n));
+  return static_cast<bool>(in_->read(s->data(), n));
+}
+
 bool CheckpointReader::Vector(Eigen::VectorXd* v, std::int64_t max) {
   std::int64_t n = 0;
   if (!Pod(&n) || n < 0 || n > max) return false;
@@ -27,6 +39,25 @@ bool CheckpointReader::Matrix(Eigen::MatrixXd* m, std::int64_t max_rows, std::in
   return static_cast<bool>(in_->read(reinterpret_cast<char*>(m->data()), r * c * 8));
 }
 
+void WriteTransition(CheckpointWriter* w, const Transition& t) {
+  w->Matrix(t.state);
+  w->Vector(t.action);
+  w->Pod(t.reward);
+  w->Pod<std::uint8_t>(t.terminal ? 1 : 0);
+  w->Matrix(t.next_state);
+  w->Matrix(t.next_candidates);
+  w->Vector(t.next_bonus);
+}
+
+bool ReadTransition(CheckpointReader* r, Transition* t) {
+  std::uint8_t term = 0;
+  const bool ok = r->Matrix(&t->state) && r->Vector(&t->action) && r->Pod(&t->reward) &&
+                  r->Pod(&term) && r->Matrix(&t->next_state) && r->Matrix(&t->next_candidates) &&
+                  r->Vector(&t->next_bonus);
+  t->terminal = term != 0;
+  return ok;
+}
+
 void WriteDqnState(CheckpointWriter* w, const DqnState& s) {
   w->Vector(s.online);
   w->Vector(s.target);
@@ -36,15 +67,7 @@ void WriteDqnState(CheckpointWriter* w, const DqnState& s) {
   w->Pod<std::int64_t>(s.updates);
   w->Pod<std::int64_t>(s.buffer_added);
   w->Pod<std::int64_t>(static_cast<std::int64_t>(s.buffer.size()));
-  for (const Transition& t : s.buffer) {
-    w->Matrix(t.state);
-    w->Vector(t.action);
-    w->Pod(t.reward);
-    w->Pod<std::uint8_t>(t.terminal ? 1 : 0);
-    w->Matrix(t.next_state);
-    w->Matrix(t.next_candidates);
-    w->Vector(t.next_bonus);
-  }
+  for (const Transition& t : s.buffer) WriteTransition(w, t);
 }
 
 bool ReadDqnState(CheckpointReader* r, DqnState* s) {
@@ -56,14 +79,46 @@ bool ReadDqnState(CheckpointReader* r, DqnState* s) {
   ok = ok && r->Pod(&s->updates) && r->Pod(&s->buffer_added) && r->Pod(&n);
   if (!ok || n < 0 || n > 10000000) return false;
   s->buffer.resize(static_cast<std::size_t>(n));
-  for (Transition& t : s->buffer) {
-    std::uint8_t term = 0;
-    ok = r->Matrix(&t.state) && r->Vector(&t.action) && r->Pod(&t.reward) && r->Pod(&term) &&
-         r->Matrix(&t.next_state) && r->Matrix(&t.next_candidates) && r->Vector(&t.next_bonus);
-    t.terminal = term != 0;
-    if (!ok) return false;
-  }
+  for (Transition& t : s->buffer)
+    if (!ReadTransition(r, &t)) return false;
   return true;
+}
+
+void WriteStateHead(CheckpointWriter* w, const MetaTrainingState& s) {
+  w->Pod<std::int32_t>(s.episodes_done);
+  w->Pod(s.seconds);
+  w->Vector(s.normalization.shift);
+  w->Vector(s.normalization.scale);
+  WriteDqnState(w, s.dqn);
+}
+
+bool ReadStateHead(CheckpointReader* r, MetaTrainingState* s) {
+  std::int32_t i32 = 0;
+  const bool ok = r->Pod(&i32) && r->Pod(&s->seconds) && r->Vector(&s->normalization.shift) &&
+                  r->Vector(&s->normalization.scale) && ReadDqnState(r, &s->dqn);
+  s->episodes_done = i32;
+  return ok;
+}
+
+void WriteStateTail(CheckpointWriter* w, const MetaTrainingState& s) {
+  w->Vector(s.best_parameters);
+  w->Pod<std::int32_t>(s.best_episodes);
+  w->Pod(s.best_score);
+}
+
+bool ReadStateTail(CheckpointReader* r, MetaTrainingState* s) {
+  std::int32_t i32 = 0;
+  const bool ok = r->Vector(&s->best_parameters) && r->Pod(&i32) && r->Pod(&s->best_score);
+  s->best_episodes = i32;
+  return ok;
+}
+
+bool StateFits(const MetaTrainingState& s, int net_parameters, int step_size) {
+  const DqnState& d = s.dqn;
+  return d.online.size() == net_parameters && d.target.size() == net_parameters &&
+         d.adam_m.size() == net_parameters && d.adam_v.size() == net_parameters &&
+         s.normalization.shift.size() == step_size && s.normalization.scale.size() == step_size &&
+         (s.best_parameters.size() == 0 || s.best_parameters.size() == net_parameters);
 }
 
 }  // namespace safetune::meta

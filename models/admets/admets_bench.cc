@@ -10,7 +10,10 @@
 #include <mutex>
 #include <numeric>
 #include <set>
+#include <sstream>
 #include <thread>
+
+#include "engine/meta/checkpoint_io.h"
 
 namespace safetune::admets {
 
@@ -281,13 +284,160 @@ struct JobOutcome {
   double cpu_seconds = 0.0;
 };
 
+// The fan-out's wire form of a job's outcome (exact; meta::FanOut): the whole ReplayResult.
+void PutString(meta::CheckpointWriter* w, const std::string& s) { w->Bytes(s); }
+void PutInterval(meta::CheckpointWriter* w, const eval::MeanInterval& m) {
+  w->Pod(m.mean);
+  w->Pod(m.lo);
+  w->Pod(m.hi);
+  w->Pod<std::int32_t>(m.n);
+}
+bool GetInterval(meta::CheckpointReader* r, eval::MeanInterval* m) {
+  std::int32_t n = 0;
+  const bool ok = r->Pod(&m->mean) && r->Pod(&m->lo) && r->Pod(&m->hi) && r->Pod(&n);
+  m->n = n;
+  return ok;
+}
+void PutDoubles(meta::CheckpointWriter* w, const std::vector<double>& v) {
+  w->Vector(Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size())));
+}
+bool GetDoubles(meta::CheckpointReader* r, std::vector<double>* v) {
+  Eigen::VectorXd x;
+  if (!r->Vector(&x)) return false;
+  v->assign(x.data(), x.data() + x.size());
+  return true;
+}
+bool GetInt(meta::CheckpointReader* r, int* v) {
+  std::int32_t i = 0;
+  const bool ok = r->Pod(&i);
+  *v = i;
+  return ok;
+}
+bool GetBool(meta::CheckpointReader* r, bool* v) {
+  std::uint8_t b = 0;
+  const bool ok = r->Pod(&b);
+  *v = b != 0;
+  return ok;
+}
+
+void PutStep(meta::CheckpointWriter* w, const ReplayStep& s) {
+  for (double x : {s.amplitude, s.observed_ds, s.true_ds, s.error, s.info_gain, s.estimate,
+                   s.decision_ms, s.predicted_mean, s.predicted_std, s.probability_safe})
+    w->Pod(x);
+  w->Pod<std::uint8_t>(s.unsafe ? 1 : 0);
+  w->Pod<std::uint8_t>(s.safe_anchor ? 1 : 0);
+  PutString(w, s.binding_constraint);
+  PutString(w, s.safety_basis);
+}
+bool GetStep(meta::CheckpointReader* r, ReplayStep* s) {
+  for (double* x :
+       {&s->amplitude, &s->observed_ds, &s->true_ds, &s->error, &s->info_gain, &s->estimate,
+        &s->decision_ms, &s->predicted_mean, &s->predicted_std, &s->probability_safe})
+    if (!r->Pod(x)) return false;
+  return GetBool(r, &s->unsafe) && GetBool(r, &s->safe_anchor) &&
+         r->Bytes(&s->binding_constraint) && r->Bytes(&s->safety_basis);
+}
+
+void PutTrial(meta::CheckpointWriter* w, const ReplayTrial& t) {
+  w->Pod(t.seed);
+  for (double x : {t.initial_error, t.initial_estimate, t.final_error, t.info_gain, t.da_regret})
+    w->Pod(x);
+  w->Pod<std::int32_t>(t.unsafe_count);
+  PutString(w, t.stop_reason);
+  PutString(w, t.stop_message);
+  w->Pod<std::int64_t>(static_cast<std::int64_t>(t.steps.size()));
+  for (const ReplayStep& s : t.steps) PutStep(w, s);
+}
+bool GetTrial(meta::CheckpointReader* r, ReplayTrial* t) {
+  std::int64_t n = 0;
+  bool ok = r->Pod(&t->seed);
+  for (double* x :
+       {&t->initial_error, &t->initial_estimate, &t->final_error, &t->info_gain, &t->da_regret})
+    ok = ok && r->Pod(x);
+  ok = ok && GetInt(r, &t->unsafe_count) && r->Bytes(&t->stop_reason) &&
+       r->Bytes(&t->stop_message) && r->Pod(&n) && n >= 0 && n < 10000000;
+  if (!ok) return false;
+  t->steps.resize(static_cast<std::size_t>(n));
+  for (ReplayStep& s : t->steps)
+    if (!GetStep(r, &s)) return false;
+  return true;
+}
+
+std::string EncodeJob(const JobOutcome& o) {
+  std::ostringstream out(std::ios::binary);
+  meta::CheckpointWriter w(&out);
+  PutString(&w, o.message);
+  w.Pod(o.wall_seconds);
+  w.Pod(o.cpu_seconds);
+  w.Pod<std::uint8_t>(o.result ? 1 : 0);
+  if (o.result) {
+    const ReplayResult& r = *o.result;
+    PutString(&w, r.subject);
+    PutString(&w, r.policy);
+    for (int x : {r.trials, r.steps, r.proposals, r.stopped_trials, r.declared_proposals,
+                  r.trials_without_anchor, r.trials_without_unsafe})
+      w.Pod<std::int32_t>(x);
+    w.Pod(r.seed);
+    for (double x : {r.true_optimum, r.info_gain_pooled, r.unsafe_rate, r.decision_ms_median})
+      w.Pod(x);
+    for (const eval::MeanInterval* m :
+         {&r.info_gain, &r.initial_error, &r.final_error, &r.da_regret})
+      PutInterval(&w, *m);
+    PutDoubles(&w, r.info_gain_per_step);
+    w.Pod<std::int64_t>(static_cast<std::int64_t>(r.trajectories.size()));
+    for (const ReplayTrial& t : r.trajectories) PutTrial(&w, t);
+  }
+  return std::move(out).str();
+}
+
+bool DecodeResult(meta::CheckpointReader* r, ReplayResult* out) {
+  bool ok = r->Bytes(&out->subject) && r->Bytes(&out->policy);
+  for (int* x :
+       {&out->trials, &out->steps, &out->proposals, &out->stopped_trials, &out->declared_proposals,
+        &out->trials_without_anchor, &out->trials_without_unsafe})
+    ok = ok && GetInt(r, x);
+  ok = ok && r->Pod(&out->seed);
+  for (double* x :
+       {&out->true_optimum, &out->info_gain_pooled, &out->unsafe_rate, &out->decision_ms_median})
+    ok = ok && r->Pod(x);
+  for (eval::MeanInterval* m :
+       {&out->info_gain, &out->initial_error, &out->final_error, &out->da_regret})
+    ok = ok && GetInterval(r, m);
+  std::int64_t n = 0;
+  ok = ok && GetDoubles(r, &out->info_gain_per_step) && r->Pod(&n) && n >= 0 && n < 10000000;
+  if (!ok) return false;
+  out->trajectories.resize(static_cast<std::size_t>(n));
+  for (ReplayTrial& t : out->trajectories)
+    if (!GetTrial(r, &t)) return false;
+  return true;
+}
+
+JobOutcome DecodeJob(const std::string& bytes) {
+  std::istringstream in(bytes, std::ios::binary);
+  meta::CheckpointReader r(&in);
+  JobOutcome o;
+  bool has = false;
+  bool ok =
+      r.Bytes(&o.message) && r.Pod(&o.wall_seconds) && r.Pod(&o.cpu_seconds) && GetBool(&r, &has);
+  if (ok && has) {
+    o.result.emplace();
+    ok = DecodeResult(&r, &*o.result);
+  }
+  if (!ok) {  // the peers run the same binary: a short message is a transport fault
+    o.result.reset();
+    o.message = "a fanned-out bench job arrived corrupt";
+  }
+  return o;
+}
+
 }  // namespace
 
 std::optional<AdmetsBenchResult> RunAdmetsBench(const std::vector<const Subject*>& subjects,
                                                 const AdmetsArtifacts& artifacts,
                                                 const AdmetsBenchOptions& options,
                                                 AdmetsBenchSummary* summary,
-                                                const BenchProgressFn& progress) {
+                                                const BenchProgressFn& progress,
+                                                const meta::FanOut* fan_out) {
   std::string why;
   if (!options.IsValid(&why)) {
     *summary = {AdmetsBenchStatus::kInvalidOptions, why};
@@ -359,56 +509,54 @@ std::optional<AdmetsBenchResult> RunAdmetsBench(const std::vector<const Subject*
   }
   out.jobs = static_cast<int>(jobs.size());
 
-  std::vector<JobOutcome> outcomes(jobs.size());
-  std::atomic<std::size_t> next{0};
+  // Jobs run on `workers` threads, and under a FanOut over its processes (job j on part
+  // j mod parts); progress reports this process's jobs.
+  const int num_jobs = static_cast<int>(jobs.size());
+  const int parts = fan_out != nullptr ? fan_out->parts() : 1;
+  const int part = fan_out != nullptr ? fan_out->part() : 0;
+  int local_jobs = 0;
+  for (int j = 0; j < num_jobs; ++j) local_jobs += meta::OwnerOf(j, parts) == part ? 1 : 0;
   std::mutex progress_mutex;
   int done = 0;
-  auto worker = [&]() {
-    for (std::size_t j = next.fetch_add(1); j < jobs.size(); j = next.fetch_add(1)) {
-      const Job& job = jobs[j];
-      const Config& config = configs[static_cast<std::size_t>(job.config)];
-      const Subject& subject = *subjects[static_cast<std::size_t>(job.subject)];
-      const auto t0 = std::chrono::steady_clock::now();
-      const double c0 = ThreadCpuSeconds();
-      ReplaySummary rs;
-      JobOutcome& o = outcomes[j];
-      ReplayOptions replay = options.replay;
-      if (options.seed_per_subject)
-        replay.seed =
-            eval::DeriveSeed(options.replay.seed, static_cast<std::uint64_t>(job.subject));
-      o.result = RunReplay(subject, *config.policy, replay, &rs);
-      if (!o.result) o.message = subject.id() + ": " + rs.BriefReport();
-      o.cpu_seconds = ThreadCpuSeconds() - c0;
-      const auto t1 = std::chrono::steady_clock::now();
-      o.wall_seconds = std::chrono::duration<double>(t1 - t0).count();
-      if (progress) {
-        std::lock_guard<std::mutex> lock(progress_mutex);
-        BenchProgress p;
-        p.done = ++done;
-        p.total = static_cast<int>(jobs.size());
-        p.label = config.result.label;
-        p.subject = subject.id();
-        p.ok = o.result.has_value();
-        p.message = o.message;
-        if (o.result) {
-          p.info_gain = o.result->info_gain.mean;
-          p.info_gain_pooled = o.result->info_gain_pooled;
-          p.unsafe_rate = o.result->unsafe_rate;
-          p.decision_ms_median = o.result->decision_ms_median;
-        }
-        p.wall_seconds = o.wall_seconds;
-        p.elapsed_seconds = std::chrono::duration<double>(t1 - start).count();
-        progress(p);
+  auto run_job = [&](int j) {
+    const Job& job = jobs[static_cast<std::size_t>(j)];
+    const Config& config = configs[static_cast<std::size_t>(job.config)];
+    const Subject& subject = *subjects[static_cast<std::size_t>(job.subject)];
+    const auto t0 = std::chrono::steady_clock::now();
+    const double c0 = ThreadCpuSeconds();
+    ReplaySummary rs;
+    JobOutcome o;
+    ReplayOptions replay = options.replay;
+    if (options.seed_per_subject)
+      replay.seed = eval::DeriveSeed(options.replay.seed, static_cast<std::uint64_t>(job.subject));
+    o.result = RunReplay(subject, *config.policy, replay, &rs);
+    if (!o.result) o.message = subject.id() + ": " + rs.BriefReport();
+    o.cpu_seconds = ThreadCpuSeconds() - c0;
+    const auto t1 = std::chrono::steady_clock::now();
+    o.wall_seconds = std::chrono::duration<double>(t1 - t0).count();
+    if (progress) {
+      std::lock_guard<std::mutex> lock(progress_mutex);
+      BenchProgress p;
+      p.done = ++done;
+      p.total = local_jobs;
+      p.label = config.result.label;
+      p.subject = subject.id();
+      p.ok = o.result.has_value();
+      p.message = o.message;
+      if (o.result) {
+        p.info_gain = o.result->info_gain.mean;
+        p.info_gain_pooled = o.result->info_gain_pooled;
+        p.unsafe_rate = o.result->unsafe_rate;
+        p.decision_ms_median = o.result->decision_ms_median;
       }
+      p.wall_seconds = o.wall_seconds;
+      p.elapsed_seconds = std::chrono::duration<double>(t1 - start).count();
+      progress(p);
     }
+    return o;
   };
-  {
-    const int n = std::min<int>(options.workers, std::max<int>(1, static_cast<int>(jobs.size())));
-    std::vector<std::thread> threads;
-    for (int i = 1; i < n; ++i) threads.emplace_back(worker);
-    worker();
-    for (std::thread& t : threads) t.join();
-  }
+  std::vector<JobOutcome> outcomes = meta::MapIndexed<JobOutcome>(
+      fan_out, meta::ThreadedFor(options.workers), num_jobs, run_job, EncodeJob, DecodeJob);
 
   // Collect in job order (deterministic), then aggregate.
   for (std::size_t j = 0; j < jobs.size(); ++j) {

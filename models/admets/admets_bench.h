@@ -44,6 +44,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/eval/metrics.h"
+#include "engine/meta/fan_out.h"
 #include "models/admets/admets_policies.h"
 #include "models/admets/admets_replay.h"
 #include "models/admets/subject.h"
@@ -157,12 +158,16 @@ struct BenchProgress {
 using BenchProgressFn = std::function<void(const BenchProgress&)>;
 
 // Runs the bench. nullopt (and *summary) for invalid options or no subjects; skipped or failed
-// configurations are part of a usable result. Subjects are borrowed for the call.
+// configurations are part of a usable result. Subjects are borrowed for the call. With a
+// fan_out, the (configuration, subject) jobs are spread over its processes (job j on part
+// j mod parts, engine/meta/fan_out.h); every process returns the same result, bit-identical to
+// the one-process run but for the timings, and `progress` sees this process's jobs only.
 std::optional<AdmetsBenchResult> RunAdmetsBench(const std::vector<const Subject*>& subjects,
                                                 const AdmetsArtifacts& artifacts,
                                                 const AdmetsBenchOptions& options,
                                                 AdmetsBenchSummary* summary,
-                                                const BenchProgressFn& progress);
+                                                const BenchProgressFn& progress,
+                                                const meta::FanOut* fan_out = nullptr);
 
 // ---- the aggregation, exposed for tests ----
 

@@ -1,16 +1,18 @@
 #include "models/admets/admets_training.h"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
-#include <cstring>
 #include <fstream>
 #include <random>
-#include <thread>
+#include <sstream>
 #include <utility>
 
+#include "engine/common/seconds.h"
 #include "engine/eval/metrics.h"
+#include "engine/meta/artifact_json.h"
+#include "engine/meta/checkpoint_io.h"
+#include "engine/meta/meta_trainer.h"
 #include "engine/nn/random.h"
 #include "engine/policy/baselines.h"
 #include "engine/policy/meta_policy.h"
@@ -25,55 +27,29 @@ constexpr int kArtifactVersion = 1;
 }  // namespace
 
 nlohmann::json AcquisitionArtifactToJson(const AcquisitionArtifact& artifact) {
-  return nlohmann::json{{"format_version", kArtifactVersion},
-                        {"kind", kArtifactKind},
-                        {"metadata", artifact.metadata},
-                        {"network", acquisition::AcquisitionNetworkToJson(artifact.network)}};
+  return meta::ArtifactToJson(kArtifactKind, kArtifactVersion, artifact.network, artifact.metadata);
 }
 
 std::optional<AcquisitionArtifact> AcquisitionArtifactFromJson(const nlohmann::json& doc,
                                                                std::string* why) {
-  auto fail = [&](const std::string& msg) -> std::optional<AcquisitionArtifact> {
-    if (why) *why = msg;
-    return std::nullopt;
-  };
-  if (!doc.is_object()) return fail("not a JSON object");
-  if (!doc.contains("kind") || !doc.at("kind").is_string() ||
-      doc.at("kind").get<std::string>() != kArtifactKind) {
-    return fail(std::string("kind must be \"") + kArtifactKind + "\"");
-  }
-  if (!doc.contains("format_version") || !doc.at("format_version").is_number_integer() ||
-      doc.at("format_version").get<long long>() != kArtifactVersion) {
-    return fail("format_version must be " + std::to_string(kArtifactVersion));
-  }
-  AcquisitionArtifact a;
-  if (doc.contains("metadata")) {
-    if (!doc.at("metadata").is_object()) return fail("metadata must be an object");
-    a.metadata = doc.at("metadata");
-  }
-  if (!doc.contains("network")) return fail("network: missing");
-  std::string inner;
-  std::optional<acquisition::AcquisitionNetwork> net =
-      acquisition::AcquisitionNetworkFromJson(doc.at("network"), nullptr, &inner);
-  if (!net) return fail("network: " + inner);
-  const acquisition::AcquisitionNetwork::Architecture& arch = net->architecture();
+  std::optional<meta::ArtifactDocument> d =
+      meta::ArtifactFromJson(doc, kArtifactKind, kArtifactVersion, why);
+  if (!d) return std::nullopt;
+  const acquisition::AcquisitionNetwork::Architecture& arch = d->network.architecture();
   if (arch.encoder.action_size != 1 || arch.encoder.outcome_size != 1 ||
       !policy::IsMetaQuerySize(arch.query_size)) {
-    return fail(
-        "network: an ADMETS acquisition network has one action, one outcome and 1, 3 or "
-        "5 query inputs (policy::MetaQueryInputs); stored " +
-        acquisition::Describe(arch));
+    if (why)
+      *why =
+          "network: an ADMETS acquisition network has one action, one outcome and 1, 3 or 5 query "
+          "inputs (policy::MetaQueryInputs); stored " +
+          acquisition::Describe(arch);
+    return std::nullopt;
   }
-  a.network = std::move(*net);
-  return a;
+  return AcquisitionArtifact{std::move(d->network), std::move(d->metadata)};
 }
 
 // ---------------------------------------------------------------------------------------------
 namespace {
-
-double Seconds(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
 
 // The nearest allowed grid index to `amplitude` (ties: the lower one).
 int NearestAllowed(const Eigen::VectorXd& grid, const std::vector<int>& allowed, double amplitude) {
@@ -270,45 +246,109 @@ std::vector<SyntheticRat> ValidationRats(const AdmetsTrainingOptions& options) {
   return SampleSyntheticRats(options.rats, options.validation_rats, options.validation_seed);
 }
 
+namespace {
+
+// What the validation keeps of one rat's replay (the fan-out's record of a rat).
+struct RatScore {
+  bool ok = true;
+  std::string error;
+  double info_gain_mean = 0.0, final_error_mean = 0.0, unsafe_rate = 0.0;
+  int proposals = 0;
+  std::vector<double> initial_errors, final_errors;  // per trial
+};
+
+RatScore Failed(std::string error) {
+  RatScore s;
+  s.ok = false;
+  s.error = std::move(error);
+  return s;
+}
+
+std::string EncodeRatScore(const RatScore& s) {
+  std::ostringstream out(std::ios::binary);
+  meta::CheckpointWriter w(&out);
+  w.Pod<std::uint8_t>(s.ok ? 1 : 0);
+  w.Bytes(s.error);
+  w.Pod(s.info_gain_mean);
+  w.Pod(s.final_error_mean);
+  w.Pod(s.unsafe_rate);
+  w.Pod<std::int32_t>(s.proposals);
+  w.Vector(Eigen::Map<const Eigen::VectorXd>(s.initial_errors.data(),
+                                             static_cast<Eigen::Index>(s.initial_errors.size())));
+  w.Vector(Eigen::Map<const Eigen::VectorXd>(s.final_errors.data(),
+                                             static_cast<Eigen::Index>(s.final_errors.size())));
+  return std::move(out).str();
+}
+
+RatScore DecodeRatScore(const std::string& bytes) {
+  std::istringstream in(bytes, std::ios::binary);
+  meta::CheckpointReader r(&in);
+  RatScore s;
+  std::uint8_t ok = 0;
+  std::int32_t proposals = 0;
+  Eigen::VectorXd e0, em;
+  const bool good = r.Pod(&ok) && r.Bytes(&s.error) && r.Pod(&s.info_gain_mean) &&
+                    r.Pod(&s.final_error_mean) && r.Pod(&s.unsafe_rate) && r.Pod(&proposals) &&
+                    r.Vector(&e0) && r.Vector(&em);
+  if (!good) return Failed("a fanned-out validation result arrived corrupt");
+  s.ok = ok != 0;
+  s.proposals = proposals;
+  s.initial_errors.assign(e0.data(), e0.data() + e0.size());
+  s.final_errors.assign(em.data(), em.data() + em.size());
+  return s;
+}
+
+RatScore ScoreRat(const policy::Policy& policy, const AdmetsTrainingOptions& options,
+                  const SyntheticRat& rat, int k) {
+  const SyntheticSubject subject("validation-" + std::to_string(k), rat);
+  ReplayOptions mine = options.environment;
+  mine.trials = options.validation_trials;
+  mine.seed = eval::DeriveSeed(options.validation_seed ^ 0x9e3779b97f4a7c15ULL,
+                               static_cast<std::uint64_t>(k));
+  ReplaySummary rs;
+  const std::optional<ReplayResult> r = RunReplay(subject, policy, mine, &rs);
+  RatScore s;
+  if (!r) return Failed(rs.BriefReport());
+  s.info_gain_mean = r->info_gain.mean;
+  s.final_error_mean = r->final_error.mean;
+  s.unsafe_rate = r->unsafe_rate;
+  s.proposals = r->proposals;
+  for (const ReplayTrial& t : r->trajectories) {
+    s.initial_errors.push_back(t.initial_error);
+    s.final_errors.push_back(t.final_error);
+  }
+  return s;
+}
+
+}  // namespace
+
 std::optional<ValidationPoint> Validate(const policy::Policy& policy,
                                         const AdmetsTrainingOptions& options, int workers,
-                                        std::string* why) {
+                                        std::string* why, const meta::FanOut* fan_out) {
   const auto start = std::chrono::steady_clock::now();
   const std::vector<SyntheticRat> rats = ValidationRats(options);
   const int n = static_cast<int>(rats.size());
-  std::vector<std::optional<ReplayResult>> results(static_cast<std::size_t>(n));
-  std::vector<std::string> errors(static_cast<std::size_t>(n));
-  ReplayOptions ro = options.environment;
-  ro.trials = options.validation_trials;
-  meta::ThreadedFor(workers)(n, [&](int k) {
-    const SyntheticSubject subject("validation-" + std::to_string(k),
-                                   rats[static_cast<std::size_t>(k)]);
-    ReplayOptions mine = ro;
-    mine.seed = eval::DeriveSeed(options.validation_seed ^ 0x9e3779b97f4a7c15ULL,
-                                 static_cast<std::uint64_t>(k));
-    ReplaySummary rs;
-    results[static_cast<std::size_t>(k)] = RunReplay(subject, policy, mine, &rs);
-    if (!results[static_cast<std::size_t>(k)])
-      errors[static_cast<std::size_t>(k)] = rs.BriefReport();
-  });
+  const std::vector<RatScore> scores = meta::MapIndexed<RatScore>(
+      fan_out, meta::ThreadedFor(workers), n,
+      [&](int k) { return ScoreRat(policy, options, rats[static_cast<std::size_t>(k)], k); },
+      EncodeRatScore, DecodeRatScore);
   ValidationPoint v;
   double sum_e0 = 0.0, sum_em = 0.0, unsafe = 0.0;
   int proposals = 0;
   for (int k = 0; k < n; ++k) {
-    const std::optional<ReplayResult>& r = results[static_cast<std::size_t>(k)];
-    if (!r) {
-      if (why)
-        *why = "validation rat " + std::to_string(k) + ": " + errors[static_cast<std::size_t>(k)];
+    const RatScore& r = scores[static_cast<std::size_t>(k)];
+    if (!r.ok) {
+      if (why) *why = "validation rat " + std::to_string(k) + ": " + r.error;
       return std::nullopt;
     }
-    v.info_gain_mean += r->info_gain.mean / n;
-    v.final_error += r->final_error.mean / n;
-    for (const ReplayTrial& t : r->trajectories) {
-      sum_e0 += t.initial_error;
-      sum_em += t.final_error;
+    v.info_gain_mean += r.info_gain_mean / n;
+    v.final_error += r.final_error_mean / n;
+    for (std::size_t t = 0; t < r.initial_errors.size(); ++t) {
+      sum_e0 += r.initial_errors[t];
+      sum_em += r.final_errors[t];
     }
-    unsafe += r->unsafe_rate * r->proposals;
-    proposals += r->proposals;
+    unsafe += r.unsafe_rate * r.proposals;
+    proposals += r.proposals;
   }
   const double floor = options.environment.space.step /
                        (options.environment.space.max - options.environment.space.min);
@@ -329,31 +369,141 @@ nlohmann::json ValidationJson(const ValidationPoint& v) {
           {"seconds", v.seconds}};
 }
 
-// Mean and std of each step entry over every state of `outcomes` (std floored at 1e-3).
-acquisition::HistoryEncoder::Normalization NormalizationFrom(
-    const std::vector<EpisodeOutcome>& outcomes) {
-  Eigen::VectorXd sum = Eigen::VectorXd::Zero(4), sq = Eigen::VectorXd::Zero(4);
-  double count = 0.0;
-  for (const EpisodeOutcome& o : outcomes) {
-    if (o.transitions.empty()) continue;
-    // The last state of the episode holds every observation of its history.
-    const Eigen::MatrixXd& s = o.transitions.back().state;
-    for (Eigen::Index c = 0; c < s.cols(); ++c) {
-      sum += s.col(c);
-      sq += s.col(c).cwiseProduct(s.col(c));
-      count += 1.0;
-    }
+// The ADMETS parts of meta-training (engine/meta/meta_trainer.h): episodes on the synthetic rat
+// of each episode's seed stream, validation by the real MetaPolicy on the held-out rats.
+class AdmetsEnvironment final : public meta::MetaEnvironment {
+ public:
+  AdmetsEnvironment(const AdmetsTrainingOptions& options, const meta::FanOut* fan_out)
+      : options_(options), fan_out_(fan_out) {}
+
+  meta::Episode RunEpisode(const acquisition::AcquisitionNetwork& net, int index, double explore,
+                           std::uint64_t seed) const override {
+    std::mt19937_64 rng(
+        eval::DeriveSeed(options_.seed, 0x100000000ULL + static_cast<std::uint64_t>(index)));
+    EpisodeOutcome o =
+        RunTrainingEpisode(net, SampleSyntheticRat(options_.rats, rng), options_, explore, seed);
+    return {std::move(o.transitions), o.info_gain, o.ok, std::move(o.message)};
   }
-  acquisition::HistoryEncoder::Normalization n;
-  if (count < 1.0) {
-    n.shift = Eigen::VectorXd::Zero(4);
-    n.scale = Eigen::VectorXd::Ones(4);
-    return n;
+
+  // Periodic validations decide by exact enumeration (the MILP's optimum, faster).
+  std::optional<double> Validate(const acquisition::AcquisitionNetwork& net, int episodes_done,
+                                 std::string* why) override {
+    std::optional<ValidationPoint> v = Score(net, /*enumerate=*/true, why);
+    if (!v) return std::nullopt;
+    v->episodes = episodes_done;
+    records.push_back(*v);
+    return v->info_gain_pooled;
   }
-  n.shift = sum / count;
-  n.scale = (sq / count - n.shift.cwiseProduct(n.shift)).cwiseMax(0.0).cwiseSqrt().cwiseMax(1e-3);
-  return n;
+
+  std::optional<ValidationPoint> Score(const acquisition::AcquisitionNetwork& net, bool enumerate,
+                                       std::string* why) const {
+    policy::MetaPolicy::Options mo;
+    mo.lambda1 = options_.dqn.lambda1;
+    mo.enumerate = enumerate;
+    const policy::MetaPolicy meta(std::make_shared<const acquisition::AcquisitionNetwork>(net), mo);
+    return Score(meta, why);
+  }
+  std::optional<ValidationPoint> Score(const policy::Policy& policy, std::string* why) const {
+    return admets::Validate(policy, options_, options_.workers, why, fan_out_);
+  }
+
+  std::vector<ValidationPoint> records;
+
+ private:
+  const AdmetsTrainingOptions& options_;
+  const meta::FanOut* fan_out_;
+};
+
+meta::MetaTrainingOptions LoopOptions(const AdmetsTrainingOptions& o) {
+  meta::MetaTrainingOptions m;
+  m.episodes = o.episodes;
+  m.seed = o.seed;
+  m.workers = o.workers;
+  m.episodes_per_round = o.episodes_per_round;
+  m.updates_per_episode = o.updates_per_episode;
+  m.warmup_transitions = o.warmup_transitions;
+  m.validate_every = o.validate_every;
+  m.explore_start = o.explore_std_start;
+  m.explore_end = o.explore_std_end;
+  m.explore_decay_fraction = o.explore_decay_fraction;
+  m.architecture = o.architecture;
+  m.dqn = o.dqn;
+  return m;
 }
+
+// TrainAdmetsAcquisition's steps: the shared loop, then the selected network's MILP validation
+// and BaO's score on the same rats.
+class Trainer {
+ public:
+  Trainer(const AdmetsTrainingOptions& options, const TrainingHooks& hooks)
+      : options_(options),
+        hooks_(hooks),
+        env_(options, hooks.fan_out),
+        loop_(LoopOptions(options), &env_, hooks.fan_out) {}
+
+  void Resume(const TrainingCheckpoint& c) {
+    loop_.Restore(c);
+    env_.records = c.validation;
+    seconds_before_ = c.seconds;
+  }
+
+  std::optional<TrainingResult> Run(TrainingSummary* summary) {
+    const meta::MetaSummary s = loop_.Run(hooks_.Bind(&env_.records));
+    if (!s.IsUsable()) {
+      *summary = {s.status == meta::MetaStatus::kEpisodeFailure
+                      ? TrainingStatus::kEpisodeFailure
+                      : TrainingStatus::kValidationFailure,
+                  s.message};
+      return std::nullopt;
+    }
+    TrainingResult result = Collect();
+    std::string why;
+    if (!ValidateSelected(&result, &why)) {
+      *summary = {TrainingStatus::kValidationFailure, why};
+      return std::nullopt;
+    }
+    result.seconds = seconds_before_ + Seconds(start_);
+    *summary = {TrainingStatus::kOk, ""};
+    return result;
+  }
+
+ private:
+  TrainingResult Collect() const {
+    TrainingResult r;
+    r.network = loop_.Selected();
+    r.selected_episodes = loop_.state().best_episodes;
+    r.episodes = loop_.state().episodes_done;
+    r.validation = env_.records;
+    r.updates = static_cast<std::uint64_t>(loop_.dqn().updates());
+    return r;
+  }
+
+  // The selected network decided by the MILP (CBC), and BaO, on the validation rats.
+  bool ValidateSelected(TrainingResult* result, std::string* why) const {
+    std::optional<ValidationPoint> milp = env_.Score(result->network, /*enumerate=*/false, why);
+    if (!milp) {
+      *why = "milp: " + *why;
+      return false;
+    }
+    milp->episodes = result->selected_episodes;
+    result->selected_milp_validation = *milp;
+    const policy::BaoPolicy bao;
+    std::optional<ValidationPoint> b = env_.Score(bao, why);
+    if (!b) {
+      *why = "bao: " + *why;
+      return false;
+    }
+    result->bao_validation = *b;
+    return true;
+  }
+
+  const std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+  const AdmetsTrainingOptions& options_;
+  const TrainingHooks& hooks_;
+  AdmetsEnvironment env_;
+  meta::MetaTrainer loop_;
+  double seconds_before_ = 0.0;
+};
 
 }  // namespace
 
@@ -366,176 +516,16 @@ std::optional<TrainingResult> TrainAdmetsAcquisition(const AdmetsTrainingOptions
     *summary = {TrainingStatus::kInvalidOptions, why};
     return std::nullopt;
   }
-  const auto start = std::chrono::steady_clock::now();
-  const int K = options.episodes_per_round;
-  const int updates_per_round =
-      static_cast<int>(std::lround(options.updates_per_episode * static_cast<double>(K)));
-  const int workers = options.workers;
-
-  acquisition::AcquisitionNetwork initial(options.architecture);
-  {
-    std::mt19937_64 init_rng(eval::DeriveSeed(options.seed, 0x1417));
-    initial.Initialize(&init_rng);
-  }
-  meta::DqnOptions dqn = options.dqn;
-  dqn.seed = eval::DeriveSeed(options.seed, 0xd9);
-  meta::DqnTrainer trainer(initial, dqn);
-  TrainingCheckpoint state;
-  double seconds_before = 0.0;
-  if (resume != nullptr) {
-    state = *resume;
-    seconds_before = resume->seconds;
-    acquisition::AcquisitionNetwork normalized = initial;
-    normalized.mutable_encoder().set_normalization(resume->normalization);
-    trainer = meta::DqnTrainer(normalized, dqn);
-    trainer.Restore(resume->dqn);
-  }
-  const meta::ParallelFor parallel = meta::ThreadedFor(workers);
-  auto rat_of = [&](int episode) {
-    std::mt19937_64 rng(
-        eval::DeriveSeed(options.seed, 0x100000000ULL + static_cast<std::uint64_t>(episode)));
-    return SampleSyntheticRat(options.rats, rng);
-  };
-  const double decay_episodes =
-      std::max(1.0, options.explore_decay_fraction * static_cast<double>(options.episodes));
-  auto explore_of = [&](int episode) {
-    if (episode < K) return -1.0;  // the first round explores uniformly (and sets normalization)
-    const double f = std::min(1.0, static_cast<double>(episode) / decay_episodes);
-    return options.explore_std_start + f * (options.explore_std_end - options.explore_std_start);
-  };
-  auto validate = [&](int episodes_done) -> bool {
-    policy::MetaPolicy::Options mo;
-    mo.lambda1 = options.dqn.lambda1;
-    mo.enumerate = true;
-    const policy::MetaPolicy meta(
-        std::make_shared<const acquisition::AcquisitionNetwork>(trainer.online()), mo);
-    std::optional<ValidationPoint> v = Validate(meta, options, workers, &why);
-    if (!v) return false;
-    v->episodes = episodes_done;
-    state.validation.push_back(*v);
-    if (state.best_episodes < 0 || v->info_gain_pooled > state.best_score) {
-      state.best_score = v->info_gain_pooled;
-      state.best_episodes = episodes_done;
-      state.best_parameters = trainer.online().GetParameters();
-    }
-    return true;
-  };
-
-  TrainingProgress progress;
-  progress.episodes_total = options.episodes;
-  int last_checkpoint = state.episodes_done;
-  int next_validation = (state.episodes_done / options.validate_every + 1) * options.validate_every;
-  while (state.episodes_done < options.episodes) {
-    const int first = state.episodes_done;
-    const int count = std::min(K, options.episodes - first);
-    const acquisition::AcquisitionNetwork snapshot = trainer.online();
-    std::vector<EpisodeOutcome> outcomes(static_cast<std::size_t>(count));
-    meta::ThreadedFor(workers)(count, [&](int i) {
-      const int episode = first + i;
-      outcomes[static_cast<std::size_t>(i)] = RunTrainingEpisode(
-          snapshot, rat_of(episode), options, explore_of(episode),
-          eval::DeriveSeed(options.seed, 0x200000000ULL + static_cast<std::uint64_t>(episode)));
-    });
-    double gain = 0.0;
-    for (int i = 0; i < count; ++i) {
-      EpisodeOutcome& o = outcomes[static_cast<std::size_t>(i)];
-      if (!o.ok) {
-        *summary = {TrainingStatus::kEpisodeFailure,
-                    "episode " + std::to_string(first + i) + ": " + o.message};
-        return std::nullopt;
-      }
-      gain += o.info_gain / count;
-    }
-    if (first == 0) {
-      // The first round fixes the encoder's normalization (training distribution statistics).
-      state.normalization = NormalizationFrom(outcomes);
-      acquisition::AcquisitionNetwork normalized = trainer.online();
-      normalized.mutable_encoder().set_normalization(state.normalization);
-      trainer = meta::DqnTrainer(normalized, dqn);
-    }
-    for (EpisodeOutcome& o : outcomes) {
-      for (meta::Transition& t : o.transitions) trainer.Add(std::move(t));
-    }
-    double loss = 0.0;
-    int applied = 0;
-    if (trainer.buffer().size() >= options.warmup_transitions) {
-      for (int u = 0; u < updates_per_round; ++u) {
-        const meta::DqnUpdateReport r = trainer.Update(parallel);
-        if (r.applied) {
-          loss += r.loss;
-          ++applied;
-        }
-      }
-    }
-    state.episodes_done = first + count;
-    progress.episodes_done = state.episodes_done;
-    progress.recent_info_gain = gain;
-    progress.recent_loss = applied > 0 ? loss / applied : 0.0;
-    if (state.episodes_done >= next_validation || state.episodes_done == options.episodes) {
-      if (!validate(state.episodes_done)) {
-        *summary = {TrainingStatus::kValidationFailure, why};
-        return std::nullopt;
-      }
-      progress.last_validation = state.validation.back();
-      next_validation = (state.episodes_done / options.validate_every + 1) * options.validate_every;
-    }
-    progress.seconds = seconds_before + Seconds(start);
-    if (hooks.progress) hooks.progress(progress);
-    if (hooks.checkpoint && hooks.checkpoint_every > 0 &&
-        (state.episodes_done - last_checkpoint >= hooks.checkpoint_every ||
-         state.episodes_done == options.episodes)) {
-      state.seconds = progress.seconds;
-      state.dqn = trainer.State();
-      hooks.checkpoint(state);
-      state.dqn = meta::DqnState{};
-      last_checkpoint = state.episodes_done;
-    }
-  }
-
-  TrainingResult result;
-  result.network = trainer.online();
-  if (state.best_parameters.size() > 0) result.network.SetParameters(state.best_parameters);
-  result.selected_episodes = state.best_episodes;
-  result.episodes = state.episodes_done;
-  result.validation = state.validation;
-  result.updates = static_cast<std::uint64_t>(trainer.updates());
-  {
-    policy::MetaPolicy::Options mo;
-    mo.lambda1 = options.dqn.lambda1;
-    const policy::MetaPolicy meta(
-        std::make_shared<const acquisition::AcquisitionNetwork>(result.network), mo);
-    std::optional<ValidationPoint> v = Validate(meta, options, workers, &why);
-    if (!v) {
-      *summary = {TrainingStatus::kValidationFailure, "milp: " + why};
-      return std::nullopt;
-    }
-    v->episodes = result.selected_episodes;
-    result.selected_milp_validation = *v;
-  }
-  {
-    const policy::BaoPolicy bao;
-    std::optional<ValidationPoint> v = Validate(bao, options, workers, &why);
-    if (!v) {
-      *summary = {TrainingStatus::kValidationFailure, "bao: " + why};
-      return std::nullopt;
-    }
-    result.bao_validation = *v;
-  }
-  result.seconds = seconds_before + Seconds(start);
-  *summary = {TrainingStatus::kOk, ""};
-  return result;
+  Trainer trainer(options, hooks);
+  if (resume != nullptr) trainer.Resume(*resume);
+  return trainer.Run(summary);
 }
 
 AcquisitionArtifact MakeArtifact(const TrainingResult& result, const AdmetsTrainingOptions& o) {
   AcquisitionArtifact a;
   a.network = result.network;
-  // The policy objective is λ1 (Q − Q̄) + Φ. Training used λ1 = dqn.lambda1; the shipped Q is
-  // scaled by it (last layer), so that the product's default λ1 = 1 decides exactly as trained.
-  if (o.dqn.lambda1 != 1.0) {
-    nn::Dense& last = a.network.mutable_q_function().mutable_mlp().mutable_layers().back();
-    last.weight *= o.dqn.lambda1;
-    last.bias *= o.dqn.lambda1;
-  }
+  // The policy objective is λ1 (Q − Q̄) + Φ; training used λ1 = dqn.lambda1.
+  meta::ScaleQ(o.dqn.lambda1, &a.network);
   nlohmann::json validation = nlohmann::json::array();
   for (const ValidationPoint& v : result.validation) validation.push_back(ValidationJson(v));
   const ReplayOptions& env = o.environment;
@@ -602,58 +592,29 @@ AcquisitionArtifact MakeArtifact(const TrainingResult& result, const AdmetsTrain
 }
 
 // ---------------------------------------------------------------------------------------------
-// Binary checkpoints: "STCK" magic, version, then little-endian fields in a fixed order.
+// Binary checkpoints: "STCK" magic, version, then the fields in a fixed order
+// (engine/meta/checkpoint_io.h WriteMetaCheckpoint; a validation record is its six numbers).
 namespace {
 
 constexpr char kMagic[4] = {'S', 'T', 'C', 'K'};
 constexpr std::uint32_t kCheckpointVersion = 1;
 
-class Writer {
- public:
-  explicit Writer(std::ofstream* out) : out_(out) {}
-  template <typename T>
-  void Pod(const T& v) {
-    out_->write(reinterpret_cast<const char*>(&v), sizeof(T));
-  }
-  void Vector(const Eigen::VectorXd& v) {
-    Pod<std::int64_t>(v.size());
-    out_->write(reinterpret_cast<const char*>(v.data()),
-                static_cast<std::streamsize>(v.size() * 8));
-  }
-  void Matrix(const Eigen::MatrixXd& m) {
-    Pod<std::int64_t>(m.rows());
-    Pod<std::int64_t>(m.cols());
-    out_->write(reinterpret_cast<const char*>(m.data()),
-                static_cast<std::streamsize>(m.size() * 8));
-  }
+void WriteRecord(meta::CheckpointWriter* w, const ValidationPoint& v) {
+  w->Pod<std::int32_t>(v.episodes);
+  w->Pod(v.info_gain_mean);
+  w->Pod(v.info_gain_pooled);
+  w->Pod(v.final_error);
+  w->Pod(v.unsafe_rate);
+  w->Pod(v.seconds);
+}
 
- private:
-  std::ofstream* out_;
-};
-
-class Reader {
- public:
-  explicit Reader(std::ifstream* in) : in_(in) {}
-  template <typename T>
-  bool Pod(T* v) {
-    return static_cast<bool>(in_->read(reinterpret_cast<char*>(v), sizeof(T)));
-  }
-  bool Vector(Eigen::VectorXd* v, std::int64_t max = 100000000) {
-    std::int64_t n = 0;
-    if (!Pod(&n) || n < 0 || n > max) return false;
-    v->resize(n);
-    return static_cast<bool>(in_->read(reinterpret_cast<char*>(v->data()), n * 8));
-  }
-  bool Matrix(Eigen::MatrixXd* m) {
-    std::int64_t r = 0, c = 0;
-    if (!Pod(&r) || !Pod(&c) || r < 0 || c < 0 || r > 1000 || c > 100000) return false;
-    m->resize(r, c);
-    return static_cast<bool>(in_->read(reinterpret_cast<char*>(m->data()), r * c * 8));
-  }
-
- private:
-  std::ifstream* in_;
-};
+bool ReadRecord(meta::CheckpointReader* r, ValidationPoint* v) {
+  std::int32_t i32 = 0;
+  const bool ok = r->Pod(&i32) && r->Pod(&v->info_gain_mean) && r->Pod(&v->info_gain_pooled) &&
+                  r->Pod(&v->final_error) && r->Pod(&v->unsafe_rate) && r->Pod(&v->seconds);
+  v->episodes = i32;
+  return ok;
+}
 
 }  // namespace
 
@@ -666,42 +627,7 @@ bool WriteTrainingCheckpoint(const std::filesystem::path& file, const TrainingCh
       if (why) *why = "cannot write " + tmp.string();
       return false;
     }
-    Writer w(&out);
-    out.write(kMagic, 4);
-    w.Pod(kCheckpointVersion);
-    w.Pod<std::int32_t>(c.episodes_done);
-    w.Pod(c.seconds);
-    w.Vector(c.normalization.shift);
-    w.Vector(c.normalization.scale);
-    w.Vector(c.dqn.online);
-    w.Vector(c.dqn.target);
-    w.Vector(c.dqn.adam_m);
-    w.Vector(c.dqn.adam_v);
-    w.Pod<std::int32_t>(c.dqn.adam_steps);
-    w.Pod<std::int64_t>(c.dqn.updates);
-    w.Pod<std::int64_t>(c.dqn.buffer_added);
-    w.Pod<std::int64_t>(static_cast<std::int64_t>(c.dqn.buffer.size()));
-    for (const meta::Transition& t : c.dqn.buffer) {
-      w.Matrix(t.state);
-      w.Vector(t.action);
-      w.Pod(t.reward);
-      w.Pod<std::uint8_t>(t.terminal ? 1 : 0);
-      w.Matrix(t.next_state);
-      w.Matrix(t.next_candidates);
-      w.Vector(t.next_bonus);
-    }
-    w.Pod<std::int64_t>(static_cast<std::int64_t>(c.validation.size()));
-    for (const ValidationPoint& v : c.validation) {
-      w.Pod<std::int32_t>(v.episodes);
-      w.Pod(v.info_gain_mean);
-      w.Pod(v.info_gain_pooled);
-      w.Pod(v.final_error);
-      w.Pod(v.unsafe_rate);
-      w.Pod(v.seconds);
-    }
-    w.Vector(c.best_parameters);
-    w.Pod<std::int32_t>(c.best_episodes);
-    w.Pod(c.best_score);
+    meta::WriteMetaCheckpoint<ValidationPoint>(&out, kMagic, kCheckpointVersion, c, WriteRecord);
     if (!out) {
       if (why) *why = "write failed: " + tmp.string();
       return false;
@@ -718,52 +644,14 @@ bool WriteTrainingCheckpoint(const std::filesystem::path& file, const TrainingCh
 
 std::optional<TrainingCheckpoint> ReadTrainingCheckpoint(const std::filesystem::path& file,
                                                          int net_parameters, std::string* why) {
-  auto fail = [&](const std::string& msg) -> std::optional<TrainingCheckpoint> {
-    if (why) *why = file.string() + ": " + msg;
-    return std::nullopt;
-  };
   std::ifstream in(file, std::ios::binary);
-  if (!in) return fail("cannot be read");
-  char magic[4];
-  std::uint32_t version = 0;
-  if (!in.read(magic, 4) || std::memcmp(magic, kMagic, 4) != 0) return fail("not a checkpoint");
-  Reader r(&in);
-  if (!r.Pod(&version) || version != kCheckpointVersion) return fail("unsupported version");
   TrainingCheckpoint c;
-  std::int32_t i32 = 0;
-  std::int64_t i64 = 0;
-  bool ok = r.Pod(&i32);
-  c.episodes_done = i32;
-  ok = ok && r.Pod(&c.seconds) && r.Vector(&c.normalization.shift) &&
-       r.Vector(&c.normalization.scale) && r.Vector(&c.dqn.online) && r.Vector(&c.dqn.target) &&
-       r.Vector(&c.dqn.adam_m) && r.Vector(&c.dqn.adam_v) && r.Pod(&i32);
-  c.dqn.adam_steps = i32;
-  ok = ok && r.Pod(&c.dqn.updates) && r.Pod(&c.dqn.buffer_added) && r.Pod(&i64);
-  if (!ok || i64 < 0 || i64 > 10000000) return fail("truncated");
-  c.dqn.buffer.resize(static_cast<std::size_t>(i64));
-  for (meta::Transition& t : c.dqn.buffer) {
-    std::uint8_t term = 0;
-    ok = ok && r.Matrix(&t.state) && r.Vector(&t.action) && r.Pod(&t.reward) && r.Pod(&term) &&
-         r.Matrix(&t.next_state) && r.Matrix(&t.next_candidates) && r.Vector(&t.next_bonus);
-    t.terminal = term != 0;
-    if (!ok) return fail("truncated");
-  }
-  if (!r.Pod(&i64) || i64 < 0 || i64 > 1000000) return fail("truncated");
-  c.validation.resize(static_cast<std::size_t>(i64));
-  for (ValidationPoint& v : c.validation) {
-    ok = ok && r.Pod(&i32) && r.Pod(&v.info_gain_mean) && r.Pod(&v.info_gain_pooled) &&
-         r.Pod(&v.final_error) && r.Pod(&v.unsafe_rate) && r.Pod(&v.seconds);
-    v.episodes = i32;
-  }
-  ok = ok && r.Vector(&c.best_parameters) && r.Pod(&i32);
-  c.best_episodes = i32;
-  ok = ok && r.Pod(&c.best_score);
-  if (!ok) return fail("truncated");
-  if (c.dqn.online.size() != net_parameters || c.dqn.target.size() != net_parameters ||
-      c.dqn.adam_m.size() != net_parameters || c.dqn.adam_v.size() != net_parameters ||
-      c.normalization.shift.size() != 4 || c.normalization.scale.size() != 4 ||
-      (c.best_parameters.size() != 0 && c.best_parameters.size() != net_parameters)) {
-    return fail("written for another network size");
+  std::string inner = "cannot be read";
+  if (!in ||
+      !meta::ReadMetaCheckpoint<ValidationPoint>(&in, kMagic, kCheckpointVersion, net_parameters,
+                                                 /*step_size=*/4, ReadRecord, &c, &inner)) {
+    if (why) *why = file.string() + ": " + inner;
+    return std::nullopt;
   }
   return c;
 }

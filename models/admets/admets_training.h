@@ -12,9 +12,10 @@
 // set or the hard limits. Reward r_t = (e_{t−1} − e_t) / max(e_0, floor) with engine/eval's error
 // and floored denominator; the rewards of an episode sum to its information gain.
 //
-// Training (TrainAdmetsAcquisition): rounds of `episodes_per_round` episodes, each rolled out with
-// the same frozen copy of the online network and seeded DeriveSeed(seed, episode); rounds run on
-// `workers` threads and their transitions enter the replay buffer in episode order, then a fixed
+// Training (TrainAdmetsAcquisition, the loop of engine/meta/meta_trainer.h): rounds of
+// `episodes_per_round` episodes, each rolled out with the same frozen copy of the online network
+// and seeded DeriveSeed(seed, episode); rounds run on `workers` threads (and over the hooks'
+// FanOut's processes) and their transitions enter the replay buffer in episode order, then a fixed
 // number of DQN updates follows (their minibatch gradients split into fixed chunks). The result is
 // therefore bit-identical for a given seed whatever the number of workers. The encoder's
 // normalization constants are the mean and std of the step vectors of the first (uniformly
@@ -46,6 +47,8 @@
 
 #include "engine/acquisition/acquisition_network.h"
 #include "engine/meta/dqn_trainer.h"
+#include "engine/meta/fan_out.h"
+#include "engine/meta/meta_trainer.h"
 #include "models/admets/admets_replay.h"
 #include "models/admets/synthetic_rat.h"
 
@@ -121,32 +124,12 @@ struct ValidationPoint {
   double seconds = 0.0;  // wall time of this evaluation
 };
 
-struct TrainingProgress {
-  int episodes_done = 0;
-  int episodes_total = 0;
-  double seconds = 0.0;           // training wall time so far (this run plus resumed runs)
-  double recent_info_gain = 0.0;  // mean episode information gain over the last round
-  double recent_loss = 0.0;       // mean Bellman loss of the last round's updates
-  std::optional<ValidationPoint> last_validation;
-};
-
-// The resumable state, saved at round boundaries.
-struct TrainingCheckpoint {
-  int episodes_done = 0;
-  double seconds = 0.0;
-  acquisition::HistoryEncoder::Normalization normalization;
-  meta::DqnState dqn;
-  std::vector<ValidationPoint> validation;
-  Eigen::VectorXd best_parameters;  // empty until the first validation
-  int best_episodes = -1;
-  double best_score = 0.0;
-};
-
-struct TrainingHooks {
-  std::function<void(const TrainingProgress&)> progress;      // after each round; may be empty
-  int checkpoint_every = 0;                                   // episodes; 0: never
-  std::function<void(const TrainingCheckpoint&)> checkpoint;  // may be empty
-};
+// Progress after each round (the loop's, with the last validation), the resumable state saved at
+// round boundaries (the loop's, with the validation curve), and the hooks that receive them and
+// say where episodes and validations run (engine/meta/meta_trainer.h).
+using TrainingProgress = meta::MetaProgressOf<ValidationPoint>;
+using TrainingCheckpoint = meta::MetaCheckpoint<ValidationPoint>;
+using TrainingHooks = meta::MetaRunHooks<ValidationPoint>;
 
 struct TrainingResult {
   acquisition::AcquisitionNetwork network;  // the best validated network
@@ -188,10 +171,11 @@ EpisodeOutcome RunTrainingEpisode(const acquisition::AcquisitionNetwork& net,
 // The held-out validation rats: DeriveSeed(validation_seed, k) streams, k < validation_rats.
 std::vector<SyntheticRat> ValidationRats(const AdmetsTrainingOptions& options);
 // Scores `policy` on the validation rats with RunReplay (environment options, validation_trials
-// trials each); rats run in parallel on `workers` threads.
+// trials each); rats run in parallel on `workers` threads, and over fan_out's parts when given
+// (the same result).
 std::optional<ValidationPoint> Validate(const policy::Policy& policy,
                                         const AdmetsTrainingOptions& options, int workers,
-                                        std::string* why);
+                                        std::string* why, const meta::FanOut* fan_out = nullptr);
 
 std::optional<TrainingResult> TrainAdmetsAcquisition(const AdmetsTrainingOptions& options,
                                                      const TrainingHooks& hooks,

@@ -3,14 +3,18 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <map>
 #include <memory>
 #include <numeric>
 #include <random>
+#include <sstream>
 #include <thread>
 #include <utility>
 
 #include "engine/eval/metrics.h"
+#include "engine/meta/checkpoint_io.h"
 #include "models/aircraft/plant.h"
 
 namespace safetune::aircraft {
@@ -79,6 +83,100 @@ struct TrialResult {
   std::vector<double> gaps;  // meta with gap_candidates: MILP value − best sampled value
   std::string ended;         // "" or why the flight ended early
 };
+
+using Trials = std::vector<TrialResult>;
+
+// The fan-out's wire form of trials (exact; meta::FanOut).
+void WriteInts(meta::CheckpointWriter* w, const std::vector<int>& v) {
+  w->Pod<std::int64_t>(static_cast<std::int64_t>(v.size()));
+  for (int x : v) w->Pod<std::int32_t>(x);
+}
+bool ReadInts(meta::CheckpointReader* r, std::vector<int>* v) {
+  std::int64_t n = 0;
+  if (!r->Pod(&n) || n < 0 || n > 100000000) return false;
+  v->resize(static_cast<std::size_t>(n));
+  for (int& x : *v) {
+    std::int32_t i = 0;
+    if (!r->Pod(&i)) return false;
+    x = i;
+  }
+  return true;
+}
+void WriteDoubles(meta::CheckpointWriter* w, const std::vector<double>& v) {
+  w->Vector(Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size())));
+}
+bool ReadDoubles(meta::CheckpointReader* r, std::vector<double>* v) {
+  Eigen::VectorXd x;
+  if (!r->Vector(&x)) return false;
+  v->assign(x.data(), x.data() + x.size());
+  return true;
+}
+
+std::string EncodeTrials(const Trials& trials) {
+  std::ostringstream out(std::ios::binary);
+  meta::CheckpointWriter w(&out);
+  w.Pod<std::int64_t>(static_cast<std::int64_t>(trials.size()));
+  for (const TrialResult& t : trials) {
+    WriteDoubles(&w, t.errors);
+    WriteInts(&w, t.returned_l1);
+    WriteInts(&w, t.returned_l2);
+    WriteDoubles(&w, t.decision_s);
+    WriteDoubles(&w, t.refit_s);
+    WriteDoubles(&w, t.decision_cpu_s);
+    w.Pod<std::int64_t>(static_cast<std::int64_t>(t.failures.size()));
+    for (const auto& [k, v] : t.failures) {
+      w.Bytes(k);
+      w.Pod<std::int32_t>(v);
+    }
+    w.Pod<std::int64_t>(static_cast<std::int64_t>(t.failure_examples.size()));
+    for (const auto& [k, v] : t.failure_examples) {
+      w.Bytes(k);
+      w.Bytes(v);
+    }
+    w.Pod<std::int32_t>(t.time_limited);
+    WriteDoubles(&w, t.gaps);
+    w.Bytes(t.ended);
+  }
+  return std::move(out).str();
+}
+
+bool DecodeTrial(meta::CheckpointReader* r, TrialResult* t) {
+  std::int64_t n = 0;
+  std::int32_t i = 0;
+  if (!ReadDoubles(r, &t->errors) || !ReadInts(r, &t->returned_l1) ||
+      !ReadInts(r, &t->returned_l2) || !ReadDoubles(r, &t->decision_s) ||
+      !ReadDoubles(r, &t->refit_s) || !ReadDoubles(r, &t->decision_cpu_s) || !r->Pod(&n))
+    return false;
+  for (std::int64_t k = 0; k < n; ++k) {
+    std::string key;
+    if (!r->Bytes(&key) || !r->Pod(&i)) return false;
+    t->failures[key] = i;
+  }
+  if (!r->Pod(&n)) return false;
+  for (std::int64_t k = 0; k < n; ++k) {
+    std::string key, value;
+    if (!r->Bytes(&key) || !r->Bytes(&value)) return false;
+    t->failure_examples[key] = value;
+  }
+  if (!r->Pod(&i) || !ReadDoubles(r, &t->gaps) || !r->Bytes(&t->ended)) return false;
+  t->time_limited = i;
+  return true;
+}
+
+// The peers run the same binary: a short message is a transport fault, and an abort says so.
+Trials DecodeTrials(const std::string& bytes) {
+  std::istringstream in(bytes, std::ios::binary);
+  meta::CheckpointReader r(&in);
+  std::int64_t n = 0;
+  bool ok = r.Pod(&n) && n >= 0 && n < 100000000;
+  Trials trials(ok ? static_cast<std::size_t>(n) : 0);
+  for (TrialResult& t : trials) ok = ok && DecodeTrial(&r, &t);
+  if (!ok) {
+    std::fprintf(stderr, "aircraft bench: a fanned-out trial arrived corrupt\n");
+    std::abort();
+  }
+  return trials;
+}
 
 TrialResult RunTrial(const LearningFrame& frame, const DamageVector& damage,
                      const FlightStart& start, const HeldOutTransitions& held_out,
@@ -292,30 +390,25 @@ Eigen::VectorXd Flight::Excite(int count, double amplitude, std::uint64_t seed) 
 json EvaluatePolicy(const LearningFrame& frame,
                     const std::vector<std::pair<std::string, DamageVector>>& cases,
                     AircraftPolicy policy, const AircraftBenchOptions& o, const MilpSolver& solver,
-                    int workers) {
+                    int workers, const meta::FanOut* fan_out) {
   const int n = static_cast<int>(cases.size());
-  std::vector<std::vector<TrialResult>> per_case(static_cast<std::size_t>(n));
-  auto run_case = [&](int c) {
-    const std::size_t cc = static_cast<std::size_t>(c);
-    const HeldOutTransitions held =
-        MakeHeldOutTransitions(frame, cases[cc].second, o.held_out_transitions, Mix(o.seed, cc));
-    const FlightStart start = StartOf(frame, cases[cc].second);
-    for (int t = 0; t < o.trials; ++t)
-      per_case[cc].push_back(RunTrial(frame, cases[cc].second, start, held, policy,
-                                      Mix(o.seed, 1000 * (cc + 1) + static_cast<std::uint64_t>(t)),
-                                      o, solver));
-  };
-  const int threads = std::max(1, std::min(workers, n));
-  std::atomic<int> next{0};
-  auto loop = [&]() {
-    for (int c = next.fetch_add(1); c < n; c = next.fetch_add(1)) run_case(c);
-  };
-  std::vector<std::thread> pool;
-  for (int k = 1; k < threads; ++k) pool.emplace_back(loop);
-  loop();
-  for (std::thread& t : pool) t.join();
+  const std::vector<Trials> per_case = meta::MapIndexed<Trials>(
+      fan_out, meta::ThreadedFor(std::max(1, workers)), n,
+      [&](int c) {
+        const std::size_t cc = static_cast<std::size_t>(c);
+        const HeldOutTransitions held = MakeHeldOutTransitions(
+            frame, cases[cc].second, o.held_out_transitions, Mix(o.seed, cc));
+        const FlightStart start = StartOf(frame, cases[cc].second);
+        Trials trials;
+        for (int t = 0; t < o.trials; ++t)
+          trials.push_back(RunTrial(frame, cases[cc].second, start, held, policy,
+                                    Mix(o.seed, 1000 * (cc + 1) + static_cast<std::uint64_t>(t)), o,
+                                    solver));
+        return trials;
+      },
+      EncodeTrials, DecodeTrials);
   std::vector<TrialResult> all;
-  for (auto& v : per_case) all.insert(all.end(), v.begin(), v.end());
+  for (const Trials& v : per_case) all.insert(all.end(), v.begin(), v.end());
   return Summarize(all, o.decisions, o.decision.horizon);
 }
 
@@ -380,7 +473,8 @@ json CompareDynamicsTargets(const LearningFrame& frame,
   return out;
 }
 
-json RunAircraftBench(const AircraftBenchOptions& o, const MilpSolver& solver, std::string* why) {
+json RunAircraftBench(const AircraftBenchOptions& o, const MilpSolver& solver, std::string* why,
+                      const meta::FanOut* fan_out) {
   if (!o.IsValid(why)) return nullptr;
   std::unique_ptr<LearningFrame> frame = LearningFrame::Create(o.frame, why);
   if (frame == nullptr) return nullptr;
@@ -408,24 +502,39 @@ json RunAircraftBench(const AircraftBenchOptions& o, const MilpSolver& solver, s
                     {"initial_actions", o.initial_actions},
                     {"held_out_transitions", o.held_out_transitions},
                     {"seed", o.seed}};
+  std::vector<HeldOutTransitions> held(cases.size());
+  std::vector<FlightStart> starts(cases.size());
+  for (std::size_t c = 0; c < cases.size(); ++c) {
+    held[c] =
+        MakeHeldOutTransitions(*frame, cases[c].second, o.held_out_transitions, Mix(o.seed, c));
+    starts[c] = StartOf(*frame, cases[c].second);
+  }
+  // Run c · P + p: policy p's trials on case c, in the order of the one-process loop.
+  const int P = static_cast<int>(o.policies.size());
+  const std::vector<Trials> runs = meta::MapIndexed<Trials>(
+      fan_out, meta::SequentialFor, static_cast<int>(cases.size()) * P,
+      [&](int run) {
+        const std::size_t c = static_cast<std::size_t>(run / P);
+        const AircraftPolicy p = o.policies[static_cast<std::size_t>(run % P)];
+        Trials trials;
+        for (int t = 0; t < o.trials; ++t)
+          trials.push_back(RunTrial(*frame, cases[c].second, starts[c], held[c], p,
+                                    Mix(o.seed, 1000 * (c + 1) + static_cast<std::uint64_t>(t)), o,
+                                    solver));
+        return trials;
+      },
+      EncodeTrials, DecodeTrials);
   std::map<AircraftPolicy, std::vector<TrialResult>> main_trials, stress_trials;
   json case_rows = json::array();
   for (std::size_t c = 0; c < cases.size(); ++c) {
     const bool stress = cases[c].first.find("stress") != std::string::npos;
-    const HeldOutTransitions held =
-        MakeHeldOutTransitions(*frame, cases[c].second, o.held_out_transitions, Mix(o.seed, c));
-    const FlightStart start = StartOf(*frame, cases[c].second);
     json row = {{"case", cases[c].first},
                 {"damage", DamageToJson(cases[c].second)},
-                {"from_damaged_trim", start.damaged_trim},
+                {"from_damaged_trim", starts[c].damaged_trim},
                 {"stress", stress}};
-    for (AircraftPolicy p : o.policies) {
-      std::vector<TrialResult> trials;
-      for (int t = 0; t < o.trials; ++t) {
-        trials.push_back(RunTrial(*frame, cases[c].second, start, held, p,
-                                  Mix(o.seed, 1000 * (c + 1) + static_cast<std::uint64_t>(t)), o,
-                                  solver));
-      }
+    for (int pi = 0; pi < P; ++pi) {
+      const AircraftPolicy p = o.policies[static_cast<std::size_t>(pi)];
+      const Trials& trials = runs[c * static_cast<std::size_t>(P) + static_cast<std::size_t>(pi)];
       row["policies"][ToString(p)] = Summarize(trials, o.decisions, o.decision.horizon);
       auto& pool = stress ? stress_trials[p] : main_trials[p];
       pool.insert(pool.end(), trials.begin(), trials.end());

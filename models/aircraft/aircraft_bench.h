@@ -33,6 +33,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/acquisition/acquisition_network.h"
+#include "engine/meta/fan_out.h"
 #include "engine/milp/milp_solver.h"
 #include "models/aircraft/aircraft_decision.h"
 #include "models/aircraft/learning_frame.h"
@@ -109,21 +110,25 @@ std::vector<std::pair<std::string, DamageVector>> NasaCases(bool stress);
 
 // Every trial of `policy` on `cases` (the bench's flights and seed streams from options.seed:
 // case c, trial t uses the same held-out set and trial seed as RunAircraftBench), summarized as
-// one policy row of the bench; cases run concurrently on `workers` threads (the result does not
-// depend on it). With options.decision.gap_candidates > 0 (meta) the row also has the
+// one policy row of the bench; cases run concurrently on `workers` threads, and over fan_out's
+// processes when given (the result does not depend on either). With
+// options.decision.gap_candidates > 0 (meta) the row also has the
 // sampled-argmax gap: sampled_gap_median / _max (MILP value − best sampled value per decision)
 // and sampled_better_decisions (the sampled candidate beat the MILP's answer, e.g. at a time
 // limit). meta-training validates with it.
 nlohmann::json EvaluatePolicy(const LearningFrame& frame,
                               const std::vector<std::pair<std::string, DamageVector>>& cases,
                               AircraftPolicy policy, const AircraftBenchOptions& options,
-                              const MilpSolver& solver, int workers);
+                              const MilpSolver& solver, int workers,
+                              const meta::FanOut* fan_out = nullptr);
 
 // The whole evaluation as JSON: {"options": ..., "cases": [...], "policies": {name: summary},
 // "stress": {...}, "dynamics_targets": [...]}. nullptr-free; *why on invalid options or when the
 // frame cannot be built (then the JSON is null).
+// The (case, policy) runs of `trials` trials each are spread over fan_out's processes when given
+// (every process returns the same JSON, bit-identical to the one-process run but for timings).
 nlohmann::json RunAircraftBench(const AircraftBenchOptions& options, const MilpSolver& solver,
-                                std::string* why);
+                                std::string* why, const meta::FanOut* fan_out = nullptr);
 
 // The residual-vs-Δx comparison alone: per damage case and data size n, the held-out error of
 // each target's ensemble fitted on the same n random-action transitions from the flight.

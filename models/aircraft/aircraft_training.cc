@@ -9,8 +9,11 @@
 #include <random>
 #include <utility>
 
+#include "engine/common/seconds.h"
 #include "engine/eval/metrics.h"
+#include "engine/meta/artifact_json.h"
 #include "engine/meta/checkpoint_io.h"
+#include "engine/meta/meta_trainer.h"
 #include "engine/nn/random.h"
 #include "models/aircraft/aircraft_bench.h"
 
@@ -22,10 +25,6 @@ constexpr const char* kArtifactKind = "aircraft_acquisition";
 constexpr int kArtifactVersion = 1;
 constexpr int kS = LearningFrame::kStateSize;
 constexpr int kM = LearningFrame::kControlSize;
-
-double Seconds(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
 
 }  // namespace
 
@@ -41,44 +40,25 @@ acquisition::AcquisitionNetwork::Architecture AircraftArchitecture(int horizon) 
 }
 
 nlohmann::json AircraftArtifactToJson(const AircraftArtifact& artifact) {
-  return nlohmann::json{{"format_version", kArtifactVersion},
-                        {"kind", kArtifactKind},
-                        {"metadata", artifact.metadata},
-                        {"network", acquisition::AcquisitionNetworkToJson(artifact.network)}};
+  return meta::ArtifactToJson(kArtifactKind, kArtifactVersion, artifact.network, artifact.metadata);
 }
 
 std::optional<AircraftArtifact> AircraftArtifactFromJson(const nlohmann::json& doc,
                                                          std::string* why) {
-  auto fail = [&](const std::string& msg) -> std::optional<AircraftArtifact> {
-    if (why) *why = msg;
-    return std::nullopt;
-  };
-  if (!doc.is_object()) return fail("not a JSON object");
-  if (!doc.contains("kind") || !doc.at("kind").is_string() ||
-      doc.at("kind").get<std::string>() != kArtifactKind)
-    return fail(std::string("kind must be \"") + kArtifactKind + "\"");
-  if (!doc.contains("format_version") || !doc.at("format_version").is_number_integer() ||
-      doc.at("format_version").get<long long>() != kArtifactVersion)
-    return fail("format_version must be " + std::to_string(kArtifactVersion));
-  AircraftArtifact a;
-  if (doc.contains("metadata")) {
-    if (!doc.at("metadata").is_object()) return fail("metadata must be an object");
-    a.metadata = doc.at("metadata");
-  }
-  if (!doc.contains("network")) return fail("network: missing");
-  std::string inner;
-  std::optional<acquisition::AcquisitionNetwork> net =
-      acquisition::AcquisitionNetworkFromJson(doc.at("network"), nullptr, &inner);
-  if (!net) return fail("network: " + inner);
-  const acquisition::AcquisitionNetwork::Architecture& arch = net->architecture();
+  std::optional<meta::ArtifactDocument> d =
+      meta::ArtifactFromJson(doc, kArtifactKind, kArtifactVersion, why);
+  if (!d) return std::nullopt;
+  const acquisition::AcquisitionNetwork::Architecture& arch = d->network.architecture();
   if (arch.encoder.action_size != kM || arch.encoder.outcome_size != kS ||
-      arch.query_size % kM != 0 || arch.query_size < kM || arch.query_size > 4 * kM)
-    return fail(
-        "network: an aircraft acquisition network has 4 actions, 13 outcomes and 4*T "
-        "query inputs (T in [1, 4]); stored " +
-        acquisition::Describe(arch));
-  a.network = std::move(*net);
-  return a;
+      arch.query_size % kM != 0 || arch.query_size < kM || arch.query_size > 4 * kM) {
+    if (why)
+      *why =
+          "network: an aircraft acquisition network has 4 actions, 13 outcomes and 4*T query "
+          "inputs (T in [1, 4]); stored " +
+          acquisition::Describe(arch);
+    return std::nullopt;
+  }
+  return AircraftArtifact{std::move(d->network), std::move(d->metadata)};
 }
 
 const char* ToString(AircraftTrainingStatus s) {
@@ -276,31 +256,6 @@ AircraftEpisode RunAircraftTrainingEpisode(const LearningFrame& frame,
 
 namespace {
 
-// Mean and std of each step entry over the last state of every episode (std floored at 1e-3).
-acquisition::HistoryEncoder::Normalization NormalizationFrom(
-    const std::vector<AircraftEpisode>& episodes, int step_size) {
-  Eigen::VectorXd sum = Eigen::VectorXd::Zero(step_size), sq = Eigen::VectorXd::Zero(step_size);
-  double count = 0.0;
-  for (const AircraftEpisode& e : episodes) {
-    if (e.transitions.empty()) continue;
-    const Eigen::MatrixXd& s = e.transitions.back().state;
-    for (Eigen::Index c = 0; c < s.cols(); ++c) {
-      sum += s.col(c);
-      sq += s.col(c).cwiseProduct(s.col(c));
-      count += 1.0;
-    }
-  }
-  acquisition::HistoryEncoder::Normalization n;
-  if (count < 1.0) {
-    n.shift = Eigen::VectorXd::Zero(step_size);
-    n.scale = Eigen::VectorXd::Ones(step_size);
-    return n;
-  }
-  n.shift = sum / count;
-  n.scale = (sq / count - n.shift.cwiseProduct(n.shift)).cwiseMax(0.0).cwiseSqrt().cwiseMax(1e-3);
-  return n;
-}
-
 AircraftBenchOptions ValidationBench(const AircraftTrainingOptions& o,
                                      const acquisition::AcquisitionNetwork* net) {
   AircraftBenchOptions b;
@@ -323,10 +278,76 @@ AircraftBenchOptions ValidationBench(const AircraftTrainingOptions& o,
 
 }  // namespace
 
+namespace {
+
+// The aircraft parts of meta-training (engine/meta/meta_trainer.h): damaged flights from the
+// training damage stream, validation by the real meta rule (Decide → MILP) on held-out damages.
+class AircraftEnvironment final : public meta::MetaEnvironment {
+ public:
+  AircraftEnvironment(const AircraftTrainingOptions& options, const LearningFrame& frame,
+                      const MilpSolver& solver, const meta::FanOut* fan_out)
+      : options_(options),
+        frame_(frame),
+        solver_(solver),
+        fan_out_(fan_out),
+        cases_(ValidationDamages(options)) {}
+
+  meta::Episode RunEpisode(const acquisition::AcquisitionNetwork& net, int index, double explore,
+                           std::uint64_t seed) const override {
+    AircraftEpisode e = RunAircraftTrainingEpisode(frame_, net, TrainingDamage(options_, index),
+                                                   options_, explore, seed, solver_);
+    return {std::move(e.transitions), e.info_gain, e.ok, std::move(e.message)};
+  }
+
+  std::optional<double> Validate(const acquisition::AcquisitionNetwork& net, int episodes_done,
+                                 std::string*) override {
+    const auto t0 = std::chrono::steady_clock::now();
+    const AircraftBenchOptions bench = ValidationBench(options_, &net);
+    AircraftValidation v;
+    v.episodes = episodes_done;
+    v.summary = EvaluatePolicy(frame_, cases_, AircraftPolicy::kMeta, bench, solver_,
+                               options_.workers, fan_out_);
+    v.gain_pooled = v.summary.at("gain_pooled").get<double>();
+    v.seconds = Seconds(t0);
+    records.push_back(v);
+    return v.gain_pooled;
+  }
+
+  std::vector<AircraftValidation> records;
+
+ private:
+  const AircraftTrainingOptions& options_;
+  const LearningFrame& frame_;
+  const MilpSolver& solver_;
+  const meta::FanOut* fan_out_;
+  const std::vector<std::pair<std::string, DamageVector>> cases_;
+};
+
+meta::MetaTrainingOptions LoopOptions(const AircraftTrainingOptions& o, bool final_validation) {
+  meta::MetaTrainingOptions m;
+  m.episodes = o.episodes;
+  m.seed = o.seed;
+  m.workers = o.workers;
+  m.episodes_per_round = o.episodes_per_round;
+  m.updates_per_episode = o.updates_per_episode;
+  m.warmup_transitions = std::max(1, o.warmup_transitions);
+  m.validate_every = o.validate_every;
+  m.final_validation = final_validation;
+  m.explore_start = o.explore_start;
+  m.explore_end = o.explore_end;
+  m.explore_decay_fraction = o.explore_decay_fraction;
+  m.architecture = o.architecture;
+  m.dqn = o.dqn;
+  return m;
+}
+
+}  // namespace
+
 std::optional<AircraftTrainingResult> TrainAircraftAcquisition(
     const AircraftTrainingOptions& options, const AircraftTrainingHooks& hooks,
     const AircraftTrainingCheckpoint* resume, const MilpSolver& solver,
     AircraftTrainingSummary* summary) {
+  const auto start = std::chrono::steady_clock::now();
   std::string why;
   if (!options.IsValid(&why)) {
     *summary = {AircraftTrainingStatus::kInvalidOptions, why};
@@ -337,143 +358,29 @@ std::optional<AircraftTrainingResult> TrainAircraftAcquisition(
     *summary = {AircraftTrainingStatus::kInvalidOptions, "frame: " + why};
     return std::nullopt;
   }
-  const auto start = std::chrono::steady_clock::now();
-  const int K = options.episodes_per_round;
-  const int updates_per_round =
-      static_cast<int>(std::lround(options.updates_per_episode * static_cast<double>(K)));
-  const int workers = options.workers;
-  const int step_size = options.architecture.encoder.step_size();
-
-  acquisition::AcquisitionNetwork initial(options.architecture);
-  {
-    std::mt19937_64 init_rng(eval::DeriveSeed(options.seed, 0x1417));
-    initial.Initialize(&init_rng);
-  }
-  meta::DqnOptions dqn = options.dqn;
-  dqn.seed = eval::DeriveSeed(options.seed, 0xd9);
-  meta::DqnTrainer trainer(initial, dqn);
-  AircraftTrainingCheckpoint state;
-  double seconds_before = 0.0;
+  AircraftEnvironment env(options, *frame, solver, hooks.fan_out);
+  meta::MetaTrainer loop(LoopOptions(options, hooks.final_validation), &env, hooks.fan_out);
   if (resume != nullptr) {
-    state = *resume;
-    seconds_before = resume->seconds;
-    acquisition::AcquisitionNetwork normalized = initial;
-    normalized.mutable_encoder().set_normalization(resume->normalization);
-    trainer = meta::DqnTrainer(normalized, dqn);
-    trainer.Restore(resume->dqn);
-    state.dqn = meta::DqnState{};
+    loop.Restore(*resume);
+    env.records = resume->validation;
   }
-  const meta::ParallelFor parallel = meta::ThreadedFor(workers);
-  const double decay_episodes =
-      std::max(1.0, options.explore_decay_fraction * static_cast<double>(options.episodes));
-  auto explore_of = [&](int episode) {
-    if (episode < K) return -1.0;  // the first round explores uniformly (and sets normalization)
-    const double f = std::min(1.0, static_cast<double>(episode) / decay_episodes);
-    return options.explore_start + f * (options.explore_end - options.explore_start);
-  };
-  const std::vector<std::pair<std::string, DamageVector>> validation_cases =
-      ValidationDamages(options);
-  auto validate = [&](int episodes_done) {
-    const auto t0 = std::chrono::steady_clock::now();
-    const acquisition::AcquisitionNetwork snapshot = trainer.online();
-    const AircraftBenchOptions bench = ValidationBench(options, &snapshot);
-    AircraftValidation v;
-    v.episodes = episodes_done;
-    v.summary =
-        EvaluatePolicy(*frame, validation_cases, AircraftPolicy::kMeta, bench, solver, workers);
-    v.gain_pooled = v.summary.at("gain_pooled").get<double>();
-    v.seconds = Seconds(t0);
-    state.validation.push_back(v);
-    if (state.best_episodes < 0 || v.gain_pooled > state.best_score) {
-      state.best_score = v.gain_pooled;
-      state.best_episodes = episodes_done;
-      state.best_parameters = snapshot.GetParameters();
-    }
-  };
-
-  AircraftTrainingProgress progress;
-  progress.episodes_total = options.episodes;
-  if (!state.validation.empty()) progress.last_validation = state.validation.back();
-  int last_checkpoint = state.episodes_done;
-  int next_validation = (state.episodes_done / options.validate_every + 1) * options.validate_every;
-  std::int64_t transitions = 0;
-  while (state.episodes_done < options.episodes) {
-    const int first = state.episodes_done;
-    const int count = std::min(K, options.episodes - first);
-    const acquisition::AcquisitionNetwork snapshot = trainer.online();
-    std::vector<AircraftEpisode> outcomes(static_cast<std::size_t>(count));
-    parallel(count, [&](int i) {
-      const int episode = first + i;
-      outcomes[static_cast<std::size_t>(i)] = RunAircraftTrainingEpisode(
-          *frame, snapshot, TrainingDamage(options, episode), options, explore_of(episode),
-          eval::DeriveSeed(options.seed, 0x200000000ULL + static_cast<std::uint64_t>(episode)),
-          solver);
-    });
-    double gain = 0.0;
-    for (int i = 0; i < count; ++i) {
-      const AircraftEpisode& e = outcomes[static_cast<std::size_t>(i)];
-      if (!e.ok) {
-        *summary = {AircraftTrainingStatus::kEpisodeFailure,
-                    "episode " + std::to_string(first + i) + ": " + e.message};
-        return std::nullopt;
-      }
-      gain += e.info_gain / count;
-    }
-    if (first == 0) {
-      state.normalization = NormalizationFrom(outcomes, step_size);
-      acquisition::AcquisitionNetwork normalized = trainer.online();
-      normalized.mutable_encoder().set_normalization(state.normalization);
-      trainer = meta::DqnTrainer(normalized, dqn);
-    }
-    for (AircraftEpisode& e : outcomes) {
-      for (meta::Transition& t : e.transitions) {
-        trainer.Add(std::move(t));
-        ++transitions;
-      }
-    }
-    double loss = 0.0;
-    int applied = 0;
-    if (trainer.buffer().size() >= std::max(1, options.warmup_transitions)) {
-      for (int k = 0; k < updates_per_round; ++k) {
-        const meta::DqnUpdateReport r = trainer.Update(parallel);
-        if (r.applied) {
-          loss += r.loss;
-          ++applied;
-        }
-      }
-    }
-    state.episodes_done = first + count;
-    progress.episodes_done = state.episodes_done;
-    progress.recent_info_gain = gain;
-    progress.recent_loss = applied > 0 ? loss / applied : 0.0;
-    const bool at_end = state.episodes_done == options.episodes;
-    if (state.episodes_done >= next_validation || (at_end && hooks.final_validation)) {
-      validate(state.episodes_done);
-      progress.last_validation = state.validation.back();
-      next_validation = (state.episodes_done / options.validate_every + 1) * options.validate_every;
-    }
-    progress.seconds = seconds_before + Seconds(start);
-    if (hooks.progress) hooks.progress(progress);
-    if (hooks.checkpoint && hooks.checkpoint_every > 0 &&
-        (state.episodes_done - last_checkpoint >= hooks.checkpoint_every || at_end)) {
-      state.seconds = progress.seconds;
-      state.dqn = trainer.State();
-      hooks.checkpoint(state);
-      state.dqn = meta::DqnState{};
-      last_checkpoint = state.episodes_done;
-    }
+  const meta::MetaSummary s = loop.Run(hooks.Bind(&env.records));
+  if (!s.IsUsable()) {
+    *summary = {s.status == meta::MetaStatus::kEpisodeFailure
+                    ? AircraftTrainingStatus::kEpisodeFailure
+                    : AircraftTrainingStatus::kValidationFailure,
+                s.message};
+    return std::nullopt;
   }
-
   AircraftTrainingResult result;
-  result.network = trainer.online();
-  result.final_parameters = trainer.online().GetParameters();
-  if (state.best_parameters.size() > 0) result.network.SetParameters(state.best_parameters);
-  result.selected_episodes = state.best_episodes;
-  result.episodes = state.episodes_done;
-  result.validation = state.validation;
-  result.updates = trainer.updates();
-  result.transitions = trainer.buffer().added();
-  result.seconds = seconds_before + Seconds(start);
+  result.network = loop.Selected();
+  result.final_parameters = loop.dqn().online().GetParameters();
+  result.selected_episodes = loop.state().best_episodes;
+  result.episodes = loop.state().episodes_done;
+  result.validation = env.records;
+  result.updates = loop.dqn().updates();
+  result.transitions = loop.dqn().buffer().added();
+  result.seconds = (resume != nullptr ? resume->seconds : 0.0) + Seconds(start);
   *summary = {AircraftTrainingStatus::kOk, ""};
   return result;
 }
@@ -482,13 +389,8 @@ AircraftArtifact MakeAircraftArtifact(const AircraftTrainingResult& result,
                                       const AircraftTrainingOptions& o) {
   AircraftArtifact a;
   a.network = result.network;
-  // The meta objective is λ1 (Q − Q̄) + λ Φ⁻¹(p); training used λ1 = dqn.lambda1. The shipped Q
-  // is scaled by it (last layer), so that the product's default λ1 = 1 decides as trained.
-  if (o.dqn.lambda1 != 1.0) {
-    nn::Dense& last = a.network.mutable_q_function().mutable_mlp().mutable_layers().back();
-    last.weight *= o.dqn.lambda1;
-    last.bias *= o.dqn.lambda1;
-  }
+  // The meta objective is λ1 (Q − Q̄) + λ Φ⁻¹(p); training used λ1 = dqn.lambda1.
+  meta::ScaleQ(o.dqn.lambda1, &a.network);
   nlohmann::json validation = nlohmann::json::array();
   for (const AircraftValidation& v : result.validation)
     validation.push_back(
@@ -567,6 +469,25 @@ AircraftArtifact MakeAircraftArtifact(const AircraftTrainingResult& result,
 namespace {
 constexpr char kMagic[4] = {'S', 'T', 'A', 'C'};
 constexpr std::uint32_t kCheckpointVersion = 1;
+
+void WriteRecord(meta::CheckpointWriter* w, const AircraftValidation& v) {
+  const std::string text = v.summary.dump();
+  w->Pod<std::int32_t>(v.episodes);
+  w->Pod(v.gain_pooled);
+  w->Pod(v.seconds);
+  w->Bytes(text);
+}
+
+bool ReadRecord(meta::CheckpointReader* r, AircraftValidation* v) {
+  std::int32_t i32 = 0;
+  std::string text;
+  if (!r->Pod(&i32) || !r->Pod(&v->gain_pooled) || !r->Pod(&v->seconds) || !r->Bytes(&text))
+    return false;
+  v->episodes = i32;
+  v->summary = nlohmann::json::parse(text, nullptr, false);
+  return !v->summary.is_discarded();  // a corrupt validation record reads as truncated
+}
+
 }  // namespace
 
 bool WriteAircraftCheckpoint(const std::filesystem::path& file, const AircraftTrainingCheckpoint& c,
@@ -578,27 +499,8 @@ bool WriteAircraftCheckpoint(const std::filesystem::path& file, const AircraftTr
       if (why) *why = "cannot write " + tmp.string();
       return false;
     }
-    meta::CheckpointWriter w(&out);
-    out.write(kMagic, 4);
-    w.Pod(kCheckpointVersion);
-    w.Pod<std::int32_t>(c.episodes_done);
-    w.Pod(c.seconds);
-    w.Vector(c.normalization.shift);
-    w.Vector(c.normalization.scale);
-    meta::WriteDqnState(&w, c.dqn);
-    w.Pod<std::int64_t>(static_cast<std::int64_t>(c.validation.size()));
-    for (const AircraftValidation& v : c.validation) {
-      const std::string text = v.summary.dump();
-      w.Pod<std::int32_t>(v.episodes);
-      w.Pod(v.gain_pooled);
-      w.Pod(v.seconds);
-      w.Pod<std::int64_t>(static_cast<std::int64_t>(text.size()));
-      out.write(text.data(), static_cast<std::streamsize>(text.size()));
-    }
-    w.Vector(c.best_parameters);
-    w.Pod<std::int32_t>(c.best_episodes);
-    w.Pod(c.best_score);
-    if (!w.ok()) {
+    meta::WriteMetaCheckpoint<AircraftValidation>(&out, kMagic, kCheckpointVersion, c, WriteRecord);
+    if (!out) {
       if (why) *why = "write failed: " + tmp.string();
       return false;
     }
@@ -615,46 +517,15 @@ bool WriteAircraftCheckpoint(const std::filesystem::path& file, const AircraftTr
 std::optional<AircraftTrainingCheckpoint> ReadAircraftCheckpoint(const std::filesystem::path& file,
                                                                  int net_parameters, int step_size,
                                                                  std::string* why) {
-  auto fail = [&](const std::string& msg) -> std::optional<AircraftTrainingCheckpoint> {
-    if (why) *why = file.string() + ": " + msg;
-    return std::nullopt;
-  };
   std::ifstream in(file, std::ios::binary);
-  if (!in) return fail("cannot be read");
-  char magic[4];
-  if (!in.read(magic, 4) || std::memcmp(magic, kMagic, 4) != 0)
-    return fail("not an aircraft training checkpoint");
-  meta::CheckpointReader r(&in);
-  std::uint32_t version = 0;
-  if (!r.Pod(&version) || version != kCheckpointVersion) return fail("unsupported version");
   AircraftTrainingCheckpoint c;
-  std::int32_t i32 = 0;
-  std::int64_t n = 0;
-  bool ok = r.Pod(&i32);
-  c.episodes_done = i32;
-  ok = ok && r.Pod(&c.seconds) && r.Vector(&c.normalization.shift) &&
-       r.Vector(&c.normalization.scale) && meta::ReadDqnState(&r, &c.dqn) && r.Pod(&n);
-  if (!ok || n < 0 || n > 1000000) return fail("truncated");
-  c.validation.resize(static_cast<std::size_t>(n));
-  for (AircraftValidation& v : c.validation) {
-    std::int64_t len = 0;
-    ok = r.Pod(&i32) && r.Pod(&v.gain_pooled) && r.Pod(&v.seconds) && r.Pod(&len);
-    v.episodes = i32;
-    if (!ok || len < 0 || len > 100000000) return fail("truncated");
-    std::string text(static_cast<std::size_t>(len), '\0');
-    if (!in.read(text.data(), len)) return fail("truncated");
-    v.summary = nlohmann::json::parse(text, nullptr, false);
-    if (v.summary.is_discarded()) return fail("corrupt validation record");
+  std::string inner = "cannot be read";
+  if (!in ||
+      !meta::ReadMetaCheckpoint<AircraftValidation>(&in, kMagic, kCheckpointVersion, net_parameters,
+                                                    step_size, ReadRecord, &c, &inner)) {
+    if (why) *why = file.string() + ": " + inner;
+    return std::nullopt;
   }
-  ok = r.Vector(&c.best_parameters) && r.Pod(&i32);
-  c.best_episodes = i32;
-  ok = ok && r.Pod(&c.best_score);
-  if (!ok) return fail("truncated");
-  if (c.dqn.online.size() != net_parameters || c.dqn.target.size() != net_parameters ||
-      c.dqn.adam_m.size() != net_parameters || c.dqn.adam_v.size() != net_parameters ||
-      c.normalization.shift.size() != step_size || c.normalization.scale.size() != step_size ||
-      (c.best_parameters.size() != 0 && c.best_parameters.size() != net_parameters))
-    return fail("written for another network size");
   return c;
 }
 

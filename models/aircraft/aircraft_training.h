@@ -18,7 +18,7 @@
 // bonus; the transition is terminal after the last decision, when the flight ends (diverged, α
 // limit) or when the next state has no candidate (fail closed).
 //
-// Training (TrainAircraftAcquisition): as models/admets/admets_training.h — rounds of
+// Training (TrainAircraftAcquisition, the loop of engine/meta/meta_trainer.h): rounds of
 // `episodes_per_round` episodes rolled out with one frozen copy of the online network on
 // `workers` threads, their transitions added in episode order, then round(K · updates_per_episode)
 // DQN updates with fixed gradient chunks: bit-identical for a seed whatever the worker count. The
@@ -51,6 +51,7 @@
 
 #include "engine/acquisition/acquisition_network.h"
 #include "engine/meta/dqn_trainer.h"
+#include "engine/meta/meta_trainer.h"
 #include "engine/milp/milp_solver.h"
 #include "models/aircraft/aircraft_decision.h"
 #include "models/aircraft/damage.h"
@@ -130,30 +131,11 @@ struct AircraftValidation {
   double seconds = 0.0;
 };
 
-struct AircraftTrainingProgress {
-  int episodes_done = 0, episodes_total = 0;
-  double seconds = 0.0;
-  double recent_info_gain = 0.0;  // mean over the last round's episodes
-  double recent_loss = 0.0;
-  std::optional<AircraftValidation> last_validation;
-};
-
-// The resumable state, saved at round boundaries.
-struct AircraftTrainingCheckpoint {
-  int episodes_done = 0;
-  double seconds = 0.0;
-  acquisition::HistoryEncoder::Normalization normalization;
-  meta::DqnState dqn;
-  std::vector<AircraftValidation> validation;
-  Eigen::VectorXd best_parameters;  // empty until the first validation
-  int best_episodes = -1;
-  double best_score = 0.0;
-};
-
-struct AircraftTrainingHooks {
-  std::function<void(const AircraftTrainingProgress&)> progress;  // after each round
-  int checkpoint_every = 0;                                       // episodes; 0: never
-  std::function<void(const AircraftTrainingCheckpoint&)> checkpoint;
+// Progress after each round, the resumable state saved at round boundaries and the hooks
+// (engine/meta/meta_trainer.h: the loop's, with the aircraft's validation records).
+using AircraftTrainingProgress = meta::MetaProgressOf<AircraftValidation>;
+using AircraftTrainingCheckpoint = meta::MetaCheckpoint<AircraftValidation>;
+struct AircraftTrainingHooks : meta::MetaRunHooks<AircraftValidation> {
   bool final_validation = true;  // validate at the end (tests may skip it)
 };
 

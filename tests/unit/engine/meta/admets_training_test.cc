@@ -5,12 +5,14 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 #include <gtest/gtest.h>
 
 #include "engine/policy/grid_safe_set.h"
 #include "engine/policy/meta_policy.h"
 #include "models/admets/admets_policies.h"
+#include "tests/unit/engine/meta/simulated_fan_out.h"
 
 namespace safetune::admets {
 namespace {
@@ -200,6 +202,40 @@ TEST(AdmetsTrainingTest, SameSeedSameWeightsWithOneAndTwoWorkers) {
   const std::optional<TrainingResult> c = TrainAdmetsAcquisition(Quick(6, 2), {}, nullptr, &s2);
   ASSERT_TRUE(c.has_value());
   EXPECT_NE(a->network.GetParameters(), c->network.GetParameters()) << "the seed matters";
+}
+
+// Two fanned-out "ranks" (engine/meta/fan_out.h, simulated in-process: each part on its own
+// thread, as mpirun runs the program twice) train exactly the one-process network: episodes and
+// validation rats are split between the parts and reduced in index order.
+TEST(AdmetsTrainingTest, TwoFannedOutPartsTrainTheOneProcessNetwork) {
+  const AdmetsTrainingOptions o = Quick(5, 1);
+  TrainingSummary s;
+  const std::optional<TrainingResult> alone = TrainAdmetsAcquisition(o, {}, nullptr, &s);
+  ASSERT_TRUE(alone.has_value()) << s.BriefReport();
+  meta::SimulatedFanOut fan(2);
+  std::optional<TrainingResult> part[2];
+  TrainingSummary ps[2];
+  auto run = [&](int p) {
+    TrainingHooks hooks;
+    hooks.fan_out = fan.part(p);
+    part[p] = TrainAdmetsAcquisition(o, hooks, nullptr, &ps[p]);
+  };
+  std::thread second(run, 1);
+  run(0);
+  second.join();
+  for (int p = 0; p < 2; ++p) {
+    ASSERT_TRUE(part[p].has_value()) << ps[p].BriefReport();
+    EXPECT_GT(part[p]->updates, 0u);
+    EXPECT_EQ(part[p]->updates, alone->updates);
+    EXPECT_EQ(part[p]->network.GetParameters(), alone->network.GetParameters()) << "part " << p;
+    EXPECT_EQ(part[p]->selected_episodes, alone->selected_episodes);
+    ASSERT_EQ(part[p]->validation.size(), alone->validation.size());
+    for (std::size_t k = 0; k < alone->validation.size(); ++k)
+      EXPECT_EQ(part[p]->validation[k].info_gain_pooled, alone->validation[k].info_gain_pooled);
+    EXPECT_EQ(part[p]->selected_milp_validation.info_gain_pooled,
+              alone->selected_milp_validation.info_gain_pooled);
+    EXPECT_EQ(part[p]->bao_validation.info_gain_mean, alone->bao_validation.info_gain_mean);
+  }
 }
 
 TEST(AdmetsTrainingTest, ResumeFromACheckpointIsBitIdentical) {

@@ -5,6 +5,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <thread>
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -12,6 +13,7 @@
 #include "engine/milp/cbc_solver.h"
 #include "engine/safety/action_limits.h"
 #include "models/aircraft/aircraft_bench.h"
+#include "tests/unit/engine/meta/simulated_fan_out.h"
 
 namespace safetune::aircraft {
 namespace {
@@ -106,6 +108,46 @@ TEST(AircraftTraining, SameNetworkForAnyWorkerCount) {
       TrainAircraftAcquisition(o, AircraftTrainingHooks{}, nullptr, cbc, &s);
   ASSERT_TRUE(other.has_value()) << s.BriefReport();
   EXPECT_NE(one->final_parameters, other->final_parameters);
+}
+
+// Two fanned-out "ranks" (simulated in-process, each part on its own thread) train exactly the
+// one-process network: episodes and validation damages are split, results reduced in order.
+TEST(AircraftTraining, TwoFannedOutPartsTrainTheOneProcessNetwork) {
+  AircraftTrainingOptions o = Smoke();
+  o.workers = 1;
+  o.validation_damages = 2;
+  CbcMilpSolver cbc;
+  AircraftTrainingSummary s;
+  const std::optional<AircraftTrainingResult> alone =
+      TrainAircraftAcquisition(o, AircraftTrainingHooks{}, nullptr, cbc, &s);
+  ASSERT_TRUE(alone.has_value()) << s.BriefReport();
+  meta::SimulatedFanOut fan(2);
+  std::optional<AircraftTrainingResult> part[2];
+  AircraftTrainingSummary ps[2];
+  auto run = [&](int p) {
+    AircraftTrainingHooks hooks;
+    hooks.fan_out = fan.part(p);
+    part[p] = TrainAircraftAcquisition(o, hooks, nullptr, cbc, &ps[p]);
+  };
+  std::thread second(run, 1);
+  run(0);
+  second.join();
+  for (int p = 0; p < 2; ++p) {
+    ASSERT_TRUE(part[p].has_value()) << ps[p].BriefReport();
+    EXPECT_EQ(part[p]->final_parameters, alone->final_parameters) << "part " << p;
+    EXPECT_EQ(part[p]->network.GetParameters(), alone->network.GetParameters());
+    EXPECT_EQ(part[p]->transitions, alone->transitions);
+    EXPECT_EQ(part[p]->updates, alone->updates);
+    ASSERT_EQ(part[p]->validation.size(), alone->validation.size());
+    for (std::size_t k = 0; k < alone->validation.size(); ++k) {
+      nlohmann::json a = alone->validation[k].summary, b = part[p]->validation[k].summary;
+      for (nlohmann::json* j : {&a, &b})
+        for (const char* timing : {"decision_cpu_ms_median", "decision_cpu_ms_p95",
+                                   "decision_ms_median", "decision_ms_p95", "refit_ms_median"})
+          j->erase(timing);
+      EXPECT_EQ(a, b) << "validation " << k;
+    }
+  }
 }
 
 TEST(AircraftTraining, ResumingFromACheckpointIsBitIdentical) {
