@@ -19,6 +19,7 @@ option(SAFETUNE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(SAFETUNE_TSAN "Build with ThreadSanitizer" OFF)
 option(SAFETUNE_FUZZ "Build the libFuzzer harnesses under tests/fuzz (clang; ASan + UBSan)" OFF)
 option(SAFETUNE_WERROR "Treat every compiler warning as an error (on in the release preset)" OFF)
+option(SAFETUNE_MPI "Fan train and bench out over MPI ranks when an MPI is found (libopenmpi-dev)" ON)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
@@ -37,6 +38,19 @@ find_library(SAFETUNE_DLIB_STATIC NAMES libdlib.a REQUIRED)
 set_target_properties(dlib::dlib PROPERTIES
   IMPORTED_LOCATION_NONE "${SAFETUNE_DLIB_STATIC}" IMPORTED_LOCATION "${SAFETUNE_DLIB_STATIC}"
   IMPORTED_SONAME_NONE "")
+
+# MPI (optional): `mpirun -np K safetune train|bench ...` (server/cli/mpi_runtime.h). Without it
+# the build and every command work as on one process.
+set(SAFETUNE_HAVE_MPI 0)
+if(SAFETUNE_MPI)
+  set(MPI_CXX_SKIP_MPICXX ON)  # the C API only (the C++ bindings are deprecated)
+  find_package(MPI COMPONENTS CXX)
+  if(MPI_CXX_FOUND)
+    set(SAFETUNE_HAVE_MPI 1)
+  else()
+    message(STATUS "MPI not found: train and bench run on one process (apt-get install libopenmpi-dev)")
+  endif()
+endif()
 
 include(cmake/warnings.cmake)
 

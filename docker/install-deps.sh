@@ -6,13 +6,15 @@
 #   docker/install-deps.sh --runtime   only what the safetune binary needs at run time
 set -euo pipefail
 
+# libopenmpi3 + openmpi-bin: `mpirun -np K safetune train|bench` (a build with MPI links libmpi).
 runtime_packages=(
   libceres3 libsqlite3-0 libssl3 coinor-libcbc3 liblapack3 ca-certificates curl
+  libopenmpi3 openmpi-bin
 )
 build_packages=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libceres-dev libboost-dev nlohmann-json3-dev libsqlite3-dev libssl-dev
-  coinor-libcbc-dev libdlib-dev
+  coinor-libcbc-dev libdlib-dev libopenmpi-dev openmpi-bin
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev clang-format
   curl jq sqlite3 openssl glpk-utils wrk python3 python3-yaml

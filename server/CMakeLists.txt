@@ -39,6 +39,7 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/commands.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/dataset_flags.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/migrate_command.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/mpi_runtime.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/serve_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/token_command.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/token_issuer.cc
@@ -78,6 +79,13 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/sim_flags.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/sim_fly_command.cc
 )
+
+# MPI stays inside mpi_runtime.cc: only it includes <mpi.h>.
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/cli/mpi_runtime.cc PROPERTIES
+  COMPILE_DEFINITIONS SAFETUNE_HAVE_MPI=${SAFETUNE_HAVE_MPI})
+if(SAFETUNE_HAVE_MPI)
+  target_link_libraries(safetune_server PRIVATE MPI::MPI_CXX)
+endif()
 
 add_executable(safetune ${CMAKE_CURRENT_SOURCE_DIR}/main.cc)
 target_link_libraries(safetune PRIVATE safetune_server safetune_warnings safetune_sanitizers)

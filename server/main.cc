@@ -2,6 +2,7 @@
 #include <malloc.h>
 
 #include "server/cli/commands.h"
+#include "server/cli/mpi_runtime.h"
 
 namespace {
 
@@ -19,5 +20,7 @@ void ConfigureAllocatorForSolvers() {
 
 int main(int argc, char** argv) {
   ConfigureAllocatorForSolvers();
+  // Under mpirun (and with MPI in the build): MPI from here to the return; otherwise nothing.
+  const safetune::cli::MpiRuntime mpi(&argc, &argv);
   return safetune::cli::RunCli(argc, argv);
 }

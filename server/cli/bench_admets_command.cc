@@ -26,6 +26,7 @@
 #include "server/cli/args.h"
 #include "server/cli/commands.h"
 #include "server/cli/dataset_flags.h"
+#include "server/cli/mpi_runtime.h"
 
 namespace safetune::cli {
 
@@ -250,13 +251,18 @@ int RunBenchAdmets(const std::vector<std::string>& argv) {
     std::cerr << "; " << Fixed(p.wall_seconds, 1) << " s, elapsed " << Fixed(p.elapsed_seconds, 0)
               << " s, ETA " << Fixed(eta, 0) << " s\n";
   };
+  // Under mpirun the jobs are spread over the ranks; only rank 0 reports, writes and prints.
+  std::string note;
+  o.workers = ThreadsPerRank(o.workers, &note);
+  if (!note.empty() && IsLeader()) std::cerr << "safetune bench admets: " << note << "\n";
   admets::AdmetsBenchSummary summary;
-  const std::optional<admets::AdmetsBenchResult> result =
-      admets::RunAdmetsBench(subjects, *artifacts, o, &summary, progress);
+  const std::optional<admets::AdmetsBenchResult> result = admets::RunAdmetsBench(
+      subjects, *artifacts, o, &summary, IsLeader() ? progress : nullptr, ProcessFanOut());
   if (!result) {
     std::cerr << "safetune bench admets: " << summary.BriefReport() << "\n";
     return 1;
   }
+  if (!IsLeader()) return 0;
   machine["load_average_end"] = LoadAverage();
   rusage ru{};
   getrusage(RUSAGE_SELF, &ru);

@@ -18,6 +18,7 @@
 #include "models/aircraft/aircraft_training.h"
 #include "server/cli/args.h"
 #include "server/cli/commands.h"
+#include "server/cli/mpi_runtime.h"
 
 namespace safetune::cli {
 
@@ -124,11 +125,13 @@ int RunBenchAircraft(const std::vector<std::string>& argv) {
   if (!o.IsValid(&why)) return usage(why);
 
   CbcMilpSolver cbc;
-  const nlohmann::json result = aircraft::RunAircraftBench(o, cbc, &why);
+  // Under mpirun the (case, policy) runs are spread over the ranks; only rank 0 writes and prints.
+  const nlohmann::json result = aircraft::RunAircraftBench(o, cbc, &why, ProcessFanOut());
   if (result.is_null()) {
     std::cerr << "safetune bench aircraft: " << why << "\n";
     return 1;
   }
+  if (!IsLeader()) return 0;
   if (args->Has("out")) {
     const std::filesystem::path dir(args->Get("out"));
     std::error_code ec;

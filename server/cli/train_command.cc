@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <functional>
 #include <iomanip>
 #include <iostream>
 #include <sstream>
@@ -21,6 +22,7 @@
 #include "models/aircraft/aircraft_training.h"
 #include "server/cli/args.h"
 #include "server/cli/commands.h"
+#include "server/cli/mpi_runtime.h"
 
 namespace safetune::cli {
 
@@ -69,6 +71,56 @@ bool CreateCheckpointDir(const std::string& dir) {
     return false;
   }
   return true;
+}
+
+// --checkpoint-dir DIR and --resume for either model type: reads DIR/`name` when resuming,
+// creates DIR, and sets the hooks' checkpoint writer (the leader's only: one writer per file).
+// False (said on stderr) when the checkpoint cannot be read or DIR created.
+template <typename Checkpoint, typename Hooks>
+struct CheckpointFiles {
+  std::filesystem::path file;  // empty without --checkpoint-dir
+  std::optional<Checkpoint> resume;
+  bool write_failed = false;
+
+  using Read = std::function<std::optional<Checkpoint>(const std::filesystem::path&, std::string*)>;
+  using Write = std::function<bool(const std::filesystem::path&, const Checkpoint&, std::string*)>;
+  bool SetUp(const ParsedArgs& args, const char* name, int every, const Read& read,
+             const Write& write, Hooks* hooks) {
+    if (!args.Has("checkpoint-dir")) return true;
+    file = std::filesystem::path(args.Get("checkpoint-dir")) / name;
+    if (args.Has("resume")) {
+      std::string why;
+      resume = read(file, &why);
+      if (!resume) {
+        std::cerr << "safetune train: --resume: " << why << "\n";
+        return false;
+      }
+      if (IsLeader()) std::cerr << "resuming after episode " << resume->episodes_done << "\n";
+    }
+    if (!CreateCheckpointDir(args.Get("checkpoint-dir"))) return false;
+    hooks->checkpoint_every = every;
+    if (IsLeader())
+      hooks->checkpoint = [this, write](const Checkpoint& c) {
+        std::string err;
+        if (!write(file, c, &err)) {
+          write_failed = true;
+          std::cerr << "\nsafetune train: checkpoint: " << err << "\n";
+        }
+      };
+    return true;
+  }
+};
+
+// Under mpirun: the ranks' fan-out, and each rank's threads (ThreadsPerRank).
+template <typename Hooks>
+int FanOutTraining(int workers, Hooks* hooks) {
+  hooks->fan_out = ProcessFanOut();
+  std::string note;
+  const int threads = ThreadsPerRank(workers, &note);
+  if (IsLeader() && Ranks() > 1)
+    std::cerr << "training on " << Ranks() << " MPI ranks x " << threads << " worker thread(s)"
+              << (note.empty() ? "" : "; " + note) << "\n";
+  return threads;
 }
 
 bool IsAircraft(const std::vector<std::string>& argv) {
@@ -166,26 +218,23 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
     }
   }
   if (!o.IsValid(&why)) return usage(why);
-  const bool have_dir = args->Has("checkpoint-dir");
-  const std::filesystem::path ckpt_file =
-      have_dir ? std::filesystem::path(args->Get("checkpoint-dir")) / "aircraft_acquisition.ckpt"
-               : std::filesystem::path();
-  if (args->Has("resume") && !have_dir) return usage("--resume needs --checkpoint-dir");
-  std::optional<aircraft::AircraftTrainingCheckpoint> resume;
-  if (args->Has("resume")) {
-    const acquisition::AcquisitionNetwork probe(o.architecture);
-    resume = aircraft::ReadAircraftCheckpoint(ckpt_file, probe.num_parameters(),
-                                              o.architecture.encoder.step_size(), &why);
-    if (!resume) {
-      std::cerr << "safetune train: --resume: " << why << "\n";
-      return 1;
-    }
-    std::cerr << "resuming after episode " << resume->episodes_done << "\n";
-  }
-  if (have_dir && !CreateCheckpointDir(args->Get("checkpoint-dir"))) return 1;
-  const bool quiet = args->Has("quiet");
-  const int resumed_at = resume ? resume->episodes_done : 0;
+  if (args->Has("resume") && !args->Has("checkpoint-dir"))
+    return usage("--resume needs --checkpoint-dir");
   aircraft::AircraftTrainingHooks hooks;
+  o.workers = FanOutTraining(o.workers, &hooks);
+  const acquisition::AcquisitionNetwork probe(o.architecture);
+  CheckpointFiles<aircraft::AircraftTrainingCheckpoint, aircraft::AircraftTrainingHooks> ckpt;
+  if (!ckpt.SetUp(
+          *args, "aircraft_acquisition.ckpt", static_cast<int>(v[8]),
+          [&](const std::filesystem::path& f, std::string* err) {
+            return aircraft::ReadAircraftCheckpoint(f, probe.num_parameters(),
+                                                    o.architecture.encoder.step_size(), err);
+          },
+          aircraft::WriteAircraftCheckpoint, &hooks))
+    return 1;
+  const std::optional<aircraft::AircraftTrainingCheckpoint>& resume = ckpt.resume;
+  const bool quiet = args->Has("quiet") || !IsLeader();
+  const int resumed_at = resume ? resume->episodes_done : 0;
   hooks.progress = [&](const aircraft::AircraftTrainingProgress& p) {
     if (quiet) return;
     char tail[200] = "val -";
@@ -200,17 +249,6 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
               << p.recent_info_gain << std::noshowpos << "  loss " << std::setprecision(4)
               << p.recent_loss << "  " << tail << std::defaultfloat << std::flush;
   };
-  bool checkpoint_failed = false;
-  if (have_dir) {
-    hooks.checkpoint_every = static_cast<int>(v[8]);
-    hooks.checkpoint = [&](const aircraft::AircraftTrainingCheckpoint& c) {
-      std::string err;
-      if (!aircraft::WriteAircraftCheckpoint(ckpt_file, c, &err)) {
-        checkpoint_failed = true;
-        std::cerr << "\nsafetune train: checkpoint: " << err << "\n";
-      }
-    };
-  }
   CbcMilpSolver cbc;
   aircraft::AircraftTrainingSummary summary;
   const std::optional<aircraft::AircraftTrainingResult> result =
@@ -220,6 +258,7 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
     std::cerr << "safetune train: " << summary.BriefReport() << "\n";
     return 1;
   }
+  if (!IsLeader()) return 0;
   const nlohmann::json doc =
       aircraft::AircraftArtifactToJson(aircraft::MakeAircraftArtifact(*result, o));
   if (!WriteJsonAtomically(args->Get("out"), doc)) {
@@ -233,7 +272,7 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
             << result->updates << " updates, " << Clock(result->seconds)
             << " wall; selected the network of episode " << result->selected_episodes
             << " (validation pooled gain " << best << ")\n";
-  return checkpoint_failed ? 1 : 0;
+  return ckpt.write_failed ? 1 : 0;
 }
 
 }  // namespace
@@ -358,28 +397,23 @@ int RunTrain(const std::vector<std::string>& argv) {
     std::cerr << "safetune train: --checkpoint-every must be an integer >= 1\n";
     return 2;
   }
-  const bool have_dir = args->Has("checkpoint-dir");
-  const std::filesystem::path ckpt_file =
-      have_dir ? std::filesystem::path(args->Get("checkpoint-dir")) / "admets_acquisition.ckpt"
-               : std::filesystem::path();
-  if (args->Has("resume") && !have_dir) {
+  if (args->Has("resume") && !args->Has("checkpoint-dir")) {
     std::cerr << "safetune train: --resume needs --checkpoint-dir\n";
     return 2;
   }
-  std::optional<admets::TrainingCheckpoint> resume;
-  if (args->Has("resume")) {
-    const acquisition::AcquisitionNetwork probe(o.architecture);
-    resume = admets::ReadTrainingCheckpoint(ckpt_file, probe.num_parameters(), &why);
-    if (!resume) {
-      std::cerr << "safetune train: --resume: " << why << "\n";
-      return 1;
-    }
-    std::cerr << "resuming after episode " << resume->episodes_done << "\n";
-  }
-  if (have_dir && !CreateCheckpointDir(args->Get("checkpoint-dir"))) return 1;
-
-  const bool quiet = args->Has("quiet");
   admets::TrainingHooks hooks;
+  o.workers = FanOutTraining(o.workers, &hooks);
+  const acquisition::AcquisitionNetwork probe(o.architecture);
+  CheckpointFiles<admets::TrainingCheckpoint, admets::TrainingHooks> ckpt;
+  if (!ckpt.SetUp(
+          *args, "admets_acquisition.ckpt", static_cast<int>(*every),
+          [&](const std::filesystem::path& f, std::string* err) {
+            return admets::ReadTrainingCheckpoint(f, probe.num_parameters(), err);
+          },
+          admets::WriteTrainingCheckpoint, &hooks))
+    return 1;
+  const std::optional<admets::TrainingCheckpoint>& resume = ckpt.resume;
+  const bool quiet = args->Has("quiet") || !IsLeader();
   int resumed_at = resume ? resume->episodes_done : 0;
   hooks.progress = [&](const admets::TrainingProgress& p) {
     if (quiet) return;
@@ -403,17 +437,6 @@ int RunTrain(const std::vector<std::string>& argv) {
                       : "-");
     std::cerr << line << std::flush;
   };
-  bool checkpoint_failed = false;
-  if (have_dir) {
-    hooks.checkpoint_every = static_cast<int>(*every);
-    hooks.checkpoint = [&](const admets::TrainingCheckpoint& c) {
-      std::string err;
-      if (!admets::WriteTrainingCheckpoint(ckpt_file, c, &err)) {
-        checkpoint_failed = true;
-        std::cerr << "\nsafetune train: checkpoint: " << err << "\n";
-      }
-    };
-  }
   admets::TrainingSummary summary;
   const std::optional<admets::TrainingResult> result =
       admets::TrainAdmetsAcquisition(o, hooks, resume ? &*resume : nullptr, &summary);
@@ -422,23 +445,11 @@ int RunTrain(const std::vector<std::string>& argv) {
     std::cerr << "safetune train: " << summary.BriefReport() << "\n";
     return 1;
   }
+  if (!IsLeader()) return 0;
   const nlohmann::json doc = admets::AcquisitionArtifactToJson(admets::MakeArtifact(*result, o));
-  {
-    const std::filesystem::path out_path(args->Get("out"));
-    const std::filesystem::path tmp = out_path.string() + ".tmp";
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) {
-      std::cerr << "safetune train: cannot write " << tmp.string() << "\n";
-      return 1;
-    }
-    out << doc.dump() << "\n";
-    out.close();
-    std::error_code ec;
-    std::filesystem::rename(tmp, out_path, ec);
-    if (!out || ec) {
-      std::cerr << "safetune train: cannot write " << out_path.string() << "\n";
-      return 1;
-    }
+  if (!WriteJsonAtomically(args->Get("out"), doc)) {
+    std::cerr << "safetune train: cannot write " << args->Get("out") << "\n";
+    return 1;
   }
   const admets::ValidationPoint* best = nullptr;
   for (const admets::ValidationPoint& v : result->validation) {
@@ -451,7 +462,7 @@ int RunTrain(const std::vector<std::string>& argv) {
             << (best ? best->info_gain_mean : NAN) << "; bao on the same rats: pooled "
             << result->bao_validation.info_gain_pooled << ", mean "
             << result->bao_validation.info_gain_mean << ")\n";
-  return checkpoint_failed ? 1 : 0;
+  return ckpt.write_failed ? 1 : 0;
 }
 
 }  // namespace safetune::cli

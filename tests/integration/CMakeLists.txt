@@ -22,7 +22,8 @@ set(safetune_integration_tests
   tokens
   declared_safe
   aircraft
-  fly)
+  fly
+  mpi)
 
 # Under a sanitizer (the `sanitize`, `asan` and `tsan` presets) the server runs several times slower
 # (docs/testing.md), so each script gets more time.
@@ -46,6 +47,9 @@ foreach(name IN LISTS safetune_integration_tests)
     ENVIRONMENT "SAFETUNE_SHARED_DIR_DEFAULT=${SAFETUNE_SHARED_DIR}"
     LABELS integration)
 endforeach()
+
+# mpi.sh skips when the build has no MPI (SAFETUNE_MPI, find_package(MPI) in CMakeLists.txt).
+set_property(TEST integration_mpi APPEND PROPERTY ENVIRONMENT "SAFETUNE_HAVE_MPI=${SAFETUNE_HAVE_MPI}")
 
 # aircraft.sh again with the shipped trained network flying (POLICY=meta): meta over HTTP,
 # its artifact hash in the provenance, the restart reproducing its suggestion.
