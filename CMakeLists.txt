@@ -19,7 +19,15 @@ option(SAFETUNE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(SAFETUNE_TSAN "Build with ThreadSanitizer" OFF)
 option(SAFETUNE_FUZZ "Build the libFuzzer harnesses under tests/fuzz (clang; ASan + UBSan)" OFF)
 option(SAFETUNE_WERROR "Treat every compiler warning as an error (on in the release preset)" OFF)
-option(SAFETUNE_MPI "Fan train and bench out over MPI ranks when an MPI is found (libopenmpi-dev)" ON)
+# MPI defaults off in the sanitizer trees: OpenMPI's own allocations and progress threads are not
+# ASan/TSan-clean (the FanOut paths stay covered there by the simulated-parts unit tests).
+if(SAFETUNE_SANITIZE OR SAFETUNE_TSAN OR SAFETUNE_FUZZ)
+  set(safetune_mpi_default OFF)
+else()
+  set(safetune_mpi_default ON)
+endif()
+option(SAFETUNE_MPI "Fan train and bench out over MPI ranks when an MPI is found (libopenmpi-dev)"
+       ${safetune_mpi_default})
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)

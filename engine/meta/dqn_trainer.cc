@@ -4,10 +4,16 @@
 #include <atomic>
 #include <cassert>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <random>
+#include <sstream>
+#include <string>
 #include <thread>
 
 #include "engine/eval/metrics.h"
+#include "engine/meta/checkpoint_io.h"
+#include "engine/meta/fan_out.h"
 
 namespace safetune::meta {
 
@@ -94,49 +100,82 @@ double DqnTrainer::Target(const Transition& t) const {
   return t.reward + options_.gamma * q_target(best);
 }
 
+namespace {
+
+// One gradient chunk's sums (the fan-out's record of a chunk).
+struct ChunkSums {
+  Eigen::VectorXd grad;
+  double loss = 0.0, abs_td = 0.0, target = 0.0;
+};
+
+std::string EncodeChunk(const ChunkSums& c) {
+  std::ostringstream out(std::ios::binary);
+  CheckpointWriter w(&out);
+  w.Vector(c.grad);
+  w.Pod(c.loss);
+  w.Pod(c.abs_td);
+  w.Pod(c.target);
+  return std::move(out).str();
+}
+
+ChunkSums DecodeChunk(const std::string& bytes) {
+  std::istringstream in(bytes, std::ios::binary);
+  CheckpointReader r(&in);
+  ChunkSums c;
+  if (!r.Vector(&c.grad) || !r.Pod(&c.loss) || !r.Pod(&c.abs_td) || !r.Pod(&c.target)) {
+    // The peers run the same binary: a short message is a transport fault, not a request's.
+    std::fprintf(stderr, "DqnTrainer: a fanned-out gradient chunk arrived corrupt\n");
+    std::abort();
+  }
+  return c;
+}
+
+}  // namespace
+
 double DqnTrainer::BatchLoss(const std::vector<int>& batch, const ParallelFor& parallel_for,
-                             Eigen::VectorXd* grad, DqnUpdateReport* report) const {
+                             Eigen::VectorXd* grad, DqnUpdateReport* report,
+                             const FanOut* fan_out) const {
   const int b = static_cast<int>(batch.size());
   const int n = online_.num_parameters();
   grad->setZero(n);
   if (b == 0) return 0.0;
   const int chunks = std::min(options_.gradient_chunks, b);
-  std::vector<Eigen::VectorXd> grads(static_cast<std::size_t>(chunks));
-  std::vector<double> loss(static_cast<std::size_t>(chunks), 0.0);
-  std::vector<double> abs_td(static_cast<std::size_t>(chunks), 0.0);
-  std::vector<double> targets(static_cast<std::size_t>(chunks), 0.0);
   const double delta = options_.huber_delta;
-  parallel_for(chunks, [&](int c) {
-    const int lo = c * b / chunks;
-    const int hi = (c + 1) * b / chunks;
-    Eigen::VectorXd& g = grads[static_cast<std::size_t>(c)];
-    g.setZero(n);
-    acquisition::AcquisitionNetwork::Workspace ws;
-    for (int i = lo; i < hi; ++i) {
-      const Transition& t = buffer_.at(batch[static_cast<std::size_t>(i)]);
-      const double y = Target(t);
-      const double q = online_.Evaluate(t.state, t.action, &ws);
-      const double r = q - y;
-      double dq = 0.0;
-      if (delta > 0.0) {
-        const double a = std::abs(r);
-        loss[static_cast<std::size_t>(c)] += a <= delta ? 0.5 * r * r : delta * (a - 0.5 * delta);
-        dq = std::clamp(r, -delta, delta);
-      } else {
-        loss[static_cast<std::size_t>(c)] += r * r;
-        dq = 2.0 * r;
-      }
-      abs_td[static_cast<std::size_t>(c)] += std::abs(r);
-      targets[static_cast<std::size_t>(c)] += y;
-      online_.Backward(ws, dq / static_cast<double>(b), g);
-    }
-  });
+  const std::vector<ChunkSums> sums = MapIndexed<ChunkSums>(
+      fan_out, parallel_for, chunks,
+      [&](int c) {
+        const int lo = c * b / chunks;
+        const int hi = (c + 1) * b / chunks;
+        ChunkSums s;
+        s.grad.setZero(n);
+        acquisition::AcquisitionNetwork::Workspace ws;
+        for (int i = lo; i < hi; ++i) {
+          const Transition& t = buffer_.at(batch[static_cast<std::size_t>(i)]);
+          const double y = Target(t);
+          const double q = online_.Evaluate(t.state, t.action, &ws);
+          const double r = q - y;
+          double dq = 0.0;
+          if (delta > 0.0) {
+            const double a = std::abs(r);
+            s.loss += a <= delta ? 0.5 * r * r : delta * (a - 0.5 * delta);
+            dq = std::clamp(r, -delta, delta);
+          } else {
+            s.loss += r * r;
+            dq = 2.0 * r;
+          }
+          s.abs_td += std::abs(r);
+          s.target += y;
+          online_.Backward(ws, dq / static_cast<double>(b), s.grad);
+        }
+        return s;
+      },
+      EncodeChunk, DecodeChunk);
   double total = 0.0, td = 0.0, y = 0.0;
-  for (int c = 0; c < chunks; ++c) {
-    *grad += grads[static_cast<std::size_t>(c)];
-    total += loss[static_cast<std::size_t>(c)];
-    td += abs_td[static_cast<std::size_t>(c)];
-    y += targets[static_cast<std::size_t>(c)];
+  for (const ChunkSums& c : sums) {
+    *grad += c.grad;
+    total += c.loss;
+    td += c.abs_td;
+    y += c.target;
   }
   if (report != nullptr) {
     report->loss = total / b;
@@ -146,14 +185,14 @@ double DqnTrainer::BatchLoss(const std::vector<int>& batch, const ParallelFor& p
   return total / b;
 }
 
-DqnUpdateReport DqnTrainer::Update(const ParallelFor& parallel_for) {
+DqnUpdateReport DqnTrainer::Update(const ParallelFor& parallel_for, const FanOut* fan_out) {
   DqnUpdateReport report;
   const std::int64_t k = updates_++;
   if (buffer_.size() == 0) return report;
   std::mt19937_64 rng(eval::DeriveSeed(options_.seed, static_cast<std::uint64_t>(k)));
   const std::vector<int> batch = buffer_.SampleIndices(options_.batch_size, &rng);
   Eigen::VectorXd grad;
-  BatchLoss(batch, parallel_for, &grad, &report);
+  BatchLoss(batch, parallel_for, &grad, &report, fan_out);
   Eigen::VectorXd params = online_.GetParameters();
   const nn::Adam::StepReport step = adam_.Step(grad, &params);
   report.gradient_norm = step.gradient_norm;

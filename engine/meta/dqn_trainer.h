@@ -15,7 +15,8 @@
 //   4. takes one Adam step on θ and the soft update φ ← τθ + (1 − τ)φ.
 // The minibatch gradient is summed over a fixed number of chunks (gradient_chunks), each a
 // contiguous slice of the batch, in chunk order; chunks may be computed concurrently through the
-// ParallelFor the caller passes, and the result is bit-identical for any number of threads.
+// ParallelFor the caller passes and over a FanOut's processes (engine/meta/fan_out.h), and the
+// result is bit-identical for any number of threads and processes.
 //
 // No I/O: State() / Restore() expose everything a checkpoint needs (θ, φ, Adam's moments, the
 // buffer, the update count); the caller serializes it.
@@ -38,6 +39,8 @@
 #include "engine/nn/adam.h"
 
 namespace safetune::meta {
+
+class FanOut;  // engine/meta/fan_out.h
 
 struct DqnOptions {
   double gamma = 0.9;           // discount, in [0, 1)
@@ -94,8 +97,10 @@ class DqnTrainer {
 
   void Add(Transition t) { buffer_.Add(std::move(t)); }
 
-  // One minibatch step (see the header). parallel_for may be SequentialFor.
-  DqnUpdateReport Update(const ParallelFor& parallel_for);
+  // One minibatch step (see the header). parallel_for may be SequentialFor. With a fan_out (every
+  // part calling Update on the same trainer state) the gradient chunks are split over its parts
+  // and summed in chunk order: the same step, bit for bit.
+  DqnUpdateReport Update(const ParallelFor& parallel_for, const FanOut* fan_out = nullptr);
 
   // The Bellman target of one transition under the current target (and online) network.
   double Target(const Transition& t) const;
@@ -104,7 +109,8 @@ class DqnTrainer {
   // online network, targets held fixed (semi-gradient), and its gradient dL/dθ (*grad, resized
   // to num_parameters) — what Update descends. report (may be null) gets loss, |TD| and target.
   double BatchLoss(const std::vector<int>& batch, const ParallelFor& parallel_for,
-                   Eigen::VectorXd* grad, DqnUpdateReport* report) const;
+                   Eigen::VectorXd* grad, DqnUpdateReport* report,
+                   const FanOut* fan_out = nullptr) const;
 
   // Replaces θ (tests, warm starts). Precondition: params.size() == online().num_parameters().
   void SetOnlineParameters(const Eigen::VectorXd& params) { online_.SetParameters(params); }

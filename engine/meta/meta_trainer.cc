@@ -171,7 +171,7 @@ double MetaTrainer::Update(int* applied) {
   const int updates = static_cast<int>(
       std::lround(options_.updates_per_episode * static_cast<double>(options_.episodes_per_round)));
   for (int u = 0; u < updates; ++u) {
-    const DqnUpdateReport r = trainer_.Update(parallel_);
+    const DqnUpdateReport r = trainer_.Update(parallel_, fan_out_);
     if (r.applied) {
       loss += r.loss;
       ++*applied;
