@@ -21,6 +21,6 @@ void ConfigureAllocatorForSolvers() {
 int main(int argc, char** argv) {
   ConfigureAllocatorForSolvers();
   // Under mpirun (and with MPI in the build): MPI from here to the return; otherwise nothing.
-  const safetune::cli::MpiRuntime mpi(&argc, &argv);
-  return safetune::cli::RunCli(argc, argv);
+  safetune::cli::MpiRuntime mpi(&argc, &argv);
+  return mpi.Finish(safetune::cli::RunCli(argc, argv));
 }

@@ -136,6 +136,14 @@ MpiRuntime::~MpiRuntime() {
 #endif
 }
 
+int MpiRuntime::Finish(int exit_code) {
+#if SAFETUNE_HAVE_MPI
+  State& s = Process();
+  if (exit_code != 0 && s.initialized && s.size > 1) MPI_Abort(MPI_COMM_WORLD, exit_code);
+#endif
+  return exit_code;
+}
+
 bool MpiAvailable() { return SAFETUNE_HAVE_MPI != 0; }
 
 const meta::FanOut* ProcessFanOut() {

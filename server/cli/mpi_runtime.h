@@ -20,6 +20,7 @@
 //   int main(int argc, char** argv) {
 //     safetune::cli::MpiRuntime mpi(&argc, &argv);
 //     ...  options.hooks.fan_out = cli::ProcessFanOut();  if (cli::IsLeader()) write(...);
+//     return mpi.Finish(exit_code);
 //   }
 #pragma once
 
@@ -35,6 +36,10 @@ class MpiRuntime {
   ~MpiRuntime();
   MpiRuntime(const MpiRuntime&) = delete;
   MpiRuntime& operator=(const MpiRuntime&) = delete;
+
+  // The process's exit code. A rank failing (exit_code != 0) while others may still wait in a
+  // collective ends the whole job with MPI_Abort(exit_code) instead of waiting in MPI_Finalize.
+  int Finish(int exit_code);
 };
 
 // True when this build was compiled with MPI.
