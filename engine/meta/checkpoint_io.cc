@@ -25,6 +25,45 @@ bool CheckpointReader::Bytes(std::string* s, std::int64_t max) {
   return static_cast<bool>(in_->read(s->data(), n));
 }
 
+void CheckpointWriter::Doubles(const std::vector<double>& v) {
+  Vector(Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size())));
+}
+
+void CheckpointWriter::Ints(const std::vector<int>& v) {
+  Pod<std::int64_t>(static_cast<std::int64_t>(v.size()));
+  for (int x : v) Pod<std::int32_t>(x);
+}
+
+bool CheckpointReader::Doubles(std::vector<double>* v, std::int64_t max) {
+  Eigen::VectorXd x;
+  if (!Vector(&x, max)) return false;
+  v->assign(x.data(), x.data() + x.size());
+  return true;
+}
+
+bool CheckpointReader::Ints(std::vector<int>* v, std::int64_t max) {
+  std::int64_t n = 0;
+  if (!Pod(&n) || n < 0 || n > max) return false;
+  v->resize(static_cast<std::size_t>(n));
+  for (int& x : *v)
+    if (!Int(&x)) return false;
+  return true;
+}
+
+bool CheckpointReader::Int(int* v) {
+  std::int32_t i = 0;
+  const bool ok = Pod(&i);
+  *v = i;
+  return ok;
+}
+
+bool CheckpointReader::Bool(bool* v) {
+  std::uint8_t b = 0;
+  const bool ok = Pod(&b);
+  *v = b != 0;
+  return ok;
+}
+
 bool CheckpointReader::Vector(Eigen::VectorXd* v, std::int64_t max) {
   std::int64_t n = 0;
   if (!Pod(&n) || n < 0 || n > max) return false;

@@ -20,6 +20,7 @@
 #include <istream>
 #include <ostream>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -39,6 +40,9 @@ class CheckpointWriter {
   void Matrix(const Eigen::MatrixXd& m);
   // The length (int64) and the bytes.
   void Bytes(const std::string& s);
+  // As Vector (the same bytes), and int32 entries after an int64 count.
+  void Doubles(const std::vector<double>& v);
+  void Ints(const std::vector<int>& v);
   bool ok() const { return static_cast<bool>(*out_); }
 
  private:
@@ -56,6 +60,11 @@ class CheckpointReader {
   bool Vector(Eigen::VectorXd* v, std::int64_t max = 100000000);
   bool Matrix(Eigen::MatrixXd* m, std::int64_t max_rows = 100000, std::int64_t max_cols = 100000);
   bool Bytes(std::string* s, std::int64_t max = 100000000);
+  bool Doubles(std::vector<double>* v, std::int64_t max = 100000000);
+  bool Ints(std::vector<int>* v, std::int64_t max = 100000000);
+  // A int32 or uint8 field read into an int or bool.
+  bool Int(int* v);
+  bool Bool(bool* v);
 
  private:
   std::istream* in_;

@@ -285,7 +285,6 @@ struct JobOutcome {
 };
 
 // The fan-out's wire form of a job's outcome (exact; meta::FanOut): the whole ReplayResult.
-void PutString(meta::CheckpointWriter* w, const std::string& s) { w->Bytes(s); }
 void PutInterval(meta::CheckpointWriter* w, const eval::MeanInterval& m) {
   w->Pod(m.mean);
   w->Pod(m.lo);
@@ -298,44 +297,22 @@ bool GetInterval(meta::CheckpointReader* r, eval::MeanInterval* m) {
   m->n = n;
   return ok;
 }
-void PutDoubles(meta::CheckpointWriter* w, const std::vector<double>& v) {
-  w->Vector(Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size())));
-}
-bool GetDoubles(meta::CheckpointReader* r, std::vector<double>* v) {
-  Eigen::VectorXd x;
-  if (!r->Vector(&x)) return false;
-  v->assign(x.data(), x.data() + x.size());
-  return true;
-}
-bool GetInt(meta::CheckpointReader* r, int* v) {
-  std::int32_t i = 0;
-  const bool ok = r->Pod(&i);
-  *v = i;
-  return ok;
-}
-bool GetBool(meta::CheckpointReader* r, bool* v) {
-  std::uint8_t b = 0;
-  const bool ok = r->Pod(&b);
-  *v = b != 0;
-  return ok;
-}
-
 void PutStep(meta::CheckpointWriter* w, const ReplayStep& s) {
   for (double x : {s.amplitude, s.observed_ds, s.true_ds, s.error, s.info_gain, s.estimate,
                    s.decision_ms, s.predicted_mean, s.predicted_std, s.probability_safe})
     w->Pod(x);
   w->Pod<std::uint8_t>(s.unsafe ? 1 : 0);
   w->Pod<std::uint8_t>(s.safe_anchor ? 1 : 0);
-  PutString(w, s.binding_constraint);
-  PutString(w, s.safety_basis);
+  w->Bytes(s.binding_constraint);
+  w->Bytes(s.safety_basis);
 }
 bool GetStep(meta::CheckpointReader* r, ReplayStep* s) {
   for (double* x :
        {&s->amplitude, &s->observed_ds, &s->true_ds, &s->error, &s->info_gain, &s->estimate,
         &s->decision_ms, &s->predicted_mean, &s->predicted_std, &s->probability_safe})
     if (!r->Pod(x)) return false;
-  return GetBool(r, &s->unsafe) && GetBool(r, &s->safe_anchor) &&
-         r->Bytes(&s->binding_constraint) && r->Bytes(&s->safety_basis);
+  return r->Bool(&s->unsafe) && r->Bool(&s->safe_anchor) && r->Bytes(&s->binding_constraint) &&
+         r->Bytes(&s->safety_basis);
 }
 
 void PutTrial(meta::CheckpointWriter* w, const ReplayTrial& t) {
@@ -343,8 +320,8 @@ void PutTrial(meta::CheckpointWriter* w, const ReplayTrial& t) {
   for (double x : {t.initial_error, t.initial_estimate, t.final_error, t.info_gain, t.da_regret})
     w->Pod(x);
   w->Pod<std::int32_t>(t.unsafe_count);
-  PutString(w, t.stop_reason);
-  PutString(w, t.stop_message);
+  w->Bytes(t.stop_reason);
+  w->Bytes(t.stop_message);
   w->Pod<std::int64_t>(static_cast<std::int64_t>(t.steps.size()));
   for (const ReplayStep& s : t.steps) PutStep(w, s);
 }
@@ -354,8 +331,8 @@ bool GetTrial(meta::CheckpointReader* r, ReplayTrial* t) {
   for (double* x :
        {&t->initial_error, &t->initial_estimate, &t->final_error, &t->info_gain, &t->da_regret})
     ok = ok && r->Pod(x);
-  ok = ok && GetInt(r, &t->unsafe_count) && r->Bytes(&t->stop_reason) &&
-       r->Bytes(&t->stop_message) && r->Pod(&n) && n >= 0 && n < 10000000;
+  ok = ok && r->Int(&t->unsafe_count) && r->Bytes(&t->stop_reason) && r->Bytes(&t->stop_message) &&
+       r->Pod(&n) && n >= 0 && n < 10000000;
   if (!ok) return false;
   t->steps.resize(static_cast<std::size_t>(n));
   for (ReplayStep& s : t->steps)
@@ -366,14 +343,14 @@ bool GetTrial(meta::CheckpointReader* r, ReplayTrial* t) {
 std::string EncodeJob(const JobOutcome& o) {
   std::ostringstream out(std::ios::binary);
   meta::CheckpointWriter w(&out);
-  PutString(&w, o.message);
+  w.Bytes(o.message);
   w.Pod(o.wall_seconds);
   w.Pod(o.cpu_seconds);
   w.Pod<std::uint8_t>(o.result ? 1 : 0);
   if (o.result) {
     const ReplayResult& r = *o.result;
-    PutString(&w, r.subject);
-    PutString(&w, r.policy);
+    w.Bytes(r.subject);
+    w.Bytes(r.policy);
     for (int x : {r.trials, r.steps, r.proposals, r.stopped_trials, r.declared_proposals,
                   r.trials_without_anchor, r.trials_without_unsafe})
       w.Pod<std::int32_t>(x);
@@ -383,7 +360,7 @@ std::string EncodeJob(const JobOutcome& o) {
     for (const eval::MeanInterval* m :
          {&r.info_gain, &r.initial_error, &r.final_error, &r.da_regret})
       PutInterval(&w, *m);
-    PutDoubles(&w, r.info_gain_per_step);
+    w.Doubles(r.info_gain_per_step);
     w.Pod<std::int64_t>(static_cast<std::int64_t>(r.trajectories.size()));
     for (const ReplayTrial& t : r.trajectories) PutTrial(&w, t);
   }
@@ -395,7 +372,7 @@ bool DecodeResult(meta::CheckpointReader* r, ReplayResult* out) {
   for (int* x :
        {&out->trials, &out->steps, &out->proposals, &out->stopped_trials, &out->declared_proposals,
         &out->trials_without_anchor, &out->trials_without_unsafe})
-    ok = ok && GetInt(r, x);
+    ok = ok && r->Int(x);
   ok = ok && r->Pod(&out->seed);
   for (double* x :
        {&out->true_optimum, &out->info_gain_pooled, &out->unsafe_rate, &out->decision_ms_median})
@@ -404,7 +381,7 @@ bool DecodeResult(meta::CheckpointReader* r, ReplayResult* out) {
        {&out->info_gain, &out->initial_error, &out->final_error, &out->da_regret})
     ok = ok && GetInterval(r, m);
   std::int64_t n = 0;
-  ok = ok && GetDoubles(r, &out->info_gain_per_step) && r->Pod(&n) && n >= 0 && n < 10000000;
+  ok = ok && r->Doubles(&out->info_gain_per_step) && r->Pod(&n) && n >= 0 && n < 10000000;
   if (!ok) return false;
   out->trajectories.resize(static_cast<std::size_t>(n));
   for (ReplayTrial& t : out->trajectories)
@@ -417,8 +394,7 @@ JobOutcome DecodeJob(const std::string& bytes) {
   meta::CheckpointReader r(&in);
   JobOutcome o;
   bool has = false;
-  bool ok =
-      r.Bytes(&o.message) && r.Pod(&o.wall_seconds) && r.Pod(&o.cpu_seconds) && GetBool(&r, &has);
+  bool ok = r.Bytes(&o.message) && r.Pod(&o.wall_seconds) && r.Pod(&o.cpu_seconds) && r.Bool(&has);
   if (ok && has) {
     o.result.emplace();
     ok = DecodeResult(&r, &*o.result);

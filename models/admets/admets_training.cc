@@ -273,10 +273,8 @@ std::string EncodeRatScore(const RatScore& s) {
   w.Pod(s.final_error_mean);
   w.Pod(s.unsafe_rate);
   w.Pod<std::int32_t>(s.proposals);
-  w.Vector(Eigen::Map<const Eigen::VectorXd>(s.initial_errors.data(),
-                                             static_cast<Eigen::Index>(s.initial_errors.size())));
-  w.Vector(Eigen::Map<const Eigen::VectorXd>(s.final_errors.data(),
-                                             static_cast<Eigen::Index>(s.final_errors.size())));
+  w.Doubles(s.initial_errors);
+  w.Doubles(s.final_errors);
   return std::move(out).str();
 }
 
@@ -284,17 +282,10 @@ RatScore DecodeRatScore(const std::string& bytes) {
   std::istringstream in(bytes, std::ios::binary);
   meta::CheckpointReader r(&in);
   RatScore s;
-  std::uint8_t ok = 0;
-  std::int32_t proposals = 0;
-  Eigen::VectorXd e0, em;
-  const bool good = r.Pod(&ok) && r.Bytes(&s.error) && r.Pod(&s.info_gain_mean) &&
-                    r.Pod(&s.final_error_mean) && r.Pod(&s.unsafe_rate) && r.Pod(&proposals) &&
-                    r.Vector(&e0) && r.Vector(&em);
+  const bool good = r.Bool(&s.ok) && r.Bytes(&s.error) && r.Pod(&s.info_gain_mean) &&
+                    r.Pod(&s.final_error_mean) && r.Pod(&s.unsafe_rate) && r.Int(&s.proposals) &&
+                    r.Doubles(&s.initial_errors) && r.Doubles(&s.final_errors);
   if (!good) return Failed("a fanned-out validation result arrived corrupt");
-  s.ok = ok != 0;
-  s.proposals = proposals;
-  s.initial_errors.assign(e0.data(), e0.data() + e0.size());
-  s.final_errors.assign(em.data(), em.data() + em.size());
   return s;
 }
 

@@ -87,42 +87,17 @@ struct TrialResult {
 using Trials = std::vector<TrialResult>;
 
 // The fan-out's wire form of trials (exact; meta::FanOut).
-void WriteInts(meta::CheckpointWriter* w, const std::vector<int>& v) {
-  w->Pod<std::int64_t>(static_cast<std::int64_t>(v.size()));
-  for (int x : v) w->Pod<std::int32_t>(x);
-}
-bool ReadInts(meta::CheckpointReader* r, std::vector<int>* v) {
-  std::int64_t n = 0;
-  if (!r->Pod(&n) || n < 0 || n > 100000000) return false;
-  v->resize(static_cast<std::size_t>(n));
-  for (int& x : *v) {
-    std::int32_t i = 0;
-    if (!r->Pod(&i)) return false;
-    x = i;
-  }
-  return true;
-}
-void WriteDoubles(meta::CheckpointWriter* w, const std::vector<double>& v) {
-  w->Vector(Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size())));
-}
-bool ReadDoubles(meta::CheckpointReader* r, std::vector<double>* v) {
-  Eigen::VectorXd x;
-  if (!r->Vector(&x)) return false;
-  v->assign(x.data(), x.data() + x.size());
-  return true;
-}
-
 std::string EncodeTrials(const Trials& trials) {
   std::ostringstream out(std::ios::binary);
   meta::CheckpointWriter w(&out);
   w.Pod<std::int64_t>(static_cast<std::int64_t>(trials.size()));
   for (const TrialResult& t : trials) {
-    WriteDoubles(&w, t.errors);
-    WriteInts(&w, t.returned_l1);
-    WriteInts(&w, t.returned_l2);
-    WriteDoubles(&w, t.decision_s);
-    WriteDoubles(&w, t.refit_s);
-    WriteDoubles(&w, t.decision_cpu_s);
+    w.Doubles(t.errors);
+    w.Ints(t.returned_l1);
+    w.Ints(t.returned_l2);
+    w.Doubles(t.decision_s);
+    w.Doubles(t.refit_s);
+    w.Doubles(t.decision_cpu_s);
     w.Pod<std::int64_t>(static_cast<std::int64_t>(t.failures.size()));
     for (const auto& [k, v] : t.failures) {
       w.Bytes(k);
@@ -134,7 +109,7 @@ std::string EncodeTrials(const Trials& trials) {
       w.Bytes(v);
     }
     w.Pod<std::int32_t>(t.time_limited);
-    WriteDoubles(&w, t.gaps);
+    w.Doubles(t.gaps);
     w.Bytes(t.ended);
   }
   return std::move(out).str();
@@ -143,9 +118,9 @@ std::string EncodeTrials(const Trials& trials) {
 bool DecodeTrial(meta::CheckpointReader* r, TrialResult* t) {
   std::int64_t n = 0;
   std::int32_t i = 0;
-  if (!ReadDoubles(r, &t->errors) || !ReadInts(r, &t->returned_l1) ||
-      !ReadInts(r, &t->returned_l2) || !ReadDoubles(r, &t->decision_s) ||
-      !ReadDoubles(r, &t->refit_s) || !ReadDoubles(r, &t->decision_cpu_s) || !r->Pod(&n))
+  if (!r->Doubles(&t->errors) || !r->Ints(&t->returned_l1) || !r->Ints(&t->returned_l2) ||
+      !r->Doubles(&t->decision_s) || !r->Doubles(&t->refit_s) || !r->Doubles(&t->decision_cpu_s) ||
+      !r->Pod(&n))
     return false;
   for (std::int64_t k = 0; k < n; ++k) {
     std::string key;
@@ -158,7 +133,7 @@ bool DecodeTrial(meta::CheckpointReader* r, TrialResult* t) {
     if (!r->Bytes(&key) || !r->Bytes(&value)) return false;
     t->failure_examples[key] = value;
   }
-  if (!r->Pod(&i) || !ReadDoubles(r, &t->gaps) || !r->Bytes(&t->ended)) return false;
+  if (!r->Pod(&i) || !r->Doubles(&t->gaps) || !r->Bytes(&t->ended)) return false;
   t->time_limited = i;
   return true;
 }
