@@ -106,8 +106,13 @@ struct ProposalCommon {
   int num_variables = 0, num_rows = 0, num_binaries = 0;
   double seconds = 0.0;  // wall clock of the whole call
   std::string lp_text;   // when requested
+  // The answer passed verification (forward pass, objective, limits, chance rows). A time limit
+  // can stop the solver before any feasible action is known: then the status is kTimeLimit but
+  // nothing was verified, and the proposal is not usable.
+  bool verified = false;
+  // An answer to act on: verified, and optimal or the incumbent at a time limit.
   bool IsUsable() const {
-    return status == ProposalStatus::kOptimal || status == ProposalStatus::kTimeLimit;
+    return verified && (status == ProposalStatus::kOptimal || status == ProposalStatus::kTimeLimit);
   }
   std::string BriefReport() const;
 };

@@ -426,6 +426,70 @@ TEST(ProposeGridSetting, CorruptedSolverAnswerIsASolverError) {
   EXPECT_EQ(p.status, ProposalStatus::kSolverError) << p.BriefReport();
 }
 
+// A backend stopped by its time limit before it found any solution (what CBC reports when the
+// limit falls inside the root, deterministically here).
+class TimeLimitWithoutSolution final : public MilpSolver {
+ public:
+  std::string name() const override { return "time_limit"; }
+  MilpResult Solve(const MilpModel&, const Options&) const override {
+    MilpResult r;
+    r.model_status = MilpModelStatus::kTimeLimit;
+    r.message = "time limit before any solution was found";
+    return r;
+  }
+};
+
+// A time-limited solve is usable with a verified incumbent (the best sampled action) and not
+// usable without one: until this test, IsUsable() was true for every kTimeLimit.
+TEST(SequenceProposal, IsUsableOnATimeLimitOnlyWithAVerifiedIncumbent) {
+  const ReluNetwork net = RandomQNetwork(4, {8, 8}, 2, 7);
+  ActionLimits lim;
+  lim.lower = -Eigen::VectorXd::Ones(4);
+  lim.upper = Eigen::VectorXd::Ones(4);
+  SafeMilpOptions opt;
+  const SequenceProposal with =
+      ProposeActionSequence(net, lim, nullptr, 1.0, TimeLimitWithoutSolution(), opt);
+  EXPECT_EQ(with.status, ProposalStatus::kTimeLimit) << with.BriefReport();
+  EXPECT_TRUE(with.verified);
+  EXPECT_TRUE(with.IsUsable());
+  ASSERT_EQ(with.action.size(), 4);
+  EXPECT_LE(ActionLimitsViolation(lim, with.action, nullptr), 1e-9);
+  EXPECT_NEAR(with.q, net.Evaluate(with.action), 1e-12);
+
+  opt.incumbent_samples = 0;
+  opt.local_search_evaluations = 0;
+  const SequenceProposal without =
+      ProposeActionSequence(net, lim, nullptr, 1.0, TimeLimitWithoutSolution(), opt);
+  EXPECT_EQ(without.status, ProposalStatus::kTimeLimit) << without.BriefReport();
+  EXPECT_FALSE(without.verified);
+  EXPECT_FALSE(without.IsUsable());
+  EXPECT_EQ(without.action.size(), 0);
+}
+
+// The binding families of a grid answer use the table's own safety test: a declared-safe
+// neighbour is safe even where the chance constraint fails there, so only max_step binds.
+TEST(ProposeGridSetting, BindingCountsADeclaredNeighbourAsSafe) {
+  CbcMilpSolver cbc;
+  GridSafetySpec s;
+  s.grid = Eigen::VectorXd::LinSpaced(11, 0.0, 1.0);
+  s.mu = Eigen::VectorXd::Zero(11);
+  s.mu.head(6).setOnes();  // certified up to 0.5 V
+  s.sigma = Eigen::VectorXd::Constant(11, 0.1);
+  s.threshold = 0.5;
+  s.last_safe = 0.5;
+  s.max_step = 0.05;  // only 0.5 V itself is within the step
+  s.declared_safe.assign(11, 0);
+  s.declared_safe[6] = 1;  // 0.6 V: declared, not certified
+  const GridSafetyTable t = EvaluateGridSafety(s);
+  ASSERT_FALSE(t.chance_ok[6]);
+  ASSERT_TRUE(t.IsSafe(6));
+  const GridProposal p =
+      ProposeGridSetting(RandomQNetwork(1, {8}, 2, 3), s, 1.0, cbc, SafeMilpOptions{});
+  ASSERT_TRUE(p.IsUsable()) << p.BriefReport();
+  EXPECT_EQ(p.grid_index, 5);
+  EXPECT_EQ(p.binding, "max_step");
+}
+
 TEST(ProposeGridSetting, RejectsInvalidRequests) {
   CbcMilpSolver cbc;
   GridSafetySpec s = SmallSafeGrid();
