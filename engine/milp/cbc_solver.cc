@@ -102,6 +102,17 @@ MilpResult CbcMilpSolver::Solve(const MilpModel& model, const Options& options) 
     return result;
   }
   const int n = model.num_variables();
+  if (options.initial_solution.size() != 0) {
+    std::string where;
+    if (options.initial_solution.size() != n ||
+        model.MaxViolation(options.initial_solution, &where) > 1e-6) {
+      result.call_status = MilpCallStatus::kInvalidInput;
+      result.message = options.initial_solution.size() != n
+                           ? "initial_solution must have one entry per variable"
+                           : "initial_solution violates " + where;
+      return result;
+    }
+  }
   OsiClpSolverInterface lp;
   internal::LoadIntoOsi(model, /*mark_integers=*/true, /*zero_objective=*/false, &lp);
   // Always minimise: Cbc #296 breaks incumbents and cutoffs on maximisation models.
@@ -145,6 +156,10 @@ MilpResult CbcMilpSolver::Solve(const MilpModel& model, const Options& options) 
     result.seconds = elapsed();
     return result;
   }
+  if (options.initial_solution.size() != 0)
+    cbc.setBestSolution(options.initial_solution.data(), n,
+                        model.Objective(options.initial_solution) - model.objective_offset(),
+                        /*check=*/false);
   cbc.branchAndBound();
 
   result.nodes = cbc.getNodeCount();

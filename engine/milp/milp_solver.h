@@ -69,6 +69,11 @@ struct MilpSolverOptions {
   // cutoff the backend reports kInfeasible; callers holding the point that gave the cutoff know
   // better (see SafeActionMilp).
   double cutoff = std::numeric_limits<double>::quiet_NaN();
+  // Optional warm start: a feasible point (size num_variables()) handed to CBC as its first
+  // incumbent (CbcModel::setBestSolution; safe because the model minimises, Cbc #296). CBC then
+  // prunes with its value and returns it as the optimum when nothing beats it. Empty = none. An
+  // infeasible point is rejected by the backend as kInvalidInput.
+  Eigen::VectorXd initial_solution;
   // Optional branching priorities, one per variable (smaller = branch first); empty = none.
   std::vector<int> priorities;
   // CBC strong branching: candidates evaluated per node (CbcModel::setNumberStrong) and how many

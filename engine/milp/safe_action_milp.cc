@@ -58,6 +58,8 @@ bool SafeMilpOptions::IsValid(std::string* why) const {
   if (max_sample_draws < 0) return fail("max_sample_draws must be >= 0");
   if (local_search_evaluations < 0) return fail("local_search_evaluations must be >= 0");
   if (cutoff_tightening_passes < 0) return fail("cutoff_tightening_passes must be >= 0");
+  if (domain_split_depth < 0 || domain_split_depth > 10)
+    return fail("domain_split_depth must be in [0, 10]");
   if (!(verify_tolerance > 0.0) || !std::isfinite(verify_tolerance))
     return fail("verify_tolerance must be finite and > 0");
   if (!(feasibility_tolerance > 0.0) || !std::isfinite(feasibility_tolerance))
@@ -583,6 +585,34 @@ void SearchIncumbent(const ReluNetwork& net, const ActionLimits& limits,
   s->best = static_cast<int>(s->draws.size()) - 1;
 }
 
+// A sub-box of U's columns (input-domain splitting).
+struct Box {
+  Eigen::VectorXd lower, upper;
+  bool Contains(const Eigen::VectorXd& U) const {
+    return (U.array() >= lower.array()).all() && (U.array() <= upper.array()).all();
+  }
+};
+
+// The box halved `depth` times, each time every box along its widest side (ties: the first).
+std::vector<Box> SplitDomain(const Box& full, int depth) {
+  std::vector<Box> boxes = {full};
+  for (int level = 0; level < depth; ++level) {
+    std::vector<Box> next;
+    for (const Box& b : boxes) {
+      Eigen::Index j = 0;
+      (b.upper - b.lower).maxCoeff(&j);
+      const double mid = 0.5 * (b.lower(j) + b.upper(j));
+      Box lo = b, hi = b;
+      lo.upper(j) = mid;
+      hi.lower(j) = mid;
+      next.push_back(lo);
+      next.push_back(hi);
+    }
+    boxes = std::move(next);
+  }
+  return boxes;
+}
+
 // The sequence MILP and the solver options for it.
 struct SequenceMilp {
   MilpModel model;
@@ -595,15 +625,24 @@ struct SequenceMilp {
 // The build step: U's columns and hard limits, the chance rows, the network's encoding, the
 // objective, and the solver options (cutoff at the incumbent, optional re-tightening under it,
 // optional priorities).
+Eigen::VectorXd CompleteSequencePoint(const ReluNetwork& net, const LinearizedChanceSpec* chance,
+                                      const SequenceMilp& m, const Eigen::VectorXd& U, int level);
+
+// `box` (may be null: the whole domain) narrows U's column bounds before the encoding.
 std::optional<Failure> BuildSequenceMilp(const ReluNetwork& net, const ActionLimits& limits,
                                          const LinearizedChanceSpec* chance, double lambda1,
                                          const SafeMilpOptions& options, const SequenceSamples& s,
-                                         SequenceMilp* m, SequenceProposal* out) {
+                                         const Box* box, SequenceMilp* m, SequenceProposal* out) {
   MilpModel& model = m->model;
   if (!AddActionVariables(limits, &model, &m->u_cols)) {
     out->binding = "hard_limit+max_step";
     return Failure{ProposalStatus::kInfeasible,
                    "the box and max_step leave no value for some control"};
+  }
+  for (std::size_t j = 0; box != nullptr && j < m->u_cols.size(); ++j) {
+    MilpVariable& v = model.mutable_variable(m->u_cols[j]);
+    v.lower = std::max(v.lower, box->lower(static_cast<Eigen::Index>(j)));
+    v.upper = std::min(v.upper, box->upper(static_cast<Eigen::Index>(j)));
   }
   if (chance != nullptr) AddLinearizedChanceConstraints(*chance, m->u_cols, &model, &m->cenc);
   ReluEncodingOptions enc_opt;
@@ -630,6 +669,9 @@ std::optional<Failure> BuildSequenceMilp(const ReluNetwork& net, const ActionLim
       out->encoding.seconds += t.seconds;
     }
   }
+  if (options.warm_start && s.best >= 0 && (box == nullptr || box->Contains(s.draws[s.best])))
+    sopt.initial_solution =
+        CompleteSequencePoint(net, chance, *m, s.draws[s.best], s.level[s.best]);
   FillModelStats(model, out);
   if (options.want_lp_text) out->lp_text = ToLpString(model);
   if (options.branch_by_layer) {
@@ -709,6 +751,106 @@ std::optional<Failure> SequenceAnswer(const ReluNetwork& net, const ActionLimits
     return Failure{ProposalStatus::kTimeLimit, "time limit before any feasible action was found"};
   return Failure{ProposalStatus::kSolverError,
                  "no solution (" + ToString(r.model_status) + ": " + r.message + ")"};
+}
+
+// The solve step with input-domain splitting: one MILP per sub-box, the sub-box holding the
+// incumbent first, each cut off at the best value so far; *answer is the model of the best
+// solution (or, without one, of the incumbent's sub-box), and out->solver the combined result:
+// optimal when every sub-box was solved or proven unable to beat the cutoff.
+std::optional<Failure> SolveOverSubBoxes(const ReluNetwork& net, const ActionLimits& limits,
+                                         const LinearizedChanceSpec* chance, double lambda1,
+                                         const SafeMilpOptions& options, const SequenceSamples& s,
+                                         const MilpSolver& solver, SequenceMilp* answer,
+                                         SequenceProposal* out) {
+  const auto start = std::chrono::steady_clock::now();
+  MilpModel bare;
+  std::vector<int> cols;
+  if (!AddActionVariables(limits, &bare, &cols)) {
+    out->binding = "hard_limit+max_step";
+    return Failure{ProposalStatus::kInfeasible,
+                   "the box and max_step leave no value for some control"};
+  }
+  Box full{Eigen::VectorXd(cols.size()), Eigen::VectorXd(cols.size())};
+  for (std::size_t j = 0; j < cols.size(); ++j) {
+    full.lower(static_cast<Eigen::Index>(j)) = bare.variable(cols[j]).lower;
+    full.upper(static_cast<Eigen::Index>(j)) = bare.variable(cols[j]).upper;
+  }
+  const std::vector<Box> boxes = SplitDomain(full, options.domain_split_depth);
+  std::vector<int> order;
+  for (int k = 0; k < static_cast<int>(boxes.size()); ++k) {
+    if (s.best >= 0 && order.empty() && boxes[k].Contains(s.draws[s.best]))
+      order.insert(order.begin(), k);
+    else
+      order.push_back(k);
+  }
+  MilpResult& total = out->solver;
+  total = MilpResult{};
+  total.model_status = MilpModelStatus::kInfeasible;
+  double cutoff = std::numeric_limits<double>::quiet_NaN();
+  double bound = std::numeric_limits<double>::infinity();
+  bool proven = true;
+  out->domain_boxes = 0;
+  ReluEncodingSummary encoding;
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    SequenceMilp mb;
+    SequenceProposal scratch;
+    if (auto f = BuildSequenceMilp(net, limits, chance, lambda1, options, s, &boxes[order[i]], &mb,
+                                   &scratch))
+      return f;
+    encoding.num_neurons = scratch.encoding.num_neurons;
+    encoding.num_bound_lps += scratch.encoding.num_bound_lps;
+    encoding.seconds += scratch.encoding.seconds;
+    if (!std::isnan(cutoff)) mb.sopt.cutoff = cutoff;
+    if (i > 0) mb.sopt.initial_solution.resize(0);
+    mb.sopt.time_limit_seconds = options.solver.time_limit_seconds - Seconds(start);
+    if (!(mb.sopt.time_limit_seconds > 0.0)) {
+      proven = false;
+      break;
+    }
+    const MilpResult r = solver.Solve(mb.model, mb.sopt);
+    ++out->domain_boxes;
+    if (r.call_status != MilpCallStatus::kOk) {
+      total = r;
+      return Failure{ProposalStatus::kSolverError, "solver: " + r.message};
+    }
+    total.nodes += r.nodes;
+    const bool better = r.has_solution && (!total.has_solution || r.objective < total.objective);
+    if (r.model_status == MilpModelStatus::kInfeasible) {
+      if (!std::isnan(mb.sopt.cutoff)) bound = std::min(bound, mb.sopt.cutoff);
+    } else {
+      bound = std::min(bound, r.dual_bound);
+      if (r.model_status != MilpModelStatus::kOptimal) proven = false;
+    }
+    if (better) {
+      total.has_solution = true;
+      total.x = r.x;
+      total.objective = r.objective;
+      cutoff = r.objective + options.solver.absolute_gap;
+    }
+    if (i == 0 || better) {
+      *answer = std::move(mb);
+      encoding.num_unstable = scratch.encoding.num_unstable;
+      encoding.num_unstable_interval = scratch.encoding.num_unstable_interval;
+      FillModelStats(answer->model, out);
+      if (options.want_lp_text) out->lp_text = std::move(scratch.lp_text);
+    }
+  }
+  out->encoding = encoding;
+  if (total.has_solution) {
+    total.model_status = proven ? MilpModelStatus::kOptimal : MilpModelStatus::kTimeLimit;
+    total.dual_bound = proven ? total.objective : std::min(bound, total.objective);
+    total.gap = std::max(0.0, total.objective - total.dual_bound) /
+                std::max(1.0, std::abs(total.objective));
+    if (!proven) total.message = "time limit; incumbent not proven optimal";
+  } else if (!proven) {
+    total.model_status = MilpModelStatus::kTimeLimit;
+    total.message = "time limit before any solution was found";
+  } else {
+    total.message =
+        std::isnan(cutoff) && s.best < 0 ? "proven infeasible" : "no solution below the cutoff";
+  }
+  total.seconds = Seconds(start);
+  return std::nullopt;
 }
 
 // The verify step: the forward pass at U matches the MILP's Q, U keeps the hard limits and the
@@ -817,9 +959,14 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
   out.q_bar_samples = s.q_bar_samples;
   SearchIncumbent(net, limits, chance, lambda1, options, &s);
   SequenceMilp m;
-  if (auto f = BuildSequenceMilp(net, limits, chance, lambda1, options, s, &m, &out))
-    return fail(*f);
-  out.solver = solver.Solve(m.model, m.sopt);
+  if (options.domain_split_depth > 0) {
+    if (auto f = SolveOverSubBoxes(net, limits, chance, lambda1, options, s, solver, &m, &out))
+      return fail(*f);
+  } else {
+    if (auto f = BuildSequenceMilp(net, limits, chance, lambda1, options, s, nullptr, &m, &out))
+      return fail(*f);
+    out.solver = solver.Solve(m.model, m.sopt);
+  }
   if (out.solver.call_status != MilpCallStatus::kOk)
     return finish(ProposalStatus::kSolverError, "solver: " + out.solver.message);
   Eigen::VectorXd x;

@@ -62,6 +62,14 @@ struct SafeMilpOptions {
   // Optimality-based bound tightening passes over the model cut off at the incumbent
   // (TightenReluEncodingWithCutoff); 0 = none.
   int cutoff_tightening_passes = 0;
+  // Continuous case: hand the incumbent to CBC as its first solution (setBestSolution) as well
+  // as the cutoff, so CBC's answer is always a full MILP point (docs/decisions/milp.md).
+  bool warm_start = false;
+  // Continuous case: input-domain splitting. The box of U's columns is halved this many times
+  // along its widest side, and each of the 2^depth sub-boxes gets its own encoding (bounds over
+  // the sub-box, so fewer unstable neurons) and MILP, cut off at the best value found so far;
+  // the answer is the best over the sub-boxes. 0 = one MILP over the whole box.
+  int domain_split_depth = 0;
   int max_sample_draws = 20000;    // rejection-sampling budget for the two above
   std::uint64_t seed = 1;          // for the sampling (deterministic)
   double verify_tolerance = 1e-6;  // relative: |a − b| <= tol·(1 + |a|)
@@ -127,6 +135,7 @@ struct SequenceProposal : ProposalCommon {
   Eigen::VectorXd action;       // U, size T·m
   double confidence_level = 0;  // the chosen p (0 when there is no chance constraint)
   int q_bar_samples = 0;        // feasible draws Q̄ is the mean of
+  int domain_boxes = 1;         // sub-boxes solved (domain_split_depth); the stats are the answer's
 };
 
 // ADMETS: the network's input at grid point g is column g of `inputs` (input_size × G): the

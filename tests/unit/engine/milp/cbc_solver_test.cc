@@ -83,6 +83,36 @@ TEST(CbcMilpSolver, CutoffExcludesWorseSolutions) {
   EXPECT_EQ(CbcMilpSolver().Solve(Knapsack(), o).model_status, MilpModelStatus::kInfeasible);
 }
 
+// A warm start (a feasible, suboptimal point) leaves the optimum unchanged; with the optimum
+// itself CBC returns it as proven optimal; an infeasible start is rejected, never trusted.
+TEST(CbcMilpSolver, WarmStartKeepsTheOptimumAndRejectsAnInfeasibleStart) {
+  MilpSolver::Options o;
+  o.initial_solution = Eigen::Vector3d(1, 0, 0);  // value 5
+  MilpResult r = CbcMilpSolver().Solve(Knapsack(), o);
+  ASSERT_EQ(r.model_status, MilpModelStatus::kOptimal) << r.BriefReport();
+  EXPECT_NEAR(r.objective, -13.0, 1e-9);
+  o.initial_solution = Eigen::Vector3d(2, 0, 1);
+  r = CbcMilpSolver().Solve(Knapsack(), o);
+  ASSERT_EQ(r.model_status, MilpModelStatus::kOptimal) << r.BriefReport();
+  EXPECT_NEAR(r.objective, -13.0, 1e-9);
+  for (std::uint64_t seed : {11, 12, 13, 14}) {
+    const MilpModel m = ReluModel(seed);
+    const MilpResult cold = CbcMilpSolver().Solve(m, MilpSolver::Options{});
+    ASSERT_EQ(cold.model_status, MilpModelStatus::kOptimal);
+    MilpSolver::Options w;
+    w.initial_solution = cold.x;
+    const MilpResult warm = CbcMilpSolver().Solve(m, w);
+    ASSERT_EQ(warm.model_status, MilpModelStatus::kOptimal) << seed;
+    EXPECT_NEAR(warm.objective, cold.objective, 1e-9) << seed;
+  }
+  o.initial_solution = Eigen::Vector3d(3, 3, 3);  // violates every row
+  r = CbcMilpSolver().Solve(Knapsack(), o);
+  EXPECT_EQ(r.call_status, MilpCallStatus::kInvalidInput);
+  EXPECT_NE(r.message.find("initial_solution"), std::string::npos) << r.message;
+  o.initial_solution = Eigen::Vector2d(1, 0);
+  EXPECT_EQ(CbcMilpSolver().Solve(Knapsack(), o).call_status, MilpCallStatus::kInvalidInput);
+}
+
 TEST(CbcMilpSolver, RejectsInvalidInput) {
   MilpModel m = Knapsack();
   m.mutable_variable(0).lower = 20.0;

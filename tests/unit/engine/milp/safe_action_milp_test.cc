@@ -319,6 +319,91 @@ TEST(ProposeActionSequence, BeatsSamplesAndIsSafeIn8dWithChanceConstraints) {
   }
 }
 
+// A backend stopped by its time limit before it found any solution (what CBC reports when the
+// limit falls inside the root, deterministically here).
+class TimeLimitWithoutSolution final : public MilpSolver {
+ public:
+  std::string name() const override { return "time_limit"; }
+  MilpResult Solve(const MilpModel&, const Options&) const override {
+    MilpResult r;
+    r.model_status = MilpModelStatus::kTimeLimit;
+    r.message = "time limit before any solution was found";
+    return r;
+  }
+};
+
+// Input-domain splitting and the warm start are exact: on random networks, with a box, rates,
+// a max step and chance constraints, the optimum over the sub-boxes equals the one MILP over the
+// whole domain, with and without a sampled incumbent (which decides the order of the sub-boxes
+// and whether CBC gets a first solution).
+TEST(ProposeActionSequence, DomainSplittingAndWarmStartKeepTheOptimum) {
+  CbcMilpSolver cbc;
+  std::mt19937_64 rng(77);
+  for (int i = 0; i < 24; ++i) {
+    const bool seq = i % 3 == 2;
+    const int dim = seq ? 4 : 3;
+    const ReluNetwork net = RandomQNetwork(dim, {10, 10}, 4, 50000 + i);
+    ActionLimits lim;
+    lim.steps = seq ? 2 : 1;
+    lim.lower = -Eigen::VectorXd::Ones(seq ? 2 : 3);
+    lim.upper = Eigen::VectorXd::Ones(seq ? 2 : 3);
+    if (seq) lim.max_rate = Eigen::VectorXd::Constant(2, 0.5);
+    if (i % 3 == 1) {
+      lim.last_safe = Eigen::VectorXd::Constant(3, 0.2);
+      lim.max_step = Eigen::VectorXd::Constant(3, 0.7);
+    }
+    LinearizedChanceSpec c;
+    if (seq) c = AircraftLikeChance(dim, 0.2, &rng);
+    const LinearizedChanceSpec* chance = seq ? &c : nullptr;
+    SafeMilpOptions plain;
+    if (i % 2 == 1) plain.incumbent_samples = 0;
+    const SequenceProposal ref = ProposeActionSequence(net, lim, chance, 1.0, cbc, plain);
+    ASSERT_EQ(ref.status, ProposalStatus::kOptimal) << i << ": " << ref.BriefReport();
+    for (int depth : {0, 1, 3}) {
+      SafeMilpOptions o = plain;
+      o.domain_split_depth = depth;
+      o.warm_start = depth != 1;
+      const SequenceProposal p = ProposeActionSequence(net, lim, chance, 1.0, cbc, o);
+      ASSERT_EQ(p.status, ProposalStatus::kOptimal)
+          << i << " depth " << depth << ": " << p.BriefReport();
+      EXPECT_TRUE(p.IsUsable());
+      EXPECT_EQ(p.domain_boxes, depth == 0 ? 1 : 1 << depth) << i;
+      EXPECT_NEAR(p.objective, ref.objective, 1e-7 * (1.0 + std::abs(ref.objective)))
+          << i << " depth " << depth;
+      EXPECT_NEAR(p.q, net.Evaluate(p.action), 1e-12);
+      EXPECT_LE(ActionLimitsViolation(lim, p.action, nullptr), 1e-6);
+      if (chance != nullptr) {
+        EXPECT_GE(c.Margin(p.action, p.confidence_level, nullptr), -1e-6);
+      }
+    }
+  }
+}
+
+// Splitting keeps the fail-closed paths: a contradictory request is still infeasible with the
+// family named, and a time limit without any verified action is not usable.
+TEST(ProposeActionSequence, DomainSplittingKeepsInfeasibilityAndTimeLimits) {
+  CbcMilpSolver cbc;
+  const ReluNetwork net = RandomQNetwork(4, {8, 8}, 2, 2);
+  ActionLimits lim;
+  lim.lower = -Eigen::VectorXd::Ones(4);
+  lim.upper = Eigen::VectorXd::Ones(4);
+  lim.A = Eigen::MatrixXd::Ones(1, 4);
+  lim.c = Eigen::VectorXd::Constant(1, -5.0);
+  SafeMilpOptions o;
+  o.domain_split_depth = 2;
+  const SequenceProposal p = ProposeActionSequence(net, lim, nullptr, 1.0, cbc, o);
+  EXPECT_EQ(p.status, ProposalStatus::kInfeasible) << p.BriefReport();
+  EXPECT_EQ(p.binding, "hard_limit");
+  lim.A.resize(0, 4);
+  lim.c.resize(0);
+  o.incumbent_samples = 0;
+  o.local_search_evaluations = 0;
+  const SequenceProposal t =
+      ProposeActionSequence(net, lim, nullptr, 1.0, TimeLimitWithoutSolution(), o);
+  EXPECT_EQ(t.status, ProposalStatus::kTimeLimit) << t.BriefReport();
+  EXPECT_FALSE(t.IsUsable());
+}
+
 TEST(ProposeGridSetting, InfeasibleNamesTheFamily) {
   CbcMilpSolver cbc;
   GridSafetySpec s;
@@ -425,19 +510,6 @@ TEST(ProposeGridSetting, CorruptedSolverAnswerIsASolverError) {
                                             CorruptingSolver(0), SafeMilpOptions{});
   EXPECT_EQ(p.status, ProposalStatus::kSolverError) << p.BriefReport();
 }
-
-// A backend stopped by its time limit before it found any solution (what CBC reports when the
-// limit falls inside the root, deterministically here).
-class TimeLimitWithoutSolution final : public MilpSolver {
- public:
-  std::string name() const override { return "time_limit"; }
-  MilpResult Solve(const MilpModel&, const Options&) const override {
-    MilpResult r;
-    r.model_status = MilpModelStatus::kTimeLimit;
-    r.message = "time limit before any solution was found";
-    return r;
-  }
-};
 
 // A time-limited solve is usable with a verified incumbent (the best sampled action) and not
 // usable without one: until this test, IsUsable() was true for every kTimeLimit.
