@@ -67,6 +67,13 @@ bool SafeMilpOptions::IsValid(std::string* why) const {
   return true;
 }
 
+MilpSolverOptions SafeMilpSolverDefaults() {
+  MilpSolverOptions o;
+  o.strong_candidates = 5;
+  o.trust_before = 1;
+  return o;
+}
+
 SafeMilpOptions GridMilpDefaults() {
   SafeMilpOptions o;
   o.solver.strong_candidates = 0;

@@ -50,8 +50,16 @@
 
 namespace safetune {
 
+// The solver options SafeMilpOptions starts from: MilpSolverOptions with strong_candidates 5 and
+// trust_before 1 (see SafeMilpOptions::solver).
+MilpSolverOptions SafeMilpSolverDefaults();
+
 struct SafeMilpOptions {
-  MilpSolverOptions solver;            // time limit, gaps (cutoff/priorities are set internally)
+  // Time limit, gaps (cutoff/priorities are set internally). CBC strong-branches 5 candidates
+  // per node and trusts a variable's pseudo-costs after 1 strong branch (CBC's default is 10):
+  // measured 1.5x faster on the continuous models (docs/decisions/milp.md); the grid's
+  // GridMilpDefaults turns strong branching off.
+  MilpSolverOptions solver = SafeMilpSolverDefaults();
   bool lp_bound_tightening = true;     // LP-OBBT of the ReLU bounds (continuous case)
   bool grid_phase_rows = true;         // tie ReLU phases to the grid binaries (grid case)
   bool branch_on_grid_first = true;    // branching priority: grid binaries before ReLU binaries
@@ -64,7 +72,7 @@ struct SafeMilpOptions {
   int cutoff_tightening_passes = 0;
   // Continuous case: hand the incumbent to CBC as its first solution (setBestSolution) as well
   // as the cutoff, so CBC's answer is always a full MILP point (docs/decisions/milp.md).
-  bool warm_start = false;
+  bool warm_start = true;
   // Continuous case: input-domain splitting. The box of U's columns is halved this many times
   // along its widest side, and each of the 2^depth sub-boxes gets its own encoding (bounds over
   // the sub-box, so fewer unstable neurons) and MILP, cut off at the best value found so far;
