@@ -760,6 +760,38 @@ std::optional<Failure> SequenceAnswer(const ReluNetwork& net, const ActionLimits
                  "no solution (" + ToString(r.model_status) + ": " + r.message + ")"};
 }
 
+// U's column bounds (box ∩ max step) as a Box; nullopt when some interval is empty.
+std::optional<Box> ActionDomain(const ActionLimits& limits) {
+  MilpModel bare;
+  std::vector<int> cols;
+  if (!AddActionVariables(limits, &bare, &cols)) return std::nullopt;
+  Box full{Eigen::VectorXd(cols.size()), Eigen::VectorXd(cols.size())};
+  for (std::size_t j = 0; j < cols.size(); ++j) {
+    full.lower(static_cast<Eigen::Index>(j)) = bare.variable(cols[j]).lower;
+    full.upper(static_cast<Eigen::Index>(j)) = bare.variable(cols[j]).upper;
+  }
+  return full;
+}
+
+// The combined status of the sub-box solves: optimal when every sub-box was solved (or proven
+// unable to beat the cutoff), else the time limit; `bound` is the least dual bound seen.
+void CloseSubBoxResult(bool proven, double bound, double cutoff, bool had_incumbent,
+                       MilpResult* total) {
+  if (total->has_solution) {
+    total->model_status = proven ? MilpModelStatus::kOptimal : MilpModelStatus::kTimeLimit;
+    total->dual_bound = proven ? total->objective : std::min(bound, total->objective);
+    total->gap = std::max(0.0, total->objective - total->dual_bound) /
+                 std::max(1.0, std::abs(total->objective));
+    if (!proven) total->message = "time limit; incumbent not proven optimal";
+  } else if (!proven) {
+    total->model_status = MilpModelStatus::kTimeLimit;
+    total->message = "time limit before any solution was found";
+  } else {
+    total->message =
+        std::isnan(cutoff) && !had_incumbent ? "proven infeasible" : "no solution below the cutoff";
+  }
+}
+
 // The solve step with input-domain splitting: one MILP per sub-box, the sub-box holding the
 // incumbent first, each cut off at the best value so far; *answer is the model of the best
 // solution (or, without one, of the incumbent's sub-box), and out->solver the combined result:
@@ -770,19 +802,13 @@ std::optional<Failure> SolveOverSubBoxes(const ReluNetwork& net, const ActionLim
                                          const MilpSolver& solver, SequenceMilp* answer,
                                          SequenceProposal* out) {
   const auto start = std::chrono::steady_clock::now();
-  MilpModel bare;
-  std::vector<int> cols;
-  if (!AddActionVariables(limits, &bare, &cols)) {
+  const std::optional<Box> full = ActionDomain(limits);
+  if (!full) {
     out->binding = "hard_limit+max_step";
     return Failure{ProposalStatus::kInfeasible,
                    "the box and max_step leave no value for some control"};
   }
-  Box full{Eigen::VectorXd(cols.size()), Eigen::VectorXd(cols.size())};
-  for (std::size_t j = 0; j < cols.size(); ++j) {
-    full.lower(static_cast<Eigen::Index>(j)) = bare.variable(cols[j]).lower;
-    full.upper(static_cast<Eigen::Index>(j)) = bare.variable(cols[j]).upper;
-  }
-  const std::vector<Box> boxes = SplitDomain(full, options.domain_split_depth);
+  const std::vector<Box> boxes = SplitDomain(*full, options.domain_split_depth);
   std::vector<int> order;
   for (int k = 0; k < static_cast<int>(boxes.size()); ++k) {
     if (s.best >= 0 && order.empty() && boxes[k].Contains(s.draws[s.best]))
@@ -843,19 +869,7 @@ std::optional<Failure> SolveOverSubBoxes(const ReluNetwork& net, const ActionLim
     }
   }
   out->encoding = encoding;
-  if (total.has_solution) {
-    total.model_status = proven ? MilpModelStatus::kOptimal : MilpModelStatus::kTimeLimit;
-    total.dual_bound = proven ? total.objective : std::min(bound, total.objective);
-    total.gap = std::max(0.0, total.objective - total.dual_bound) /
-                std::max(1.0, std::abs(total.objective));
-    if (!proven) total.message = "time limit; incumbent not proven optimal";
-  } else if (!proven) {
-    total.model_status = MilpModelStatus::kTimeLimit;
-    total.message = "time limit before any solution was found";
-  } else {
-    total.message =
-        std::isnan(cutoff) && s.best < 0 ? "proven infeasible" : "no solution below the cutoff";
-  }
+  CloseSubBoxResult(proven, bound, cutoff, s.best >= 0, &total);
   total.seconds = Seconds(start);
   return std::nullopt;
 }
