@@ -9,6 +9,7 @@
 #include <random>
 #include <utility>
 
+#include "engine/common/seconds.h"
 #include "engine/eval/metrics.h"
 #include "engine/nn/random.h"
 #include "engine/safety/action_limits.h"
@@ -19,9 +20,6 @@ namespace safetune::aircraft {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) {
-  return std::chrono::duration<double>(Clock::now() - t).count();
-}
 
 double ThreadCpuSeconds() {
   timespec ts{};
@@ -251,7 +249,7 @@ DecisionStatus PrepareDecision(const LearningFrame& frame, const TransitionLog& 
   Clock::time_point t = Clock::now();
   const double cpu = ThreadCpuSeconds();
   c->fit = FitDynamics(log, options, &c->ensemble);
-  c->refit_s = Since(t);
+  c->refit_s = Seconds(t);
   c->refit_cpu_s = ThreadCpuSeconds() - cpu;
   if (!c->fit.IsUsable()) return fail(DecisionStatus::kFitFailed, c->fit.BriefReport());
 
@@ -277,7 +275,7 @@ DecisionStatus PrepareDecision(const LearningFrame& frame, const TransitionLog& 
   c->limits.upper = Eigen::VectorXd::Ones(kM);
   c->limits.max_rate = Eigen::VectorXd::Constant(kM, options.max_rate);
   c->limits.previous = u_prev;
-  c->linearize_s = Since(t);
+  c->linearize_s = Seconds(t);
   return DecisionStatus::kOk;
 }
 
@@ -365,7 +363,7 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
     d.status = s;
     d.message = std::move(msg);
     if (s != DecisionStatus::kOk) d.action.resize(0);
-    d.timings.total_s = Since(start);
+    d.timings.total_s = Seconds(start);
     d.timings.total_cpu_s = ThreadCpuSeconds() - cpu_start;
     return std::move(d);
   };
@@ -412,7 +410,7 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
       acquisition::HistoryEncoder::Workspace ws;
       const Eigen::VectorXd z = meta->Encode(steps, &ws);
       q_net = meta->QNetworkForMilp(z);
-      d.timings.encode_s = Since(t);
+      d.timings.encode_s = Seconds(t);
     } else {
       // λ1 = 0: Q does not enter; a constant network over U keeps the MILP's shape.
       q_net = ConstantNetwork(kM * options.horizon);
@@ -420,7 +418,7 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
     }
     t = Clock::now();
     d.milp = ProposeActionSequence(q_net, limits, &spec, lambda1, solver, milp);
-    d.timings.optimize_s = Since(t);
+    d.timings.optimize_s = Seconds(t);
     switch (d.milp.status) {
       case ProposalStatus::kOptimal: break;
       case ProposalStatus::kTimeLimit:
@@ -520,7 +518,7 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
     d.action = best.action;
     d.score = best_score;
     level = best.level;
-    d.timings.optimize_s = Since(t);
+    d.timings.optimize_s = Seconds(t);
   }
   // 4. Verify (every rule): finite, hard limits, the chance rows at the chosen level.
   t = Clock::now();
@@ -540,7 +538,7 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
   d.predicted_mean = spec.MeanDeviation(d.action);
   d.predicted_spread = spec.SpreadBound(d.action);
   d.predicted_l1_bound = 1.0 - margin;
-  d.timings.verify_s = Since(t);
+  d.timings.verify_s = Seconds(t);
   return finish(DecisionStatus::kOk, d.time_limited ? "time limit: verified incumbent" : "");
 }
 

@@ -13,6 +13,10 @@
 //   std::string db = args->Get("db");
 #pragma once
 
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <limits>
 #include <map>
 #include <optional>
 #include <string>
@@ -54,5 +58,83 @@ class ParsedArgs {
 
 // Renders "  --name VALUE   help (default: x)" lines.
 std::string FlagHelp(const std::vector<FlagSpec>& specs);
+
+// ---- the flag binder: a table of flag -> option field, one row per flag ----
+//
+//   aircraft::AircraftTrainingOptions o;
+//   CommandLine cl("train", "usage: safetune train --out FILE [FLAGS]\n\n", kFlags);
+//   if (const std::optional<int> exit = cl.Parse(argv, {
+//           BindInt("episodes", &o.episodes, {.min = 1}),
+//           BindDouble("gamma", &o.dqn.gamma),
+//           BindString("out", &out_path),
+//           BindBool("quiet", &quiet)}))
+//     return *exit;  // --help printed (0), or a usage error naming the flag printed (2)
+//
+// A row assigns its field when the flag has a value (given, or its FlagSpec default); a flag
+// without either leaves the field as the options struct initialised it. The value is parsed in
+// full (no trailing characters, finite numbers) and range-checked; the error names the flag:
+// "flag '--episodes' must be an integer >= 1, got '0'".
+
+// Integer bounds of a bound flag (inclusive).
+struct IntRange {
+  long long min = std::numeric_limits<long long>::min();
+  long long max = std::numeric_limits<long long>::max();
+};
+struct DoubleRange {
+  double min = -std::numeric_limits<double>::infinity();
+  double max = std::numeric_limits<double>::infinity();
+};
+
+struct FlagBinding {
+  std::string flag;
+  // Parses the flag's text into the bound field; false and *why naming the flag when it cannot.
+  std::function<bool(const std::string& value, std::string* why)> assign;
+};
+
+FlagBinding BindInt(std::string flag, int* field, IntRange range = {});
+FlagBinding BindInt(std::string flag, long long* field, IntRange range = {});
+FlagBinding BindInt(std::string flag, std::uint64_t* field, IntRange range = {.min = 0});
+FlagBinding BindDouble(std::string flag, double* field, DoubleRange range = {});
+FlagBinding BindString(std::string flag, std::string* field);
+FlagBinding BindPath(std::string flag, std::filesystem::path* field);
+// A boolean flag (FlagSpec with an empty value_name): true when given.
+FlagBinding BindBool(std::string flag, bool* field);
+// Any other conversion: `parse` sets the field from the text, or returns false with *why (the
+// reason only; the binder prefixes "flag '--NAME' ").
+FlagBinding BindWith(std::string flag,
+                     std::function<bool(const std::string& value, std::string* why)> parse);
+
+// Applies every row whose flag has a value; false and *why at the first that fails.
+bool BindFlags(const ParsedArgs& args, const std::vector<FlagBinding>& bindings, std::string* why);
+
+// The preamble every command shares: parse, --help, usage errors, the binder table.
+class CommandLine {
+ public:
+  // `name` is the command path ("bench milp"); --help prints `usage`, FlagHelp(flags), then
+  // `epilogue`. Up to `max_positional` arguments that are not flags are kept (ParsedArgs).
+  CommandLine(std::string name, std::string usage, const std::vector<FlagSpec>& flags,
+              std::string epilogue = "", std::size_t max_positional = 0);
+
+  // Parses argv and applies `bindings`. std::nullopt: go on (args() is set). Otherwise the
+  // exit code, already reported: 0 after printing the help on stdout, 2 after a usage error
+  // ("safetune NAME: why") on stderr.
+  std::optional<int> Parse(const std::vector<std::string>& argv,
+                           const std::vector<FlagBinding>& bindings = {});
+
+  // Precondition: Parse returned std::nullopt.
+  const ParsedArgs& args() const { return *args_; }
+  // Prints "safetune NAME: why" on stderr and returns 2 (bad usage).
+  int UsageError(const std::string& why) const;
+  // Prints "safetune NAME: why" on stderr and returns 1 (a failure while running).
+  int Failure(const std::string& why) const;
+
+ private:
+  std::string name_;
+  std::string usage_;
+  const std::vector<FlagSpec>& flags_;
+  std::string epilogue_;
+  std::size_t max_positional_;
+  std::optional<ParsedArgs> args_;
+};
 
 }  // namespace safetune::cli

@@ -115,40 +115,24 @@ int RunBenchAdmets(const std::vector<std::string>& argv) {
     AppendDatasetColumnFlags(&flags);
     return flags;
   }();
+  admets::AdmetsBenchOptions o;
+  CommandLine cl("bench admets",
+                 "usage: safetune bench admets --dataset FILE | --synthetic N [--json] [--out DIR] "
+                 "[FLAGS]\n\n",
+                 kFlags);
+  if (const std::optional<int> exit =
+          cl.Parse(argv, {BindInt("trials", &o.replay.trials, {.min = 1, .max = 100000}),
+                          BindInt("steps", &o.replay.steps, {.min = 1, .max = 1000}),
+                          BindInt("seed", &o.replay.seed),
+                          BindInt("workers", &o.workers, {.min = 1, .max = 64}),
+                          BindDouble("lambda1", &o.policy_options.lambda1),
+                          BindDouble("safe-below", &o.replay.safe_below)}))
+    return *exit;
+  const ParsedArgs* args = &cl.args();
+  const auto usage = [&](const std::string& message) { return cl.UsageError(message); };
   std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why);
-  if (!args) {
-    std::cerr << "safetune bench admets: " << why << "\n";
-    return 2;
-  }
-  if (args->help_requested()) {
-    std::cout << "usage: safetune bench admets --dataset FILE | --synthetic N [--json] [--out DIR] "
-                 "[FLAGS]\n\n"
-              << FlagHelp(kFlags);
-    return 0;
-  }
-  auto usage = [](const std::string& message) {
-    std::cerr << "safetune bench admets: " << message << "\n";
-    return 2;
-  };
   if (args->Has("dataset") == args->Has("synthetic"))
     return usage("give exactly one of --dataset FILE and --synthetic N");
-  admets::AdmetsBenchOptions o;
-  const std::optional<long long> trials = args->GetInt("trials", &why);
-  const std::optional<long long> steps = trials ? args->GetInt("steps", &why) : std::nullopt;
-  const std::optional<long long> seed = steps ? args->GetInt("seed", &why) : std::nullopt;
-  const std::optional<long long> workers = seed ? args->GetInt("workers", &why) : std::nullopt;
-  const std::optional<double> lambda1 = workers ? args->GetDouble("lambda1", &why) : std::nullopt;
-  if (!lambda1) return usage(why);
-  if (*trials < 1 || *trials > 100000 || *steps < 1 || *steps > 1000 || *seed < 0 || *workers < 1 ||
-      *workers > 64) {
-    return usage("need 1 <= trials <= 100000, 1 <= steps <= 1000, seed >= 0, 1 <= workers <= 64");
-  }
-  o.replay.trials = static_cast<int>(*trials);
-  o.replay.steps = static_cast<int>(*steps);
-  o.replay.seed = static_cast<std::uint64_t>(*seed);
-  o.workers = static_cast<int>(*workers);
-  o.policy_options.lambda1 = *lambda1;
   o.policies = SplitCommas(args->Get("policies"));
   o.run_unconstrained = !args->Has("no-unconstrained");
   o.lambda_sweep.clear();
@@ -166,11 +150,6 @@ int RunBenchAdmets(const std::vector<std::string>& argv) {
       if (end == item.c_str() || *end != '\0') return usage("--safe-settings: '" + item + "'");
       o.replay.safe_settings.push_back(v);
     }
-  }
-  if (args->Has("safe-below")) {
-    const std::optional<double> below = args->GetDouble("safe-below", &why);
-    if (!below) return usage(why);
-    o.replay.safe_below = *below;
   }
   if (!o.IsValid(&why)) return usage(why);
 

@@ -43,18 +43,33 @@ int RunBenchAircraft(const std::vector<std::string>& argv) {
       {"models", "DIR", "", "models directory (default: the build's)"},
       {"json", "", "", "print the JSON object (default: one line per policy)"},
       {"out", "DIR", "", "write DIR/aircraft_bench.json"}};
-  std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why, 1);
-  auto usage = [&](const std::string& msg) {
-    std::cerr << "safetune bench aircraft: " << msg << "\n";
-    return 2;
-  };
-  if (!args) return usage(why);
-  if (args->help_requested()) {
-    std::cout << "usage: safetune bench aircraft [FLAGS]\n\n" << FlagHelp(kFlags);
-    return 0;
-  }
   aircraft::AircraftBenchOptions o;
+  CommandLine cl("bench aircraft", "usage: safetune bench aircraft [FLAGS]\n\n", kFlags, "",
+                 /*max_positional=*/1);
+  if (const std::optional<int> exit = cl.Parse(
+          argv, {BindString("plant", &o.plant), BindInt("trials", &o.trials),
+                 BindInt("decisions", &o.decisions), BindDouble("epsilon", &o.decision.epsilon),
+                 BindDouble("lambda1", &o.decision.lambda1),
+                 BindInt("hold-steps", &o.frame.hold_steps), BindInt("initial", &o.initial_actions),
+                 BindInt("held-out-transitions", &o.held_out_transitions), BindInt("seed", &o.seed),
+                 BindDouble("weight-decay", &o.decision.ensemble.weight_decay),
+                 BindBool("compare-targets", &o.compare_targets),
+                 BindWith("members",
+                          [&](const std::string& v, std::string* why) {
+                            if (ensemble::FromString(v, &o.decision.ensemble.member_kind))
+                              return true;
+                            *why = "must be mlp or linear";
+                            return false;
+                          }),
+                 BindWith("target", [&](const std::string& v, std::string* why) {
+                   if (aircraft::FromString(v, &o.decision.target)) return true;
+                   *why = "must be residual or delta";
+                   return false;
+                 })}))
+    return *exit;
+  const ParsedArgs* args = &cl.args();
+  const auto usage = [&](const std::string& msg) { return cl.UsageError(msg); };
+  std::string why;
   const std::string held = args->Get("held-out");
   if (held == "nasa") {
     o.held_out = aircraft::HeldOutKind::kNasa;
@@ -68,33 +83,6 @@ int RunBenchAircraft(const std::vector<std::string>& argv) {
   } else {
     return usage("--held-out must be synthetic N or nasa");
   }
-  o.plant = args->Get("plant");
-  const std::optional<long long> trials = args->GetInt("trials", &why);
-  const std::optional<long long> decisions =
-      trials ? args->GetInt("decisions", &why) : std::nullopt;
-  const std::optional<double> eps = decisions ? args->GetDouble("epsilon", &why) : std::nullopt;
-  const std::optional<double> l1 = eps ? args->GetDouble("lambda1", &why) : std::nullopt;
-  const std::optional<long long> hold = l1 ? args->GetInt("hold-steps", &why) : std::nullopt;
-  const std::optional<long long> initial = hold ? args->GetInt("initial", &why) : std::nullopt;
-  const std::optional<long long> nheld =
-      initial ? args->GetInt("held-out-transitions", &why) : std::nullopt;
-  const std::optional<long long> seed = nheld ? args->GetInt("seed", &why) : std::nullopt;
-  const std::optional<double> decay = seed ? args->GetDouble("weight-decay", &why) : std::nullopt;
-  if (!decay) return usage(why);
-  o.decision.ensemble.weight_decay = *decay;
-  o.trials = static_cast<int>(*trials);
-  o.decisions = static_cast<int>(*decisions);
-  o.decision.epsilon = *eps;
-  o.decision.lambda1 = *l1;
-  o.frame.hold_steps = static_cast<int>(*hold);
-  o.initial_actions = static_cast<int>(*initial);
-  o.held_out_transitions = static_cast<int>(*nheld);
-  o.seed = static_cast<std::uint64_t>(*seed);
-  o.compare_targets = args->Has("compare-targets");
-  if (!ensemble::FromString(args->Get("members"), &o.decision.ensemble.member_kind))
-    return usage("--members must be mlp or linear");
-  if (!aircraft::FromString(args->Get("target"), &o.decision.target))
-    return usage("--target must be residual or delta");
 
   // meta only with a trained artifact.
   const std::filesystem::path models_dir =

@@ -22,41 +22,22 @@ int RunBenchMilp(const std::vector<std::string>& argv) {
       {"case", "NAMES", "",
        "comma-separated subset of grid_1d_2x32, box_4d_2x32, seq_8d_2x32, box_4d_2x64"},
       {"json", "", "", "print the JSON object (default: one line per case)"}};
-  std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why);
-  if (!args) {
-    std::cerr << "safetune bench milp: " << why << "\n";
-    return 2;
-  }
-  if (args->help_requested()) {
-    std::cout << "usage: safetune bench milp [FLAGS]\n\n" << FlagHelp(kFlags);
-    return 0;
-  }
   MilpBenchOptions o;
-  const std::optional<long long> solves = args->GetInt("solves", &why);
-  const std::optional<long long> large = solves ? args->GetInt("solves-large", &why) : std::nullopt;
-  const std::optional<long long> samples = large ? args->GetInt("samples", &why) : std::nullopt;
-  const std::optional<double> limit = samples ? args->GetDouble("time-limit", &why) : std::nullopt;
-  const std::optional<long long> seed = limit ? args->GetInt("seed", &why) : std::nullopt;
-  if (!seed) {
-    std::cerr << "safetune bench milp: " << why << "\n";
-    return 2;
-  }
-  o.solves_small = static_cast<int>(*solves);
-  o.solves_large = static_cast<int>(*large);
-  o.samples = static_cast<int>(*samples);
-  o.time_limit_seconds = *limit;
-  o.seed = static_cast<std::uint64_t>(*seed);
-  std::stringstream cases(args->Get("case"));
-  for (std::string c; std::getline(cases, c, ',');)
+  std::string cases;
+  bool json = false;
+  CommandLine cl("bench milp", "usage: safetune bench milp [FLAGS]\n\n", kFlags);
+  if (const std::optional<int> exit = cl.Parse(
+          argv, {BindInt("solves", &o.solves_small), BindInt("solves-large", &o.solves_large),
+                 BindInt("samples", &o.samples), BindDouble("time-limit", &o.time_limit_seconds),
+                 BindInt("seed", &o.seed), BindString("case", &cases), BindBool("json", &json)}))
+    return *exit;
+  std::stringstream list(cases);
+  for (std::string c; std::getline(list, c, ',');)
     if (!c.empty()) o.only.push_back(c);
-  if (!o.IsValid(&why)) {
-    std::cerr << "safetune bench milp: " << why << "\n";
-    return 2;
-  }
+  if (std::string why; !o.IsValid(&why)) return cl.UsageError(why);
   // The allocator is tuned for Clp once, in main.cc (ConfigureAllocatorForSolvers).
   const nlohmann::json result = RunMilpBenchmark(o);
-  if (args->Has("json")) {
+  if (json) {
     std::cout << result.dump() << "\n";
     return 0;
   }

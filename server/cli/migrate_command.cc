@@ -10,18 +10,11 @@ namespace safetune::cli {
 int RunMigrate(const std::vector<std::string>& argv) {
   static const std::vector<FlagSpec> kFlags = {
       {"db", "PATH", "./safetune.db", "SQLite database file"}};
-  std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why);
-  if (!args) {
-    std::cerr << "safetune migrate: " << why << "\n";
-    return 2;
-  }
-  if (args->help_requested()) {
-    std::cout << "usage: safetune migrate [--db PATH]\n\n" << FlagHelp(kFlags);
-    return 0;
-  }
+  std::string db_path;
+  CommandLine cl("migrate", "usage: safetune migrate [--db PATH]\n\n", kFlags);
+  if (const std::optional<int> exit = cl.Parse(argv, {BindString("db", &db_path)})) return *exit;
   try {
-    store::Connection db = store::Connection::Open(args->Get("db"));
+    store::Connection db = store::Connection::Open(db_path);
     const store::MigrationSummary summary = store::ApplyMigrations(db);
     (summary.IsUsable() ? std::cout : std::cerr) << summary.BriefReport() << "\n";
     return summary.IsUsable() ? 0 : 1;

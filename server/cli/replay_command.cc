@@ -32,82 +32,52 @@ int RunReplay(const std::vector<std::string>& argv) {
     AppendDatasetColumnFlags(&flags);
     return flags;
   }();
-  std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why);
-  if (!args) {
-    std::cerr << "safetune replay: " << why << "\n";
-    return 2;
-  }
-  if (args->help_requested()) {
-    std::cout << "usage: safetune replay --dataset FILE --subject ID --policy P [FLAGS]\n\n"
-              << FlagHelp(kFlags);
-    return 0;
-  }
-  if (args->Get("model-type") != "admets") {
-    std::cerr << "safetune replay: unknown --model-type '" << args->Get("model-type")
-              << "' (replay supports: admets)\n";
-    return 2;
+  std::string model_type;
+  std::string policy_name;
+  std::filesystem::path models_dir = DefaultModelsDir();
+  admets::AdmetsPolicyOptions policy_options;
+  admets::ReplayOptions options;
+  bool json = false;
+  CommandLine cl("replay",
+                 "usage: safetune replay --dataset FILE --subject ID --policy P [FLAGS]\n\n",
+                 kFlags);
+  if (const std::optional<int> exit = cl.Parse(
+          argv, {BindString("model-type", &model_type), BindString("policy", &policy_name),
+                 BindPath("models", &models_dir), BindDouble("lambda1", &policy_options.lambda1),
+                 BindInt("steps", &options.steps, {.min = 1, .max = 1000}),
+                 BindInt("trials", &options.trials, {.min = 1, .max = 100000}),
+                 BindInt("seed", &options.seed), BindBool("json", &json)}))
+    return *exit;
+  const ParsedArgs& args = cl.args();
+  if (model_type != "admets") {
+    return cl.UsageError("unknown --model-type '" + model_type + "' (replay supports: admets)");
   }
   for (const char* required : {"dataset", "subject", "policy"}) {
-    if (!args->Has(required)) {
-      std::cerr << "safetune replay: --" << required << " is required\n";
-      return 2;
-    }
+    if (!args.Has(required)) return cl.UsageError(std::string("--") + required + " is required");
   }
-  const std::filesystem::path models_dir =
-      args->Has("models") ? std::filesystem::path(args->Get("models")) : DefaultModelsDir();
+  std::string why;
   const std::optional<admets::AdmetsArtifacts> artifacts =
       admets::LoadAdmetsArtifacts(models_dir / "admets", &why);
-  if (!artifacts) {
-    std::cerr << "safetune replay: " << why << "\n";
-    return 1;
-  }
-  admets::AdmetsPolicyOptions policy_options;
-  const std::optional<double> lambda1 = args->GetDouble("lambda1", &why);
-  if (!lambda1) {
-    std::cerr << "safetune replay: " << why << "\n";
-    return 2;
-  }
-  policy_options.lambda1 = *lambda1;
+  if (!artifacts) return cl.Failure(why);
   const std::unique_ptr<policy::Policy> policy =
-      admets::MakeAdmetsPolicy(args->Get("policy"), *artifacts, policy_options, &why);
-  if (!policy) {
-    std::cerr << "safetune replay: --policy: " << why << "\n";
-    return 2;
-  }
-  admets::ReplayOptions options;
-  const std::optional<long long> steps = args->GetInt("steps", &why);
-  const std::optional<long long> trials = steps ? args->GetInt("trials", &why) : std::nullopt;
-  const std::optional<long long> seed = trials ? args->GetInt("seed", &why) : std::nullopt;
-  if (!seed) {
-    std::cerr << "safetune replay: " << why << "\n";
-    return 2;
-  }
-  if (*steps < 1 || *steps > 1000 || *trials < 1 || *trials > 100000 || *seed < 0) {
-    std::cerr << "safetune replay: need 1 <= steps <= 1000, 1 <= trials <= 100000, seed >= 0\n";
-    return 2;
-  }
-  options.steps = static_cast<int>(*steps);
-  options.trials = static_cast<int>(*trials);
-  options.seed = static_cast<std::uint64_t>(*seed);
+      admets::MakeAdmetsPolicy(policy_name, *artifacts, policy_options, &why);
+  if (!policy) return cl.UsageError("--policy: " + why);
 
-  const std::optional<admets::Dataset> dataset = ReadDatasetFlag(*args, "safetune replay");
+  const std::optional<admets::Dataset> dataset = ReadDatasetFlag(args, "safetune replay");
   if (!dataset) return 1;
   admets::RatTwinSummary ts;
   const std::optional<admets::RatTwin> twin =
-      admets::RatTwin::FromDataset(*dataset, args->Get("subject"), admets::RatTwinOptions{}, &ts);
+      admets::RatTwin::FromDataset(*dataset, args.Get("subject"), admets::RatTwinOptions{}, &ts);
   if (!twin) {
-    std::cerr << "safetune replay: " << ts.BriefReport() << "\n";
-    return 1;
+    return cl.Failure(ts.BriefReport());
   }
   admets::ReplaySummary rs;
   const std::optional<admets::ReplayResult> result =
       admets::RunReplay(*twin, *policy, options, &rs);
   if (!result) {
-    std::cerr << "safetune replay: " << rs.BriefReport() << "\n";
-    return 1;
+    return cl.Failure(rs.BriefReport());
   }
-  if (args->Has("json")) {
+  if (json) {
     std::cout << admets::ToJson(*result).dump() << "\n";
   } else {
     std::cout << result->subject << " " << result->policy << ": info_gain "

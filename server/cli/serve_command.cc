@@ -105,32 +105,22 @@ void FitConnectionsToFileLimit(int* max_connections) {
 }  // namespace
 
 int RunServe(const std::vector<std::string>& argv) {
+  long long io_threads = 0, workers = 0, queue_limit = 0, max_body = 0, read_timeout = 0;
+  long long max_connections = 0, max_per_client = 0, rate_burst = 0;
+  double rate_limit = 0;
+  CommandLine cl("serve", "usage: safetune serve [FLAGS]\n\n", kServeFlags);
+  if (const std::optional<int> exit = cl.Parse(
+          argv,
+          {BindInt("io-threads", &io_threads), BindInt("workers", &workers),
+           BindInt("queue-limit", &queue_limit), BindInt("max-body", &max_body),
+           BindInt("read-timeout-ms", &read_timeout), BindInt("max-connections", &max_connections),
+           BindInt("max-connections-per-client", &max_per_client),
+           BindDouble("rate-limit", &rate_limit), BindInt("rate-burst", &rate_burst)}))
+    return *exit;
+  const ParsedArgs* args = &cl.args();
   std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kServeFlags, &why);
-  if (!args) {
-    std::cerr << "safetune serve: " << why << "\n";
-    return 2;
-  }
-  if (args->help_requested()) {
-    std::cout << "usage: safetune serve [FLAGS]\n\n" << FlagHelp(kServeFlags);
-    return 0;
-  }
   http::ServerOptions server_options;
   if (!ParseListen(args->Get("listen"), &server_options.address, &server_options.port, &why)) {
-    std::cerr << "safetune serve: " << why << "\n";
-    return 2;
-  }
-  auto io_threads = args->GetInt("io-threads", &why);
-  auto workers = io_threads ? args->GetInt("workers", &why) : std::nullopt;
-  auto queue_limit = workers ? args->GetInt("queue-limit", &why) : std::nullopt;
-  auto max_body = queue_limit ? args->GetInt("max-body", &why) : std::nullopt;
-  auto read_timeout = max_body ? args->GetInt("read-timeout-ms", &why) : std::nullopt;
-  auto max_connections = read_timeout ? args->GetInt("max-connections", &why) : std::nullopt;
-  auto max_per_client =
-      max_connections ? args->GetInt("max-connections-per-client", &why) : std::nullopt;
-  auto rate_limit = max_per_client ? args->GetDouble("rate-limit", &why) : std::nullopt;
-  auto rate_burst = rate_limit ? args->GetInt("rate-burst", &why) : std::nullopt;
-  if (!rate_burst) {
     std::cerr << "safetune serve: " << why << "\n";
     return 2;
   }
@@ -139,22 +129,21 @@ int RunServe(const std::vector<std::string>& argv) {
     std::cerr << "safetune serve: --auth must be 'token' or 'none', got '" << auth << "'\n";
     return 2;
   }
-  server_options.io_threads = static_cast<int>(*io_threads);
-  server_options.max_body_bytes = static_cast<std::size_t>(std::max<long long>(0, *max_body));
-  server_options.read_timeout = std::chrono::milliseconds(*read_timeout);
+  server_options.io_threads = static_cast<int>(io_threads);
+  server_options.max_body_bytes = static_cast<std::size_t>(std::max<long long>(0, max_body));
+  server_options.read_timeout = std::chrono::milliseconds(read_timeout);
   server_options.access_log = !args->Has("quiet");
   server_options.max_connections =
-      static_cast<int>(std::clamp<long long>(*max_connections, 0, 1 << 30));
+      static_cast<int>(std::clamp<long long>(max_connections, 0, 1 << 30));
   server_options.max_connections_per_client =
-      static_cast<int>(std::clamp<long long>(*max_per_client, 0, 1 << 30));
+      static_cast<int>(std::clamp<long long>(max_per_client, 0, 1 << 30));
   server_options.tls_cert_file = args->Get("tls-cert");
   server_options.tls_key_file = args->Get("tls-key");
-  http::WorkerPool::Options pool_options{static_cast<int>(*workers),
-                                         static_cast<int>(*queue_limit)};
+  http::WorkerPool::Options pool_options{static_cast<int>(workers), static_cast<int>(queue_limit)};
   api::ApiOptions api_options;
   api_options.auth = auth == "none" ? api::AuthMode::kNone : api::AuthMode::kToken;
-  api_options.rate_limit.requests_per_second = *rate_limit;
-  api_options.rate_limit.burst = static_cast<int>(std::clamp<long long>(*rate_burst, 0, 1 << 30));
+  api_options.rate_limit.requests_per_second = rate_limit;
+  api_options.rate_limit.burst = static_cast<int>(std::clamp<long long>(rate_burst, 0, 1 << 30));
   if (args->Has("print-first-token") && args->Has("first-token-file")) {
     std::cerr << "safetune serve: give --first-token-file or --print-first-token, not both\n";
     return 2;
@@ -262,8 +251,8 @@ int RunServe(const std::vector<std::string>& argv) {
                         {"max_connections", server_options.max_connections},
                         {"max_connections_per_client", server_options.max_connections_per_client},
                         {"auth", auth},
-                        {"rate_limit", *rate_limit},
-                        {"rate_burst", *rate_burst}});
+                        {"rate_limit", rate_limit},
+                        {"rate_burst", rate_burst}});
   server.Run();
   probe.Stop();
   api.Shutdown();  // writes the queued read audits before the database closes

@@ -25,35 +25,24 @@ namespace {
 namespace ac = safetune::aircraft;
 
 struct Common {
-  std::optional<ParsedArgs> args;
+  std::optional<CommandLine> cl;
   ac::DamageVector damage;
   ac::TrimOptions trim;
+  bool json = false;
 };
 
 // Parses the flags shared by trim and modes; returns an exit code (>= 0) when done already.
 int ParseCommon(const std::string& name, const std::vector<std::string>& argv,
                 const std::vector<FlagSpec>& flags, Common* c) {
+  c->cl.emplace("sim aircraft " + name, "usage: safetune sim aircraft " + name + " [FLAGS]\n\n",
+                flags);
+  if (const std::optional<int> exit =
+          c->cl->Parse(argv, {BindDouble("keas", &c->trim.keas),
+                              BindDouble("alt", &c->trim.altitude_ft), BindBool("json", &c->json)}))
+    return *exit;
   std::string why;
-  c->args = ParsedArgs::Parse(argv, flags, &why);
-  if (!c->args) {
-    std::cerr << "safetune sim aircraft " << name << ": " << why << "\n";
-    return 2;
-  }
-  if (c->args->help_requested()) {
-    std::cout << "usage: safetune sim aircraft " << name << " [FLAGS]\n\n" << FlagHelp(flags);
-    return 0;
-  }
-  const std::optional<double> keas = c->args->GetDouble("keas", &why);
-  const std::optional<double> alt = keas ? c->args->GetDouble("alt", &why) : std::nullopt;
-  if (!keas || !alt || !ParseDamageFlag(*c->args, "damage", &c->damage, &why)) {
-    std::cerr << "safetune sim aircraft " << name << ": " << why << "\n";
-    return 2;
-  }
-  c->trim.keas = *keas;
-  c->trim.altitude_ft = *alt;
-  if (!c->trim.IsValid(&why)) {
-    std::cerr << "safetune sim aircraft " << name << ": " << why << "\n";
-    return 2;
+  if (!ParseDamageFlag(c->cl->args(), "damage", &c->damage, &why) || !c->trim.IsValid(&why)) {
+    return c->cl->UsageError(why);
   }
   return -1;
 }
@@ -74,7 +63,7 @@ int RunSimAircraftTrim(const std::vector<std::string>& argv) {
   if (const int rc = ParseCommon("trim", argv, TrimFlags(), &c); rc >= 0) return rc;
   const ac::TrimResult t = ac::TrimLevelFlight(ac::GtmAircraft(c.damage), c.trim);
   const bool ok = t.summary.IsUsable();
-  if (c.args->Has("json")) {
+  if (c.json) {
     std::cout << ac::TrimToJson(t, c.trim).dump(2) << "\n";
   } else {
     std::cout << t.summary.BriefReport() << "\nalpha " << t.alpha_deg << " deg, beta " << t.beta_deg
@@ -97,7 +86,7 @@ int RunSimAircraftModes(const std::vector<std::string>& argv) {
   }
   const ac::ModeSet m = ac::ExtractModes(ac::Linearize(aircraft, t));
   const nlohmann::json j = ac::ModesToJson(m);
-  if (c.args->Has("json")) {
+  if (c.json) {
     nlohmann::json out = j;
     out["trim_status"] = ac::ToString(t.summary.status);
     std::cout << out.dump(2) << "\n";
@@ -116,44 +105,30 @@ int RunSimAircraftRun(const std::vector<std::string>& argv) {
       {"controls", "FILE|hold", "hold", "command schedule (CSV or JSON) or hold the trim"},
       {"seconds", "S", "10", "simulated time, s"},
       {"json", "", "", "print JSON"}};
-  std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why);
-  if (!args) {
-    std::cerr << "safetune sim aircraft run: " << why << "\n";
-    return 2;
-  }
-  if (args->help_requested()) {
-    std::cout << "usage: safetune sim aircraft run [FLAGS]\n\n" << FlagHelp(kFlags);
-    return 0;
-  }
   ac::RunOptions o;
+  std::string controls;
+  bool json = false;
+  CommandLine cl("sim aircraft run", "usage: safetune sim aircraft run [FLAGS]\n\n", kFlags);
+  if (const std::optional<int> exit =
+          cl.Parse(argv, {BindDouble("keas", &o.keas), BindDouble("alt", &o.altitude_ft),
+                          BindDouble("onset", &o.damage_onset_s), BindDouble("seconds", &o.seconds),
+                          BindString("controls", &controls), BindBool("json", &json)}))
+    return *exit;
   ac::DamageVector damage;
-  std::optional<double> v;
-  for (auto [flag, field] : {std::pair<const char*, double*>{"keas", &o.keas},
-                             {"alt", &o.altitude_ft},
-                             {"onset", &o.damage_onset_s},
-                             {"seconds", &o.seconds}}) {
-    if (!(v = args->GetDouble(flag, &why))) {
-      std::cerr << "safetune sim aircraft run: " << why << "\n";
-      return 2;
-    }
-    *field = *v;
-  }
-  if (!ParseDamageFlag(*args, "damage", &damage, &why) || !o.IsValid(&why)) {
-    std::cerr << "safetune sim aircraft run: " << why << "\n";
-    return 2;
+  std::string why;
+  if (!ParseDamageFlag(cl.args(), "damage", &damage, &why) || !o.IsValid(&why)) {
+    return cl.UsageError(why);
   }
   std::optional<ac::ControlSchedule> schedule;
-  if (args->Get("controls") != "hold") {
+  if (controls != "hold") {
     std::string text;
-    if (!ReadTextFile(args->Get("controls"), &text, &why) ||
+    if (!ReadTextFile(controls, &text, &why) ||
         !(schedule = ac::ParseControlSchedule(text, &why))) {
-      std::cerr << "safetune sim aircraft run: " << why << "\n";
-      return 2;
+      return cl.UsageError(why);
     }
   }
   const ac::RunHistory h = ac::RunOpenLoop(o, damage, schedule ? &*schedule : nullptr);
-  if (args->Has("json")) {
+  if (json) {
     std::cout << ac::RunHistoryToJson(h).dump() << "\n";
   } else {
     std::cout << (h.ok ? "ok" : "stopped: " + h.message) << ", " << h.time_s.size()

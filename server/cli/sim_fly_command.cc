@@ -48,6 +48,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "engine/common/seconds.h"
 #include "engine/eval/metrics.h"
 #include "models/admets/dataset.h"
 #include "models/admets/rat_twin.h"
@@ -106,9 +107,7 @@ std::string RunName(const std::string& prefix) {
   return prefix + "-" + std::to_string(ms) + "-" + std::to_string(static_cast<long long>(getpid()));
 }
 
-double MsSince(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-}
+double MsSince(std::chrono::steady_clock::time_point t0) { return 1000.0 * Seconds(t0); }
 
 json Finite(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
@@ -132,43 +131,31 @@ void AppendServiceFlags(std::vector<FlagSpec>* flags) {
   flags->push_back({"json", "", "", "print JSON (default: a table)"});
 }
 
-// Parses the flags and the service flags; returns an exit code >= 0 when done already.
+// Parses the flags (binding `bindings`) and the service flags; returns an exit code >= 0 when
+// done already. `command` is "safetune sim ... fly".
 int ParseFlyFlags(const std::string& command, const char* description,
                   const std::vector<std::string>& argv, const std::vector<FlagSpec>& flags,
-                  std::optional<ParsedArgs>* args, std::optional<ServiceCalls>* calls) {
-  std::string why;
-  *args = ParsedArgs::Parse(argv, flags, &why);
-  if (!*args) {
-    std::cerr << command << ": " << why << "\n";
-    return 2;
-  }
-  if ((*args)->help_requested()) {
-    std::cout << "usage: " << command << " --server URL --token T [FLAGS]\n\n"
-              << description << "\n\n"
-              << FlagHelp(flags);
-    return 0;
-  }
+                  std::vector<FlagBinding> bindings, std::optional<CommandLine>* cl,
+                  std::optional<ServiceCalls>* calls) {
+  cl->emplace(command.substr(std::string("safetune ").size()),
+              "usage: " + command + " --server URL --token T [FLAGS]\n\n" + description + "\n\n",
+              flags);
+  long long timeout = 0;
+  bindings.push_back(BindInt("timeout-ms", &timeout));
+  if (const std::optional<int> exit = (*cl)->Parse(argv, bindings)) return *exit;
+  const ParsedArgs& args = (*cl)->args();
   for (const char* required : {"server", "token"}) {
-    if (!(*args)->Has(required)) {
-      std::cerr << command << ": --" << required << " is required\n";
-      return 2;
-    }
+    if (!args.Has(required))
+      return (*cl)->UsageError(std::string("--") + required + " is required");
   }
+  std::string why;
   std::string token;
-  const std::optional<long long> timeout = (*args)->GetInt("timeout-ms", &why);
-  if (!timeout || !ReadSecretFlag(**args, "token", &token, &why)) {
-    std::cerr << command << ": " << why << "\n";
-    return 2;
-  }
+  if (!ReadSecretFlag(args, "token", &token, &why)) return (*cl)->UsageError(why);
   http::HttpClientOptions o;
-  o.request_timeout = std::chrono::milliseconds(*timeout);
-  o.connect_timeout = std::chrono::milliseconds(std::min<long long>(*timeout, 5000));
-  std::optional<http::HttpClient> client =
-      http::HttpClient::Create((*args)->Get("server"), o, &why);
-  if (!client) {
-    std::cerr << command << ": " << why << "\n";
-    return 2;
-  }
+  o.request_timeout = std::chrono::milliseconds(timeout);
+  o.connect_timeout = std::chrono::milliseconds(std::min<long long>(timeout, 5000));
+  std::optional<http::HttpClient> client = http::HttpClient::Create(args.Get("server"), o, &why);
+  if (!client) return (*cl)->UsageError(why);
   calls->emplace(std::move(*client), std::move(token));
   return -1;
 }
@@ -351,7 +338,7 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
     AppendServiceFlags(&f);
     return f;
   }();
-  std::optional<ParsedArgs> args;
+  std::optional<CommandLine> cl;
   std::optional<ServiceCalls> calls;
   static constexpr const char* kAbout =
       "Flies the damaged GTM T2 against a running service over HTTP: creates an aircraft session,\n"
@@ -360,44 +347,44 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
       "no_safe_setting is answered by holding the damaged aircraft's trim (counted). Prints the\n"
       "learning curve (the service's prediction error, L1 in sphere radii) and the return rate.\n"
       "Exit 0 when the run finished, 1 when the service or the connection failed, 2 on bad flags.";
-  if (const int rc = ParseFlyFlags(command, kAbout, argv, kFlags, &args, &calls); rc >= 0)
+  long long decisions = 0;
+  long long seed = 0;
+  long long excite = 0;
+  double amplitude = 0;
+  if (const int rc =
+          ParseFlyFlags(command, kAbout, argv, kFlags,
+                        {BindInt("decisions", &decisions), BindInt("seed", &seed),
+                         BindInt("excite", &excite), BindDouble("amplitude", &amplitude)},
+                        &cl, &calls);
+      rc >= 0)
     return rc;
+  const ParsedArgs& args = cl->args();
   std::string why;
   ac::DamageVector damage;
-  const std::optional<long long> decisions = args->GetInt("decisions", &why);
-  const std::optional<long long> seed = decisions ? args->GetInt("seed", &why) : std::nullopt;
-  const std::optional<long long> excite = seed ? args->GetInt("excite", &why) : std::nullopt;
-  const std::optional<double> amplitude =
-      excite ? args->GetDouble("amplitude", &why) : std::nullopt;
-  if (!amplitude || !ParseDamageFlag(*args, "damage", &damage, &why)) {
-    std::cerr << command << ": " << why << "\n";
-    return 2;
-  }
-  if (*decisions < 1 || *decisions > 1000 || *excite < 1 || *excite > 1000 || *seed < 0 ||
-      !(*amplitude > 0.0 && *amplitude <= 1.0)) {
-    std::cerr << command
-              << ": --decisions and --excite must be in 1..1000, --seed >= 0, "
-                 "--amplitude in (0, 1]\n";
-    return 2;
+  if (!ParseDamageFlag(args, "damage", &damage, &why)) return cl->UsageError(why);
+  if (decisions < 1 || decisions > 1000 || excite < 1 || excite > 1000 || seed < 0 ||
+      !(amplitude > 0.0 && amplitude <= 1.0)) {
+    return cl->UsageError(
+        "--decisions and --excite must be in 1..1000, --seed >= 0, --amplitude in (0, 1]");
   }
   json create = {{"model_type", "aircraft"},
-                 {"subject_id", args->Get("subject")},
+                 {"subject_id", args.Get("subject")},
                  {"name", RunName("fly")},
-                 {"seed", *seed}};
-  if (args->Has("policy")) create["policy"] = args->Get("policy");
+                 {"seed", seed}};
+  if (args.Has("policy")) create["policy"] = args.Get("policy");
   for (const char* member : {"space", "safety"}) {
-    if (!args->Has(member)) continue;
-    create[member] = json::parse(args->Get(member), nullptr, false);
+    if (!args.Has(member)) continue;
+    create[member] = json::parse(args.Get(member), nullptr, false);
     if (create[member].is_discarded()) {
       std::cerr << command << ": --" << member << " is not valid JSON\n";
       return 2;
     }
   }
-  const bool as_json = args->Has("json");
+  const bool as_json = args.Has("json");
   json out = {{"model_type", "aircraft"},
-              {"server", args->Get("server")},
+              {"server", args.Get("server")},
               {"damage", ac::DamageToJson(damage)},
-              {"decisions_requested", *decisions},
+              {"decisions_requested", decisions},
               {"session_id", nullptr},
               {"decisions", json::array()}};
 
@@ -432,8 +419,8 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
   out["start"] = {{"damaged_trim", start.damaged_trim}, {"hold", ScaledJson(start.hold)}};
 
   int excited = 0;
-  if (!Excite(&run, static_cast<int>(*excite), *amplitude, static_cast<std::uint64_t>(*seed),
-              &excited, &why)) {
+  if (!Excite(&run, static_cast<int>(excite), amplitude, static_cast<std::uint64_t>(seed), &excited,
+              &why)) {
     return Finish(command, as_json, out, why);
   }
   out["excitation_actions"] = excited;
@@ -441,7 +428,7 @@ int RunSimAircraftFly(const std::vector<std::string>& argv) {
   int suggested = 0, no_safe = 0, returned = 0, returned_l2 = 0, flown = 0;
   json curve = json::array();
   std::string error;
-  for (int d = 0; d < *decisions && run.flight->alive(); ++d) {
+  for (int d = 0; d < decisions && run.flight->alive(); ++d) {
     const json ask = {{"state", StateJson(run.flight->observation())}};
     const auto t0 = std::chrono::steady_clock::now();
     const http::HttpResult r =
@@ -605,7 +592,7 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
     AppendServiceFlags(&f);
     return f;
   }();
-  std::optional<ParsedArgs> args;
+  std::optional<CommandLine> cl;
   std::optional<ServiceCalls> calls;
   static constexpr const char* kAbout =
       "Stimulates the rat twin of a dataset subject against a running service over HTTP: creates\n"
@@ -615,44 +602,42 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
       "the information-gain curve (the replay's metric, from the posterior's optimum estimate)\n"
       "and the unsafe rate. Needs the six-rat dataset (--dataset; a missing file is named).\n"
       "Exit 0 when the run finished, 1 when the service or the connection failed, 2 on bad flags.";
-  if (const int rc = ParseFlyFlags(command, kAbout, argv, kFlags, &args, &calls); rc >= 0)
+  long long decisions = 0;
+  long long seed = 0;
+  if (const int rc =
+          ParseFlyFlags(command, kAbout, argv, kFlags,
+                        {BindInt("decisions", &decisions), BindInt("seed", &seed)}, &cl, &calls);
+      rc >= 0)
     return rc;
+  const ParsedArgs& args = cl->args();
   std::string why;
-  const std::optional<long long> decisions = args->GetInt("decisions", &why);
-  const std::optional<long long> seed = decisions ? args->GetInt("seed", &why) : std::nullopt;
-  if (!seed) {
-    std::cerr << command << ": " << why << "\n";
-    return 2;
+  if (!args.Has("subject") || decisions < 1 || decisions > 1000 || seed < 0) {
+    return cl->UsageError("--subject is required, --decisions must be in 1..1000, --seed >= 0");
   }
-  if (!args->Has("subject") || *decisions < 1 || *decisions > 1000 || *seed < 0) {
-    std::cerr << command
-              << ": --subject is required, --decisions must be in 1..1000, --seed >= 0\n";
-    return 2;
-  }
-  const std::string path = args->Get("dataset");
+  const std::string path = args.Get("dataset");
   if (!std::filesystem::is_regular_file(path)) {
     std::cerr << command << ": the rat twins need the six-rat dataset, absent at " << path
               << " (pass --dataset FILE or set SAFETUNE_SHARED_DIR)\n";
     return 1;
   }
-  const std::optional<admets::Dataset> dataset = ReadDatasetFlag(*args, command);
+  const std::optional<admets::Dataset> dataset = ReadDatasetFlag(args, command);
   if (!dataset) return 1;
   admets::RatTwinSummary twin_summary;
   const std::optional<admets::RatTwin> twin = admets::RatTwin::FromDataset(
-      *dataset, args->Get("subject"), admets::RatTwinOptions{}, &twin_summary);
+      *dataset, args.Get("subject"), admets::RatTwinOptions{}, &twin_summary);
   if (!twin) {
     std::cerr << command << ": " << twin_summary.BriefReport() << "\n";
     return 1;
   }
-  const bool as_json = args->Has("json");
-  json out = {{"model_type", "admets"}, {"server", args->Get("server")},
-              {"subject", twin->id()},  {"decisions_requested", *decisions},
+  const bool as_json = args.Has("json");
+  json out = {{"model_type", "admets"}, {"server", args.Get("server")},
+              {"subject", twin->id()},  {"decisions_requested", decisions},
               {"session_id", nullptr},  {"decisions", json::array()}};
   json create = {{"model_type", "admets"},
                  {"subject_id", twin->id()},
                  {"name", RunName("fly")},
-                 {"seed", *seed}};
-  if (args->Has("policy")) create["policy"] = args->Get("policy");
+                 {"seed", seed}};
+  if (args.Has("policy")) create["policy"] = args.Get("policy");
   const json session = CreateSession(*calls, create, &why);
   if (session.is_null()) return Finish(command, as_json, out, why);
   const std::string sid = session["id"].get<std::string>();
@@ -693,7 +678,7 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
   const double floor = step / (hi - lo);
   out["true_optimum"] = a_star;
 
-  std::mt19937_64 rng(eval::DeriveSeed(static_cast<std::uint64_t>(*seed), 0));
+  std::mt19937_64 rng(eval::DeriveSeed(static_cast<std::uint64_t>(seed), 0));
   auto tell = [&](double amplitude, double ds, const std::string& suggestion_id,
                   const std::string& key) {
     json body = {{"setting", {{"amplitude", amplitude}}},
@@ -722,7 +707,7 @@ int RunSimAdmetsFly(const std::vector<std::string>& argv) {
   json curve = json::array(), errors = json::array();
   std::string error;
   out["stopped"] = nullptr;
-  for (int d = 0; d < *decisions; ++d) {
+  for (int d = 0; d < decisions; ++d) {
     const auto t0 = std::chrono::steady_clock::now();
     const http::HttpResult r = calls->Call("POST", "/v1/sessions/" + sid + "/suggestions", nullptr);
     const double ask_ms = MsSince(t0);

@@ -65,52 +65,39 @@ int RunTokenCreate(const std::vector<std::string>& argv) {
       {"scope", "read|clinician|admin", "clinician", "what the token may do"},
       {"expires", "Nd|Nh|never", "90d", "lifetime"},
       {"label", "TEXT", "", "a note on this token, shown by token list"}};
-  std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why);
-  if (!args) {
-    std::cerr << "safetune token create: " << why << "\n";
-    return 2;
-  }
-  if (args->help_requested()) {
-    std::cout
-        << "usage: safetune token create --name NAME [--scope S] [--expires E] [--db PATH]\n\n"
-        << FlagHelp(kFlags) << "\nPrints the token (st_...) once on stdout; store it now.\n";
-    return 0;
-  }
   TokenSpec spec;
-  spec.principal = args->Get("name");
+  std::string scope_name;
+  std::string expires;
+  CommandLine cl(
+      "token create",
+      "usage: safetune token create --name NAME [--scope S] [--expires E] [--db PATH]\n\n", kFlags,
+      "\nPrints the token (st_...) once on stdout; store it now.\n");
+  if (const std::optional<int> exit =
+          cl.Parse(argv, {BindString("name", &spec.principal), BindString("scope", &scope_name),
+                          BindString("expires", &expires)}))
+    return *exit;
+  const ParsedArgs& args = cl.args();
   if (spec.principal.empty() || spec.principal.size() > 128) {
-    std::cerr << "safetune token create: --name is required (1 to 128 characters)\n";
-    return 2;
+    return cl.UsageError("--name is required (1 to 128 characters)");
   }
-  const std::optional<api::Scope> scope = api::ParseScope(args->Get("scope"));
+  const std::optional<api::Scope> scope = api::ParseScope(scope_name);
   if (!scope) {
-    std::cerr << "safetune token create: --scope must be read, clinician or admin, got '"
-              << args->Get("scope") << "'\n";
-    return 2;
+    return cl.UsageError("--scope must be read, clinician or admin, got '" + scope_name + "'");
   }
   spec.scope = *scope;
-  const auto lifetime = ParseLifetime(args->Get("expires"), &why);
-  if (!lifetime) {
-    std::cerr << "safetune token create: --expires: " << why << "\n";
-    return 2;
-  }
+  std::string why;
+  const auto lifetime = ParseLifetime(expires, &why);
+  if (!lifetime) return cl.UsageError("--expires: " + why);
   if (*lifetime) spec.expires_at = api::UtcAfter(static_cast<int>((*lifetime)->count()));
-  if (args->Has("label")) {
-    const std::string label = args->Get("label");
-    if (label.size() > 128) {
-      std::cerr << "safetune token create: --label must be at most 128 characters\n";
-      return 2;
-    }
+  if (args.Has("label")) {
+    const std::string label = args.Get("label");
+    if (label.size() > 128) return cl.UsageError("--label must be at most 128 characters");
     spec.label = label;
   }
-  std::unique_ptr<store::Database> db = OpenDb(*args, "create");
+  std::unique_ptr<store::Database> db = OpenDb(args, "create");
   if (!db) return 1;
   std::optional<std::string> token = IssueToken(*db, spec, &why);
-  if (!token) {
-    std::cerr << "safetune token create: " << why << "\n";
-    return 1;
-  }
+  if (!token) return cl.Failure(why);
   std::cout << *token << "\n";
   std::cerr << "token " << token->substr(3, 16) << " for principal '" << spec.principal
             << "', scope " << api::ToString(spec.scope) << ", expires "
@@ -120,18 +107,11 @@ int RunTokenCreate(const std::vector<std::string>& argv) {
 
 int RunTokenList(const std::vector<std::string>& argv) {
   static const std::vector<FlagSpec> kFlags = {kDbFlag, {"json", "", "", "one JSON array"}};
-  std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why);
-  if (!args) {
-    std::cerr << "safetune token list: " << why << "\n";
-    return 2;
-  }
-  if (args->help_requested()) {
-    std::cout << "usage: safetune token list [--json] [--db PATH]\n\n"
-              << FlagHelp(kFlags) << "\nlast_used is recorded at most once a minute per token.\n";
-    return 0;
-  }
-  std::unique_ptr<store::Database> db = OpenDb(*args, "list");
+  bool json = false;
+  CommandLine cl("token list", "usage: safetune token list [--json] [--db PATH]\n\n", kFlags,
+                 "\nlast_used is recorded at most once a minute per token.\n");
+  if (const std::optional<int> exit = cl.Parse(argv, {BindBool("json", &json)})) return *exit;
+  std::unique_ptr<store::Database> db = OpenDb(cl.args(), "list");
   if (!db) return 1;
   std::vector<store::TokenRow> rows;
   try {
@@ -147,7 +127,7 @@ int RunTokenList(const std::vector<std::string>& argv) {
     if (r.expires_at && *r.expires_at <= now) return "expired";
     return "active";
   };
-  if (args->Has("json")) {
+  if (json) {
     nlohmann::json out = nlohmann::json::array();
     const auto opt = [](const std::optional<std::string>& v) {
       return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
@@ -182,27 +162,19 @@ int RunTokenList(const std::vector<std::string>& argv) {
 
 int RunTokenRevoke(const std::vector<std::string>& argv) {
   static const std::vector<FlagSpec> kFlags = {kDbFlag};
-  std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why, /*max_positional=*/1);
-  if (!args) {
-    std::cerr << "safetune token revoke: " << why << "\n";
-    return 2;
+  CommandLine cl("token revoke", "usage: safetune token revoke ID [--db PATH]\n\n", kFlags,
+                 "\nID is the token's id as shown by token list (the 16 hex digits after st_).\n"
+                 "A revoked token is refused (401) from the next request on.\n",
+                 /*max_positional=*/1);
+  if (const std::optional<int> exit = cl.Parse(argv)) return *exit;
+  const ParsedArgs& args = cl.args();
+  if (args.positional().empty()) {
+    return cl.UsageError("the token ID is required (see safetune token list)");
   }
-  if (args->help_requested()) {
-    std::cout << "usage: safetune token revoke ID [--db PATH]\n\n"
-              << FlagHelp(kFlags)
-              << "\nID is the token's id as shown by token list (the 16 hex digits after st_).\n"
-                 "A revoked token is refused (401) from the next request on.\n";
-    return 0;
-  }
-  if (args->positional().empty()) {
-    std::cerr << "safetune token revoke: the token ID is required (see safetune token list)\n";
-    return 2;
-  }
-  std::string id = args->positional()[0];
+  std::string id = args.positional()[0];
   // Accept a whole token too (st_<id>_<secret>): only its id is used.
   if (id.rfind("st_", 0) == 0) id = id.substr(3, 16);
-  std::unique_ptr<store::Database> db = OpenDb(*args, "revoke");
+  std::unique_ptr<store::Database> db = OpenDb(args, "revoke");
   if (!db) return 1;
   try {
     store::Database::Lease conn = db->Acquire();

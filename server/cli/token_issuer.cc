@@ -8,6 +8,7 @@
 #include <cstring>
 #include <vector>
 
+#include "engine/common/write_file_atomically.h"
 #include "server/api/api.h"
 #include "server/service/crypto.h"
 #include "server/store/repository.h"
@@ -103,41 +104,7 @@ FirstTokenSummary IssueFirstTokenIfNone(store::Database& db, const std::string& 
 }
 
 bool WriteSecretFile(const std::filesystem::path& path, const std::string& text, std::string* why) {
-  const std::string target = path.string();
-  std::vector<char> tmp(target.begin(), target.end());
-  for (char c : std::string(".XXXXXX")) tmp.push_back(c);
-  tmp.push_back('\0');
-  const int fd = mkstemp(tmp.data());  // O_EXCL, mode 0600
-  if (fd < 0) {
-    *why = "cannot create a file next to " + target + ": " + std::strerror(errno);
-    return false;
-  }
-  const auto fail = [&](const std::string& what) {
-    *why = what + " " + target + ": " + std::strerror(errno);
-    ::close(fd);
-    ::unlink(tmp.data());
-    return false;
-  };
-  if (::fchmod(fd, S_IRUSR | S_IWUSR) != 0) return fail("cannot chmod 0600");
-  std::size_t done = 0;
-  while (done < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) return fail("cannot write");
-    done += static_cast<std::size_t>(n);
-  }
-  if (::fsync(fd) != 0) return fail("cannot fsync");
-  if (::close(fd) != 0) {
-    *why = "cannot close " + target + ": " + std::strerror(errno);
-    ::unlink(tmp.data());
-    return false;
-  }
-  if (::rename(tmp.data(), target.c_str()) != 0) {
-    *why = "cannot rename to " + target + ": " + std::strerror(errno);
-    ::unlink(tmp.data());
-    return false;
-  }
-  return true;
+  return WriteFileAtomically(path, text, why, {.mode = S_IRUSR | S_IWUSR});
 }
 
 }  // namespace safetune::cli

@@ -14,6 +14,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "engine/common/write_file_atomically.h"
 #include "engine/milp/cbc_solver.h"
 #include "engine/policy/meta_policy.h"
 #include "models/admets/admets_policies.h"
@@ -35,14 +36,7 @@ std::string Clock(double seconds) {
 }
 
 bool WriteJsonAtomically(const std::filesystem::path& out_path, const nlohmann::json& doc) {
-  const std::filesystem::path tmp = out_path.string() + ".tmp";
-  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-  if (!out) return false;
-  out << doc.dump() << "\n";
-  out.close();
-  std::error_code ec;
-  std::filesystem::rename(tmp, out_path, ec);
-  return static_cast<bool>(out) && !ec;
+  return WriteFileAtomically(out_path, doc.dump() + "\n", nullptr);
 }
 
 std::string ProgressBar(int done, int total, double seconds, int resumed_at) {
@@ -423,22 +417,9 @@ int RunTrain(const std::vector<std::string>& argv) {
     return 1;
   }
   const nlohmann::json doc = admets::AcquisitionArtifactToJson(admets::MakeArtifact(*result, o));
-  {
-    const std::filesystem::path out_path(args->Get("out"));
-    const std::filesystem::path tmp = out_path.string() + ".tmp";
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) {
-      std::cerr << "safetune train: cannot write " << tmp.string() << "\n";
-      return 1;
-    }
-    out << doc.dump() << "\n";
-    out.close();
-    std::error_code ec;
-    std::filesystem::rename(tmp, out_path, ec);
-    if (!out || ec) {
-      std::cerr << "safetune train: cannot write " << out_path.string() << "\n";
-      return 1;
-    }
+  if (!WriteJsonAtomically(args->Get("out"), doc)) {
+    std::cerr << "safetune train: cannot write " << args->Get("out") << "\n";
+    return 1;
   }
   const admets::ValidationPoint* best = nullptr;
   for (const admets::ValidationPoint& v : result->validation) {

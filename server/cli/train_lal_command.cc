@@ -8,6 +8,8 @@
 #include <fstream>
 #include <iostream>
 
+#include "engine/common/seconds.h"
+#include "engine/common/write_file_atomically.h"
 #include "models/admets/lal_training.h"
 #include "server/cli/args.h"
 #include "server/cli/commands.h"
@@ -27,59 +29,31 @@ int RunTrainLal(const std::vector<std::string>& argv) {
       {"min-leaf", "L", std::to_string(defaults.forest.min_samples_per_leaf),
        "minimum samples per leaf (the forest's depth control)"},
       {"workers", "W", "2", "threads generating states (the forest uses every core)"}};
-  std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why);
-  if (!args) {
-    std::cerr << "safetune train lal: " << why << "\n";
-    return 2;
-  }
-  if (args->help_requested()) {
-    std::cout << "usage: safetune train lal --model-type admets --out FILE [FLAGS]\n\n"
-              << FlagHelp(kFlags);
-    return 0;
-  }
-  if (args->Get("model-type") != "admets") {
-    std::cerr << "safetune train lal: unknown --model-type '" << args->Get("model-type")
-              << "' (supported: admets)\n";
-    return 2;
-  }
-  if (!args->Has("out")) {
-    std::cerr << "safetune train lal: --out is required\n";
-    return 2;
-  }
   admets::LalTrainingOptions options;
-  struct IntFlag {
-    const char* name;
-    long long lo;
-  };
-  long long values[7];
-  const IntFlag ints[7] = {{"seed", 0},  {"states", 1},   {"candidates", 1}, {"draws", 1},
-                           {"trees", 1}, {"min-leaf", 1}, {"workers", 1}};
-  for (int i = 0; i < 7; ++i) {
-    const std::optional<long long> v = args->GetInt(ints[i].name, &why);
-    if (!v || *v < ints[i].lo || *v > 100000000) {
-      std::cerr << "safetune train lal: --" << ints[i].name
-                << " must be an integer >= " << ints[i].lo << (v ? "" : " (" + why + ")") << "\n";
-      return 2;
-    }
-    values[i] = *v;
+  std::string model_type;
+  std::filesystem::path out;
+  constexpr IntRange kCount = {.min = 1, .max = 100000000};
+  CommandLine cl("train lal",
+                 "usage: safetune train lal --model-type admets --out FILE [FLAGS]\n\n", kFlags);
+  if (const std::optional<int> exit =
+          cl.Parse(argv, {BindString("model-type", &model_type), BindPath("out", &out),
+                          BindInt("seed", &options.seed, {.min = 0, .max = 100000000}),
+                          BindInt("states", &options.states, kCount),
+                          BindInt("candidates", &options.candidates, kCount),
+                          BindInt("draws", &options.draws, kCount),
+                          BindInt("trees", &options.forest.num_trees, kCount),
+                          BindInt("min-leaf", &options.forest.min_samples_per_leaf, kCount),
+                          BindInt("workers", &options.workers, kCount)}))
+    return *exit;
+  if (model_type != "admets") {
+    return cl.UsageError("unknown --model-type '" + model_type + "' (supported: admets)");
   }
-  options.seed = static_cast<std::uint64_t>(values[0]);
-  options.states = static_cast<int>(values[1]);
-  options.candidates = static_cast<int>(values[2]);
-  options.draws = static_cast<int>(values[3]);
-  options.forest.num_trees = static_cast<int>(values[4]);
-  options.forest.min_samples_per_leaf = static_cast<int>(values[5]);
-  options.workers = static_cast<int>(values[6]);
+  if (out.empty()) return cl.UsageError("--out is required");
   options.forest.seed = options.seed;
-  if (!options.IsValid(&why)) {
-    std::cerr << "safetune train lal: " << why << "\n";
-    return 2;
-  }
+  if (std::string why; !options.IsValid(&why)) return cl.UsageError(why);
   const auto start = std::chrono::steady_clock::now();
   auto progress = [&](int done, int total) {
-    const double elapsed =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double elapsed = Seconds(start);
     const double eta = done > 0 ? elapsed * (total - done) / done : 0.0;
     const int width = 30;
     const int filled = total > 0 ? width * done / total : width;
@@ -92,28 +66,10 @@ int RunTrainLal(const std::vector<std::string>& argv) {
   std::optional<policy::LalRegressor> forest =
       admets::TrainLalRegressor(options, progress, &report);
   std::fprintf(stderr, "\n");
-  if (!forest) {
-    std::cerr << "safetune train lal: " << report.message << "\n";
-    return 1;
-  }
+  if (!forest) return cl.Failure(report.message);
   const std::string bytes = forest->Serialize();
-  const std::filesystem::path out = args->Get("out");
-  const std::filesystem::path tmp = out.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    if (!f) {
-      std::cerr << "safetune train lal: cannot write " << tmp << "\n";
-      return 1;
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, out, ec);
-  if (ec) {
-    std::cerr << "safetune train lal: cannot move " << tmp << " to " << out << ": " << ec.message()
-              << "\n";
-    return 1;
-  }
+  std::string why;
+  if (!WriteFileAtomically(out, bytes, &why)) return cl.Failure(why);
   std::cout << "wrote " << out.string() << " (" << bytes.size()
             << " bytes): " << report.data.y.size() << " samples from " << report.data.states_used
             << " states, " << forest->num_trees() << " trees, " << forest->num_nodes()
