@@ -16,17 +16,15 @@ function(safetune_add_gtest name)
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60)
 endfunction()
 
+# Every area is listed and must exist: a test folder that vanished fails configure instead of
+# silently dropping its tests.
 foreach(area engine/common engine/nn engine/gp engine/ensemble engine/acquisition engine/milp
              engine/safety engine/policy engine/meta engine/eval
              models/admets models/aircraft server)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/unit/${area}/CMakeLists.txt)
-    add_subdirectory(unit/${area})
-  endif()
+  add_subdirectory(unit/${area})
 endforeach()
 
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/integration/CMakeLists.txt)
-  add_subdirectory(integration)
-endif()
+add_subdirectory(integration)
 
 if(SAFETUNE_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)

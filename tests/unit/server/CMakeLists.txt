@@ -13,13 +13,12 @@ set(server_test_sources
   http_client_test.cc
   http_server_test.cc
   json_input_test.cc
+  metrics_test.cc
+  openapi_contract_test.cc
   page_token_test.cc
   router_test.cc
   store_test.cc
   suggestions_test.cc
   text_test.cc
   worker_pool_test.cc)
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/openapi_contract_test.cc)
-  list(APPEND server_test_sources openapi_contract_test.cc)
-endif()
 safetune_add_gtest(server_test SOURCES ${server_test_sources} LIBS safetune_server)

@@ -1,3 +1,3 @@
 safetune_add_gtest(engine_meta_test
-  SOURCES meta_policy_test.cc dqn_trainer_test.cc admets_training_test.cc
-  LIBS safetune_models)
+  SOURCES dqn_trainer_test.cc replay_buffer_test.cc
+  LIBS safetune_engine)

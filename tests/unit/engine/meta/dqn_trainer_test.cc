@@ -59,46 +59,6 @@ void TwoThreads(int n, const std::function<void(int)>& body) {
   other.join();
 }
 
-TEST(ReplayBufferTest, RingOverwritesTheOldestAndKeepsInsertionOrder) {
-  ReplayBuffer buffer(3);
-  for (int k = 0; k < 5; ++k) {
-    Transition t;
-    t.reward = k;
-    buffer.Add(t);
-  }
-  EXPECT_EQ(buffer.size(), 3);
-  EXPECT_EQ(buffer.added(), 5);
-  const std::vector<Transition> order = buffer.InInsertionOrder();
-  ASSERT_EQ(order.size(), 3u);
-  EXPECT_EQ(order[0].reward, 2);
-  EXPECT_EQ(order[1].reward, 3);
-  EXPECT_EQ(order[2].reward, 4);
-  // Restore then Add overwrites the oldest again.
-  ReplayBuffer copy(3);
-  copy.Restore(order, buffer.added());
-  Transition t;
-  t.reward = 5;
-  copy.Add(t);
-  const std::vector<Transition> after = copy.InInsertionOrder();
-  EXPECT_EQ(after[0].reward, 3);
-  EXPECT_EQ(after[2].reward, 5);
-}
-
-TEST(ReplayBufferTest, SamplingIsSeededUniformAndInRange) {
-  ReplayBuffer buffer(10);
-  for (int k = 0; k < 10; ++k) buffer.Add(Transition{});
-  std::mt19937_64 a(3), b(3);
-  const std::vector<int> x = buffer.SampleIndices(2000, &a);
-  EXPECT_EQ(x, buffer.SampleIndices(2000, &b));
-  std::vector<int> counts(10, 0);
-  for (int i : x) {
-    ASSERT_GE(i, 0);
-    ASSERT_LT(i, 10);
-    ++counts[static_cast<std::size_t>(i)];
-  }
-  for (int c : counts) EXPECT_NEAR(c, 200, 60);  // ~4.5 sigma of a binomial(2000, 0.1)
-}
-
 TEST(DqnTrainerTest, SoftUpdateMixesTargetTowardsOnline) {
   const acquisition::AcquisitionNetwork net = SmallNet(1);
   DqnOptions o;

@@ -8,6 +8,7 @@
 #include "engine/milp/cbc_solver.h"
 #include "engine/milp/milp_bench.h"
 #include "engine/safety/normal.h"
+#include "tests/testing/chance_problems.h"
 
 namespace safetune {
 namespace {
@@ -275,21 +276,6 @@ LinearizedChanceSpec AircraftLikeChance(int nu, double eps, std::mt19937_64* rng
   return s;
 }
 
-double MonteCarlo(const LinearizedChanceSpec& s, const Eigen::VectorXd& U, int d, int n,
-                  std::mt19937_64* rng) {
-  std::normal_distribution<double> n01(0.0, 1.0);
-  int inside = 0;
-  for (int i = 0; i < n; ++i) {
-    double x = 0.0;
-    for (Eigen::Index j = 0; j < s.x_t.size(); ++j)
-      x += (s.A_bar(d, j) + s.sigma_A(d, j) * n01(*rng)) * s.x_t(j);
-    for (Eigen::Index j = 0; j < U.size(); ++j)
-      x += (s.B_bar(d, j) + s.sigma_B(d, j) * n01(*rng)) * U(j);
-    inside += std::abs(x - s.x_ref(d)) <= s.radius(d);
-  }
-  return static_cast<double>(inside) / n;
-}
-
 // 8-D (two aircraft steps of 4 controls): rates, chance constraints with confidence levels at
 // several ε; the MILP beats 10⁵ feasible samples and its answer is safe by Monte Carlo.
 TEST(ProposeActionSequence, BeatsSamplesAndIsSafeIn8dWithChanceConstraints) {
@@ -313,7 +299,7 @@ TEST(ProposeActionSequence, BeatsSamplesAndIsSafeIn8dWithChanceConstraints) {
     EXPECT_GE(c.Margin(p.action, p.confidence_level, nullptr), -1e-7);
     const double target = std::max(p.confidence_level, 1.0 - eps_list[i]);
     for (int d : {0, 2}) {
-      const double mc = MonteCarlo(c, p.action, d, 50000, &rng);
+      const double mc = fixtures::MonteCarloChanceProbability(c, p.action, d, 50000, &rng);
       EXPECT_GE(mc, target - 4 * std::sqrt(target * (1 - target) / 5e4)) << i << " " << d;
     }
   }

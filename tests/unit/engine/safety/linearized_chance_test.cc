@@ -12,46 +12,15 @@
 #include "engine/milp/cbc_solver.h"
 #include "engine/milp/safe_action_milp.h"
 #include "engine/safety/normal.h"
+#include "tests/testing/chance_problems.h"
 
 namespace safetune {
 namespace {
 
-LinearizedChanceSpec RandomSpec(int nx, int nu, std::mt19937_64* rng) {
-  std::normal_distribution<double> n01(0.0, 1.0);
-  LinearizedChanceSpec s;
-  s.A_bar = Eigen::MatrixXd::Identity(nx, nx);
-  s.sigma_A.resize(nx, nx);
-  s.B_bar.resize(nx, nu);
-  s.sigma_B.resize(nx, nu);
-  for (Eigen::Index i = 0; i < s.sigma_A.size(); ++i)
-    s.sigma_A.data()[i] = 0.02 * std::abs(n01(*rng));
-  for (Eigen::Index i = 0; i < s.B_bar.size(); ++i) {
-    s.B_bar.data()[i] = 0.5 * n01(*rng);
-    s.sigma_B.data()[i] = 0.05 + 0.05 * std::abs(n01(*rng));
-  }
-  s.x_t.resize(nx);
-  for (int d = 0; d < nx; ++d) s.x_t(d) = 0.3 * n01(*rng);
-  s.x_ref = Eigen::VectorXd::Zero(nx);
-  s.radius = Eigen::VectorXd::Constant(nx, 0.7);
-  s.epsilon = Eigen::VectorXd::Constant(nx, 0.1);
-  return s;
-}
+using fixtures::MonteCarloChanceProbability;
 
-// Fraction of Monte Carlo draws of the ensemble's propagated matrices (independent Gaussians
-// around Ā, B̄ with std σ_A, σ_B) for which |x_{t+T,d} − x^r_d| <= r_d.
-double MonteCarloProbability(const LinearizedChanceSpec& s, const Eigen::VectorXd& U, int d, int n,
-                             std::mt19937_64* rng) {
-  std::normal_distribution<double> n01(0.0, 1.0);
-  int inside = 0;
-  for (int i = 0; i < n; ++i) {
-    double x = 0.0;
-    for (Eigen::Index j = 0; j < s.x_t.size(); ++j)
-      x += (s.A_bar(d, j) + s.sigma_A(d, j) * n01(*rng)) * s.x_t(j);
-    for (Eigen::Index j = 0; j < U.size(); ++j)
-      x += (s.B_bar(d, j) + s.sigma_B(d, j) * n01(*rng)) * U(j);
-    inside += std::abs(x - s.x_ref(d)) <= s.radius(d);
-  }
-  return static_cast<double>(inside) / n;
+LinearizedChanceSpec RandomSpec(int nx, int nu, std::mt19937_64* rng) {
+  return fixtures::MakeChanceSpec(nx, nu, rng);
 }
 
 // Points on the boundary of the linearized constraint (the hardest admitted points) satisfy the
@@ -80,7 +49,7 @@ TEST(LinearizedChance, AdmittedBoundaryPointsAreSafeByMonteCarlo) {
         ASSERT_GE(s.Margin(U, p, nullptr), 0.0);
         const int n = 100000;
         for (int d = 0; d < nx; ++d) {
-          const double mc = MonteCarloProbability(s, U, d, n, &rng);
+          const double mc = MonteCarloChanceProbability(s, U, d, n, &rng);
           const double se = std::sqrt(target * (1 - target) / n);
           EXPECT_GE(mc, target - 4 * se) << "eps " << eps << " p " << p << " d " << d;
           EXPECT_GE(s.GaussianProbability(U, d), target - 1e-12);
@@ -118,7 +87,7 @@ TEST(LinearizedChance, MilpRowsAdmitOnlySafeActions) {
     EXPECT_GE(s.Margin(U, p, nullptr), -1e-7);
     const double target = std::max(p, 1.0 - eps);
     for (int d = 0; d < 3; ++d) {
-      const double mc = MonteCarloProbability(s, U, d, 100000, &rng);
+      const double mc = MonteCarloChanceProbability(s, U, d, 100000, &rng);
       EXPECT_GE(mc, target - 4 * std::sqrt(target * (1 - target) / 1e5)) << d;
     }
   }

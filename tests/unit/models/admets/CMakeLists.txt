@@ -1,3 +1,3 @@
 safetune_add_gtest(models_admets_test
-  SOURCES admets_model_type_test.cc dataset_test.cc synthetic_rat_test.cc rat_twin_test.cc admets_replay_test.cc lal_training_test.cc admets_bench_test.cc svg_figures_test.cc safety_calibration_test.cc declared_safe_property_test.cc admets_confidence_test.cc
+  SOURCES admets_model_type_test.cc dataset_test.cc synthetic_rat_test.cc rat_twin_test.cc admets_replay_test.cc lal_training_test.cc admets_bench_test.cc svg_figures_test.cc safety_calibration_test.cc declared_safe_property_test.cc admets_confidence_test.cc admets_training_test.cc admets_surrogate_test.cc admets_policies_test.cc metabo_prior_test.cc
   LIBS safetune_models)

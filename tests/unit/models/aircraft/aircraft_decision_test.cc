@@ -9,19 +9,12 @@
 
 #include "engine/milp/cbc_solver.h"
 #include "models/aircraft/learning_frame.h"
+#include "tests/testing/aircraft_setups.h"
 
 namespace safetune::aircraft {
 namespace {
 
-const LearningFrame& Frame() {
-  static const std::unique_ptr<LearningFrame> frame = [] {
-    std::string why;
-    std::unique_ptr<LearningFrame> f = LearningFrame::Create(LearningFrameOptions{}, &why);
-    EXPECT_NE(f, nullptr) << why;
-    return f;
-  }();
-  return *frame;
-}
+const LearningFrame& Frame() { return fixtures::DefaultFrame(); }
 
 DamageVector LeftTip(double eta) {
   DamageVector d;

@@ -12,6 +12,7 @@
 #include "engine/milp/cbc_solver.h"
 #include "engine/safety/action_limits.h"
 #include "models/aircraft/aircraft_bench.h"
+#include "tests/testing/aircraft_setups.h"
 
 namespace safetune::aircraft {
 namespace {
@@ -39,15 +40,7 @@ AircraftTrainingOptions Smoke() {
   return o;
 }
 
-const LearningFrame& Frame() {
-  static const std::unique_ptr<LearningFrame> frame = [] {
-    std::string why;
-    std::unique_ptr<LearningFrame> f = LearningFrame::Create(LearningFrameOptions{}, &why);
-    EXPECT_NE(f, nullptr) << why;
-    return f;
-  }();
-  return *frame;
-}
+const LearningFrame& Frame() { return fixtures::DefaultFrame(); }
 
 TEST(AircraftTraining, FewEpisodeSmokeTrainsValidatesAndWritesALoadableArtifact) {
   const AircraftTrainingOptions o = Smoke();
