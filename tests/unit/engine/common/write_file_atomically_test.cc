@@ -12,6 +12,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/testing/temp_dir.h"
+
 namespace safetune {
 namespace {
 
@@ -19,17 +21,6 @@ namespace fs = std::filesystem;
 
 class WriteFileAtomicallyTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("safetune_atomic_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    fs::permissions(dir_, fs::perms::owner_all);
-    fs::remove_all(dir_);
-  }
   static std::string Read(const fs::path& p) {
     std::ifstream in(p, std::ios::binary);
     std::stringstream s;
@@ -44,7 +35,8 @@ class WriteFileAtomicallyTest : public ::testing::Test {
     }
     return names;
   }
-  fs::path dir_;
+  const fixtures::TempDir tmp_{"atomic"};
+  const fs::path& dir_ = tmp_.path();
 };
 
 TEST_F(WriteFileAtomicallyTest, ReplacesTheWholeFileAndLeavesNoTemporary) {

@@ -4,8 +4,6 @@
 // that name.
 #include "models/admets/admets_policies.h"
 
-#include <unistd.h>
-
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -15,6 +13,7 @@
 #include <gtest/gtest.h>
 
 #include "models/sha256.h"
+#include "tests/testing/temp_dir.h"
 
 namespace safetune::admets {
 namespace {
@@ -25,15 +24,8 @@ const fs::path kShipped = fs::path(SAFETUNE_SOURCE_DIR) / "models" / "admets";
 
 class AdmetsPoliciesTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("safetune_admets_policies_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  fs::path dir_;
+  const fixtures::TempDir tmp_{"admets_policies"};
+  const fs::path& dir_ = tmp_.path();
 };
 
 TEST_F(AdmetsPoliciesTest, TheShippedArtifactsLoadWithTheFilesHash) {
