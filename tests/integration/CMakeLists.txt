@@ -55,6 +55,16 @@ set_tests_properties(integration_aircraft_meta PROPERTIES
   TIMEOUT 240 SKIP_RETURN_CODE 77 LABELS integration
   ENVIRONMENT "SAFETUNE_SHARED_DIR_DEFAULT=${SAFETUNE_SHARED_DIR}")
 
+# Under a sanitizer the two aircraft flights fly 10 decisions instead of 30 (each ask is ~10x
+# slower there: 110 s a script against 61 s in release, the suite's two longest). Every path the
+# sanitizers check is reached in 10: the excitation, the validation refusals, the asks and
+# tells, the idempotent repeat (decision 1), the kill -9 restart (decision D/2) and the corrupt
+# network; the release run keeps the 30-decision flight and its checks on every suggestion.
+if(SAFETUNE_SANITIZE OR SAFETUNE_FUZZ OR SAFETUNE_TSAN)
+  set_property(TEST integration_aircraft integration_aircraft_meta APPEND PROPERTY
+               ENVIRONMENT "DECISIONS=10")
+endif()
+
 # api/openapi.yaml as an OpenAPI linter sees it (the router contract test checks only the
 # routes): strict YAML, and only known keywords in every Schema Object. python3-yaml.
 add_test(NAME openapi_lint
