@@ -101,7 +101,7 @@ SafeMilpOptions GridMilpDefaults();
 
 enum class ProposalStatus {
   kOptimal = 0,       // proven optimal and verified
-  kTimeLimit = 1,     // feasible and verified, optimality not proven (time limit)
+  kTimeLimit = 1,     // time limit: optimality not proven; usable only when `verified`
   kInfeasible = 2,    // no action satisfies the constraints; `binding` says which family
   kInvalidInput = 3,  // the request failed validation; `message` names the field
   kSolverError = 4,   // the solver failed or its answer failed verification (fail closed)

@@ -425,9 +425,8 @@ Decision Decide(const LearningFrame& frame, const TransitionLog& log, const Eige
         // A verified incumbent, or nothing at all: the limit can stop the MILP before any
         // feasible action was found (no proof that none exists), which is the solver's failure,
         // not a verification failure of an answer.
-        // (SequenceProposal::IsUsable() is true for kTimeLimit either way: check the action.)
-        if (d.milp.action.size() != kM * options.horizon)
-          return finish(DecisionStatus::kSolverError, d.milp.message);
+        // SequenceProposal::IsUsable() holds only for a verified incumbent.
+        if (!d.milp.IsUsable()) return finish(DecisionStatus::kSolverError, d.milp.message);
         d.time_limited = true;
         break;
       case ProposalStatus::kInfeasible:
