@@ -50,8 +50,16 @@
 
 namespace safetune {
 
+// The solver options SafeMilpOptions starts from: MilpSolverOptions with strong_candidates 5 and
+// trust_before 1 (see SafeMilpOptions::solver).
+MilpSolverOptions SafeMilpSolverDefaults();
+
 struct SafeMilpOptions {
-  MilpSolverOptions solver;            // time limit, gaps (cutoff/priorities are set internally)
+  // Time limit, gaps (cutoff/priorities are set internally). CBC strong-branches 5 candidates
+  // per node and trusts a variable's pseudo-costs after 1 strong branch (CBC's default is 10):
+  // measured 1.5x faster on the continuous models (docs/decisions/milp.md); the grid's
+  // GridMilpDefaults turns strong branching off.
+  MilpSolverOptions solver = SafeMilpSolverDefaults();
   bool lp_bound_tightening = true;     // LP-OBBT of the ReLU bounds (continuous case)
   bool grid_phase_rows = true;         // tie ReLU phases to the grid binaries (grid case)
   bool branch_on_grid_first = true;    // branching priority: grid binaries before ReLU binaries
@@ -62,6 +70,14 @@ struct SafeMilpOptions {
   // Optimality-based bound tightening passes over the model cut off at the incumbent
   // (TightenReluEncodingWithCutoff); 0 = none.
   int cutoff_tightening_passes = 0;
+  // Continuous case: hand the incumbent to CBC as its first solution (setBestSolution) as well
+  // as the cutoff, so CBC's answer is always a full MILP point (docs/decisions/milp.md).
+  bool warm_start = true;
+  // Continuous case: input-domain splitting. The box of U's columns is halved this many times
+  // along its widest side, and each of the 2^depth sub-boxes gets its own encoding (bounds over
+  // the sub-box, so fewer unstable neurons) and MILP, cut off at the best value found so far;
+  // the answer is the best over the sub-boxes. 0 = one MILP over the whole box.
+  int domain_split_depth = 0;
   int max_sample_draws = 20000;    // rejection-sampling budget for the two above
   std::uint64_t seed = 1;          // for the sampling (deterministic)
   double verify_tolerance = 1e-6;  // relative: |a − b| <= tol·(1 + |a|)
@@ -85,7 +101,7 @@ SafeMilpOptions GridMilpDefaults();
 
 enum class ProposalStatus {
   kOptimal = 0,       // proven optimal and verified
-  kTimeLimit = 1,     // feasible and verified, optimality not proven (time limit)
+  kTimeLimit = 1,     // time limit: optimality not proven; usable only when `verified`
   kInfeasible = 2,    // no action satisfies the constraints; `binding` says which family
   kInvalidInput = 3,  // the request failed validation; `message` names the field
   kSolverError = 4,   // the solver failed or its answer failed verification (fail closed)
@@ -106,8 +122,13 @@ struct ProposalCommon {
   int num_variables = 0, num_rows = 0, num_binaries = 0;
   double seconds = 0.0;  // wall clock of the whole call
   std::string lp_text;   // when requested
+  // The answer passed verification (forward pass, objective, limits, chance rows). A time limit
+  // can stop the solver before any feasible action is known: then the status is kTimeLimit but
+  // nothing was verified, and the proposal is not usable.
+  bool verified = false;
+  // An answer to act on: verified, and optimal or the incumbent at a time limit.
   bool IsUsable() const {
-    return status == ProposalStatus::kOptimal || status == ProposalStatus::kTimeLimit;
+    return verified && (status == ProposalStatus::kOptimal || status == ProposalStatus::kTimeLimit);
   }
   std::string BriefReport() const;
 };
@@ -122,6 +143,7 @@ struct SequenceProposal : ProposalCommon {
   Eigen::VectorXd action;       // U, size T·m
   double confidence_level = 0;  // the chosen p (0 when there is no chance constraint)
   int q_bar_samples = 0;        // feasible draws Q̄ is the mean of
+  int domain_boxes = 1;         // sub-boxes solved (domain_split_depth); the stats are the answer's
 };
 
 // ADMETS: the network's input at grid point g is column g of `inputs` (input_size × G): the

@@ -15,6 +15,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "engine/common/write_file_atomically.h"
 #include "engine/milp/cbc_solver.h"
 #include "engine/policy/meta_policy.h"
 #include "models/admets/admets_policies.h"
@@ -37,14 +38,7 @@ std::string Clock(double seconds) {
 }
 
 bool WriteJsonAtomically(const std::filesystem::path& out_path, const nlohmann::json& doc) {
-  const std::filesystem::path tmp = out_path.string() + ".tmp";
-  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-  if (!out) return false;
-  out << doc.dump() << "\n";
-  out.close();
-  std::error_code ec;
-  std::filesystem::rename(tmp, out_path, ec);
-  return static_cast<bool>(out) && !ec;
+  return WriteFileAtomically(out_path, doc.dump() + "\n", nullptr);
 }
 
 std::string ProgressBar(int done, int total, double seconds, int resumed_at) {

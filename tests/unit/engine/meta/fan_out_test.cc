@@ -11,7 +11,7 @@
 #include <gtest/gtest.h>
 
 #include "engine/meta/meta_trainer.h"
-#include "tests/unit/engine/meta/simulated_fan_out.h"
+#include "tests/testing/simulated_fan_out.h"
 
 namespace safetune::meta {
 namespace {

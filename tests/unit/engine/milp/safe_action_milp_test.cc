@@ -8,6 +8,7 @@
 #include "engine/milp/cbc_solver.h"
 #include "engine/milp/milp_bench.h"
 #include "engine/safety/normal.h"
+#include "tests/testing/chance_problems.h"
 
 namespace safetune {
 namespace {
@@ -275,21 +276,6 @@ LinearizedChanceSpec AircraftLikeChance(int nu, double eps, std::mt19937_64* rng
   return s;
 }
 
-double MonteCarlo(const LinearizedChanceSpec& s, const Eigen::VectorXd& U, int d, int n,
-                  std::mt19937_64* rng) {
-  std::normal_distribution<double> n01(0.0, 1.0);
-  int inside = 0;
-  for (int i = 0; i < n; ++i) {
-    double x = 0.0;
-    for (Eigen::Index j = 0; j < s.x_t.size(); ++j)
-      x += (s.A_bar(d, j) + s.sigma_A(d, j) * n01(*rng)) * s.x_t(j);
-    for (Eigen::Index j = 0; j < U.size(); ++j)
-      x += (s.B_bar(d, j) + s.sigma_B(d, j) * n01(*rng)) * U(j);
-    inside += std::abs(x - s.x_ref(d)) <= s.radius(d);
-  }
-  return static_cast<double>(inside) / n;
-}
-
 // 8-D (two aircraft steps of 4 controls): rates, chance constraints with confidence levels at
 // several ε; the MILP beats 10⁵ feasible samples and its answer is safe by Monte Carlo.
 TEST(ProposeActionSequence, BeatsSamplesAndIsSafeIn8dWithChanceConstraints) {
@@ -313,10 +299,95 @@ TEST(ProposeActionSequence, BeatsSamplesAndIsSafeIn8dWithChanceConstraints) {
     EXPECT_GE(c.Margin(p.action, p.confidence_level, nullptr), -1e-7);
     const double target = std::max(p.confidence_level, 1.0 - eps_list[i]);
     for (int d : {0, 2}) {
-      const double mc = MonteCarlo(c, p.action, d, 50000, &rng);
+      const double mc = fixtures::MonteCarloChanceProbability(c, p.action, d, 50000, &rng);
       EXPECT_GE(mc, target - 4 * std::sqrt(target * (1 - target) / 5e4)) << i << " " << d;
     }
   }
+}
+
+// A backend stopped by its time limit before it found any solution (what CBC reports when the
+// limit falls inside the root, deterministically here).
+class TimeLimitWithoutSolution final : public MilpSolver {
+ public:
+  std::string name() const override { return "time_limit"; }
+  MilpResult Solve(const MilpModel&, const Options&) const override {
+    MilpResult r;
+    r.model_status = MilpModelStatus::kTimeLimit;
+    r.message = "time limit before any solution was found";
+    return r;
+  }
+};
+
+// Input-domain splitting and the warm start are exact: on random networks, with a box, rates,
+// a max step and chance constraints, the optimum over the sub-boxes equals the one MILP over the
+// whole domain, with and without a sampled incumbent (which decides the order of the sub-boxes
+// and whether CBC gets a first solution).
+TEST(ProposeActionSequence, DomainSplittingAndWarmStartKeepTheOptimum) {
+  CbcMilpSolver cbc;
+  std::mt19937_64 rng(77);
+  for (int i = 0; i < 24; ++i) {
+    const bool seq = i % 3 == 2;
+    const int dim = seq ? 4 : 3;
+    const ReluNetwork net = RandomQNetwork(dim, {10, 10}, 4, 50000 + i);
+    ActionLimits lim;
+    lim.steps = seq ? 2 : 1;
+    lim.lower = -Eigen::VectorXd::Ones(seq ? 2 : 3);
+    lim.upper = Eigen::VectorXd::Ones(seq ? 2 : 3);
+    if (seq) lim.max_rate = Eigen::VectorXd::Constant(2, 0.5);
+    if (i % 3 == 1) {
+      lim.last_safe = Eigen::VectorXd::Constant(3, 0.2);
+      lim.max_step = Eigen::VectorXd::Constant(3, 0.7);
+    }
+    LinearizedChanceSpec c;
+    if (seq) c = AircraftLikeChance(dim, 0.2, &rng);
+    const LinearizedChanceSpec* chance = seq ? &c : nullptr;
+    SafeMilpOptions plain;
+    if (i % 2 == 1) plain.incumbent_samples = 0;
+    const SequenceProposal ref = ProposeActionSequence(net, lim, chance, 1.0, cbc, plain);
+    ASSERT_EQ(ref.status, ProposalStatus::kOptimal) << i << ": " << ref.BriefReport();
+    for (int depth : {0, 1, 3}) {
+      SafeMilpOptions o = plain;
+      o.domain_split_depth = depth;
+      o.warm_start = depth != 1;
+      const SequenceProposal p = ProposeActionSequence(net, lim, chance, 1.0, cbc, o);
+      ASSERT_EQ(p.status, ProposalStatus::kOptimal)
+          << i << " depth " << depth << ": " << p.BriefReport();
+      EXPECT_TRUE(p.IsUsable());
+      EXPECT_EQ(p.domain_boxes, depth == 0 ? 1 : 1 << depth) << i;
+      EXPECT_NEAR(p.objective, ref.objective, 1e-7 * (1.0 + std::abs(ref.objective)))
+          << i << " depth " << depth;
+      EXPECT_NEAR(p.q, net.Evaluate(p.action), 1e-12);
+      EXPECT_LE(ActionLimitsViolation(lim, p.action, nullptr), 1e-6);
+      if (chance != nullptr) {
+        EXPECT_GE(c.Margin(p.action, p.confidence_level, nullptr), -1e-6);
+      }
+    }
+  }
+}
+
+// Splitting keeps the fail-closed paths: a contradictory request is still infeasible with the
+// family named, and a time limit without any verified action is not usable.
+TEST(ProposeActionSequence, DomainSplittingKeepsInfeasibilityAndTimeLimits) {
+  CbcMilpSolver cbc;
+  const ReluNetwork net = RandomQNetwork(4, {8, 8}, 2, 2);
+  ActionLimits lim;
+  lim.lower = -Eigen::VectorXd::Ones(4);
+  lim.upper = Eigen::VectorXd::Ones(4);
+  lim.A = Eigen::MatrixXd::Ones(1, 4);
+  lim.c = Eigen::VectorXd::Constant(1, -5.0);
+  SafeMilpOptions o;
+  o.domain_split_depth = 2;
+  const SequenceProposal p = ProposeActionSequence(net, lim, nullptr, 1.0, cbc, o);
+  EXPECT_EQ(p.status, ProposalStatus::kInfeasible) << p.BriefReport();
+  EXPECT_EQ(p.binding, "hard_limit");
+  lim.A.resize(0, 4);
+  lim.c.resize(0);
+  o.incumbent_samples = 0;
+  o.local_search_evaluations = 0;
+  const SequenceProposal t =
+      ProposeActionSequence(net, lim, nullptr, 1.0, TimeLimitWithoutSolution(), o);
+  EXPECT_EQ(t.status, ProposalStatus::kTimeLimit) << t.BriefReport();
+  EXPECT_FALSE(t.IsUsable());
 }
 
 TEST(ProposeGridSetting, InfeasibleNamesTheFamily) {
@@ -424,6 +495,57 @@ TEST(ProposeGridSetting, CorruptedSolverAnswerIsASolverError) {
   const GridProposal p = ProposeGridSetting(RandomQNetwork(1, {8, 8}, 2, 6), s, 1.0,
                                             CorruptingSolver(0), SafeMilpOptions{});
   EXPECT_EQ(p.status, ProposalStatus::kSolverError) << p.BriefReport();
+}
+
+// A time-limited solve is usable with a verified incumbent (the best sampled action) and not
+// usable without one: until this test, IsUsable() was true for every kTimeLimit.
+TEST(SequenceProposal, IsUsableOnATimeLimitOnlyWithAVerifiedIncumbent) {
+  const ReluNetwork net = RandomQNetwork(4, {8, 8}, 2, 7);
+  ActionLimits lim;
+  lim.lower = -Eigen::VectorXd::Ones(4);
+  lim.upper = Eigen::VectorXd::Ones(4);
+  SafeMilpOptions opt;
+  const SequenceProposal with =
+      ProposeActionSequence(net, lim, nullptr, 1.0, TimeLimitWithoutSolution(), opt);
+  EXPECT_EQ(with.status, ProposalStatus::kTimeLimit) << with.BriefReport();
+  EXPECT_TRUE(with.verified);
+  EXPECT_TRUE(with.IsUsable());
+  ASSERT_EQ(with.action.size(), 4);
+  EXPECT_LE(ActionLimitsViolation(lim, with.action, nullptr), 1e-9);
+  EXPECT_NEAR(with.q, net.Evaluate(with.action), 1e-12);
+
+  opt.incumbent_samples = 0;
+  opt.local_search_evaluations = 0;
+  const SequenceProposal without =
+      ProposeActionSequence(net, lim, nullptr, 1.0, TimeLimitWithoutSolution(), opt);
+  EXPECT_EQ(without.status, ProposalStatus::kTimeLimit) << without.BriefReport();
+  EXPECT_FALSE(without.verified);
+  EXPECT_FALSE(without.IsUsable());
+  EXPECT_EQ(without.action.size(), 0);
+}
+
+// The binding families of a grid answer use the table's own safety test: a declared-safe
+// neighbour is safe even where the chance constraint fails there, so only max_step binds.
+TEST(ProposeGridSetting, BindingCountsADeclaredNeighbourAsSafe) {
+  CbcMilpSolver cbc;
+  GridSafetySpec s;
+  s.grid = Eigen::VectorXd::LinSpaced(11, 0.0, 1.0);
+  s.mu = Eigen::VectorXd::Zero(11);
+  s.mu.head(6).setOnes();  // certified up to 0.5 V
+  s.sigma = Eigen::VectorXd::Constant(11, 0.1);
+  s.threshold = 0.5;
+  s.last_safe = 0.5;
+  s.max_step = 0.05;  // only 0.5 V itself is within the step
+  s.declared_safe.assign(11, 0);
+  s.declared_safe[6] = 1;  // 0.6 V: declared, not certified
+  const GridSafetyTable t = EvaluateGridSafety(s);
+  ASSERT_FALSE(t.chance_ok[6]);
+  ASSERT_TRUE(t.IsSafe(6));
+  const GridProposal p =
+      ProposeGridSetting(RandomQNetwork(1, {8}, 2, 3), s, 1.0, cbc, SafeMilpOptions{});
+  ASSERT_TRUE(p.IsUsable()) << p.BriefReport();
+  EXPECT_EQ(p.grid_index, 5);
+  EXPECT_EQ(p.binding, "max_step");
 }
 
 TEST(ProposeGridSetting, RejectsInvalidRequests) {

@@ -12,7 +12,7 @@
 #include "engine/policy/grid_safe_set.h"
 #include "engine/policy/meta_policy.h"
 #include "models/admets/admets_policies.h"
-#include "tests/unit/engine/meta/simulated_fan_out.h"
+#include "tests/testing/simulated_fan_out.h"
 
 namespace safetune::admets {
 namespace {
