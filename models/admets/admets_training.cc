@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "engine/common/seconds.h"
+#include "engine/common/write_file_atomically.h"
 #include "engine/eval/metrics.h"
 #include "engine/meta/artifact_json.h"
 #include "engine/meta/checkpoint_io.h"
@@ -611,26 +612,14 @@ bool ReadRecord(meta::CheckpointReader* r, ValidationPoint* v) {
 
 bool WriteTrainingCheckpoint(const std::filesystem::path& file, const TrainingCheckpoint& c,
                              std::string* why) {
-  const std::filesystem::path tmp = file.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) {
-      if (why) *why = "cannot write " + tmp.string();
-      return false;
-    }
-    meta::WriteMetaCheckpoint<ValidationPoint>(&out, kMagic, kCheckpointVersion, c, WriteRecord);
-    if (!out) {
-      if (why) *why = "write failed: " + tmp.string();
-      return false;
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, file, ec);
-  if (ec) {
-    if (why) *why = "cannot rename " + tmp.string() + ": " + ec.message();
-    return false;
-  }
-  return true;
+  return WriteFileAtomically(
+      file,
+      [&](std::ostream& out) {
+        meta::WriteMetaCheckpoint<ValidationPoint>(&out, kMagic, kCheckpointVersion, c,
+                                                   WriteRecord);
+        return static_cast<bool>(out);
+      },
+      why);
 }
 
 std::optional<TrainingCheckpoint> ReadTrainingCheckpoint(const std::filesystem::path& file,

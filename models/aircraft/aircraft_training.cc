@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "engine/common/seconds.h"
+#include "engine/common/write_file_atomically.h"
 #include "engine/eval/metrics.h"
 #include "engine/meta/artifact_json.h"
 #include "engine/meta/checkpoint_io.h"
@@ -492,26 +493,14 @@ bool ReadRecord(meta::CheckpointReader* r, AircraftValidation* v) {
 
 bool WriteAircraftCheckpoint(const std::filesystem::path& file, const AircraftTrainingCheckpoint& c,
                              std::string* why) {
-  const std::filesystem::path tmp = file.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) {
-      if (why) *why = "cannot write " + tmp.string();
-      return false;
-    }
-    meta::WriteMetaCheckpoint<AircraftValidation>(&out, kMagic, kCheckpointVersion, c, WriteRecord);
-    if (!out) {
-      if (why) *why = "write failed: " + tmp.string();
-      return false;
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, file, ec);
-  if (ec) {
-    if (why) *why = "cannot rename " + tmp.string() + ": " + ec.message();
-    return false;
-  }
-  return true;
+  return WriteFileAtomically(
+      file,
+      [&](std::ostream& out) {
+        meta::WriteMetaCheckpoint<AircraftValidation>(&out, kMagic, kCheckpointVersion, c,
+                                                      WriteRecord);
+        return static_cast<bool>(out);
+      },
+      why);
 }
 
 std::optional<AircraftTrainingCheckpoint> ReadAircraftCheckpoint(const std::filesystem::path& file,
