@@ -33,6 +33,17 @@ pkg_check_modules(CBC REQUIRED IMPORTED_TARGET cbc)
 # Linked from its static archive (position-independent in Debian's package): the shared
 # libdlib19.1 would pull libdlib-data (97 MB of vision models) into the runtime image.
 find_package(dlib 19.24 REQUIRED)
+# PostgreSQL (libpq, Debian's libpq-dev) is optional: found -> the PostgreSQL backend is built
+# (`serve --db postgresql://...`); not found (or SAFETUNE_POSTGRESQL=OFF) -> SQLite only.
+option(SAFETUNE_POSTGRESQL "Build the PostgreSQL storage backend when libpq is found" ON)
+set(SAFETUNE_HAVE_POSTGRESQL OFF)
+if(SAFETUNE_POSTGRESQL)
+  pkg_check_modules(LIBPQ IMPORTED_TARGET libpq)
+  if(LIBPQ_FOUND)
+    set(SAFETUNE_HAVE_POSTGRESQL ON)
+  endif()
+endif()
+message(STATUS "safetune: PostgreSQL backend ${SAFETUNE_HAVE_POSTGRESQL}")
 find_library(SAFETUNE_DLIB_STATIC NAMES libdlib.a REQUIRED)
 set_target_properties(dlib::dlib PROPERTIES
   IMPORTED_LOCATION_NONE "${SAFETUNE_DLIB_STATIC}" IMPORTED_LOCATION "${SAFETUNE_DLIB_STATIC}"

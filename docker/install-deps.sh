@@ -8,6 +8,7 @@ set -euo pipefail
 
 runtime_packages=(
   libceres3 libsqlite3-0 libssl3 coinor-libcbc3 liblapack3 ca-certificates curl
+  libpq5
 )
 build_packages=(
   build-essential cmake ninja-build pkg-config git
@@ -16,7 +17,13 @@ build_packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev clang-format
   curl jq sqlite3 openssl glpk-utils wrk python3 python3-yaml
+  libpq-dev postgresql-15
 )
+# postgresql-15 is a test dependency: the PostgreSQL tests start their own throwaway server
+# (tests/test_postgres.sh). Debian's postgresql-common would create and start a `main` cluster on
+# port 5432 at install time; the createcluster.d drop-in written below, before the install,
+# stops that (a drop-in, not createcluster.conf itself, which is the package's conffile), so no
+# PostgreSQL server listens here beyond the tests' (unix sockets in temporary directories).
 # tests/integration/console.sh: the clinician's console in headless Chromium via WebDriver.
 browser_test_packages=(
   chromium chromium-driver python3-selenium
@@ -37,6 +44,11 @@ missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+if [[ " ${missing[*]} " == *" postgresql-15 "* ]]; then
+  $SUDO mkdir -p /etc/postgresql-common/createcluster.d
+  echo "create_main_cluster = false" |
+    $SUDO tee /etc/postgresql-common/createcluster.d/safetune-no-main.conf >/dev/null
+fi
 updated=0
 if (( ${#missing[@]} == 0 )); then
   echo "install-deps: all ${#packages[@]} packages already installed"

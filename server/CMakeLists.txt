@@ -57,8 +57,16 @@ target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/store/health_probe.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/migrations.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/repository.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/sql.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/store/sqlite.cc
 )
+# The PostgreSQL driver (server/store/postgres.cc), when libpq is found (SAFETUNE_POSTGRESQL in
+# the top-level CMakeLists.txt); without it `--db postgresql://...` says it is not compiled in.
+if(SAFETUNE_HAVE_POSTGRESQL)
+  target_sources(safetune_server PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/store/postgres.cc)
+  target_compile_definitions(safetune_server PRIVATE SAFETUNE_HAVE_POSTGRESQL=1)
+  target_link_libraries(safetune_server PRIVATE PkgConfig::LIBPQ)
+endif()
 # The clinician's console (server/ui): the embedded assets and their routes.
 target_sources(safetune_server PRIVATE
   ${CMAKE_CURRENT_BINARY_DIR}/generated/ui_assets_embedded.cc

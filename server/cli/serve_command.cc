@@ -19,7 +19,9 @@ namespace safetune::cli {
 namespace {
 
 const std::vector<FlagSpec> kServeFlags = {
-    {"db", "PATH", "./safetune.db", "SQLite database file (created and migrated if needed)"},
+    {"db", "PATH|URL", "./safetune.db",
+     "SQLite database file (created and migrated if needed), or a postgresql:// URL (the "
+     "database must exist; migrated if needed)"},
     {"listen", "HOST:PORT", "127.0.0.1:8080", "address to listen on ([::1]:8080 for IPv6)"},
     {"io-threads", "N", "1", "network threads"},
     {"workers", "N", "8",
@@ -36,7 +38,7 @@ const std::vector<FlagSpec> kServeFlags = {
     {"quiet", "", "", "no access log lines (warnings and errors are still logged)"},
     {"first-token-file", "PATH", "",
      "where the first admin token of an empty database is written, mode 0600 (default: "
-     "<db>.admin-token)"},
+     "<db>.admin-token; with a postgresql:// --db, ./safetune.admin-token)"},
     {"print-first-token", "", "",
      "print the first admin token on stdout instead (it ends up in logs)"},
     {"rate-limit", "RPS", "200", "requests per second per principal, 429 beyond (0: no limit)"},
@@ -178,17 +180,22 @@ int RunServe(const std::vector<std::string>& argv) {
   store::MigrationSummary migrations;
   std::unique_ptr<store::Database> db = store::Database::Open(db_options, &why, &migrations);
   if (!db) {
-    LogError("cannot open the database", {{"db", db_options.path}, {"error", why}});
+    LogError("cannot open the database",
+             {{"db", store::RedactedTarget(db_options.path)}, {"error", why}});
     std::cerr << "safetune serve: " << why << "\n";
     return 1;
   }
-  LogInfo("database ready", {{"db", db_options.path}, {"schema", migrations.BriefReport()}});
+  LogInfo("database ready", {{"db", store::RedactedTarget(db_options.path)},
+                             {"backend", store::ToString(db->dialect())},
+                             {"schema", migrations.BriefReport()}});
 
   if (auth == "token") {
     // The first token never goes to stdout unless asked: stdout ends up in container logs.
     const bool print = args->Has("print-first-token");
     const std::string token_file = args->Has("first-token-file") ? args->Get("first-token-file")
-                                                                 : db_options.path + ".admin-token";
+                                   : db->dialect() == store::Dialect::kPostgres
+                                       ? std::string("./safetune.admin-token")
+                                       : db_options.path + ".admin-token";
     const FirstTokenSummary first = IssueFirstTokenIfNone(
         *db, "admin", [&](const std::string& token, std::string* deliver_why) {
           if (print) {

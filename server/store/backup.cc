@@ -16,7 +16,7 @@
 #include <sqlite3.h>
 
 #include "server/store/migrations.h"
-#include "server/store/sqlite.h"
+#include "server/store/sql.h"
 
 namespace safetune::store {
 
@@ -167,6 +167,13 @@ std::string BackupSummary::BriefReport() const {
   return s;
 }
 
+namespace {
+constexpr const char* kPostgresBackup =
+    "a PostgreSQL database is backed up with PostgreSQL's own tools, not safetune backup: "
+    "pg_dump --format=custom (one consistent snapshot, taken while the replicas keep writing) "
+    "and pg_restore; see docs/deploy.md";
+}  // namespace
+
 bool BackupOptions::IsValid(std::string* why) const {
   if (source.empty() || destination.empty()) {
     *why = "source and destination must be set";
@@ -174,6 +181,10 @@ bool BackupOptions::IsValid(std::string* why) const {
   }
   if (source == ":memory:" || destination == ":memory:") {
     *why = "an in-memory database cannot be backed up or written";
+    return false;
+  }
+  if (IsPostgresUrl(source) || IsPostgresUrl(destination)) {
+    *why = kPostgresBackup;
     return false;
   }
   if (busy_timeout_ms < 0) {
@@ -190,6 +201,10 @@ bool RestoreOptions::IsValid(std::string* why) const {
   }
   if (backup == ":memory:" || target == ":memory:") {
     *why = "an in-memory database cannot be restored";
+    return false;
+  }
+  if (IsPostgresUrl(backup) || IsPostgresUrl(target)) {
+    *why = kPostgresBackup;
     return false;
   }
   return true;

@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "server/store/migrations.h"
-#include "server/store/sqlite.h"
+#include "server/store/sql.h"
 
 namespace safetune::store {
 
@@ -50,7 +50,9 @@ class Database {
   };
 
   Lease Acquire();
+  // The file, ":memory:" or the PostgreSQL URL.
   const std::string& path() const { return options_.path; }
+  Dialect dialect() const { return DialectOf(options_.path); }
 
   // Writers of this process queue here before BEGIN IMMEDIATE, so they wait for each other on a
   // mutex instead of in SQLite's busy handler, which sleeps in steps up to 100 ms (long p99

@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <vector>
 
-#include <sqlite3.h>
-
 namespace safetune::store {
 
 bool GroupCommitter::Options::IsValid(std::string* why) const {
@@ -84,9 +82,11 @@ void GroupCommitter::RunBatch(std::deque<Job>& batch) {
       } catch (...) {
         failed[i] = std::current_exception();
         // SQLite rolls the whole transaction back by itself on some errors (SQLITE_FULL,
-        // SQLITE_IOERR, SQLITE_NOMEM, SQLITE_BUSY): then the jobs before this one are undone too,
-        // and all of them get this job's error.
-        if (sqlite3_get_autocommit(conn->raw()) != 0) std::rethrow_exception(failed[i]);
+        // SQLITE_IOERR, SQLITE_NOMEM, SQLITE_BUSY), and a lost PostgreSQL connection takes it
+        // with it: then the jobs before this one are undone too, and all of them get this job's
+        // error. (A PostgreSQL error inside the savepoint leaves the transaction aborted but
+        // open; ROLLBACK TO below recovers it.)
+        if (!conn->InTransaction()) std::rethrow_exception(failed[i]);
         // Otherwise undo this job alone; the transaction and the jobs before it stay.
         conn->Exec("ROLLBACK TO job");
         conn->Exec("RELEASE job");

@@ -11,6 +11,7 @@
 #include <optional>
 
 #include "server/log.h"
+#include "server/store/dialect.h"
 #include "server/store/repository.h"
 
 namespace safetune::store {
@@ -22,7 +23,7 @@ constexpr std::chrono::milliseconds kMinNudgeGap{100};
 // The same format as the API's timestamps ("2026-12-13T07:20:00.123Z"), from SQLite's clock, so
 // the store needs nothing from the API layer.
 std::string SqlNow(Connection& conn) {
-  Statement st = conn.Prepare("SELECT strftime('%Y-%m-%dT%H:%M:%fZ', 'now')");
+  Statement st = conn.Prepare("SELECT " + SqlNowIso(conn.dialect()));
   st.Step();
   return st.Text(0);
 }
@@ -145,9 +146,13 @@ HealthProbe::~HealthProbe() { Stop(); }
 ProbeSummary HealthProbe::Probe() {
   const auto start = std::chrono::steady_clock::now();
   const bool in_memory = db_.path() == ":memory:";
+  // PostgreSQL's files are the database server's: steps 1 and 2 do not apply (its disk-full and
+  // read-only states reach the probe as the write's error), and the probe's fresh connection
+  // also proves the server answers.
+  const bool on_file = !in_memory && db_.dialect() == Dialect::kSqlite;
   ProbeSummary s;
   std::string space_detail;
-  if (!in_memory) s.free_bytes = FreeBytes(db_.path(), &space_detail);
+  if (on_file) s.free_bytes = FreeBytes(db_.path(), &space_detail);
 
   std::optional<Connection> own;
   std::optional<Database::Lease> lease;
@@ -162,7 +167,7 @@ ProbeSummary HealthProbe::Probe() {
       conn = &*own;
     }
     const std::optional<std::string> not_writable =
-        in_memory ? std::nullopt : NotWritable(db_.path());
+        on_file ? NotWritable(db_.path()) : std::nullopt;
     std::unique_lock<std::mutex> writers(db_.write_mutex(), std::defer_lock);
     if (not_writable) {
       s.status = ProbeStatus::kStorageFault;
@@ -176,9 +181,9 @@ ProbeSummary HealthProbe::Probe() {
           "write mutex not acquired within " + std::to_string(options_.busy_timeout_ms) + " ms";
     } else {
       Transaction tx(*conn, TxMode::kImmediate);
-      Statement st = conn->Prepare(
-          "UPDATE health_probe SET checked_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now'), "
-          "probes = probes + 1 WHERE id = 1");
+      Statement st =
+          conn->Prepare("UPDATE health_probe SET checked_at = " + SqlNowIso(conn->dialect()) +
+                        ", probes = probes + 1 WHERE id = 1");
       st.Run();
       if (conn->Changes() != 1) {
         s.status = ProbeStatus::kFailed;
@@ -244,7 +249,7 @@ void HealthProbe::Publish(const ProbeSummary& summary) {
   if (summary.status != previous.status || summary.fault != previous.fault) {
     nlohmann::json fields = {{"status", ToString(summary.status)},
                              {"fault", ToString(summary.fault)},
-                             {"db", db_.path()}};
+                             {"db", RedactedTarget(db_.path())}};
     if (!summary.detail.empty()) fields["detail"] = summary.detail;
     if (summary.free_bytes >= 0) fields["free_bytes"] = summary.free_bytes;
     if (summary.IsReady()) {

@@ -44,7 +44,7 @@
 #include <thread>
 
 #include "server/store/database.h"
-#include "server/store/sqlite.h"
+#include "server/store/sql.h"
 
 namespace safetune::store {
 

@@ -1,5 +1,7 @@
 #include "server/store/migrations.h"
 
+#include "server/store/dialect.h"
+
 namespace safetune::store {
 
 const char* ToString(MigrationStatus s) {
@@ -39,6 +41,7 @@ MigrationSummary ApplyMigrations(Connection& db, const std::vector<Migration>& m
     }
     for (const Migration& m : migrations) {
       Transaction tx(db, TxMode::kImmediate);
+      if (const std::string lock = SqlMigrationLock(db.dialect()); !lock.empty()) db.Exec(lock);
       // Re-read inside the write lock: another process may have migrated meanwhile.
       const int current = db.UserVersion();
       if (m.version <= current) continue;
@@ -48,7 +51,7 @@ MigrationSummary ApplyMigrations(Connection& db, const std::vector<Migration>& m
         return summary;
       }
       db.Exec(m.sql);
-      db.Exec("PRAGMA user_version = " + std::to_string(m.version));
+      db.SetUserVersion(m.version);
       tx.Commit();
       summary.applied.push_back(m.name);
       summary.to_version = m.version;

@@ -1,15 +1,18 @@
-// Schema migrations: migrations/NNNN_name.sql, embedded into the binary at build time.
+// Schema migrations: migrations/<dialect>/NNNN_name.sql (sqlite/, postgresql/: one schema
+// history, the same numbers and names in both), embedded into the binary at build time.
 //
 // ApplyMigrations() brings a database to the newest version this binary knows. Each migration
-// runs in its own BEGIN IMMEDIATE transaction together with its `PRAGMA user_version` bump, so a
-// crash leaves the database at a whole version. A database whose user_version is newer than the
-// binary is refused (status kDatabaseNewer) and left untouched.
+// runs in its own write transaction together with its version bump (SQLite: `PRAGMA
+// user_version`; PostgreSQL: the row of table safetune_schema), so a crash leaves the database at
+// a whole version. On PostgreSQL an advisory lock makes replicas that start together migrate one
+// at a time. A database whose version is newer than the binary is refused (status
+// kDatabaseNewer) and left untouched.
 #pragma once
 
 #include <string>
 #include <vector>
 
-#include "server/store/sqlite.h"
+#include "server/store/sql.h"
 
 namespace safetune::store {
 
@@ -19,8 +22,8 @@ struct Migration {
   const char* sql;
 };
 
-// The migrations compiled into this binary, in version order.
-const std::vector<Migration>& EmbeddedMigrations();
+// The migrations compiled into this binary for `dialect`, in version order.
+const std::vector<Migration>& EmbeddedMigrations(Dialect dialect = Dialect::kSqlite);
 
 enum class MigrationStatus { kUpToDate, kApplied, kDatabaseNewer, kFailed };
 const char* ToString(MigrationStatus s);
@@ -39,7 +42,7 @@ struct MigrationSummary {
 
 MigrationSummary ApplyMigrations(Connection& db, const std::vector<Migration>& migrations);
 inline MigrationSummary ApplyMigrations(Connection& db) {
-  return ApplyMigrations(db, EmbeddedMigrations());
+  return ApplyMigrations(db, EmbeddedMigrations(db.dialect()));
 }
 
 }  // namespace safetune::store

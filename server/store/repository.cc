@@ -1,5 +1,7 @@
 #include "server/store/repository.h"
 
+#include "server/store/dialect.h"
+
 namespace safetune::store {
 
 PrincipalRow UpsertPrincipal(Connection& db, const std::string& name, const std::string& now) {
@@ -178,9 +180,10 @@ std::optional<SessionRow> FindSessionByName(Connection& db, std::int64_t princip
 std::vector<SessionRow> ListSessions(Connection& db, std::int64_t principal_id,
                                      const std::optional<std::string>& subject_id,
                                      std::int64_t after_rowid, int limit) {
-  Statement st = db.Prepare(std::string("SELECT ") + kSessionColumns +
-                            " FROM sessions WHERE principal_id = ?1 AND rowid > ?2 "
-                            "AND (?3 IS NULL OR subject_id = ?3) ORDER BY rowid LIMIT ?4");
+  Statement st =
+      db.Prepare(std::string("SELECT ") + kSessionColumns +
+                 " FROM sessions WHERE principal_id = ?1 AND rowid > ?2 "
+                 "AND (CAST(?3 AS TEXT) IS NULL OR subject_id = ?3) ORDER BY rowid LIMIT ?4");
   st.Bind(1, principal_id).Bind(2, after_rowid).Bind(3, subject_id).Bind(4, limit);
   std::vector<SessionRow> out;
   while (st.Step()) out.push_back(ReadSession(st));
@@ -350,9 +353,9 @@ std::vector<SuggestionRow> ListSuggestions(Connection& db, const std::string& se
 ConsumedRisk SumConsumedRisk(Connection& db, const std::string& session_id) {
   // The inner ORDER BY seq keeps the sum's order that of the suggestions (a float sum depends on
   // its order), so it equals the per-suggestion sum the asks made before the column existed.
-  Statement st = db.Prepare(
-      "SELECT count(*), total(risk_spends) FROM (SELECT risk_spends FROM suggestions "
-      "WHERE session_id = ?1 AND state = 'consumed' ORDER BY seq)");
+  Statement st = db.Prepare("SELECT count(*), " + SqlSumOrZero(db.dialect(), "risk_spends") +
+                            " FROM (SELECT risk_spends FROM suggestions "
+                            "WHERE session_id = ?1 AND state = 'consumed' ORDER BY seq) AS c");
   st.Bind(1, session_id);
   st.Step();
   return {st.Int(0), st.Double(1)};
@@ -428,10 +431,10 @@ std::vector<AuditRow> ListAudit(Connection& db, int limit) {
 std::vector<AuditRow> ListSessionAudit(Connection& db, const std::string& session_id,
                                        std::int64_t after, int limit, bool changes_only) {
   // The expression of the index audit_log_session (migration 0006), so a page is an index range.
-  Statement st = db.Prepare(
-      std::string("SELECT ") + kAuditColumns +
-      " WHERE coalesce(json_extract(a.detail, '$.session_id'), a.resource) = ?1 AND a.id > ?2"
-      " AND (?4 = 0 OR a.action NOT LIKE '%.read') ORDER BY a.id LIMIT ?3");
+  Statement st = db.Prepare(std::string("SELECT ") + kAuditColumns + " WHERE coalesce(" +
+                            SqlJsonField(db.dialect(), "a.detail", "session_id") +
+                            ", a.resource) = ?1 AND a.id > ?2"
+                            " AND (?4 = 0 OR a.action NOT LIKE '%.read') ORDER BY a.id LIMIT ?3");
   st.Bind(1, session_id).Bind(2, after).Bind(3, limit).Bind(4, changes_only ? 1 : 0);
   std::vector<AuditRow> out;
   while (st.Step()) out.push_back(ReadAudit(st));

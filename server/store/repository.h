@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "server/store/sqlite.h"
+#include "server/store/sql.h"
 
 namespace safetune::store {
 

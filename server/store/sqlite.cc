@@ -1,12 +1,13 @@
-#include "server/store/sqlite.h"
-
+// The SQLite driver behind sql.h.
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <sqlite3.h>
 
-namespace safetune::store {
+#include "server/store/sql_driver.h"
+
+namespace safetune::store::detail {
 
 namespace {
 // Creates `path` empty with mode 0600 when it does not exist yet, so SQLite opens a file nobody
@@ -27,64 +28,114 @@ void CreatePrivateFileIfMissing(const std::string& path) {
   msg += db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
   throw StoreError(ext, msg);
 }
+
+class SqliteStatement final : public StatementDriver {
+ public:
+  SqliteStatement(sqlite3* db, sqlite3_stmt* stmt) : db_(db), stmt_(stmt) {}
+  ~SqliteStatement() override { sqlite3_finalize(stmt_); }
+  SqliteStatement(const SqliteStatement&) = delete;
+  SqliteStatement& operator=(const SqliteStatement&) = delete;
+
+  void BindInt(int index, std::int64_t value) override {
+    Check(sqlite3_bind_int64(stmt_, index, value));
+  }
+  void BindDouble(int index, double value) override {
+    Check(sqlite3_bind_double(stmt_, index, value));
+  }
+  void BindText(int index, std::string_view text) override {
+    Check(sqlite3_bind_text(stmt_, index, text.data(), static_cast<int>(text.size()),
+                            SQLITE_TRANSIENT));
+  }
+  void BindBlob(int index, const std::vector<unsigned char>& blob) override {
+    Check(sqlite3_bind_blob(stmt_, index, blob.data(), static_cast<int>(blob.size()),
+                            SQLITE_TRANSIENT));
+  }
+  void BindNull(int index) override { Check(sqlite3_bind_null(stmt_, index)); }
+
+  bool Step() override {
+    const int rc = sqlite3_step(stmt_);
+    if (rc == SQLITE_ROW) return true;
+    if (rc == SQLITE_DONE) return false;
+    const std::string sql = sqlite3_sql(stmt_) ? sqlite3_sql(stmt_) : "";
+    Throw(db_, rc, "step '" + sql.substr(0, 60) + "'");
+  }
+  void Reset() override {
+    sqlite3_reset(stmt_);
+    sqlite3_clear_bindings(stmt_);
+  }
+
+  bool IsNull(int col) const override { return sqlite3_column_type(stmt_, col) == SQLITE_NULL; }
+  std::int64_t Int(int col) const override { return sqlite3_column_int64(stmt_, col); }
+  double Double(int col) const override { return sqlite3_column_double(stmt_, col); }
+  std::string Text(int col) const override {
+    const unsigned char* p = sqlite3_column_text(stmt_, col);
+    return p ? std::string(reinterpret_cast<const char*>(p),
+                           static_cast<std::size_t>(sqlite3_column_bytes(stmt_, col)))
+             : std::string();
+  }
+  std::vector<unsigned char> Blob(int col) const override {
+    const auto* p = static_cast<const unsigned char*>(sqlite3_column_blob(stmt_, col));
+    const int n = sqlite3_column_bytes(stmt_, col);
+    return p ? std::vector<unsigned char>(p, p + n) : std::vector<unsigned char>();
+  }
+
+ private:
+  void Check(int rc) const {
+    if (rc != SQLITE_OK) Throw(db_, rc, "bind");
+  }
+  sqlite3* db_;
+  sqlite3_stmt* stmt_;
+};
+
+class SqliteConnection final : public ConnectionDriver {
+ public:
+  SqliteConnection(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
+  ~SqliteConnection() override { sqlite3_close_v2(db_); }
+  SqliteConnection(const SqliteConnection&) = delete;
+  SqliteConnection& operator=(const SqliteConnection&) = delete;
+
+  std::unique_ptr<StatementDriver> Prepare(std::string_view sql) override {
+    sqlite3_stmt* stmt = nullptr;
+    const int rc =
+        sqlite3_prepare_v2(db_, sql.data(), static_cast<int>(sql.size()), &stmt, nullptr);
+    if (rc != SQLITE_OK) Throw(db_, rc, "prepare '" + std::string(sql.substr(0, 60)) + "'");
+    return std::make_unique<SqliteStatement>(db_, stmt);
+  }
+  void Exec(const std::string& sql) override {
+    char* err = nullptr;
+    const int rc = sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err);
+    if (rc != SQLITE_OK) {
+      std::string msg = err ? err : sqlite3_errstr(rc);
+      sqlite3_free(err);
+      throw StoreError(sqlite3_extended_errcode(db_), "exec: " + msg);
+    }
+  }
+  std::int64_t LastInsertRowId() const override { return sqlite3_last_insert_rowid(db_); }
+  int Changes() const override { return sqlite3_changes(db_); }
+  int UserVersion() override {
+    std::unique_ptr<StatementDriver> st = Prepare("PRAGMA user_version");
+    st->Step();
+    return static_cast<int>(st->Int(0));
+  }
+  void SetUserVersion(int version) override {
+    Exec("PRAGMA user_version = " + std::to_string(version));
+  }
+  bool InTransaction() const override { return sqlite3_get_autocommit(db_) == 0; }
+  Dialect dialect() const override { return Dialect::kSqlite; }
+  const std::string& path() const override { return path_; }
+  sqlite3* raw() const override { return db_; }
+  const char* BeginSql(TxMode mode) const override {
+    return mode == TxMode::kImmediate ? "BEGIN IMMEDIATE" : "BEGIN DEFERRED";
+  }
+
+ private:
+  sqlite3* db_;
+  std::string path_;
+};
 }  // namespace
 
-bool StoreError::IsConstraint() const { return (code_ & 0xff) == SQLITE_CONSTRAINT; }
-bool StoreError::IsUnique() const {
-  return code_ == SQLITE_CONSTRAINT_UNIQUE || code_ == SQLITE_CONSTRAINT_PRIMARYKEY;
-}
-bool StoreError::IsBusy() const {
-  return (code_ & 0xff) == SQLITE_BUSY || (code_ & 0xff) == SQLITE_LOCKED;
-}
-bool StoreError::IsFull() const { return (code_ & 0xff) == SQLITE_FULL; }
-bool StoreError::IsReadOnly() const { return (code_ & 0xff) == SQLITE_READONLY; }
-bool StoreError::IsIoError() const { return (code_ & 0xff) == SQLITE_IOERR; }
-bool StoreError::IsCantOpen() const { return (code_ & 0xff) == SQLITE_CANTOPEN; }
-bool StoreError::IsCorrupt() const {
-  return (code_ & 0xff) == SQLITE_CORRUPT || (code_ & 0xff) == SQLITE_NOTADB;
-}
-
-const char* ToString(StorageFault fault) {
-  switch (fault) {
-    case StorageFault::kNone: return "none";
-    case StorageFault::kFull: return "full";
-    case StorageFault::kReadOnly: return "read_only";
-    case StorageFault::kIoError: return "io_error";
-    case StorageFault::kCantOpen: return "cant_open";
-    case StorageFault::kCorrupt: return "corrupt";
-  }
-  return "unknown";
-}
-
-StorageFault StorageFaultOf(int sqlite_code) {
-  switch (sqlite_code & 0xff) {
-    case SQLITE_FULL: return StorageFault::kFull;
-    case SQLITE_READONLY: return StorageFault::kReadOnly;
-    // SQLITE_IOERR_NOMEM is memory, not storage, but it is as transient as the others.
-    case SQLITE_IOERR: return StorageFault::kIoError;
-    case SQLITE_CANTOPEN: return StorageFault::kCantOpen;
-    case SQLITE_CORRUPT:
-    case SQLITE_NOTADB: return StorageFault::kCorrupt;
-    default: return StorageFault::kNone;
-  }
-}
-
-const char* StorageFaultMessage(StorageFault fault) {
-  switch (fault) {
-    case StorageFault::kNone: return "the database is available";
-    case StorageFault::kFull: return "the database disk is full";
-    case StorageFault::kReadOnly:
-      return "the database is read-only (file or directory permissions, an immutable file, a "
-             "read-only mount, or the file was replaced under the server)";
-    case StorageFault::kIoError: return "the database disk reported an I/O error";
-    case StorageFault::kCantOpen: return "a database file cannot be opened or created";
-    case StorageFault::kCorrupt:
-      return "the database file is damaged; an operator must restore it from a backup";
-  }
-  return "the database is unavailable";
-}
-
-Connection Connection::Open(const std::string& path, const ConnectionOptions& options) {
+std::unique_ptr<ConnectionDriver> OpenSqlite(const std::string& path,
+                                             const ConnectionOptions& options) {
   const bool create = options.create && !options.read_only;
   if (create) CreatePrivateFileIfMissing(path);
   sqlite3* db = nullptr;
@@ -99,161 +150,17 @@ Connection Connection::Open(const std::string& path, const ConnectionOptions& op
     sqlite3_close(db);
     throw StoreError(rc, msg);
   }
-  Connection conn(db, path);
+  auto conn = std::make_unique<SqliteConnection>(db, path);
   sqlite3_busy_timeout(db, options.busy_timeout_ms);
   sqlite3_extended_result_codes(db, 1);
   if (path != ":memory:" && !options.read_only) {
-    Statement wal = conn.Prepare("PRAGMA journal_mode=WAL");
-    if (!wal.Step() || wal.Text(0) != "wal") {
+    std::unique_ptr<StatementDriver> wal = conn->Prepare("PRAGMA journal_mode=WAL");
+    if (!wal->Step() || wal->Text(0) != "wal") {
       throw StoreError(SQLITE_ERROR, "cannot switch '" + path + "' to WAL journal mode");
     }
   }
-  conn.Exec("PRAGMA synchronous=FULL; PRAGMA foreign_keys=ON;");
+  conn->Exec("PRAGMA synchronous=FULL; PRAGMA foreign_keys=ON;");
   return conn;
 }
 
-Connection::Connection(Connection&& o) noexcept : db_(o.db_), path_(std::move(o.path_)) {
-  o.db_ = nullptr;
-}
-Connection& Connection::operator=(Connection&& o) noexcept {
-  if (this != &o) {
-    if (db_) sqlite3_close_v2(db_);
-    db_ = o.db_;
-    path_ = std::move(o.path_);
-    o.db_ = nullptr;
-  }
-  return *this;
-}
-Connection::~Connection() {
-  if (db_) sqlite3_close_v2(db_);
-}
-
-Statement Connection::Prepare(std::string_view sql) {
-  sqlite3_stmt* stmt = nullptr;
-  const int rc = sqlite3_prepare_v2(db_, sql.data(), static_cast<int>(sql.size()), &stmt, nullptr);
-  if (rc != SQLITE_OK) Throw(db_, rc, "prepare '" + std::string(sql.substr(0, 60)) + "'");
-  return Statement(db_, stmt);
-}
-
-void Connection::Exec(const std::string& sql) {
-  char* err = nullptr;
-  const int rc = sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err);
-  if (rc != SQLITE_OK) {
-    std::string msg = err ? err : sqlite3_errstr(rc);
-    sqlite3_free(err);
-    throw StoreError(sqlite3_extended_errcode(db_), "exec: " + msg);
-  }
-}
-
-std::int64_t Connection::LastInsertRowId() const { return sqlite3_last_insert_rowid(db_); }
-int Connection::Changes() const { return sqlite3_changes(db_); }
-
-int Connection::UserVersion() {
-  Statement st = Prepare("PRAGMA user_version");
-  st.Step();
-  return static_cast<int>(st.Int(0));
-}
-
-Statement::Statement(Statement&& o) noexcept : db_(o.db_), stmt_(o.stmt_) { o.stmt_ = nullptr; }
-Statement& Statement::operator=(Statement&& o) noexcept {
-  if (this != &o) {
-    if (stmt_) sqlite3_finalize(stmt_);
-    db_ = o.db_;
-    stmt_ = o.stmt_;
-    o.stmt_ = nullptr;
-  }
-  return *this;
-}
-Statement::~Statement() {
-  if (stmt_) sqlite3_finalize(stmt_);
-}
-
-void Statement::Check(int rc) const {
-  if (rc != SQLITE_OK) Throw(db_, rc, "bind");
-}
-
-Statement& Statement::Bind(int index, std::int64_t value) {
-  Check(sqlite3_bind_int64(stmt_, index, value));
-  return *this;
-}
-Statement& Statement::Bind(int index, double value) {
-  Check(sqlite3_bind_double(stmt_, index, value));
-  return *this;
-}
-Statement& Statement::Bind(int index, std::string_view text) {
-  Check(sqlite3_bind_text(stmt_, index, text.data(), static_cast<int>(text.size()),
-                          SQLITE_TRANSIENT));
-  return *this;
-}
-Statement& Statement::BindBlob(int index, const std::vector<unsigned char>& blob) {
-  Check(sqlite3_bind_blob(stmt_, index, blob.data(), static_cast<int>(blob.size()),
-                          SQLITE_TRANSIENT));
-  return *this;
-}
-Statement& Statement::BindNull(int index) {
-  Check(sqlite3_bind_null(stmt_, index));
-  return *this;
-}
-Statement& Statement::Bind(int index, const std::optional<std::string>& text) {
-  return text ? Bind(index, std::string_view(*text)) : BindNull(index);
-}
-
-bool Statement::Step() {
-  const int rc = sqlite3_step(stmt_);
-  if (rc == SQLITE_ROW) return true;
-  if (rc == SQLITE_DONE) return false;
-  const std::string sql = sqlite3_sql(stmt_) ? sqlite3_sql(stmt_) : "";
-  Throw(db_, rc, "step '" + sql.substr(0, 60) + "'");
-}
-
-void Statement::Run() {
-  while (Step()) {
-  }
-}
-
-void Statement::Reset() {
-  sqlite3_reset(stmt_);
-  sqlite3_clear_bindings(stmt_);
-}
-
-bool Statement::IsNull(int col) const { return sqlite3_column_type(stmt_, col) == SQLITE_NULL; }
-std::int64_t Statement::Int(int col) const { return sqlite3_column_int64(stmt_, col); }
-double Statement::Double(int col) const { return sqlite3_column_double(stmt_, col); }
-std::string Statement::Text(int col) const {
-  const unsigned char* p = sqlite3_column_text(stmt_, col);
-  return p ? std::string(reinterpret_cast<const char*>(p),
-                         static_cast<std::size_t>(sqlite3_column_bytes(stmt_, col)))
-           : std::string();
-}
-std::optional<std::string> Statement::OptionalText(int col) const {
-  if (IsNull(col)) return std::nullopt;
-  return Text(col);
-}
-std::vector<unsigned char> Statement::Blob(int col) const {
-  const auto* p = static_cast<const unsigned char*>(sqlite3_column_blob(stmt_, col));
-  const int n = sqlite3_column_bytes(stmt_, col);
-  return p ? std::vector<unsigned char>(p, p + n) : std::vector<unsigned char>();
-}
-
-Transaction::Transaction(Connection& db, TxMode mode) : db_(db) {
-  db_.Exec(mode == TxMode::kImmediate ? "BEGIN IMMEDIATE" : "BEGIN DEFERRED");
-}
-Transaction::~Transaction() {
-  if (open_) {
-    try {
-      db_.Exec("ROLLBACK");
-    } catch (const StoreError&) {
-      // The transaction may already have been rolled back by SQLite (e.g. SQLITE_FULL).
-    }
-  }
-}
-void Transaction::Commit() {
-  db_.Exec("COMMIT");
-  open_ = false;
-}
-void Transaction::Rollback() {
-  open_ = false;
-  db_.Exec("ROLLBACK");
-}
-
-}  // namespace safetune::store
+}  // namespace safetune::store::detail

@@ -29,6 +29,9 @@ STATUS=""
 BODY="$WORK/body"
 HEADERS="$WORK/headers"
 AUTH_TOKEN=""   # the token req sends; "" sends no Authorization header
+PG_DIR=""       # start_postgres: the test PostgreSQL's directory
+PG_URL=""       # start_postgres: its URL (database "postgres")
+_LIB_DIR="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 
 _cleanup() {
   local rc=$?
@@ -55,6 +58,7 @@ _cleanup() {
       tail -n 20 "$f" >&2
     done
   fi
+  if [[ -n "$PG_DIR" ]]; then bash "$_LIB_DIR/../test_postgres.sh" stop "$PG_DIR" || true; fi
   rm -rf "$WORK"
   exit $rc
 }
@@ -73,6 +77,25 @@ ok() {
 finish() {
   echo "ok: $CHECKS checks passed ($(basename "$0"))"
   exit 0
+}
+
+# start_postgres: a throwaway PostgreSQL server for this script (tests/test_postgres.sh: initdb
+# in a temporary directory, an unprivileged owner, a unix socket only), stopped and removed on
+# exit, and by its watchdog if this shell dies; sets PG_URL. Skips (77) where PostgreSQL is not
+# installed or the safetune binary has no PostgreSQL backend.
+start_postgres() {
+  local rc=0
+  PG_DIR="$(mktemp -d "${TMPDIR:-/tmp}/safetune-pg.XXXXXX")"
+  PG_URL="$(bash "$_LIB_DIR/../test_postgres.sh" start "$PG_DIR" $$ 2>"$WORK/postgres.err")" || rc=$?
+  if (( rc == 77 )); then
+    PG_DIR=""
+    skip "$(cat "$WORK/postgres.err")"
+  fi
+  (( rc == 0 )) || fail "the test PostgreSQL did not start: $(cat "$WORK/postgres.err")"
+  if "$SAFETUNE" migrate --db "postgresql://safetune@/nonexistent?host=/nonexistent" 2>&1 |
+    grep -q "not compiled into"; then
+    skip "this safetune has no PostgreSQL backend (libpq-dev was not found when it was built)"
+  fi
 }
 
 # skip REASON: ends the script with 77, which ctest reports as skipped (SKIP_RETURN_CODE).

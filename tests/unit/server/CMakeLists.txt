@@ -14,9 +14,11 @@ set(server_test_sources
   http_server_test.cc
   json_input_test.cc
   page_token_test.cc
+  pg_store_test.cc
   router_test.cc
   store_test.cc
   suggestions_test.cc
+  test_postgres.cc
   text_test.cc
   worker_pool_test.cc)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/openapi_contract_test.cc)

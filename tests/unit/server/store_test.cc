@@ -6,9 +6,11 @@
 #include <gtest/gtest.h>
 
 #include "server/store/database.h"
+#include "server/store/dialect.h"
 #include "server/store/migrations.h"
 #include "server/store/repository.h"
-#include "server/store/sqlite.h"
+#include "server/store/sql.h"
+#include "tests/unit/server/test_postgres.h"
 
 namespace safetune::store {
 namespace {
@@ -66,8 +68,25 @@ TEST(Migrations, AFailingMigrationRollsBackWithItsVersionBump) {
   EXPECT_EQ(st.Int(0), 0) << "table b must have been rolled back with migration 2";
 }
 
-TEST(Transaction, RollsBackUnlessCommitted) {
-  Connection db = MigratedMemory();
+// The repository tests run on both backends (SQLite in memory, the test PostgreSQL).
+class RepositoryTest : public testing::BackendTest {
+ protected:
+  void SetUp() override {
+    testing::BackendTest::SetUp();
+    if (IsSkipped() || HasFatalFailure()) return;
+    conn_.emplace(Connection::Open(target()));
+    const MigrationSummary s = ApplyMigrations(*conn_);
+    ASSERT_TRUE(s.IsUsable()) << s.BriefReport();
+  }
+  Connection& migrated() { return *conn_; }
+
+ private:
+  std::optional<Connection> conn_;
+};
+INSTANTIATE_TEST_SUITE_P(Backends, RepositoryTest, testing::BothBackends(), testing::BackendName);
+
+TEST_P(RepositoryTest, TransactionRollsBackUnlessCommitted) {
+  Connection& db = migrated();
   {
     Transaction tx(db, TxMode::kImmediate);
     UpsertPrincipal(db, "alice", "t0");
@@ -99,8 +118,8 @@ SessionRow MakeSession(std::int64_t principal, const std::string& id) {
   return r;
 }
 
-TEST(Repository, ObservationsGetSequenceNumbersAndUniqueIdempotencyKeys) {
-  Connection db = MigratedMemory();
+TEST_P(RepositoryTest, ObservationsGetSequenceNumbersAndUniqueIdempotencyKeys) {
+  Connection& db = migrated();
   const PrincipalRow p = UpsertPrincipal(db, "alice", "t0");
   InsertSession(db, MakeSession(p.id, "ses_1"));
   ObservationRow o;
@@ -130,8 +149,8 @@ TEST(Repository, ObservationsGetSequenceNumbersAndUniqueIdempotencyKeys) {
   EXPECT_EQ(ListObservations(db, "ses_1", 0, 10).size(), 2u);
 }
 
-TEST(Repository, SessionsAreVisibleOnlyToTheirPrincipal) {
-  Connection db = MigratedMemory();
+TEST_P(RepositoryTest, SessionsAreVisibleOnlyToTheirPrincipal) {
+  Connection& db = migrated();
   const PrincipalRow a = UpsertPrincipal(db, "alice", "t0");
   const PrincipalRow b = UpsertPrincipal(db, "bob", "t0");
   InsertSession(db, MakeSession(a.id, "ses_a"));
@@ -142,8 +161,8 @@ TEST(Repository, SessionsAreVisibleOnlyToTheirPrincipal) {
   EXPECT_TRUE(ListSessions(db, a.id, std::string("rat2"), 0, 10).empty());
 }
 
-TEST(Repository, AuditLogIsAppendOnly) {
-  Connection db = MigratedMemory();
+TEST_P(RepositoryTest, AuditLogIsAppendOnly) {
+  Connection& db = migrated();
   AppendAudit(
       db, {std::nullopt, "test.action", std::string("r"), std::string("req1"), std::nullopt}, "t0");
   EXPECT_EQ(ListAudit(db, 10).size(), 1u);
@@ -155,8 +174,8 @@ TEST(Repository, AuditLogIsAppendOnly) {
 // A session's trail: its own rows (resource = the session) and its observations' and
 // suggestions' (detail.session_id), oldest first and paged by id; never another session's rows,
 // token rows or list reads without a session.
-TEST(Repository, SessionAuditHoldsTheSessionsRowsOnlyInOrderAndPages) {
-  Connection db = MigratedMemory();
+TEST_P(RepositoryTest, SessionAuditHoldsTheSessionsRowsOnlyInOrderAndPages) {
+  Connection& db = migrated();
   const PrincipalRow alice = UpsertPrincipal(db, "alice", "t0");
   InsertSession(db, MakeSession(alice.id, "ses_1"));
   InsertSession(db, MakeSession(alice.id, "ses_2"));
@@ -208,19 +227,29 @@ TEST(Repository, SessionAuditHoldsTheSessionsRowsOnlyInOrderAndPages) {
   EXPECT_EQ(changes, (std::vector<std::int64_t>{1, 3, 8, 9})) << "without suggestion.read";
   EXPECT_TRUE(ListSessionAudit(db, "ses_none", 0, 100).empty());
   EXPECT_EQ(ListAudit(db, 100).size(), 9u);
-  // One index range, not a scan of the whole log (which grows by a row per read).
-  Statement plan = db.Prepare(
-      "EXPLAIN QUERY PLAN SELECT a.id FROM audit_log a WHERE coalesce(json_extract(a.detail, "
-      "'$.session_id'), a.resource) = 'ses_1' AND a.id > 0 ORDER BY a.id LIMIT 10");
+  // One index range, not a scan of the whole log (which grows by a row per read): the query's
+  // expression is the index's (dialect.h SqlJsonField, migration 0006 of each dialect).
+  const std::string query = "SELECT a.id FROM audit_log a WHERE coalesce(" +
+                            SqlJsonField(db.dialect(), "a.detail", "session_id") +
+                            ", a.resource) = 'ses_1' AND a.id > 0 ORDER BY a.id LIMIT 10";
   std::string steps;
-  while (plan.Step()) steps += plan.Text(3) + "\n";
-  EXPECT_NE(steps.find("USING INDEX audit_log_session"), std::string::npos) << steps;
-  EXPECT_EQ(steps.find("SCAN a\n"), std::string::npos) << steps;
+  if (db.dialect() == Dialect::kSqlite) {
+    Statement plan = db.Prepare("EXPLAIN QUERY PLAN " + query);
+    while (plan.Step()) steps += plan.Text(3) + "\n";
+    EXPECT_NE(steps.find("USING INDEX audit_log_session"), std::string::npos) << steps;
+    EXPECT_EQ(steps.find("SCAN a\n"), std::string::npos) << steps;
+  } else {
+    // Nine rows: the planner would scan them; without sequential scans it must find the index.
+    db.Exec("SET enable_seqscan = off");
+    Statement plan = db.Prepare("EXPLAIN " + query);
+    while (plan.Step()) steps += plan.Text(0) + "\n";
+    EXPECT_NE(steps.find("audit_log_session"), std::string::npos) << steps;
+  }
   EXPECT_EQ(ListAudit(db, 100).at(4).detail_json, R"({"scope":"admin"})");
 }
 
-TEST(Repository, ForeignKeysAreEnforced) {
-  Connection db = MigratedMemory();
+TEST_P(RepositoryTest, ForeignKeysAreEnforced) {
+  Connection& db = migrated();
   ObservationRow o;
   o.id = "obs_x";
   o.session_id = "no_such_session";
