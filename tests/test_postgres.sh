@@ -5,7 +5,7 @@
 #   tests/test_postgres.sh start DIR [WATCH_PID]   # prints the server's URL on stdout
 #   tests/test_postgres.sh stop DIR                # stops it and removes DIR
 #
-# start: initdb into DIR/data, then a server that listens on no TCP address at all
+# start: initdb into DIR/data (a copy of a cached initdb, see below), then a server that listens on no TCP address at all
 # (listen_addresses = '') and only on a unix socket in DIR, trust authentication for its one
 # user `safetune` (DIR is 0700: nobody else reaches the socket). As root (CI), initdb refuses to
 # run, so the server runs as the unprivileged `postgres` user of Debian's package (else
@@ -16,6 +16,7 @@
 # SAFETUNE_PG_SERVER_OPTS adds server settings (e.g. "-c log_statement=all" to debug a test).
 set -euo pipefail
 
+self="$(cd "$(dirname "$0")" && pwd)/$(basename "$0")"
 cmd="${1:?usage: $0 start|stop DIR [WATCH_PID]}"
 dir="${2:?usage: $0 start|stop DIR [WATCH_PID]}"
 
@@ -55,8 +56,26 @@ case "$cmd" in
     mkdir -p "$dir"
     chmod 0700 "$dir"
     [[ $(id -u) -eq 0 ]] && chown "$owner" "$dir"
-    as_owner "$bin/initdb" -D "$dir/data" -U safetune -A trust -E UTF8 --locale=C --no-sync \
-      >"$dir/initdb.log" 2>&1 || { cat "$dir/initdb.log" >&2; exit 1; }
+    # initdb is most of a start's cost (about 1.8 s of 2.4 s here), and every gtest case runs in
+    # a process of its own under ctest: initdb runs once per user and PostgreSQL version into a
+    # template beside the temporary directories (made under a lock, moved into place whole),
+    # and each start copies it (0.1 s).
+    version="$("$bin/initdb" --version | tr -c 'A-Za-z0-9.\n' '_')"
+    template="${TMPDIR:-/tmp}/safetune-pg-template-$(id -u)-$version"
+    if [[ ! -d "$template/data" ]]; then
+      exec 9>"$template.lock"
+      flock 9
+      if [[ ! -d "$template/data" ]]; then
+        rm -rf "$template.new"
+        mkdir -m 0700 "$template.new"
+        [[ $(id -u) -eq 0 ]] && chown "$owner" "$template.new"
+        as_owner "$bin/initdb" -D "$template.new/data" -U safetune -A trust -E UTF8 --locale=C \
+          --no-sync >"$dir/initdb.log" 2>&1 || { cat "$dir/initdb.log" >&2; exit 1; }
+        mv "$template.new" "$template"
+      fi
+      exec 9>&-
+    fi
+    cp -a "$template/data" "$dir/data"
     as_owner "$bin/pg_ctl" -D "$dir/data" -l "$dir/server.log" -w -t 30 \
       -o "-c listen_addresses='' -k '$dir' -c fsync=off -c synchronous_commit=on -c full_page_writes=off -c max_connections=100 ${SAFETUNE_PG_SERVER_OPTS:-}" \
       start >/dev/null || { cat "$dir/server.log" >&2; exit 1; }
@@ -65,7 +84,7 @@ case "$cmd" in
       # The watchdog: its own session, no terminal, output nowhere (ctest waits for stdout).
       setsid bash -c '
         while kill -0 '"$watch_pid"' 2>/dev/null; do sleep 1; done
-        "$0" stop "$1"' "$0" "$dir" </dev/null >/dev/null 2>&1 &
+        bash "$0" stop "$1"' "$self" "$dir" </dev/null >/dev/null 2>&1 &
     fi
     echo "postgresql://safetune@/postgres?host=$dir"
     ;;

@@ -177,6 +177,8 @@ int RunServe(const std::vector<std::string>& argv) {
   store::Database::Options db_options;
   db_options.path = args->Get("db");
   db_options.connections = pool_options.threads + 1;
+  // Bounded: a request that finds no free connection for this long is a 503 with Retry-After.
+  db_options.acquire_timeout_ms = db_options.busy_timeout_ms;
   store::MigrationSummary migrations;
   std::unique_ptr<store::Database> db = store::Database::Open(db_options, &why, &migrations);
   if (!db) {

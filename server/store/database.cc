@@ -1,6 +1,14 @@
 #include "server/store/database.h"
 
+#include <sqlite3.h>
+
+#include <chrono>
+
 namespace safetune::store {
+
+namespace {
+constexpr int kBusyCode = SQLITE_BUSY;  // StoreError::IsBusy(): the API's 503 with Retry-After
+}  // namespace
 
 bool Database::Options::IsValid(std::string* why) const {
   if (path.empty()) {
@@ -13,6 +21,10 @@ bool Database::Options::IsValid(std::string* why) const {
   }
   if (busy_timeout_ms < 0) {
     *why = "busy_timeout_ms must be >= 0";
+    return false;
+  }
+  if (acquire_timeout_ms < 0) {
+    *why = "acquire_timeout_ms must be >= 0";
     return false;
   }
   return true;
@@ -41,21 +53,51 @@ std::unique_ptr<Database> Database::Open(const Options& options, std::string* wh
     *why = e.what();
     return nullptr;
   }
+  db->open_ = static_cast<int>(db->idle_.size());
   return db;
 }
 
 Database::Lease Database::Acquire() {
   std::unique_lock<std::mutex> lock(mu_);
-  cv_.wait(lock, [&] { return !idle_.empty(); });
-  std::unique_ptr<Connection> conn = std::move(idle_.back());
-  idle_.pop_back();
-  return Lease(this, std::move(conn));
+  const int capacity = options_.path == ":memory:" ? 1 : options_.connections;
+  const auto available = [&] { return !idle_.empty() || open_ < capacity; };
+  if (options_.acquire_timeout_ms == 0) {
+    cv_.wait(lock, available);
+  } else if (!cv_.wait_for(lock, std::chrono::milliseconds(options_.acquire_timeout_ms),
+                           available)) {
+    throw StoreError(kBusyCode, "all " + std::to_string(capacity) +
+                                    " database connections stayed in use for " +
+                                    std::to_string(options_.acquire_timeout_ms) + " ms");
+  }
+  if (!idle_.empty()) {
+    std::unique_ptr<Connection> conn = std::move(idle_.back());
+    idle_.pop_back();
+    return Lease(this, std::move(conn));
+  }
+  // A broken connection was dropped: open its replacement outside the lock.
+  ++open_;
+  lock.unlock();
+  try {
+    return Lease(this, std::make_unique<Connection>(Connection::Open(
+                           options_.path, {.busy_timeout_ms = options_.busy_timeout_ms})));
+  } catch (...) {
+    {
+      std::lock_guard<std::mutex> relock(mu_);
+      --open_;
+    }
+    cv_.notify_one();
+    throw;
+  }
 }
 
 void Database::Release(std::unique_ptr<Connection> conn) {
   {
     std::lock_guard<std::mutex> lock(mu_);
-    idle_.push_back(std::move(conn));
+    if (conn->IsBroken()) {
+      --open_;  // dropped; Acquire() opens a new one
+    } else {
+      idle_.push_back(std::move(conn));
+    }
   }
   cv_.notify_one();
 }

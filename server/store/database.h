@@ -1,5 +1,12 @@
-// Database: the service's SQLite file, migrated, with a small pool of connections (one per
-// concurrently running handler; SQLite connections must not be shared between threads).
+// Database: the service's database (a SQLite file, or PostgreSQL: sql.h), migrated, with a
+// bounded pool of connections (one per concurrently running handler; a connection must not be
+// shared between threads).
+//
+// The pool never holds more than `connections`. Acquire() waits at most acquire_timeout_ms for
+// one to come back, then throws a busy StoreError (the API's 503 with Retry-After): back-pressure
+// instead of an unbounded queue. A connection that broke (PostgreSQL: the server restarted or
+// dropped it) is not put back; the next Acquire() opens a new one in its place, so a replica
+// recovers by itself once the server answers again.
 //
 //   std::string why;
 //   auto db = Database::Open({.path = "safetune.db", .connections = 4}, &why);
@@ -25,6 +32,7 @@ class Database {
     std::string path = "safetune.db";  // ":memory:" for tests (forces one connection)
     int connections = 4;
     int busy_timeout_ms = 5000;
+    int acquire_timeout_ms = 0;  // 0: Acquire() waits as long as it takes
     bool IsValid(std::string* why) const;
   };
 
@@ -49,6 +57,8 @@ class Database {
     std::unique_ptr<Connection> conn_;
   };
 
+  // A free connection (opening one if a broken one was dropped). Throws StoreError: busy when
+  // none came back within acquire_timeout_ms, or why a new connection could not be opened.
   Lease Acquire();
   // The file, ":memory:" or the PostgreSQL URL.
   const std::string& path() const { return options_.path; }
@@ -68,6 +78,7 @@ class Database {
   std::mutex write_mu_;
   std::condition_variable cv_;
   std::vector<std::unique_ptr<Connection>> idle_;
+  int open_ = 0;  // connections idle or leased (guarded by mu_)
 };
 
 // A write transaction on a leased connection: takes the database's write mutex, then

@@ -239,6 +239,7 @@ class PgConnection final : public ConnectionDriver {
     const PGTransactionStatusType s = PQtransactionStatus(conn_);
     return s == PQTRANS_INTRANS || s == PQTRANS_INERROR || s == PQTRANS_ACTIVE;
   }
+  bool IsBroken() const override { return PQstatus(conn_) != CONNECTION_OK; }
   Dialect dialect() const override { return Dialect::kPostgres; }
   const std::string& path() const override { return url_; }
   const char* BeginSql(TxMode mode) const override {
@@ -307,6 +308,9 @@ std::unique_ptr<ConnectionDriver> OpenPostgres(const std::string& url,
     PQfinish(conn);
     throw StoreError(SQLITE_CANTOPEN, msg, StorageFault::kUnreachable);
   }
+  // NOTICEs ("relation ... already exists, skipping") are not errors and not for stderr.
+  PQsetNoticeProcessor(
+      conn, [](void*, const char*) {}, nullptr);
   return std::make_unique<PgConnection>(conn, url);
 }
 

@@ -124,6 +124,7 @@ int Connection::Changes() const { return driver_->Changes(); }
 int Connection::UserVersion() { return driver_->UserVersion(); }
 void Connection::SetUserVersion(int version) { driver_->SetUserVersion(version); }
 bool Connection::InTransaction() const { return driver_->InTransaction(); }
+bool Connection::IsBroken() const { return driver_->IsBroken(); }
 Dialect Connection::dialect() const { return driver_->dialect(); }
 const std::string& Connection::path() const { return driver_->path(); }
 sqlite3* Connection::raw() const { return driver_->raw(); }

@@ -143,6 +143,8 @@ class Connection {
   void SetUserVersion(int version);
   // Whether a transaction is open (PostgreSQL: also one in the aborted state, until ROLLBACK).
   bool InTransaction() const;
+  // PostgreSQL: the connection to the server is lost (it must be replaced). SQLite: never.
+  bool IsBroken() const;
   Dialect dialect() const;
   // The file path, ":memory:" or the URL Open() was given.
   const std::string& path() const;

@@ -39,6 +39,7 @@ class ConnectionDriver {
   virtual int UserVersion() = 0;
   virtual void SetUserVersion(int version) = 0;
   virtual bool InTransaction() const = 0;
+  virtual bool IsBroken() const { return false; }
   virtual Dialect dialect() const = 0;
   virtual const std::string& path() const = 0;
   virtual sqlite3* raw() const { return nullptr; }

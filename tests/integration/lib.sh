@@ -89,11 +89,14 @@ start_postgres() {
   PG_URL="$(bash "$_LIB_DIR/../test_postgres.sh" start "$PG_DIR" $$ 2>"$WORK/postgres.err")" || rc=$?
   if (( rc == 77 )); then
     PG_DIR=""
+    # .ci/run sets SAFETUNE_REQUIRE_POSTGRES: there a missing PostgreSQL fails, never skips.
+    [[ -z "${SAFETUNE_REQUIRE_POSTGRES:-}" ]] || fail "$(cat "$WORK/postgres.err")"
     skip "$(cat "$WORK/postgres.err")"
   fi
   (( rc == 0 )) || fail "the test PostgreSQL did not start: $(cat "$WORK/postgres.err")"
   if "$SAFETUNE" migrate --db "postgresql://safetune@/nonexistent?host=/nonexistent" 2>&1 |
     grep -q "not compiled into"; then
+    [[ -z "${SAFETUNE_REQUIRE_POSTGRES:-}" ]] || fail "this safetune has no PostgreSQL backend"
     skip "this safetune has no PostgreSQL backend (libpq-dev was not found when it was built)"
   fi
 }

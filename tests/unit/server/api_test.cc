@@ -16,17 +16,22 @@
 #include "server/log.h"
 #include "server/store/repository.h"
 #include "tests/unit/server/faulty_vfs.h"
+#include "tests/unit/server/test_postgres.h"
 
 namespace safetune::api {
 namespace {
 
 using nlohmann::json;
 
-class ApiTest : public ::testing::Test {
+// Every ApiTest runs on both backends: SQLite in memory and a fresh database on the test
+// PostgreSQL (test_postgres.h), there with one pooled connection too, as ":memory:" has.
+class ApiTest : public testing::BackendTest {
  protected:
   void SetUp() override {
+    testing::BackendTest::SetUp();
+    if (IsSkipped() || HasFatalFailure()) return;
     std::string why;
-    db_ = store::Database::Open({.path = ":memory:"}, &why);
+    db_ = store::Database::Open({.path = target(), .connections = 1}, &why);
     ASSERT_TRUE(db_) << why;
     api_ = std::make_unique<Api>(*db_, registry_, metrics_, ApiOptions{});
     alice_ = cli::IssueToken(*db_, "alice", &why).value();
@@ -79,7 +84,9 @@ class ApiTest : public ::testing::Test {
   std::string bob_;
 };
 
-TEST_F(ApiTest, ModelTypesListAdmetsWithSchemaAndDefaults) {
+INSTANTIATE_TEST_SUITE_P(Backends, ApiTest, testing::BothBackends(), testing::BackendName);
+
+TEST_P(ApiTest, ModelTypesListAdmetsWithSchemaAndDefaults) {
   ApiResponse r = Call("GET", "/v1/model-types");
   ASSERT_EQ(r.status, 200);
   const json items = Body(r).at("items");
@@ -94,7 +101,7 @@ TEST_F(ApiTest, ModelTypesListAdmetsWithSchemaAndDefaults) {
 }
 
 // The console's create form offers the policies the API lists, for every model type alike.
-TEST_F(ApiTest, EveryModelTypeListsItsPoliciesAndDefault) {
+TEST_P(ApiTest, EveryModelTypeListsItsPoliciesAndDefault) {
   const json items = Body(Call("GET", "/v1/model-types")).at("items");
   ASSERT_FALSE(items.empty());
   for (const json& t : items) {
@@ -113,7 +120,7 @@ TEST_F(ApiTest, EveryModelTypeListsItsPoliciesAndDefault) {
   EXPECT_TRUE(Body(Call("GET", "/v1/sessions/" + CreateSession())).at("derived").is_null());
 }
 
-TEST_F(ApiTest, CreateFillsDefaultsAndGetReturnsTheSameResource) {
+TEST_P(ApiTest, CreateFillsDefaultsAndGetReturnsTheSameResource) {
   ApiResponse r = Call("POST", "/v1/sessions",
                        R"({"model_type": "admets", "subject_id": "rat1", "seed": 7,
                            "safety": {"epsilon": 0.1, "hard_max": 3.0}})");
@@ -132,7 +139,7 @@ TEST_F(ApiTest, CreateFillsDefaultsAndGetReturnsTheSameResource) {
       << "two token.create entries, one session.create and the GET's session.read";
 }
 
-TEST_F(ApiTest, GetOrCreateByName) {
+TEST_P(ApiTest, GetOrCreateByName) {
   const std::string body = R"({"model_type": "admets", "subject_id": "rat1", "name": "r1-a"})";
   ApiResponse first = Call("POST", "/v1/sessions", body);
   ASSERT_EQ(first.status, 201);
@@ -148,7 +155,7 @@ TEST_F(ApiTest, GetOrCreateByName) {
   EXPECT_EQ(Count("sessions"), 2);
 }
 
-TEST_F(ApiTest, CreateValidatesEveryFieldAndWritesNothingOnFailure) {
+TEST_P(ApiTest, CreateValidatesEveryFieldAndWritesNothingOnFailure) {
   struct Case {
     std::string body;
     int status;
@@ -194,7 +201,7 @@ TEST_F(ApiTest, CreateValidatesEveryFieldAndWritesNothingOnFailure) {
   EXPECT_EQ(Count("audit_log"), 2) << "only the two token.create entries";
 }
 
-TEST_F(ApiTest, ListFiltersBySubjectAndPaginates) {
+TEST_P(ApiTest, ListFiltersBySubjectAndPaginates) {
   for (int i = 0; i < 5; ++i) CreateSession();
   CreateSession();
   Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "rat9"})");
@@ -224,7 +231,7 @@ TEST_F(ApiTest, ListFiltersBySubjectAndPaginates) {
 // Found by fuzz_page_token: "s:9223372036854775809" overflowed the position (signed overflow,
 // UB; in practice a negative position that listed from the start) and "s:01" was accepted though
 // the server never writes a leading zero. Both are now 400 invalid_page_token.
-TEST_F(ApiTest, PageTokensThisServerNeverIssuedAreRefused) {
+TEST_P(ApiTest, PageTokensThisServerNeverIssuedAreRefused) {
   CreateSession();
   for (const char* hex : {"733a39323233333732303336383534373735383039",  // s:9223372036854775809
                           "733a3031"}) {                                 // s:01
@@ -236,7 +243,7 @@ TEST_F(ApiTest, PageTokensThisServerNeverIssuedAreRefused) {
   }
 }
 
-TEST_F(ApiTest, AuthenticationAndOwnership) {
+TEST_P(ApiTest, AuthenticationAndOwnership) {
   const std::string id = CreateSession();
   ApiRequest r;
   r.method = "GET";
@@ -264,7 +271,7 @@ TEST_F(ApiTest, AuthenticationAndOwnership) {
   EXPECT_EQ(api_->Handle(r).status, 200) << "health needs no token";
 }
 
-TEST_F(ApiTest, ObservationsAreIdempotentByKey) {
+TEST_P(ApiTest, ObservationsAreIdempotentByKey) {
   const std::string id = CreateSession();
   const std::string obs =
       R"({"setting": {"amplitude": 0.5}, "outcome": {"ds": 0.3}, "status": "completed"})";
@@ -289,7 +296,7 @@ TEST_F(ApiTest, ObservationsAreIdempotentByKey) {
   EXPECT_EQ(Body(Call("GET", "/v1/sessions/" + id)).at("observation_count"), 2);
 }
 
-TEST_F(ApiTest, ObservationValidation) {
+TEST_P(ApiTest, ObservationValidation) {
   const std::string id = CreateSession(R"(, "space": {"amplitude": {"max": 3}})");
   const std::string target = "/v1/sessions/" + id + "/observations";
   struct Case {
@@ -337,7 +344,7 @@ TEST_F(ApiTest, ObservationValidation) {
             201);
 }
 
-TEST_F(ApiTest, ObservationListPaginatesInOrder) {
+TEST_P(ApiTest, ObservationListPaginatesInOrder) {
   const std::string id = CreateSession();
   const std::string target = "/v1/sessions/" + id + "/observations";
   for (int i = 0; i < 7; ++i) {
@@ -367,7 +374,7 @@ TEST_F(ApiTest, ObservationListPaginatesInOrder) {
             400);
 }
 
-TEST_F(ApiTest, PatchChangesLimitsWithAnAuditEntryAndArchiveFreezesTheSession) {
+TEST_P(ApiTest, PatchChangesLimitsWithAnAuditEntryAndArchiveFreezesTheSession) {
   const std::string id = CreateSession();
   ApiResponse p =
       Call("PATCH", "/v1/sessions/" + id, R"({"safety": {"epsilon": 0.2, "max_step": 0.5}})");
@@ -400,7 +407,7 @@ TEST_F(ApiTest, PatchChangesLimitsWithAnAuditEntryAndArchiveFreezesTheSession) {
 
 // Declared-safe settings (issue 11): set at creation, replaced by PATCH with the whole spec
 // before and after in the audit log, validated with field paths; nothing is written on failure.
-TEST_F(ApiTest, DeclaredSafeSettingsAreSetAtCreationAndPatchedWithAnAuditEntry) {
+TEST_P(ApiTest, DeclaredSafeSettingsAreSetAtCreationAndPatchedWithAnAuditEntry) {
   ApiResponse r = Call("POST", "/v1/sessions", R"({"model_type": "admets", "subject_id": "rat1"})");
   ASSERT_EQ(r.status, 201) << r.body;
   EXPECT_EQ(Body(r).at("safety").at("safe_settings"), json::parse("[0.0, 0.5, 1.0]"));
@@ -458,7 +465,7 @@ TEST_F(ApiTest, DeclaredSafeSettingsAreSetAtCreationAndPatchedWithAnAuditEntry) 
 
 // A session stored before declared-safe settings existed keeps declaring nothing, and is shown
 // with the members present.
-TEST_F(ApiTest, ASessionStoredWithoutDeclaredSafeSettingsDeclaresNone) {
+TEST_P(ApiTest, ASessionStoredWithoutDeclaredSafeSettingsDeclaresNone) {
   const std::string id = CreateSession();
   {
     store::Database::Lease c = db_->Acquire();
@@ -475,7 +482,7 @@ TEST_F(ApiTest, ASessionStoredWithoutDeclaredSafeSettingsDeclaresNone) {
   EXPECT_EQ(Body(p).at("safety").at("safe_settings"), json::parse("[0.5]"));
 }
 
-TEST_F(ApiTest, TransportLevelErrors) {
+TEST_P(ApiTest, TransportLevelErrors) {
   EXPECT_EQ(Call("GET", "/v1/nothing").status, 404);
   ApiResponse m = Call("DELETE", "/v1/sessions");
   EXPECT_EQ(m.status, 405);
@@ -502,7 +509,7 @@ TEST_F(ApiTest, TransportLevelErrors) {
 // server: the 404 message echoed the target and the strict dump() threw inside Handle's catch.
 // Every such request is now a 400 invalid_encoding whose body is valid JSON, and nothing is
 // written.
-TEST_F(ApiTest, NonUtf8BytesAnywhereAreA400NeverACrash) {
+TEST_P(ApiTest, NonUtf8BytesAnywhereAreA400NeverACrash) {
   auto anonymous = [&](const std::string& method, const std::string& target,
                        const std::string& body = "") {
     ApiRequest r;
@@ -546,7 +553,7 @@ TEST_F(ApiTest, NonUtf8BytesAnywhereAreA400NeverACrash) {
   EXPECT_EQ(Count("sessions"), sessions);
 }
 
-TEST_F(ApiTest, DeepAndDuplicateJsonIsRefusedOnEveryJsonRoute) {
+TEST_P(ApiTest, DeepAndDuplicateJsonIsRefusedOnEveryJsonRoute) {
   const std::string id = CreateSession();
   const std::string deep = "{\"a\":" + std::string(50'000, '[') + std::string(50'000, ']') + "}";
   for (const std::string& target :
@@ -564,7 +571,7 @@ TEST_F(ApiTest, DeepAndDuplicateJsonIsRefusedOnEveryJsonRoute) {
   EXPECT_EQ(Field(dup), "subject_id");
 }
 
-TEST_F(ApiTest, SubjectIdsFollowTheContractsUnicodeRules) {
+TEST_P(ApiTest, SubjectIdsFollowTheContractsUnicodeRules) {
   auto create = [&](const std::string& subject) {
     return Call("POST", "/v1/sessions",
                 json{{"model_type", "admets"}, {"subject_id", subject}}.dump());
@@ -584,7 +591,7 @@ TEST_F(ApiTest, SubjectIdsFollowTheContractsUnicodeRules) {
   EXPECT_EQ(create(long_chars + "u").status, 422);
 }
 
-TEST_F(ApiTest, NestedFieldErrorsCarryTheSameCodesAsTopLevelOnes) {
+TEST_P(ApiTest, NestedFieldErrorsCarryTheSameCodesAsTopLevelOnes) {
   const std::string base = R"({"model_type": "admets", "subject_id": "r", )";
   EXPECT_EQ(Code(Call("POST", "/v1/sessions", base + R"("safety": {"eps": 0.1}})")),
             "unknown_field");
@@ -599,7 +606,7 @@ TEST_F(ApiTest, NestedFieldErrorsCarryTheSameCodesAsTopLevelOnes) {
             "missing_field");
 }
 
-TEST_F(ApiTest, AnonymousCallersGet401BeforeAnyBodyCheck) {
+TEST_P(ApiTest, AnonymousCallersGet401BeforeAnyBodyCheck) {
   ApiRequest r;
   r.method = "POST";
   r.target = "/v1/sessions";
@@ -608,7 +615,7 @@ TEST_F(ApiTest, AnonymousCallersGet401BeforeAnyBodyCheck) {
   EXPECT_EQ(api_->Handle(r).status, 401);
 }
 
-TEST_F(ApiTest, MetricLabelsStayBounded) {
+TEST_P(ApiTest, MetricLabelsStayBounded) {
   Call("FOO1", "/v1/sessions");
   Call("BAR2", "/nowhere");
   ApiRequest r;
@@ -621,7 +628,7 @@ TEST_F(ApiTest, MetricLabelsStayBounded) {
   EXPECT_NE(text.find("le=\"0.0005\""), std::string::npos) << "bucket bounds print as written";
 }
 
-TEST_F(ApiTest, MetricsCountRequestsByRouteAndReportOpenSessions) {
+TEST_P(ApiTest, MetricsCountRequestsByRouteAndReportOpenSessions) {
   store::HealthProbe probe(*db_, {});
   api_->AttachHealthProbe(&probe);
   CreateSession();
@@ -659,7 +666,7 @@ TEST_F(ApiTest, MetricsCountRequestsByRouteAndReportOpenSessions) {
   EXPECT_GE(types, 9);  // 4 request/stage metrics + 5 probe gauges
 }
 
-TEST_F(ApiTest, OperationsRoutesRunInlineAndNeverWaitForTheDatabase) {
+TEST_P(ApiTest, OperationsRoutesRunInlineAndNeverWaitForTheDatabase) {
   // A flood of /readyz or /metrics used to take every worker and the write lock; now they run
   // on the network thread and read the probe's cached result.
   for (const char* target : {"/readyz", "/metrics", "/healthz"}) {
@@ -690,7 +697,7 @@ TEST_F(ApiTest, OperationsRoutesRunInlineAndNeverWaitForTheDatabase) {
   EXPECT_EQ(answer.get(), std::make_pair(200, 200));
 }
 
-TEST_F(ApiTest, ReadyzAnswersFromTheProbe) {
+TEST_P(ApiTest, ReadyzAnswersFromTheProbe) {
   ApiRequest r;
   r.method = "GET";
   r.target = "/readyz";
@@ -720,11 +727,13 @@ TEST_F(ApiTest, ReadyzAnswersFromTheProbe) {
   EXPECT_FALSE(HeaderOf(busy, "Retry-After").empty());
 }
 
-TEST_F(ApiTest, AReadOnlyDatabaseAnswers503StorageUnavailable) {
+TEST_P(ApiTest, AReadOnlyDatabaseAnswers503StorageUnavailable) {
   const std::string id = CreateSession();
   {
     store::Database::Lease c = db_->Acquire();
-    c->Exec("PRAGMA query_only = ON");  // every write now fails with SQLITE_READONLY
+    // Every write now fails with SQLITE_READONLY (PostgreSQL: 25006, as on a standby).
+    c->Exec(dialect() == store::Dialect::kSqlite ? "PRAGMA query_only = ON"
+                                                 : "SET default_transaction_read_only = on");
   }
   ApiResponse r =
       Call("POST", "/v1/sessions/" + id + "/observations",
@@ -737,7 +746,8 @@ TEST_F(ApiTest, AReadOnlyDatabaseAnswers503StorageUnavailable) {
   EXPECT_EQ(Call("GET", "/v1/sessions/" + id).status, 200) << "reads still work";
   {
     store::Database::Lease c = db_->Acquire();
-    c->Exec("PRAGMA query_only = OFF");
+    c->Exec(dialect() == store::Dialect::kSqlite ? "PRAGMA query_only = OFF"
+                                                 : "SET default_transaction_read_only = off");
   }
   EXPECT_EQ(Count("observations"), 0);
 }

@@ -325,6 +325,50 @@ TEST_F(PostgresStoreTest, DatabasePoolAndGroupCommitWork) {
   EXPECT_EQ(n.Int(0), 8);
 }
 
+TEST(DatabasePool, AnExhaustedPoolAnswersBusyInsteadOfQueueingForEver) {
+  std::string why;
+  auto db = Database::Open({.path = ":memory:", .acquire_timeout_ms = 50}, &why);
+  ASSERT_TRUE(db) << why;
+  Database::Lease held = db->Acquire();
+  try {
+    db->Acquire();
+    ADD_FAILURE() << "a second lease of a one-connection pool";
+  } catch (const StoreError& e) {
+    EXPECT_TRUE(e.IsBusy()) << e.what();  // the API's 503 with Retry-After
+    EXPECT_NE(std::string(e.what()).find("stayed in use"), std::string::npos) << e.what();
+  }
+}
+
+TEST_F(PostgresStoreTest, ABrokenConnectionIsReplacedAndThePoolStaysBounded) {
+  std::string why;
+  auto db = Database::Open({.path = url(), .connections = 1, .acquire_timeout_ms = 50}, &why);
+  ASSERT_TRUE(db) << why;
+  std::int64_t first_pid = 0;
+  {
+    Database::Lease conn = db->Acquire();
+    Statement pid = conn->Prepare("SELECT pg_backend_pid()");
+    ASSERT_TRUE(pid.Step());
+    first_pid = pid.Int(0);
+    EXPECT_THROW(db->Acquire(), StoreError) << "bounded: one connection, and it is leased";
+    // The server drops the connection (a restart, a failover, an operator).
+    Connection admin = Connection::Open(url());
+    admin.Prepare("SELECT pg_terminate_backend(CAST(?1 AS integer))").Bind(1, first_pid).Run();
+    try {
+      conn->Prepare("SELECT 1").Run();
+      ADD_FAILURE() << "a terminated connection answered";
+    } catch (const StoreError& e) {
+      EXPECT_EQ(e.Fault(), StorageFault::kUnreachable) << e.what();
+    }
+    EXPECT_TRUE(conn->IsBroken());
+  }
+  Database::Lease again = db->Acquire();
+  EXPECT_FALSE(again->IsBroken());
+  Statement pid = again->Prepare("SELECT pg_backend_pid()");
+  ASSERT_TRUE(pid.Step());
+  EXPECT_NE(pid.Int(0), first_pid) << "a new connection in the broken one's place";
+  EXPECT_THROW(db->Acquire(), StoreError) << "still one connection at most";
+}
+
 TEST_F(PostgresStoreTest, HealthProbeWritesItsRowAndReadsTheGauges) {
   std::string why;
   auto db = Database::Open({.path = url(), .connections = 2}, &why);

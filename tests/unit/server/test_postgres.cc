@@ -100,7 +100,8 @@ std::string NewTestPostgresDatabase(std::string* why, bool* missing) {
   if (!s.tried) Start(s);
   if (s.url.empty()) {
     *why = s.why;
-    *missing = s.missing;
+    // .ci/run sets SAFETUNE_REQUIRE_POSTGRES: there a missing PostgreSQL fails, never skips.
+    *missing = s.missing && std::getenv("SAFETUNE_REQUIRE_POSTGRES") == nullptr;
     return "";
   }
   const std::string name = "t" + std::to_string(++s.databases);

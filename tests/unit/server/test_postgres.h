@@ -9,7 +9,8 @@
 //   }
 //
 // Without PostgreSQL (no server binaries, or a build without libpq) the test is skipped with a
-// message naming what is missing; a server that is there but fails to start fails the test.
+// message naming what is missing (failed instead when SAFETUNE_REQUIRE_POSTGRES is set, as
+// .ci/run does); a server that is there but fails to start fails the test.
 #pragma once
 
 #include <string>
