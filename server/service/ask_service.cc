@@ -186,7 +186,10 @@ Expected<AskService::Asked> AskService::Ask(const Actor& actor, const std::strin
     // 3. One write transaction: re-check that nothing changed, then store it with its lease.
     store::Database::Lease conn = db_.Acquire();
     store::WriteTransaction tx(conn);
-    Expected<store::SessionRow> session = SessionService::Load(*conn, actor, id);
+    // The session's row lock: a second replica asking for the same session waits here, then
+    // finds this one's pending suggestion (StoredAnswer) instead of storing another.
+    Expected<store::SessionRow> session =
+        SessionService::Load(*conn, actor, id, store::RowLock::kForUpdate);
     if (!session) return Unexpected(session.error());
     const std::string now = NowUtc();
     if (std::optional<store::SuggestionRow> stored = StoredAnswer(*conn, *session, key, now)) {

@@ -27,8 +27,8 @@ SessionService::SessionService(store::Database& db, const ModelTypeRegistry& typ
     : db_(db), types_(types), committer_(committer) {}
 
 Expected<store::SessionRow> SessionService::Load(store::Connection& conn, const Actor& actor,
-                                                 const std::string& id) {
-  std::optional<store::SessionRow> row = store::FindSession(conn, actor.principal_id, id);
+                                                 const std::string& id, store::RowLock lock) {
+  std::optional<store::SessionRow> row = store::FindSession(conn, actor.principal_id, id, lock);
   if (!row) return Unexpected(DomainError::NotFound("no session '" + id + "'"));
   return *std::move(row);
 }
@@ -125,7 +125,7 @@ Expected<store::SessionRow> SessionService::PatchSafety(const Actor& actor, cons
                                                         const api::PatchSessionDto& dto) const {
   store::Database::Lease conn = db_.Acquire();
   store::WriteTransaction tx(conn);
-  Expected<store::SessionRow> loaded = Load(*conn, actor, id);
+  Expected<store::SessionRow> loaded = Load(*conn, actor, id, store::RowLock::kForUpdate);
   if (!loaded) return loaded;
   store::SessionRow row = *std::move(loaded);
   if (Expected<void> active = RequireActive(row); !active) return Unexpected(active.error());
@@ -154,7 +154,7 @@ Expected<store::SessionRow> SessionService::Archive(const Actor& actor,
                                                     const std::string& id) const {
   store::Database::Lease conn = db_.Acquire();
   store::WriteTransaction tx(conn);
-  Expected<store::SessionRow> loaded = Load(*conn, actor, id);
+  Expected<store::SessionRow> loaded = Load(*conn, actor, id, store::RowLock::kForUpdate);
   if (!loaded) return loaded;
   store::SessionRow row = *std::move(loaded);
   if (row.state == "active") {
@@ -179,7 +179,7 @@ Expected<SessionService::Recorded> SessionService::Observe(const Actor& actor,
   // by every observation written meanwhile), so a success still means durable. A job that
   // returns an error has written nothing.
   return committer_.Run<Expected<Recorded>>([&](store::Connection& conn) -> Expected<Recorded> {
-    Expected<store::SessionRow> loaded = Load(conn, actor, id);
+    Expected<store::SessionRow> loaded = Load(conn, actor, id, store::RowLock::kForUpdate);
     if (!loaded) return Unexpected(loaded.error());
     const store::SessionRow& session = *loaded;
     if (!key.empty()) {

@@ -75,9 +75,11 @@ class SessionService {
   const ModelTypeRegistry& types() const { return types_; }
 
   // The rules the ask service shares.
-  // The actor's session `id`, or 404.
+  // The actor's session `id`, or 404. Every write transaction loads it with kForUpdate: the
+  // writers of one session then go one at a time across replicas (store::RowLock).
   static Expected<store::SessionRow> Load(store::Connection& conn, const Actor& actor,
-                                          const std::string& id);
+                                          const std::string& id,
+                                          store::RowLock lock = store::RowLock::kNone);
   // 409 session_archived unless the session is active.
   static Expected<void> RequireActive(const store::SessionRow& session);
   // The session's model type, or 422 when this server cannot run it.

@@ -6,6 +6,7 @@
 //   a JSON text field      json_extract(c, '$.k')          c ->> 'k'  (c is a json column)
 //   a float sum, 0 if none total(x)                        coalesce(sum(x), 0)
 //   keyset order           the implicit rowid              a rowid identity column (migrations)
+//   one writer a session   BEGIN IMMEDIATE serializes      SELECT ... FOR UPDATE (replicas)
 //   migrating at once      BEGIN IMMEDIATE serializes      pg_advisory_xact_lock (replicas)
 #pragma once
 
@@ -33,6 +34,10 @@ inline std::string SqlJsonField(Dialect d, const std::string& column, const std:
 inline std::string SqlSumOrZero(Dialect d, const std::string& expr) {
   return d == Dialect::kSqlite ? "total(" + expr + ")" : "coalesce(sum(" + expr + "), 0)";
 }
+
+// Appended to a SELECT in a write transaction: lock the rows it reads until the transaction
+// ends (SQLite: the write transaction holds the whole database already; empty).
+inline std::string SqlForUpdate(Dialect d) { return d == Dialect::kSqlite ? "" : " FOR UPDATE"; }
 
 // Run first in a migration's transaction: replicas that start together migrate one at a time
 // (SQLite: BEGIN IMMEDIATE already serializes them; empty).

@@ -158,9 +158,11 @@ void InsertSession(Connection& db, const SessionRow& r) {
 namespace {
 // One of the principal's sessions by a unique key column (`id` or `name`).
 std::optional<SessionRow> FindSessionBy(Connection& db, std::int64_t principal_id,
-                                        const char* column, const std::string& value) {
+                                        const char* column, const std::string& value,
+                                        RowLock lock = RowLock::kNone) {
   Statement st = db.Prepare(std::string("SELECT ") + kSessionColumns + " FROM sessions WHERE " +
-                            column + " = ?1 AND principal_id = ?2");
+                            column + " = ?1 AND principal_id = ?2" +
+                            (lock == RowLock::kForUpdate ? SqlForUpdate(db.dialect()) : ""));
   st.Bind(1, value).Bind(2, principal_id);
   if (!st.Step()) return std::nullopt;
   return ReadSession(st);
@@ -168,8 +170,8 @@ std::optional<SessionRow> FindSessionBy(Connection& db, std::int64_t principal_i
 }  // namespace
 
 std::optional<SessionRow> FindSession(Connection& db, std::int64_t principal_id,
-                                      const std::string& id) {
-  return FindSessionBy(db, principal_id, "id", id);
+                                      const std::string& id, RowLock lock) {
+  return FindSessionBy(db, principal_id, "id", id, lock);
 }
 
 std::optional<SessionRow> FindSessionByName(Connection& db, std::int64_t principal_id,

@@ -74,9 +74,15 @@ struct SessionRow {
   std::string policy = "meta";  // the acquisition policy the session asks with (migration 0002)
 };
 void InsertSession(Connection& db, const SessionRow& row);
+// How a write transaction reads the session it is about to change.
+//   kForUpdate: the session's row stays locked until the transaction ends, so the writers of one
+//   session (on every replica) go one at a time and each sees what the one before committed
+//   (PostgreSQL: SELECT ... FOR UPDATE). On SQLite the write transaction already holds the
+//   database's one write lock (BEGIN IMMEDIATE): the same read, no extra lock.
+enum class RowLock { kNone, kForUpdate };
 // Only the principal's own sessions are visible.
 std::optional<SessionRow> FindSession(Connection& db, std::int64_t principal_id,
-                                      const std::string& id);
+                                      const std::string& id, RowLock lock = RowLock::kNone);
 std::optional<SessionRow> FindSessionByName(Connection& db, std::int64_t principal_id,
                                             const std::string& name);
 // Sessions with rowid > after_rowid, oldest first, at most `limit`.

@@ -22,7 +22,8 @@ set(safetune_integration_tests
   tokens
   declared_safe
   aircraft
-  fly)
+  fly
+  replicas)
 
 # Under a sanitizer (the `sanitize`, `asan` and `tsan` presets) the server runs several times slower
 # (docs/testing.md), so each script gets more time.

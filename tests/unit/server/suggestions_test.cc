@@ -6,6 +6,7 @@
 #include <random>
 #include <set>
 #include <sstream>
+#include <thread>
 
 #include <gtest/gtest.h>
 
@@ -18,6 +19,7 @@
 #include "server/api/api.h"
 #include "server/store/migrations.h"
 #include "tests/shared_data.h"
+#include "tests/unit/server/test_postgres.h"
 
 namespace safetune::api {
 namespace {
@@ -842,6 +844,56 @@ TEST_F(SuggestionsTest, ReplayErrorsSayWhatIsWrong) {
                               "amplitude": 1, "ds": 3}]})");
   EXPECT_EQ(rows.status, 422);
   EXPECT_EQ(Body(rows).at("error").at("field"), "rows[0].ds");
+}
+
+// Two replicas (two Database handles and two Api, as two `safetune serve` processes have) on one
+// PostgreSQL database, asked for the same session's suggestion at the same moment: each ask
+// computes its advice outside every lock, then stores it under the session's row lock
+// (store::RowLock), so the second finds the first's pending suggestion and returns it. Without
+// the lock both would try to store one, and the partial unique index would turn the second into
+// a 500.
+TEST_F(SuggestionsTest, TwoReplicasAskingAtOnceShareOnePendingSuggestion) {
+  std::string why;
+  bool missing = false;
+  const std::string url = testing::NewTestPostgresDatabase(&why, &missing);
+  if (url.empty() && missing) GTEST_SKIP() << why;
+  ASSERT_FALSE(url.empty()) << why;
+  Open(url);
+  auto db2 = store::Database::Open({.path = url}, &why);
+  ASSERT_TRUE(db2) << why;
+  Api replica2(*db2, registry_, metrics_, {.auth = AuthMode::kNone},
+               service::AdvisorRegistry::Unowned({&SharedAdvisor()}));
+  constexpr int kSessions = 4;
+  constexpr int kAsksPerReplica = 3;
+  for (int round = 0; round < kSessions; ++round) {
+    const std::string s = CreateSession();
+    Seeds(s);
+    std::vector<ApiResponse> answers(2 * kAsksPerReplica);
+    std::vector<std::thread> threads;
+    for (int i = 0; i < 2 * kAsksPerReplica; ++i) {
+      threads.emplace_back([&, i] {
+        ApiRequest r;
+        r.method = "POST";
+        r.target = "/v1/sessions/" + s + "/suggestions";
+        r.request_id = "req-replica-" + std::to_string(i);
+        answers[i] = (i % 2 == 0 ? *api_ : replica2).Handle(r);
+      });
+    }
+    for (std::thread& t : threads) t.join();
+    std::set<std::string> ids;
+    for (const ApiResponse& a : answers) {
+      ASSERT_TRUE(a.status == 200 || a.status == 201) << a.status << " " << a.body;
+      ids.insert(Body(a).at("id").get<std::string>());
+    }
+    EXPECT_EQ(ids.size(), 1u) << "round " << round << ": every ask got the one suggestion";
+  }
+  store::Database::Lease c = db_->Acquire();
+  store::Statement pending = c->Prepare(
+      "SELECT count(*), count(DISTINCT session_id) FROM suggestions WHERE state = 'pending'");
+  ASSERT_TRUE(pending.Step());
+  EXPECT_EQ(pending.Int(0), kSessions);
+  EXPECT_EQ(pending.Int(1), kSessions);
+  EXPECT_EQ(Count("suggestions"), kSessions);
 }
 
 }  // namespace
