@@ -31,7 +31,8 @@ info:
     - A session belongs to the principal whose token created it; for everyone else it is a 404.
     - Paths the router does not know are a 404 (`not_found`); a known path with another method
       is a 405 (`method_not_allowed`) with an `Allow` header listing the methods it supports.
-    - A full worker pool or a busy database is a 503 (`unavailable`) with `Retry-After`.
+    - A full worker pool, a busy database or a database connection pool that stays exhausted is
+      a 503 (`unavailable`) with `Retry-After`.
     - **Tokens and scopes.** A token has a scope: `read` (GET only), `clinician` (also creating
       and changing sessions, observations and suggestions) or `admin` (also `POST
       /v1/replays`); each operation's `security` names the scope it needs. A token without it
@@ -195,7 +196,10 @@ paths:
         request met a damaged file (then without `Retry-After`, until a restore and restart),
         or the probe has not finished for 5 s (a hung disk). 503 `unavailable`: the probe could
         not take the write lock within 1 s (another process, or this server's writers), or has
-        not run yet. The message says what is wrong; it never names files.
+        not run yet. The message says what is wrong; it never names files. On PostgreSQL
+        (`--db postgresql://...`) the file checks do not apply: the probe opens a fresh
+        connection and commits the same one-row write, and a server it cannot reach is 503
+        `storage_unavailable` ("the database server cannot be reached").
       security: []
       parameters:
         - $ref: '#/components/parameters/RequestId'
