@@ -18,39 +18,11 @@ TOTAL=$((CLIENTS * PER_CLIENT))
 start_server --quiet --workers 2
 S="$(create_session crash-rat)"
 
-# The body of observation number i, in OBS_BODY (deterministic, so a re-send is identical;
-# no subshell: this machine's CPU is shared, and forks are what makes a shell script slow).
-obs_body() {
-  local i=$1
-  printf -v OBS_BODY '{"setting":{"amplitude":%d.%02d},"outcome":{"ds":0.%03d},"status":"completed"}' \
-    $((i % 4)) $((i % 100)) $((i % 1000))
-}
-
-# client C FIRST LAST: posts observations FIRST..LAST one after another; logs "i status id" per
-# request to $WORK/acks.C (status 000 when no answer arrived). Stops at the first failure.
-client() {
-  local c=$1 first=$2 last=$3 i code id out line
-  out="$WORK/resp.$c"
-  for ((i = first; i <= last; i++)); do
-    obs_body "$i"
-    code="$(curl -s -o "$out" -w '%{http_code}' --max-time 10 -X POST \
-      -H "Authorization: Bearer $TOKEN" -H 'Content-Type: application/json' \
-      -H "Idempotency-Key: crash-$i" --data-binary "$OBS_BODY" \
-      "$BASE/v1/sessions/$S/observations" 2>/dev/null)" || code="000"
-    id="-"
-    if [[ "$code" == 2* ]]; then
-      line="$(<"$out")"
-      [[ "$line" =~ \"id\":\"(obs_[0-9a-f]+)\" ]] && id="${BASH_REMATCH[1]}"
-    fi
-    echo "$i $code $id" >>"$WORK/acks.$c"
-    [[ "$code" == 2* ]] || break
-  done
-}
-
 CLIENT_PIDS=()
 for ((c = 0; c < CLIENTS; c++)); do
   : >"$WORK/acks.$c"
-  client "$c" $((c * PER_CLIENT + 1)) $(((c + 1) * PER_CLIENT)) &
+  observation_client "$WORK/acks.$c" "$BASE" "$S" crash $((c * PER_CLIENT + 1)) \
+    $(((c + 1) * PER_CLIENT)) &
   CLIENT_PIDS+=($!)
   ALL_PIDS+=($!)
 done
@@ -128,7 +100,7 @@ while read -r key id seq; do STORED_ID[${key#crash-}]="$id"; done <"$WORK/stored
 for ((i = 1; i <= TOTAL; i++)); do
   [[ -n "${ACKED_ID[$i]:-}" ]] && continue
   [[ -s "$WORK/resend.cfg" ]] && echo next >>"$WORK/resend.cfg"
-  obs_body "$i"
+  observation_body "$i"
   printf '%s\n' "url = \"$BASE/v1/sessions/$S/observations\"" 'request = "POST"' \
     "header = \"Authorization: Bearer $TOKEN\"" 'header = "Content-Type: application/json"' \
     "header = \"Idempotency-Key: crash-$i\"" "data-binary = \"${OBS_BODY//\"/\\\"}\"" \
@@ -154,7 +126,7 @@ expect_eq "$((created + replayed + ACKED))" "$TOTAL" "re-sent plus acknowledged"
 expect_eq "$replayed" "$extra" "replays of committed-but-unacknowledged observations"
 # A repeat of an acknowledged one returns the acknowledged id.
 first_acked="$(awk '$2 ~ /^2/ {print $1; exit}' "$WORK/acks")"
-obs_body "$first_acked"
+observation_body "$first_acked"
 req POST "/v1/sessions/$S/observations" "$OBS_BODY" -H "Idempotency-Key: crash-$first_acked"
 expect_status 200
 expect_json .id "\"${ACKED_ID[$first_acked]}\""

@@ -317,6 +317,37 @@ log_has() {
 }
 
 # create_session SUBJECT [EXTRA JSON MEMBERS]: POST a minimal ADMETS session; echoes its id.
+# observation_body I: the body of observation number I in OBS_BODY (deterministic, so a re-send
+# is identical; no subshell: this machine's CPU is shared, and forks make a shell script slow).
+observation_body() {
+  local i=$1
+  printf -v OBS_BODY '{"setting":{"amplitude":%d.%02d},"outcome":{"ds":0.%03d},"status":"completed"}' \
+    $((i % 4)) $((i % 100)) $((i % 1000))
+}
+
+# observation_client ACKS BASE SESSION KEY_PREFIX FIRST LAST: posts observations FIRST..LAST
+# of SESSION to BASE one after another, each with Idempotency-Key KEY_PREFIX-I; logs "I status id"
+# per request to ACKS (status 000 when no answer arrived). Stops at the first failure (a crash
+# test's kill). Run it in the background, one per client.
+observation_client() {
+  local acks=$1 base=$2 session=$3 prefix=$4 first=$5 last=$6 i code id line
+  local out="${acks%/*}/resp.${acks##*/}"  # not acks.*: the callers cat that glob
+  for ((i = first; i <= last; i++)); do
+    observation_body "$i"
+    code="$(curl -s -o "$out" -w '%{http_code}' --max-time 10 -X POST \
+      -H "Authorization: Bearer $TOKEN" -H 'Content-Type: application/json' \
+      -H "Idempotency-Key: $prefix-$i" --data-binary "$OBS_BODY" \
+      "$base/v1/sessions/$session/observations" 2>/dev/null)" || code="000"
+    id="-"
+    if [[ "$code" == 2* ]]; then
+      line="$(<"$out")"
+      [[ "$line" =~ \"id\":\"(obs_[0-9a-f]+)\" ]] && id="${BASH_REMATCH[1]}"
+    fi
+    echo "$i $code $id" >>"$acks"
+    [[ "$code" == 2* ]] || break
+  done
+}
+
 create_session() {
   local extra=${2:-}
   req POST /v1/sessions "{\"model_type\":\"admets\",\"subject_id\":\"$1\"${extra:+,$extra}}"

@@ -32,33 +32,6 @@ ok
 BASE="$A_BASE"
 S="$(create_session replica-rat '"policy":"bao"')"
 
-obs_body() {
-  local i=$1
-  printf -v OBS_BODY '{"setting":{"amplitude":%d.%02d},"outcome":{"ds":0.%03d},"status":"completed"}' \
-    $((i % 4)) $((i % 100)) $((i % 1000))
-}
-
-# client C BASE FIRST LAST: posts observations FIRST..LAST; logs "i status id" to acks.C and
-# stops at the first failure (the killed replica's clients stop there).
-client() {
-  local c=$1 base=$2 first=$3 last=$4 i code id out line
-  out="$WORK/resp.$c"
-  for ((i = first; i <= last; i++)); do
-    obs_body "$i"
-    code="$(curl -s -o "$out" -w '%{http_code}' --max-time 10 -X POST \
-      -H "Authorization: Bearer $TOKEN" -H 'Content-Type: application/json' \
-      -H "Idempotency-Key: rep-$i" --data-binary "$OBS_BODY" \
-      "$base/v1/sessions/$S/observations" 2>/dev/null)" || code="000"
-    id="-"
-    if [[ "$code" == 2* ]]; then
-      line="$(<"$out")"
-      [[ "$line" =~ \"id\":\"(obs_[0-9a-f]+)\" ]] && id="${BASH_REMATCH[1]}"
-    fi
-    echo "$i $code $id" >>"$WORK/acks.$c"
-    [[ "$code" == 2* ]] || break
-  done
-}
-
 # asker K BASE: asks for the session's suggestion until the observation clients are done; logs
 # each status to asks.K (409 history_changed is an answer: the history moved under it).
 asker() {
@@ -77,7 +50,8 @@ for ((c = 0; c < CLIENTS; c++)); do
   : >"$WORK/acks.$c"
   base="$A_BASE"
   ((c % 2 == 1)) && base="$B_BASE"
-  client "$c" "$base" $((c * PER_CLIENT + 1)) $(((c + 1) * PER_CLIENT)) &
+  observation_client "$WORK/acks.$c" "$base" "$S" rep $((c * PER_CLIENT + 1)) \
+    $(((c + 1) * PER_CLIENT)) &
   CLIENT_PIDS+=($!)
   ALL_PIDS+=($!)
 done
@@ -149,7 +123,7 @@ expect_eq "$(sql "SELECT count(*) FROM observations o WHERE session_id = '$S' AN
 BASE="$B_BASE"
 while read -r i code _; do
   [[ "$code" == 2* ]] && continue
-  obs_body "$i"
+  observation_body "$i"
   req POST "/v1/sessions/$S/observations" "$OBS_BODY" -H "Idempotency-Key: rep-$i"
   [[ "$STATUS" == 201 || "$STATUS" == 200 ]] || fail "re-send rep-$i: HTTP $STATUS"
 done <"$WORK/acks"
