@@ -11,6 +11,7 @@
 
 #include <gtest/gtest.h>
 
+#include "server/store/backup.h"
 #include "server/store/database.h"
 #include "server/store/group_commit.h"
 #include "server/store/health_probe.h"
@@ -59,6 +60,15 @@ TEST(Connection, AnUnreachableServerIsAStorageFault) {
       EXPECT_NE(std::string(e.what()).find("not compiled into"), std::string::npos) << e.what();
     }
   }
+}
+
+TEST(Backup, APostgresDatabaseIsBackedUpWithPgDumpNotSafetuneBackup) {
+  const BackupSummary b = BackupDatabase({.source = "postgresql://h/db", .destination = "b.db"});
+  EXPECT_EQ(b.status, BackupStatus::kInvalidOptions);
+  EXPECT_NE(b.message.find("pg_dump"), std::string::npos) << b.message;
+  const BackupSummary r = RestoreDatabase({.backup = "b.db", .target = "postgres://h/db"});
+  EXPECT_EQ(r.status, BackupStatus::kInvalidOptions);
+  EXPECT_NE(r.message.find("pg_restore"), std::string::npos) << r.message;
 }
 
 // The schema as data, comparable across dialects: per table its columns (a type class and NOT
