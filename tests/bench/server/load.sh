@@ -14,7 +14,9 @@
 # and writes req/s, p50 and p99 as a markdown table to docs/performance/server_load.md (OUT=...), with
 # the machine and the commands. Environment knobs: DURATION (20s), CONNECTIONS (16),
 # WRK_THREADS (1; wrk shares the 2 cores with the server), SERVER_FLAGS (extra serve flags),
-# OUT (the markdown file).
+# OUT (the markdown file), DB (default a fresh SQLite file; a postgresql:// URL of an empty
+# database benchmarks the PostgreSQL backend, e.g. one started by tests/test_postgres.sh with
+# SAFETUNE_PG_SERVER_OPTS="-c fsync=on -c full_page_writes=on" for durable figures).
 set -euo pipefail
 
 SAFETUNE="${1:?usage: $0 PATH/TO/safetune}"
@@ -37,13 +39,14 @@ cleanup() {
 }
 trap cleanup EXIT
 
-"$SAFETUNE" migrate --db "$WORK/bench.db" >/dev/null
-export SAFETUNE_TOKEN="$("$SAFETUNE" token create --db "$WORK/bench.db" --name bench | grep '^st_' | head -n 1)"
+DB="${DB:-$WORK/bench.db}"
+"$SAFETUNE" migrate --db "$DB" >/dev/null
+export SAFETUNE_TOKEN="$("$SAFETUNE" token create --db "$DB" --name bench | grep '^st_' | head -n 1)"
 [[ "$SAFETUNE_TOKEN" == st_* ]] || { echo "could not create a token" >&2; exit 1; }
 # --rate-limit 0: the benchmark measures the server's capacity from one principal, far above the
 # default per-principal rate (200/s); SERVER_FLAGS may set another.
 # shellcheck disable=SC2086
-"$SAFETUNE" serve --db "$WORK/bench.db" --listen 127.0.0.1:0 --quiet --rate-limit 0 $SERVER_FLAGS \
+"$SAFETUNE" serve --db "$DB" --listen 127.0.0.1:0 --quiet --rate-limit 0 $SERVER_FLAGS \
   >"$WORK/server.out" 2>"$WORK/server.err" &
 SERVER_PID=$!
 PORT=""
