@@ -15,13 +15,6 @@
 namespace safetune::store {
 namespace {
 
-Connection MigratedMemory() {
-  Connection db = Connection::Open(":memory:");
-  MigrationSummary s = ApplyMigrations(db);
-  EXPECT_TRUE(s.IsUsable()) << s.BriefReport();
-  return db;
-}
-
 TEST(Migrations, AllApplyInOrderToAnEmptyDatabase) {
   Connection db = Connection::Open(":memory:");
   const MigrationSummary s = ApplyMigrations(db);
