@@ -13,6 +13,8 @@ set(server_test_sources
   http_client_test.cc
   http_server_test.cc
   json_input_test.cc
+  metrics_test.cc
+  openapi_contract_test.cc
   page_token_test.cc
   pg_store_test.cc
   router_test.cc
@@ -21,7 +23,4 @@ set(server_test_sources
   test_postgres.cc
   text_test.cc
   worker_pool_test.cc)
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/openapi_contract_test.cc)
-  list(APPEND server_test_sources openapi_contract_test.cc)
-endif()
 safetune_add_gtest(server_test SOURCES ${server_test_sources} LIBS safetune_server)
