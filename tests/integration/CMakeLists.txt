@@ -23,7 +23,8 @@ set(safetune_integration_tests
   declared_safe
   aircraft
   fly
-  mpi)
+  mpi
+  replicas)
 
 # Under a sanitizer (the `sanitize`, `asan` and `tsan` presets) the server runs several times slower
 # (docs/testing.md), so each script gets more time.

@@ -29,6 +29,9 @@ STATUS=""
 BODY="$WORK/body"
 HEADERS="$WORK/headers"
 AUTH_TOKEN=""   # the token req sends; "" sends no Authorization header
+PG_DIR=""       # start_postgres: the test PostgreSQL's directory
+PG_URL=""       # start_postgres: its URL (database "postgres")
+_LIB_DIR="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 
 _cleanup() {
   local rc=$?
@@ -55,6 +58,7 @@ _cleanup() {
       tail -n 20 "$f" >&2
     done
   fi
+  if [[ -n "$PG_DIR" ]]; then bash "$_LIB_DIR/../test_postgres.sh" stop "$PG_DIR" || true; fi
   rm -rf "$WORK"
   exit $rc
 }
@@ -73,6 +77,28 @@ ok() {
 finish() {
   echo "ok: $CHECKS checks passed ($(basename "$0"))"
   exit 0
+}
+
+# start_postgres: a throwaway PostgreSQL server for this script (tests/test_postgres.sh: initdb
+# in a temporary directory, an unprivileged owner, a unix socket only), stopped and removed on
+# exit, and by its watchdog if this shell dies; sets PG_URL. Skips (77) where PostgreSQL is not
+# installed or the safetune binary has no PostgreSQL backend.
+start_postgres() {
+  local rc=0
+  PG_DIR="$(mktemp -d "${TMPDIR:-/tmp}/safetune-pg.XXXXXX")"
+  PG_URL="$(bash "$_LIB_DIR/../test_postgres.sh" start "$PG_DIR" $$ 2>"$WORK/postgres.err")" || rc=$?
+  if (( rc == 77 )); then
+    PG_DIR=""
+    # .ci/run sets SAFETUNE_REQUIRE_POSTGRES: there a missing PostgreSQL fails, never skips.
+    [[ -z "${SAFETUNE_REQUIRE_POSTGRES:-}" ]] || fail "$(cat "$WORK/postgres.err")"
+    skip "$(cat "$WORK/postgres.err")"
+  fi
+  (( rc == 0 )) || fail "the test PostgreSQL did not start: $(cat "$WORK/postgres.err")"
+  if "$SAFETUNE" migrate --db "postgresql://safetune@/nonexistent?host=/nonexistent" 2>&1 |
+    grep -q "not compiled into"; then
+    [[ -z "${SAFETUNE_REQUIRE_POSTGRES:-}" ]] || fail "this safetune has no PostgreSQL backend"
+    skip "this safetune has no PostgreSQL backend (libpq-dev was not found when it was built)"
+  fi
 }
 
 # skip REASON: ends the script with 77, which ctest reports as skipped (SKIP_RETURN_CODE).
@@ -291,6 +317,37 @@ log_has() {
 }
 
 # create_session SUBJECT [EXTRA JSON MEMBERS]: POST a minimal ADMETS session; echoes its id.
+# observation_body I: the body of observation number I in OBS_BODY (deterministic, so a re-send
+# is identical; no subshell: this machine's CPU is shared, and forks make a shell script slow).
+observation_body() {
+  local i=$1
+  printf -v OBS_BODY '{"setting":{"amplitude":%d.%02d},"outcome":{"ds":0.%03d},"status":"completed"}' \
+    $((i % 4)) $((i % 100)) $((i % 1000))
+}
+
+# observation_client ACKS BASE SESSION KEY_PREFIX FIRST LAST: posts observations FIRST..LAST
+# of SESSION to BASE one after another, each with Idempotency-Key KEY_PREFIX-I; logs "I status id"
+# per request to ACKS (status 000 when no answer arrived). Stops at the first failure (a crash
+# test's kill). Run it in the background, one per client.
+observation_client() {
+  local acks=$1 base=$2 session=$3 prefix=$4 first=$5 last=$6 i code id line
+  local out="${acks%/*}/resp.${acks##*/}"  # not acks.*: the callers cat that glob
+  for ((i = first; i <= last; i++)); do
+    observation_body "$i"
+    code="$(curl -s -o "$out" -w '%{http_code}' --max-time 10 -X POST \
+      -H "Authorization: Bearer $TOKEN" -H 'Content-Type: application/json' \
+      -H "Idempotency-Key: $prefix-$i" --data-binary "$OBS_BODY" \
+      "$base/v1/sessions/$session/observations" 2>/dev/null)" || code="000"
+    id="-"
+    if [[ "$code" == 2* ]]; then
+      line="$(<"$out")"
+      [[ "$line" =~ \"id\":\"(obs_[0-9a-f]+)\" ]] && id="${BASH_REMATCH[1]}"
+    fi
+    echo "$i $code $id" >>"$acks"
+    [[ "$code" == 2* ]] || break
+  done
+}
+
 create_session() {
   local extra=${2:-}
   req POST /v1/sessions "{\"model_type\":\"admets\",\"subject_id\":\"$1\"${extra:+,$extra}}"

@@ -16,9 +16,11 @@ set(server_test_sources
   metrics_test.cc
   openapi_contract_test.cc
   page_token_test.cc
+  pg_store_test.cc
   router_test.cc
   store_test.cc
   suggestions_test.cc
+  test_postgres.cc
   text_test.cc
   worker_pool_test.cc)
 safetune_add_gtest(server_test SOURCES ${server_test_sources} LIBS safetune_server)
