@@ -62,7 +62,10 @@ expect_eq "$(jbody '.items | length')" "$(( $(jq '.excitation_actions / .horizon
   "observations stored (excitation + decisions)"
 req GET "/v1/sessions/$SID/suggestions?page_size=100"
 expect_status 200
-expect_eq "$(jbody '[.items[] | select(.state == "consumed")] | length')" "$suggested" "suggestions consumed"
+# A suggestion told as failed (the last one of an ended flight) stays pending (the service's
+# `failed` semantics); every other one flown is consumed.
+consumed="$(jq '[.decisions[] | select(.kind == "suggested" and .status != "failed")] | length' "$J")"
+expect_eq "$(jbody '[.items[] | select(.state == "consumed")] | length')" "$consumed" "suggestions consumed"
 
 # The table (no --json) for one decision.
 "$SAFETUNE" sim aircraft fly --server "$BASE" --token "@$WORK/token" --decisions 1 >"$WORK/table.txt" 2>&1 ||

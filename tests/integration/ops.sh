@@ -14,7 +14,7 @@ FRESH="$WORK/fresh.db"
 ok
 grep -q 'applied' "$WORK/m1.out" || fail "migrate did not report what it applied: $(cat "$WORK/m1.out")"
 ok
-NEWEST="$(find "$(dirname "$0")/../../migrations" -name '[0-9][0-9][0-9][0-9]_*.sql' | wc -l)"
+NEWEST="$(find "$(dirname "$0")/../../migrations/sqlite" -name '[0-9][0-9][0-9][0-9]_*.sql' | wc -l)"
 expect_eq "$(sqlite3 "$FRESH" 'PRAGMA user_version')" "$NEWEST" "user_version after migrate (one per migration)"
 tables="$(sqlite3 "$FRESH" "SELECT group_concat(name, ' ') FROM (SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name)")"
 expect_eq "$tables" "audit_log health_probe observations principals sessions suggestions tokens" "tables after migrate"
