@@ -117,6 +117,26 @@ int FanOutTraining(int workers, Hooks* hooks) {
   return threads;
 }
 
+// --q-hidden W,W,...: Q's ReLU widths, each in [1, 256].
+bool ParseWidths(const std::string& text, std::vector<int>* widths, std::string* why) {
+  widths->clear();
+  std::stringstream list(text);
+  for (std::string w; std::getline(list, w, ',');) {
+    char* end = nullptr;
+    const long width = std::strtol(w.c_str(), &end, 10);
+    if (w.empty() || *end != '\0' || width < 1 || width > 256) {
+      *why = "must be comma-separated widths in [1, 256]";
+      return false;
+    }
+    widths->push_back(static_cast<int>(width));
+  }
+  if (widths->empty()) {
+    *why = "must be comma-separated widths in [1, 256]";
+    return false;
+  }
+  return true;
+}
+
 bool IsAircraft(const std::vector<std::string>& argv) {
   for (std::size_t i = 0; i < argv.size(); ++i) {
     if (argv[i] == "--model-type=aircraft") return true;
@@ -151,75 +171,56 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
       {"explore-start", "P", "0.5", "probability of a uniform candidate at the start"},
       {"explore-end", "P", "0.05", "... at the end of the decay"},
       {"quiet", "", "", "no progress bar"}};
-  std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why);
-  auto usage = [&](const std::string& msg) {
-    std::cerr << "safetune train: " << msg << "\n";
-    return 2;
-  };
-  if (!args) return usage(why);
-  if (args->help_requested()) {
-    std::cout << "usage: safetune train --model-type aircraft --out FILE [FLAGS]\n\n"
-              << FlagHelp(kFlags);
-    return 0;
-  }
-  if (!args->Has("out")) return usage("--out is required");
   aircraft::AircraftTrainingOptions o;
-  const std::pair<const char*, long long> ints[] = {
-      {"episodes", 1},           {"seed", 0},      {"workers", 1},  {"validate-every", 1},
-      {"validation-damages", 1}, {"decisions", 1}, {"held-out", 2}, {"candidates", 0},
-      {"checkpoint-every", 1}};
-  long long v[9];
-  for (int i = 0; i < 9; ++i) {
-    const std::optional<long long> x = args->GetInt(ints[i].first, &why);
-    if (!x || *x < ints[i].second)
-      return usage(std::string("--") + ints[i].first +
-                   " must be an integer >= " + std::to_string(ints[i].second));
-    v[i] = *x;
-  }
-  o.episodes = static_cast<int>(v[0]);
-  o.seed = static_cast<std::uint64_t>(v[1]);
-  o.workers = static_cast<int>(v[2]);
-  o.validate_every = static_cast<int>(v[3]);
-  o.validation_damages = static_cast<int>(v[4]);
-  o.decisions = static_cast<int>(v[5]);
-  o.held_out_transitions = static_cast<int>(v[6]);
-  o.candidate_draws = o.candidates_around_anchor = static_cast<int>(v[7]);
-  const std::pair<const char*, double*> doubles[] = {
-      {"lambda1", &o.dqn.lambda1},
-      {"gamma", &o.dqn.gamma},
-      {"learning-rate", &o.dqn.adam.learning_rate},
-      {"updates-per-episode", &o.updates_per_episode},
-      {"explore-start", &o.explore_start},
-      {"explore-end", &o.explore_end},
-      {"reward-clip", &o.reward_clip}};
-  for (const auto& [name, target] : doubles) {
-    const std::optional<double> x = args->GetDouble(name, &why);
-    if (!x) return usage(why);
-    *target = *x;
-  }
-  if (!ensemble::FromString(args->Get("members"), &o.decision.ensemble.member_kind))
-    return usage("--members must be mlp or linear");
-  {
-    o.architecture.q_hidden_sizes.clear();
-    std::stringstream list(args->Get("q-hidden"));
-    for (std::string w; std::getline(list, w, ',');) {
-      char* end = nullptr;
-      const long width = std::strtol(w.c_str(), &end, 10);
-      if (w.empty() || *end != '\0' || width < 1 || width > 256)
-        return usage("--q-hidden must be comma-separated widths in [1, 256]");
-      o.architecture.q_hidden_sizes.push_back(static_cast<int>(width));
-    }
-  }
-  if (!o.IsValid(&why)) return usage(why);
-  if (args->Has("resume") && !args->Has("checkpoint-dir"))
-    return usage("--resume needs --checkpoint-dir");
+  std::string out;
+  int checkpoint_every = 0;
+  bool resume_flag = false, quiet_flag = false;
+  CommandLine cl("train", "usage: safetune train --model-type aircraft --out FILE [FLAGS]\n\n",
+                 kFlags);
+  if (const std::optional<int> exit =
+          cl.Parse(argv, {BindString("out", &out),
+                          BindInt("episodes", &o.episodes, {.min = 1}),
+                          BindInt("seed", &o.seed),
+                          BindInt("workers", &o.workers, {.min = 1}),
+                          BindInt("checkpoint-every", &checkpoint_every, {.min = 1}),
+                          BindBool("resume", &resume_flag),
+                          BindInt("validate-every", &o.validate_every, {.min = 1}),
+                          BindInt("validation-damages", &o.validation_damages, {.min = 1}),
+                          BindInt("decisions", &o.decisions, {.min = 1}),
+                          BindInt("held-out", &o.held_out_transitions, {.min = 2}),
+                          BindInt("candidates", &o.candidate_draws, {.min = 0}),
+                          BindWith("members",
+                                   [&](const std::string& v, std::string* why) {
+                                     if (ensemble::FromString(v, &o.decision.ensemble.member_kind))
+                                       return true;
+                                     *why = "must be mlp or linear";
+                                     return false;
+                                   }),
+                          BindDouble("lambda1", &o.dqn.lambda1),
+                          BindDouble("gamma", &o.dqn.gamma),
+                          BindDouble("learning-rate", &o.dqn.adam.learning_rate),
+                          BindDouble("updates-per-episode", &o.updates_per_episode),
+                          BindDouble("reward-clip", &o.reward_clip),
+                          BindWith("q-hidden",
+                                   [&](const std::string& v, std::string* why) {
+                                     return ParseWidths(v, &o.architecture.q_hidden_sizes, why);
+                                   }),
+                          BindDouble("explore-start", &o.explore_start),
+                          BindDouble("explore-end", &o.explore_end),
+                          BindBool("quiet", &quiet_flag)}))
+    return *exit;
+  const ParsedArgs& args = cl.args();
+  if (out.empty()) return cl.UsageError("--out is required");
+  o.candidates_around_anchor = o.candidate_draws;
+  if (std::string why; !o.IsValid(&why)) return cl.UsageError(why);
+  if (resume_flag && !args.Has("checkpoint-dir"))
+    return cl.UsageError("--resume needs --checkpoint-dir");
   aircraft::AircraftTrainingHooks hooks;
   o.workers = FanOutTraining(o.workers, &hooks);
   const acquisition::AcquisitionNetwork probe(o.architecture);
   CheckpointFiles<aircraft::AircraftTrainingCheckpoint, aircraft::AircraftTrainingHooks> ckpt;
   if (!ckpt.SetUp(
-          *args, "aircraft_acquisition.ckpt", static_cast<int>(v[8]),
+          args, "aircraft_acquisition.ckpt", checkpoint_every,
           [&](const std::filesystem::path& f, std::string* err) {
             return aircraft::ReadAircraftCheckpoint(f, probe.num_parameters(),
                                                     o.architecture.encoder.step_size(), err);
@@ -227,7 +228,7 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
           aircraft::WriteAircraftCheckpoint, &hooks))
     return 1;
   const std::optional<aircraft::AircraftTrainingCheckpoint>& resume = ckpt.resume;
-  const bool quiet = args->Has("quiet") || !IsLeader();
+  const bool quiet = quiet_flag || !IsLeader();
   const int resumed_at = resume ? resume->episodes_done : 0;
   hooks.progress = [&](const aircraft::AircraftTrainingProgress& p) {
     if (quiet) return;
@@ -255,17 +256,16 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
   if (!IsLeader()) return 0;
   const nlohmann::json doc =
       aircraft::AircraftArtifactToJson(aircraft::MakeAircraftArtifact(*result, o));
-  if (!WriteJsonAtomically(args->Get("out"), doc)) {
-    std::cerr << "safetune train: cannot write " << args->Get("out") << "\n";
+  if (!WriteJsonAtomically(out, doc)) {
+    std::cerr << "safetune train: cannot write " << out << "\n";
     return 1;
   }
   double best = NAN;
   for (const aircraft::AircraftValidation& val : result->validation)
     if (val.episodes == result->selected_episodes) best = val.gain_pooled;
-  std::cerr << "wrote " << args->Get("out") << ": " << result->episodes << " episodes, "
-            << result->updates << " updates, " << Clock(result->seconds)
-            << " wall; selected the network of episode " << result->selected_episodes
-            << " (validation pooled gain " << best << ")\n";
+  std::cerr << "wrote " << out << ": " << result->episodes << " episodes, " << result->updates
+            << " updates, " << Clock(result->seconds) << " wall; selected the network of episode "
+            << result->selected_episodes << " (validation pooled gain " << best << ")\n";
   return ckpt.write_failed ? 1 : 0;
 }
 
@@ -303,111 +303,67 @@ int RunTrain(const std::vector<std::string>& argv) {
       {"query-inputs", "N", "5",
        "Q's candidate inputs: 1 = [a], 3 = [a, mu, sigma], 5 = also [a*mu, a*sigma]"},
       {"quiet", "", "", "no progress bar"}};
-  std::string why;
-  std::optional<ParsedArgs> args = ParsedArgs::Parse(argv, kFlags, &why);
-  if (!args) {
-    std::cerr << "safetune train: " << why << "\n";
-    return 2;
-  }
-  if (args->help_requested()) {
-    std::cout << "usage: safetune train --model-type admets --out FILE [FLAGS]\n\n"
-              << FlagHelp(kFlags);
-    return 0;
-  }
-  if (args->Get("model-type") != "admets") {
-    std::cerr << "safetune train: unknown --model-type '" << args->Get("model-type")
-              << "' (train supports: admets, aircraft)\n";
-    return 2;
-  }
-  if (!args->Has("out")) {
-    std::cerr << "safetune train: --out is required\n";
-    return 2;
-  }
   admets::AdmetsTrainingOptions o;
-  struct IntFlag {
-    const char* name;
-    long long min;
-  };
-  long long values[5] = {0, 0, 0, 0, 0};
-  const IntFlag ints[5] = {
-      {"episodes", 1}, {"seed", 0}, {"workers", 1}, {"validate-every", 1}, {"validation-rats", 1}};
-  for (int i = 0; i < 5; ++i) {
-    const std::optional<long long> v = args->GetInt(ints[i].name, &why);
-    if (!v || *v < ints[i].min) {
-      std::cerr << "safetune train: --" << ints[i].name << " must be an integer >= " << ints[i].min
-                << "\n";
-      return 2;
-    }
-    values[i] = *v;
-  }
-  o.episodes = static_cast<int>(values[0]);
-  o.seed = static_cast<std::uint64_t>(values[1]);
-  o.workers = static_cast<int>(values[2]);
-  o.validate_every = static_cast<int>(values[3]);
-  o.validation_rats = static_cast<int>(values[4]);
-  const std::pair<const char*, double*> doubles[] = {
-      {"lambda1", &o.dqn.lambda1},
-      {"gamma", &o.dqn.gamma},
-      {"tau", &o.dqn.tau},
-      {"learning-rate", &o.dqn.adam.learning_rate},
-      {"updates-per-episode", &o.updates_per_episode},
-      {"reward-floor", &o.reward_floor},
-      {"huber-delta", &o.dqn.huber_delta},
-      {"explore-start", &o.explore_std_start},
-      {"explore-end", &o.explore_std_end}};
-  for (const auto& [name, target] : doubles) {
-    const std::optional<double> v = args->GetDouble(name, &why);
-    if (!v) {
-      std::cerr << "safetune train: " << why << "\n";
-      return 2;
-    }
-    *target = *v;
-  }
-  const std::optional<long long> batch = args->GetInt("batch-size", &why);
-  if (!batch || *batch < 1 || *batch > 4096) {
-    std::cerr << "safetune train: --batch-size must be an integer in [1, 4096]\n";
-    return 2;
-  }
-  o.dqn.batch_size = static_cast<int>(*batch);
-  o.dqn.double_q = args->Has("double-q");
-  const std::optional<long long> query = args->GetInt("query-inputs", &why);
-  if (!query || !policy::IsMetaQuerySize(static_cast<int>(*query))) {
-    std::cerr << "safetune train: --query-inputs must be 1, 3 or 5\n";
-    return 2;
-  }
-  o.architecture.query_size = static_cast<int>(*query);
-  const std::optional<long long> samples = args->GetInt("reward-samples", &why);
-  if (!samples || *samples < 0 || *samples > 1024) {
-    std::cerr << "safetune train: --reward-samples must be an integer in [0, 1024]\n";
-    return 2;
-  }
-  o.reward_samples = static_cast<int>(*samples);
-  if (!o.IsValid(&why)) {
-    std::cerr << "safetune train: " << why << "\n";
-    return 2;
-  }
-  const std::optional<long long> every = args->GetInt("checkpoint-every", &why);
-  if (!every || *every < 1) {
-    std::cerr << "safetune train: --checkpoint-every must be an integer >= 1\n";
-    return 2;
-  }
-  if (args->Has("resume") && !args->Has("checkpoint-dir")) {
-    std::cerr << "safetune train: --resume needs --checkpoint-dir\n";
-    return 2;
-  }
+  std::string model_type, out;
+  int checkpoint_every = 0;
+  bool resume_flag = false, quiet_flag = false;
+  CommandLine cl("train", "usage: safetune train --model-type admets --out FILE [FLAGS]\n\n",
+                 kFlags);
+  if (const std::optional<int> exit =
+          cl.Parse(argv, {BindString("model-type", &model_type),
+                          BindString("out", &out),
+                          BindInt("episodes", &o.episodes, {.min = 1}),
+                          BindInt("seed", &o.seed),
+                          BindInt("workers", &o.workers, {.min = 1}),
+                          BindInt("checkpoint-every", &checkpoint_every, {.min = 1}),
+                          BindBool("resume", &resume_flag),
+                          BindInt("validate-every", &o.validate_every, {.min = 1}),
+                          BindInt("validation-rats", &o.validation_rats, {.min = 1}),
+                          BindDouble("lambda1", &o.dqn.lambda1),
+                          BindDouble("gamma", &o.dqn.gamma),
+                          BindDouble("tau", &o.dqn.tau),
+                          BindDouble("learning-rate", &o.dqn.adam.learning_rate),
+                          BindDouble("updates-per-episode", &o.updates_per_episode),
+                          BindDouble("reward-floor", &o.reward_floor),
+                          BindDouble("huber-delta", &o.dqn.huber_delta),
+                          BindInt("batch-size", &o.dqn.batch_size, {.min = 1, .max = 4096}),
+                          BindBool("double-q", &o.dqn.double_q),
+                          BindDouble("explore-start", &o.explore_std_start),
+                          BindDouble("explore-end", &o.explore_std_end),
+                          BindInt("reward-samples", &o.reward_samples, {.min = 0, .max = 1024}),
+                          BindWith("query-inputs",
+                                   [&](const std::string& v, std::string* why) {
+                                     const int n = std::atoi(v.c_str());
+                                     if (v == std::to_string(n) && policy::IsMetaQuerySize(n)) {
+                                       o.architecture.query_size = n;
+                                       return true;
+                                     }
+                                     *why = "must be 1, 3 or 5";
+                                     return false;
+                                   }),
+                          BindBool("quiet", &quiet_flag)}))
+    return *exit;
+  const ParsedArgs& args = cl.args();
+  if (model_type != "admets")
+    return cl.UsageError("unknown --model-type '" + model_type +
+                         "' (train supports: admets, aircraft)");
+  if (out.empty()) return cl.UsageError("--out is required");
+  if (std::string why; !o.IsValid(&why)) return cl.UsageError(why);
+  if (resume_flag && !args.Has("checkpoint-dir"))
+    return cl.UsageError("--resume needs --checkpoint-dir");
   admets::TrainingHooks hooks;
   o.workers = FanOutTraining(o.workers, &hooks);
   const acquisition::AcquisitionNetwork probe(o.architecture);
   CheckpointFiles<admets::TrainingCheckpoint, admets::TrainingHooks> ckpt;
   if (!ckpt.SetUp(
-          *args, "admets_acquisition.ckpt", static_cast<int>(*every),
+          args, "admets_acquisition.ckpt", checkpoint_every,
           [&](const std::filesystem::path& f, std::string* err) {
             return admets::ReadTrainingCheckpoint(f, probe.num_parameters(), err);
           },
           admets::WriteTrainingCheckpoint, &hooks))
     return 1;
   const std::optional<admets::TrainingCheckpoint>& resume = ckpt.resume;
-  const bool quiet = args->Has("quiet") || !IsLeader();
+  const bool quiet = quiet_flag || !IsLeader();
   int resumed_at = resume ? resume->episodes_done : 0;
   hooks.progress = [&](const admets::TrainingProgress& p) {
     if (quiet) return;
@@ -441,16 +397,16 @@ int RunTrain(const std::vector<std::string>& argv) {
   }
   if (!IsLeader()) return 0;
   const nlohmann::json doc = admets::AcquisitionArtifactToJson(admets::MakeArtifact(*result, o));
-  if (!WriteJsonAtomically(args->Get("out"), doc)) {
-    std::cerr << "safetune train: cannot write " << args->Get("out") << "\n";
+  if (!WriteJsonAtomically(out, doc)) {
+    std::cerr << "safetune train: cannot write " << out << "\n";
     return 1;
   }
   const admets::ValidationPoint* best = nullptr;
   for (const admets::ValidationPoint& v : result->validation) {
     if (v.episodes == result->selected_episodes) best = &v;
   }
-  std::cerr << "wrote " << args->Get("out") << ": " << result->episodes << " episodes, "
-            << result->updates << " updates, " << Clock(result->seconds) << " wall; selected the "
+  std::cerr << "wrote " << out << ": " << result->episodes << " episodes, " << result->updates
+            << " updates, " << Clock(result->seconds) << " wall; selected the "
             << "network of episode " << result->selected_episodes << " (validation pooled gain "
             << (best ? best->info_gain_pooled : NAN) << ", mean "
             << (best ? best->info_gain_mean : NAN) << "; bao on the same rats: pooled "
