@@ -117,6 +117,29 @@ int FanOutTraining(int workers, Hooks* hooks) {
   return threads;
 }
 
+// The flags both model types' `train` shares, and their binder rows (then the model's own).
+struct CommonTrainFlags {
+  std::string out;
+  int checkpoint_every = 0;
+  bool resume = false;
+  bool quiet = false;
+};
+template <typename Options>
+std::vector<FlagBinding> WithCommonTrainFlags(Options* o, CommonTrainFlags* flags,
+                                              std::vector<FlagBinding> own) {
+  std::vector<FlagBinding> rows = {
+      BindString("out", &flags->out),
+      BindInt("episodes", &o->episodes, {.min = 1}),
+      BindInt("seed", &o->seed),
+      BindInt("workers", &o->workers, {.min = 1}),
+      BindInt("checkpoint-every", &flags->checkpoint_every, {.min = 1}),
+      BindBool("resume", &flags->resume),
+      BindInt("validate-every", &o->validate_every, {.min = 1}),
+      BindBool("quiet", &flags->quiet)};
+  rows.insert(rows.end(), std::make_move_iterator(own.begin()), std::make_move_iterator(own.end()));
+  return rows;
+}
+
 // --q-hidden W,W,...: Q's ReLU widths, each in [1, 256].
 bool ParseWidths(const std::string& text, std::vector<int>* widths, std::string* why) {
   widths->clear();
@@ -172,55 +195,41 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
       {"explore-end", "P", "0.05", "... at the end of the decay"},
       {"quiet", "", "", "no progress bar"}};
   aircraft::AircraftTrainingOptions o;
-  std::string out;
-  int checkpoint_every = 0;
-  bool resume_flag = false, quiet_flag = false;
+  CommonTrainFlags flags;
   CommandLine cl("train", "usage: safetune train --model-type aircraft --out FILE [FLAGS]\n\n",
                  kFlags);
-  if (const std::optional<int> exit =
-          cl.Parse(argv, {BindString("out", &out),
-                          BindInt("episodes", &o.episodes, {.min = 1}),
-                          BindInt("seed", &o.seed),
-                          BindInt("workers", &o.workers, {.min = 1}),
-                          BindInt("checkpoint-every", &checkpoint_every, {.min = 1}),
-                          BindBool("resume", &resume_flag),
-                          BindInt("validate-every", &o.validate_every, {.min = 1}),
-                          BindInt("validation-damages", &o.validation_damages, {.min = 1}),
-                          BindInt("decisions", &o.decisions, {.min = 1}),
-                          BindInt("held-out", &o.held_out_transitions, {.min = 2}),
-                          BindInt("candidates", &o.candidate_draws, {.min = 0}),
-                          BindWith("members",
-                                   [&](const std::string& v, std::string* why) {
-                                     if (ensemble::FromString(v, &o.decision.ensemble.member_kind))
-                                       return true;
-                                     *why = "must be mlp or linear";
-                                     return false;
-                                   }),
-                          BindDouble("lambda1", &o.dqn.lambda1),
-                          BindDouble("gamma", &o.dqn.gamma),
-                          BindDouble("learning-rate", &o.dqn.adam.learning_rate),
-                          BindDouble("updates-per-episode", &o.updates_per_episode),
-                          BindDouble("reward-clip", &o.reward_clip),
-                          BindWith("q-hidden",
-                                   [&](const std::string& v, std::string* why) {
-                                     return ParseWidths(v, &o.architecture.q_hidden_sizes, why);
-                                   }),
-                          BindDouble("explore-start", &o.explore_start),
-                          BindDouble("explore-end", &o.explore_end),
-                          BindBool("quiet", &quiet_flag)}))
-    return *exit;
+  const auto members = [&](const std::string& v, std::string* why) {
+    if (ensemble::FromString(v, &o.decision.ensemble.member_kind)) return true;
+    *why = "must be mlp or linear";
+    return false;
+  };
+  const auto q_hidden = [&](const std::string& v, std::string* why) {
+    return ParseWidths(v, &o.architecture.q_hidden_sizes, why);
+  };
+  const std::vector<FlagBinding> rows = WithCommonTrainFlags(
+      &o, &flags,
+      {BindInt("validation-damages", &o.validation_damages, {.min = 1}),
+       BindInt("decisions", &o.decisions, {.min = 1}),
+       BindInt("held-out", &o.held_out_transitions, {.min = 2}),
+       BindInt("candidates", &o.candidate_draws, {.min = 0}), BindWith("members", members),
+       BindDouble("lambda1", &o.dqn.lambda1), BindDouble("gamma", &o.dqn.gamma),
+       BindDouble("learning-rate", &o.dqn.adam.learning_rate),
+       BindDouble("updates-per-episode", &o.updates_per_episode),
+       BindDouble("reward-clip", &o.reward_clip), BindWith("q-hidden", q_hidden),
+       BindDouble("explore-start", &o.explore_start), BindDouble("explore-end", &o.explore_end)});
+  if (const std::optional<int> exit = cl.Parse(argv, rows)) return *exit;
   const ParsedArgs& args = cl.args();
-  if (out.empty()) return cl.UsageError("--out is required");
+  if (flags.out.empty()) return cl.UsageError("--out is required");
   o.candidates_around_anchor = o.candidate_draws;
   if (std::string why; !o.IsValid(&why)) return cl.UsageError(why);
-  if (resume_flag && !args.Has("checkpoint-dir"))
+  if (flags.resume && !args.Has("checkpoint-dir"))
     return cl.UsageError("--resume needs --checkpoint-dir");
   aircraft::AircraftTrainingHooks hooks;
   o.workers = FanOutTraining(o.workers, &hooks);
   const acquisition::AcquisitionNetwork probe(o.architecture);
   CheckpointFiles<aircraft::AircraftTrainingCheckpoint, aircraft::AircraftTrainingHooks> ckpt;
   if (!ckpt.SetUp(
-          args, "aircraft_acquisition.ckpt", checkpoint_every,
+          args, "aircraft_acquisition.ckpt", flags.checkpoint_every,
           [&](const std::filesystem::path& f, std::string* err) {
             return aircraft::ReadAircraftCheckpoint(f, probe.num_parameters(),
                                                     o.architecture.encoder.step_size(), err);
@@ -228,7 +237,7 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
           aircraft::WriteAircraftCheckpoint, &hooks))
     return 1;
   const std::optional<aircraft::AircraftTrainingCheckpoint>& resume = ckpt.resume;
-  const bool quiet = quiet_flag || !IsLeader();
+  const bool quiet = flags.quiet || !IsLeader();
   const int resumed_at = resume ? resume->episodes_done : 0;
   hooks.progress = [&](const aircraft::AircraftTrainingProgress& p) {
     if (quiet) return;
@@ -256,14 +265,14 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
   if (!IsLeader()) return 0;
   const nlohmann::json doc =
       aircraft::AircraftArtifactToJson(aircraft::MakeAircraftArtifact(*result, o));
-  if (!WriteJsonAtomically(out, doc)) {
-    std::cerr << "safetune train: cannot write " << out << "\n";
+  if (!WriteJsonAtomically(flags.out, doc)) {
+    std::cerr << "safetune train: cannot write " << flags.out << "\n";
     return 1;
   }
   double best = NAN;
   for (const aircraft::AircraftValidation& val : result->validation)
     if (val.episodes == result->selected_episodes) best = val.gain_pooled;
-  std::cerr << "wrote " << out << ": " << result->episodes << " episodes, " << result->updates
+  std::cerr << "wrote " << flags.out << ": " << result->episodes << " episodes, " << result->updates
             << " updates, " << Clock(result->seconds) << " wall; selected the network of episode "
             << result->selected_episodes << " (validation pooled gain " << best << ")\n";
   return ckpt.write_failed ? 1 : 0;
@@ -304,66 +313,54 @@ int RunTrain(const std::vector<std::string>& argv) {
        "Q's candidate inputs: 1 = [a], 3 = [a, mu, sigma], 5 = also [a*mu, a*sigma]"},
       {"quiet", "", "", "no progress bar"}};
   admets::AdmetsTrainingOptions o;
-  std::string model_type, out;
-  int checkpoint_every = 0;
-  bool resume_flag = false, quiet_flag = false;
+  std::string model_type;
+  CommonTrainFlags flags;
   CommandLine cl("train", "usage: safetune train --model-type admets --out FILE [FLAGS]\n\n",
                  kFlags);
-  if (const std::optional<int> exit =
-          cl.Parse(argv, {BindString("model-type", &model_type),
-                          BindString("out", &out),
-                          BindInt("episodes", &o.episodes, {.min = 1}),
-                          BindInt("seed", &o.seed),
-                          BindInt("workers", &o.workers, {.min = 1}),
-                          BindInt("checkpoint-every", &checkpoint_every, {.min = 1}),
-                          BindBool("resume", &resume_flag),
-                          BindInt("validate-every", &o.validate_every, {.min = 1}),
-                          BindInt("validation-rats", &o.validation_rats, {.min = 1}),
-                          BindDouble("lambda1", &o.dqn.lambda1),
-                          BindDouble("gamma", &o.dqn.gamma),
-                          BindDouble("tau", &o.dqn.tau),
-                          BindDouble("learning-rate", &o.dqn.adam.learning_rate),
-                          BindDouble("updates-per-episode", &o.updates_per_episode),
-                          BindDouble("reward-floor", &o.reward_floor),
-                          BindDouble("huber-delta", &o.dqn.huber_delta),
-                          BindInt("batch-size", &o.dqn.batch_size, {.min = 1, .max = 4096}),
-                          BindBool("double-q", &o.dqn.double_q),
-                          BindDouble("explore-start", &o.explore_std_start),
-                          BindDouble("explore-end", &o.explore_std_end),
-                          BindInt("reward-samples", &o.reward_samples, {.min = 0, .max = 1024}),
-                          BindWith("query-inputs",
-                                   [&](const std::string& v, std::string* why) {
-                                     const int n = std::atoi(v.c_str());
-                                     if (v == std::to_string(n) && policy::IsMetaQuerySize(n)) {
-                                       o.architecture.query_size = n;
-                                       return true;
-                                     }
-                                     *why = "must be 1, 3 or 5";
-                                     return false;
-                                   }),
-                          BindBool("quiet", &quiet_flag)}))
-    return *exit;
+  const auto query_inputs = [&](const std::string& v, std::string* why) {
+    const int n = std::atoi(v.c_str());
+    if (v == std::to_string(n) && policy::IsMetaQuerySize(n)) {
+      o.architecture.query_size = n;
+      return true;
+    }
+    *why = "must be 1, 3 or 5";
+    return false;
+  };
+  const std::vector<FlagBinding> rows = WithCommonTrainFlags(
+      &o, &flags,
+      {BindString("model-type", &model_type),
+       BindInt("validation-rats", &o.validation_rats, {.min = 1}),
+       BindDouble("lambda1", &o.dqn.lambda1), BindDouble("gamma", &o.dqn.gamma),
+       BindDouble("tau", &o.dqn.tau), BindDouble("learning-rate", &o.dqn.adam.learning_rate),
+       BindDouble("updates-per-episode", &o.updates_per_episode),
+       BindDouble("reward-floor", &o.reward_floor), BindDouble("huber-delta", &o.dqn.huber_delta),
+       BindInt("batch-size", &o.dqn.batch_size, {.min = 1, .max = 4096}),
+       BindBool("double-q", &o.dqn.double_q), BindDouble("explore-start", &o.explore_std_start),
+       BindDouble("explore-end", &o.explore_std_end),
+       BindInt("reward-samples", &o.reward_samples, {.min = 0, .max = 1024}),
+       BindWith("query-inputs", query_inputs)});
+  if (const std::optional<int> exit = cl.Parse(argv, rows)) return *exit;
   const ParsedArgs& args = cl.args();
   if (model_type != "admets")
     return cl.UsageError("unknown --model-type '" + model_type +
                          "' (train supports: admets, aircraft)");
-  if (out.empty()) return cl.UsageError("--out is required");
+  if (flags.out.empty()) return cl.UsageError("--out is required");
   if (std::string why; !o.IsValid(&why)) return cl.UsageError(why);
-  if (resume_flag && !args.Has("checkpoint-dir"))
+  if (flags.resume && !args.Has("checkpoint-dir"))
     return cl.UsageError("--resume needs --checkpoint-dir");
   admets::TrainingHooks hooks;
   o.workers = FanOutTraining(o.workers, &hooks);
   const acquisition::AcquisitionNetwork probe(o.architecture);
   CheckpointFiles<admets::TrainingCheckpoint, admets::TrainingHooks> ckpt;
   if (!ckpt.SetUp(
-          args, "admets_acquisition.ckpt", checkpoint_every,
+          args, "admets_acquisition.ckpt", flags.checkpoint_every,
           [&](const std::filesystem::path& f, std::string* err) {
             return admets::ReadTrainingCheckpoint(f, probe.num_parameters(), err);
           },
           admets::WriteTrainingCheckpoint, &hooks))
     return 1;
   const std::optional<admets::TrainingCheckpoint>& resume = ckpt.resume;
-  const bool quiet = quiet_flag || !IsLeader();
+  const bool quiet = flags.quiet || !IsLeader();
   int resumed_at = resume ? resume->episodes_done : 0;
   hooks.progress = [&](const admets::TrainingProgress& p) {
     if (quiet) return;
@@ -397,15 +394,15 @@ int RunTrain(const std::vector<std::string>& argv) {
   }
   if (!IsLeader()) return 0;
   const nlohmann::json doc = admets::AcquisitionArtifactToJson(admets::MakeArtifact(*result, o));
-  if (!WriteJsonAtomically(out, doc)) {
-    std::cerr << "safetune train: cannot write " << out << "\n";
+  if (!WriteJsonAtomically(flags.out, doc)) {
+    std::cerr << "safetune train: cannot write " << flags.out << "\n";
     return 1;
   }
   const admets::ValidationPoint* best = nullptr;
   for (const admets::ValidationPoint& v : result->validation) {
     if (v.episodes == result->selected_episodes) best = &v;
   }
-  std::cerr << "wrote " << out << ": " << result->episodes << " episodes, " << result->updates
+  std::cerr << "wrote " << flags.out << ": " << result->episodes << " episodes, " << result->updates
             << " updates, " << Clock(result->seconds) << " wall; selected the "
             << "network of episode " << result->selected_episodes << " (validation pooled gain "
             << (best ? best->info_gain_pooled : NAN) << ", mean "
