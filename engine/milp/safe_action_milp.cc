@@ -89,6 +89,25 @@ struct Failure {
   std::string message;
 };
 
+// Ends a proposal call: its status, message and the call's wall clock, set in one place for
+// every return of ProposeGridSetting and ProposeActionSequence.
+template <typename Proposal>
+class ProposalFinisher {
+ public:
+  explicit ProposalFinisher(Proposal* out) : out_(out), start_(std::chrono::steady_clock::now()) {}
+  Proposal operator()(ProposalStatus s, std::string msg) const {
+    out_->status = s;
+    out_->message = std::move(msg);
+    out_->seconds = Seconds(start_);
+    return *out_;
+  }
+  Proposal operator()(const Failure& f) const { return (*this)(f.status, f.message); }
+
+ private:
+  Proposal* out_;
+  std::chrono::steady_clock::time_point start_;
+};
+
 // "a,b,c" in the set's (sorted) order.
 std::string JoinFamilies(const std::set<std::string>& families) {
   std::string s;
@@ -353,16 +372,9 @@ std::optional<Failure> ValidateGridRequest(const ReluNetwork& net, const GridSaf
 GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& spec,
                                 const Eigen::MatrixXd& inputs, double lambda1,
                                 const MilpSolver& solver, const SafeMilpOptions& options) {
-  const auto start = std::chrono::steady_clock::now();
   GridProposal out;
-  auto finish = [&](ProposalStatus s, std::string msg) {
-    out.status = s;
-    out.message = std::move(msg);
-    out.seconds = Seconds(start);
-    return out;
-  };
-  auto fail = [&](const Failure& f) { return finish(f.status, f.message); };
-  if (auto f = ValidateGridRequest(net, spec, inputs, lambda1, options)) return fail(*f);
+  const ProposalFinisher<GridProposal> finish(&out);
+  if (auto f = ValidateGridRequest(net, spec, inputs, lambda1, options)) return finish(*f);
   const GridSafetyTable table = EvaluateGridSafety(spec);
   if (table.allowed.empty()) {
     out.binding = table.InfeasibleFamily();
@@ -371,7 +383,7 @@ GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& sp
   const GridEnumeration e = EnumerateGrid(net, table, inputs, lambda1, options);
   out.q_bar = e.q_bar;
   GridMilp m;
-  if (auto f = BuildGridMilp(net, table, inputs, lambda1, options, e, &m, &out)) return fail(*f);
+  if (auto f = BuildGridMilp(net, table, inputs, lambda1, options, e, &m, &out)) return finish(*f);
   out.solver = solver.Solve(m.model, m.sopt);
   if (out.solver.call_status != MilpCallStatus::kOk)
     return finish(ProposalStatus::kSolverError, "solver: " + out.solver.message);
@@ -379,9 +391,9 @@ GridProposal ProposeGridSetting(const ReluNetwork& net, const GridSafetySpec& sp
   ProposalStatus status = ProposalStatus::kOptimal;
   std::string note;
   if (auto f = GridAnswer(net, inputs, options, e, m, out.solver, &x, &status, &note))
-    return fail(*f);
+    return finish(*f);
   if (auto f = VerifyGrid(net, spec, table, inputs, lambda1, options, m, out.solver, x, &out))
-    return fail(*f);
+    return finish(*f);
   out.verified = true;
   out.binding = GridBinding(table, out.grid_index);
   return finish(status, note);
@@ -966,26 +978,19 @@ std::optional<Failure> ValidateSequenceRequest(const ReluNetwork& net, const Act
 SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimits& limits,
                                        const LinearizedChanceSpec* chance, double lambda1,
                                        const MilpSolver& solver, const SafeMilpOptions& options) {
-  const auto start = std::chrono::steady_clock::now();
   SequenceProposal out;
-  auto finish = [&](ProposalStatus s, std::string msg) {
-    out.status = s;
-    out.message = std::move(msg);
-    out.seconds = Seconds(start);
-    return out;
-  };
-  auto fail = [&](const Failure& f) { return finish(f.status, f.message); };
-  if (auto f = ValidateSequenceRequest(net, limits, chance, lambda1, options)) return fail(*f);
+  const ProposalFinisher<SequenceProposal> finish(&out);
+  if (auto f = ValidateSequenceRequest(net, limits, chance, lambda1, options)) return finish(*f);
   SequenceSamples s = SampleSequences(net, limits, chance, lambda1, options);
   out.q_bar_samples = s.q_bar_samples;
   SearchIncumbent(net, limits, chance, lambda1, options, &s);
   SequenceMilp m;
   if (options.domain_split_depth > 0) {
     if (auto f = SolveOverSubBoxes(net, limits, chance, lambda1, options, s, solver, &m, &out))
-      return fail(*f);
+      return finish(*f);
   } else {
     if (auto f = BuildSequenceMilp(net, limits, chance, lambda1, options, s, nullptr, &m, &out))
-      return fail(*f);
+      return finish(*f);
     out.solver = solver.Solve(m.model, m.sopt);
   }
   if (out.solver.call_status != MilpCallStatus::kOk)
@@ -995,9 +1000,9 @@ SequenceProposal ProposeActionSequence(const ReluNetwork& net, const ActionLimit
   std::string note;
   if (auto f = SequenceAnswer(net, limits, chance, solver, s, m, out.solver, &x, &status, &note,
                               &out.binding))
-    return fail(*f);
+    return finish(*f);
   if (auto f = VerifySequence(net, limits, chance, lambda1, options, s, m, out.solver, x, &out))
-    return fail(*f);
+    return finish(*f);
   out.verified = true;
   out.binding = SequenceBinding(limits, chance, out.action, out.confidence_level);
   return finish(status, note);

@@ -37,10 +37,6 @@ std::string Clock(double seconds) {
   return buf;
 }
 
-bool WriteJsonAtomically(const std::filesystem::path& out_path, const nlohmann::json& doc) {
-  return WriteFileAtomically(out_path, doc.dump() + "\n", nullptr);
-}
-
 std::string ProgressBar(int done, int total, double seconds, int resumed_at) {
   const double frac = static_cast<double>(done) / total;
   const int width = 30;
@@ -265,8 +261,8 @@ int RunTrainAircraft(const std::vector<std::string>& argv) {
   if (!IsLeader()) return 0;
   const nlohmann::json doc =
       aircraft::AircraftArtifactToJson(aircraft::MakeAircraftArtifact(*result, o));
-  if (!WriteJsonAtomically(flags.out, doc)) {
-    std::cerr << "safetune train: cannot write " << flags.out << "\n";
+  if (std::string why; !WriteFileAtomically(flags.out, doc.dump() + "\n", &why)) {
+    std::cerr << "safetune train: " << why << "\n";
     return 1;
   }
   double best = NAN;
@@ -394,8 +390,8 @@ int RunTrain(const std::vector<std::string>& argv) {
   }
   if (!IsLeader()) return 0;
   const nlohmann::json doc = admets::AcquisitionArtifactToJson(admets::MakeArtifact(*result, o));
-  if (!WriteJsonAtomically(flags.out, doc)) {
-    std::cerr << "safetune train: cannot write " << flags.out << "\n";
+  if (std::string why; !WriteFileAtomically(flags.out, doc.dump() + "\n", &why)) {
+    std::cerr << "safetune train: " << why << "\n";
     return 1;
   }
   const admets::ValidationPoint* best = nullptr;
